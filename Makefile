@@ -1,0 +1,52 @@
+# incusreg — set-up, demo, tests. Everything is installed into .venv/ and target/.
+SHELL := /bin/bash
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+BIN := target/release/incusreg
+STAMPS := .stamps
+RUST_SOURCES := $(shell find crates python/src -name '*.rs' 2>/dev/null) Cargo.toml Cargo.lock $(wildcard crates/*/Cargo.toml) python/Cargo.toml python/pyproject.toml
+MODELS := $(wildcard models/*.onnx)
+
+.PHONY: setup demo test test-rust test-python bench lint fmt clean
+
+setup: $(STAMPS)/venv $(BIN) $(STAMPS)/python-package
+
+$(STAMPS)/venv: requirements.txt requirements-lock.txt
+	@mkdir -p $(STAMPS)
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt -c requirements-lock.txt
+	@touch $@
+
+$(BIN): $(RUST_SOURCES) $(MODELS)
+	cargo build --release --locked -p incusreg-cli
+	@touch $@
+
+$(STAMPS)/python-package: $(STAMPS)/venv $(RUST_SOURCES)
+	cd python && VIRTUAL_ENV=$(CURDIR)/$(VENV) ../$(VENV)/bin/maturin develop --release --locked --quiet
+	@touch $@
+
+demo: setup
+	$(BIN) mesh-info --demo-phantom
+
+test: setup test-rust test-python
+
+test-rust:
+	cargo test --release --locked --workspace
+
+test-python: setup
+	$(PY) -m pytest -q tests
+
+bench: setup
+	cargo bench --workspace
+
+lint:
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets --locked -- -D warnings
+
+fmt:
+	cargo fmt --all
+
+clean:
+	cargo clean
+	rm -rf $(VENV) $(STAMPS)

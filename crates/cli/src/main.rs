@@ -1,0 +1,53 @@
+//! `incusreg`: register a surgical-microscope frame to the patient's CT via the incus pose.
+//!
+//! This binary only parses arguments, calls the library crates and prints results; each
+//! subcommand lives in its own module under `commands/`.
+
+mod commands;
+mod error;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub use error::CliError;
+
+#[derive(Parser)]
+#[command(
+    name = "incusreg",
+    version,
+    about = "Monocular microscope-to-CT registration by 6D pose estimation of the incus",
+    long_about = "Monocular microscope-to-CT registration by 6D pose estimation of the incus.\n\n\
+Conventions: OpenCV camera axes (x right, y down, z forward), millimetres, poses as \
+X_cam = R X_obj + t (4×4 text matrices or BOP JSON with cam_R_m2c row-major and cam_t_m2c).\n\n\
+Exit codes: 0 success, 1 failure at run time, 2 bad input."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print statistics and topology of a mesh (OBJ, PLY or .mesh).
+    MeshInfo(commands::mesh_info::Args),
+    /// Convert a mesh between formats (to OBJ or PLY).
+    Convert(commands::convert::Args),
+    // [subcommands: add new variants above this line]
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::MeshInfo(args) => commands::mesh_info::run(args),
+        Command::Convert(args) => commands::convert::run(args),
+        // [dispatch: add new arms above this line]
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("incusreg: error: {}", e.message);
+            ExitCode::from(e.code)
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Fast marching geodesics on triangle meshes, geodesic paths and the (μ, ν) coordinate map.

@@ -1,0 +1,1 @@
+//! ONNX Runtime sessions, pre/post-processing, (μ, ν) → 3D decoding and the pose pipeline.

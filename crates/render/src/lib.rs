@@ -1,0 +1,1 @@
+//! CPU rasterizer: coordinate-map images, visibility and AR overlays.
