@@ -1,0 +1,13 @@
+//! Evaluation on cases with ground truth: the paper's pose errors, BOP metrics, coordinate-map
+//! errors and target (anatomy) errors, summarised as JSON, Markdown and a box plot.
+
+mod case;
+mod error;
+pub mod plot;
+pub mod reviews;
+pub mod stats;
+
+pub use case::Case;
+pub use error::EvalError;
+pub use plot::{ErrorGroup, box_plot};
+pub use stats::Summary;

@@ -1,0 +1,203 @@
+//! The paper's figure: box plots of rotation error (°), |x| and |y| translation error (mm) and
+//! depth error (% of the true depth), one box per group of frames, with every sample drawn on top
+//! (the real-frame groups hold one sample per case) and the paper's reported levels as dashed lines.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::data::Quartiles;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+use crate::EvalError;
+
+/// The errors of one group of frames (e.g. "6108, real frame" or "synthetic views").
+#[derive(Debug, Clone, Default)]
+pub struct ErrorGroup {
+    pub label: String,
+    pub rotation_deg: Vec<f64>,
+    pub x_mm: Vec<f64>,
+    pub y_mm: Vec<f64>,
+    pub z_percent: Vec<f64>,
+}
+
+/// The levels Zhang et al. report (rotation < 25°, x < 2 mm, y < 3 mm, mean depth error 0.55 %).
+pub const PAPER_LEVELS: [f64; 4] = [25.0, 2.0, 3.0, 0.55];
+
+const PANELS: [(&str, &str); 4] = [
+    ("rotation", "°"),
+    ("x translation", "mm"),
+    ("y translation", "mm"),
+    ("depth", "% of depth"),
+];
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        // DejaVu Sans is bundled (assets/LICENSE-DejaVu.txt) so that plots need no system fonts.
+        let bytes: &'static [u8] = include_bytes!("../assets/DejaVuSans.ttf");
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+            .unwrap_or_else(|_| unreachable!("the bundled font is a valid TrueType file"));
+    });
+}
+
+/// Draw the four-panel box plot to a PNG file.
+pub fn box_plot(groups: &[ErrorGroup], path: &Path) -> Result<(), EvalError> {
+    if groups.is_empty() {
+        return Err(EvalError::Invalid(
+            "nothing to plot: no error samples".into(),
+        ));
+    }
+    register_font();
+    let width = (420 * 4).max(160 * groups.len() as u32 * 4);
+    let height = 520;
+    // Drawn into an RGB buffer and encoded with the workspace's `image` crate (plotters' own
+    // encoder would pull in a second version of it).
+    let mut buffer = vec![0u8; (width * height * 3) as usize];
+    let mut draw = || -> Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let panels = root.split_evenly((1, 4));
+        for (k, area) in panels.iter().enumerate() {
+            let samples: Vec<&[f64]> = groups
+                .iter()
+                .map(|g| match k {
+                    0 => g.rotation_deg.as_slice(),
+                    1 => g.x_mm.as_slice(),
+                    2 => g.y_mm.as_slice(),
+                    _ => g.z_percent.as_slice(),
+                })
+                .collect();
+            draw_panel(area, k, groups, &samples)?;
+        }
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| EvalError::Io(format!("{}: cannot draw the plot: {e}", path.display())))?;
+    image::save_buffer(path, &buffer, width, height, image::ExtendedColorType::Rgb8)
+        .map_err(|e| EvalError::Io(format!("{}: cannot write the plot: {e}", path.display())))
+}
+
+fn draw_panel(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    k: usize,
+    groups: &[ErrorGroup],
+    samples: &[&[f64]],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let (title, unit) = PANELS[k];
+    let finite = |s: &&[f64]| {
+        s.iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect::<Vec<_>>()
+    };
+    let y_max = samples
+        .iter()
+        .flat_map(|s| finite(s))
+        .fold(PAPER_LEVELS[k], f64::max)
+        * 1.1;
+    let n = groups.len();
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(60)
+        .y_label_area_size(56)
+        .build_cartesian_2d((0..n).into_segmented(), 0f32..y_max as f32)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .y_desc(unit)
+        .x_label_formatter(&|v| match v {
+            SegmentValue::CenterOf(i) => {
+                groups.get(*i).map(|g| g.label.clone()).unwrap_or_default()
+            }
+            _ => String::new(),
+        })
+        .label_style(("sans-serif", 13))
+        .draw()?;
+    let paper = PAPER_LEVELS[k] as f32;
+    chart
+        .draw_series(DashedLineSeries::new(
+            [(SegmentValue::Exact(0), paper), (SegmentValue::Last, paper)],
+            6,
+            4,
+            RED.stroke_width(2),
+        ))?
+        .label(format!(
+            "paper: {}{}",
+            PAPER_LEVELS[k],
+            if k == 0 { "°" } else { "" }
+        ))
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], RED.stroke_width(2)));
+    for (i, s) in samples.iter().enumerate() {
+        let v = finite(s);
+        if v.len() >= 2 {
+            let q = Quartiles::new(&v);
+            chart.draw_series(std::iter::once(
+                Boxplot::new_vertical(SegmentValue::CenterOf(i), &q)
+                    .width(36)
+                    .style(BLUE.stroke_width(2)),
+            ))?;
+        }
+        chart.draw_series(v.iter().map(|&y| {
+            Circle::new(
+                (SegmentValue::CenterOf(i), y as f32),
+                4,
+                BLACK.mix(0.6).filled(),
+            )
+        }))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_plot_writes_a_png_of_four_panels() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("errors.png");
+        let groups = vec![
+            ErrorGroup {
+                label: "real".into(),
+                rotation_deg: vec![3.0, 7.0, 30.0],
+                x_mm: vec![0.1, 0.3, 0.2],
+                y_mm: vec![0.2, 0.1, 0.5],
+                z_percent: vec![1.0, 2.0, f64::NAN],
+            },
+            ErrorGroup {
+                label: "views".into(),
+                rotation_deg: vec![1.0; 30],
+                x_mm: vec![0.1; 30],
+                y_mm: vec![0.1; 30],
+                z_percent: vec![0.5; 30],
+            },
+        ];
+        box_plot(&groups, &path).unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (1680, 520));
+        // Something other than the white background was drawn in every panel.
+        for k in 0..4 {
+            let inked = (k * 420..(k + 1) * 420)
+                .flat_map(|x| (0..520).map(move |y| (x, y)))
+                .filter(|&(x, y)| img.get_pixel(x, y).0 != [255, 255, 255])
+                .count();
+            assert!(inked > 1000, "panel {k} is blank");
+        }
+    }
+
+    #[test]
+    fn an_empty_plot_is_an_error() {
+        assert!(box_plot(&[], Path::new("unused.png")).is_err());
+    }
+}
