@@ -3,6 +3,7 @@
 
 mod case;
 mod error;
+pub mod evaluate;
 pub mod plot;
 pub mod reviews;
 pub mod stats;

@@ -95,7 +95,7 @@ fn draw_panel(
     };
     let y_max = samples
         .iter()
-        .flat_map(|s| finite(s))
+        .flat_map(&finite)
         .fold(PAPER_LEVELS[k], f64::max)
         * 1.1;
     let n = groups.len();

@@ -54,7 +54,7 @@ pub fn random_camera_rotations(
     keep_fraction: f64,
     seed: u64,
 ) -> Vec<Rotation3<f64>> {
-    let mut rng = SplitMix64(seed ^ 0x5EED_0F_1CE5);
+    let mut rng = SplitMix64(seed ^ 0x005E_ED0F_1CE5);
     let (w, h) = (k.width as f64, k.height as f64);
     let principal = Point2::new(k.cx, k.cy);
     (0..n)

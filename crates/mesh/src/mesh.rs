@@ -92,9 +92,10 @@ impl Mesh {
         if self.vertices.is_empty() {
             return None;
         }
-        let s = self.vertices.iter().fold([0.0; 3], |a, v| {
-            [a[0] + v[0], a[1] + v[1], a[2] + v[2]]
-        });
+        let s = self
+            .vertices
+            .iter()
+            .fold([0.0; 3], |a, v| [a[0] + v[0], a[1] + v[1], a[2] + v[2]]);
         let n = self.vertices.len() as f64;
         Some([s[0] / n, s[1] / n, s[2] / n])
     }

@@ -1,0 +1,453 @@
+//! Running the pipeline on cases with ground truth and measuring every error the field reports.
+//!
+//! Per frame: the pose errors of the PnP crate's metrics (rotation; x, y, depth at the ossicles'
+//! centroid; ADD, MSSD, MSPD), the coordinate-map errors of the network against the map rendered
+//! at the true pose inside the same crop (mask IoU, mean |Δμ|, |Δν|), and the target errors: how
+//! far the facial nerve and the chorda tympani placed by the estimate lie from where the truth puts
+//! them (mean and max over their vertices) — the error a surgeon would see in the overlay.
+
+use image::{GrayImage, RgbImage};
+use incusreg_infer::{AtlasMap, Crop, Estimator, Hint, Mask, Patient};
+use incusreg_pnp::{Intrinsics, Pose, PoseErrors, metrics, pose_errors};
+use incusreg_render::{Attributes, RenderOptions, SceneMesh, render};
+use nalgebra::Point3;
+use serde_json::{Value, json};
+
+use crate::reviews::{random_camera_rotations, re_view};
+use crate::{Case, EvalError, Summary};
+
+/// How the incus is found in each evaluated frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HintKind {
+    /// The locator network (the fully automatic pipeline).
+    Locate,
+    /// The case's hand-drawn mask (isolates the coordinate-map network and PnP).
+    HandMask,
+}
+
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// Synthetic re-views per case besides the real frame.
+    pub views: usize,
+    pub seed: u64,
+    pub hint: HintKind,
+    /// Largest camera roll of a re-view (degrees).
+    pub max_roll_deg: f64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            views: 0,
+            seed: 0,
+            hint: HintKind::Locate,
+            max_roll_deg: 180.0,
+        }
+    }
+}
+
+/// Coordinate-map errors of one frame, over the crop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapErrors {
+    /// Intersection over union of the predicted and the true visible incus.
+    pub iou: f64,
+    /// Mean |Δμ| and |Δν| over pixels visible in both.
+    pub mean_abs_dmu: f64,
+    pub mean_abs_dnu: f64,
+    pub true_pixels: usize,
+    pub predicted_pixels: usize,
+}
+
+/// Distances between an anatomy mesh placed by the estimate and by the truth (mm).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetError {
+    pub mean_mm: f64,
+    pub max_mm: f64,
+}
+
+/// Everything measured on one frame.
+#[derive(Debug, Clone)]
+pub struct FrameReport {
+    pub case: String,
+    /// `"real"` or `"view N"`.
+    pub frame: String,
+    pub gt: Pose,
+    pub estimate: Option<Pose>,
+    /// Why there is no pose, when there is none.
+    pub not_found: Option<String>,
+    pub inliers: usize,
+    pub correspondences: usize,
+    pub rmse_px: Option<f64>,
+    pub pose: Option<PoseErrors>,
+    pub map: Option<MapErrors>,
+    pub facial_nerve: Option<TargetError>,
+    pub chorda: Option<TargetError>,
+    pub total_ms: f64,
+}
+
+impl FrameReport {
+    pub fn is_real(&self) -> bool {
+        self.frame == "real"
+    }
+}
+
+/// Evaluate one case: the real frame, then `options.views` exact re-views of it.
+pub fn evaluate_case(
+    case: &Case,
+    estimator: &mut Estimator,
+    options: &EvalOptions,
+) -> Result<Vec<FrameReport>, EvalError> {
+    let err = |message: String| EvalError::Case {
+        case: case.name.clone(),
+        message,
+    };
+    let patient = estimator
+        .prepare(
+            &case.ossicles,
+            &case.dir.join("ossicles.obj").display().to_string(),
+        )
+        .map_err(|e| err(e.to_string()))?;
+    let needs_mask = options.hint == HintKind::HandMask || options.views > 0;
+    let hand_mask = match (&case.hand_mask, needs_mask) {
+        (Some(m), _) => Some(m.clone()),
+        (None, false) => None,
+        (None, true) => {
+            return Err(err(format!(
+                "{} is missing (needed for --hint hand-mask and for re-views)",
+                case.dir.join("hand_mask.png").display()
+            )));
+        }
+    };
+    let mut reports = vec![evaluate_frame(
+        case,
+        estimator,
+        &patient,
+        &case.frame,
+        hand_mask.as_ref(),
+        &case.gt,
+        "real",
+        options,
+    )?];
+    if options.views > 0 {
+        let mask = hand_mask.as_ref().expect("checked above");
+        let anchor = mask_centroid(mask).ok_or_else(|| err("the hand mask is empty".into()))?;
+        let seed = options.seed ^ fnv1a(case.name.as_bytes());
+        for (i, r) in random_camera_rotations(
+            &case.camera,
+            &anchor,
+            options.views,
+            options.max_roll_deg,
+            0.6,
+            seed,
+        )
+        .iter()
+        .enumerate()
+        {
+            let view = re_view(&case.frame, mask, &case.camera, &case.gt, r);
+            reports.push(evaluate_frame(
+                case,
+                estimator,
+                &patient,
+                &view.frame,
+                Some(&view.mask),
+                &view.pose,
+                &format!("view {}", i + 1),
+                options,
+            )?);
+        }
+    }
+    Ok(reports)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn evaluate_frame(
+    case: &Case,
+    estimator: &mut Estimator,
+    patient: &Patient,
+    frame: &RgbImage,
+    mask: Option<&GrayImage>,
+    gt: &Pose,
+    label: &str,
+    options: &EvalOptions,
+) -> Result<FrameReport, EvalError> {
+    let err = |message: String| EvalError::Case {
+        case: case.name.clone(),
+        message: format!("{label}: {message}"),
+    };
+    let user_mask = match (options.hint, mask) {
+        (HintKind::HandMask, Some(m)) => Some(Mask::from_luma(m)),
+        _ => None,
+    };
+    let hint = match &user_mask {
+        Some(m) => Hint::Mask(m),
+        None => Hint::Locate,
+    };
+    let est = estimator
+        .estimate(frame, patient, &case.camera, hint)
+        .map_err(|e| err(e.to_string()))?;
+    let vertices: Vec<Point3<f64>> = case
+        .ossicles
+        .vertices
+        .iter()
+        .map(|v| Point3::from(*v))
+        .collect();
+    let map_errors = match (&est.crop, mask) {
+        (Some(crop), Some(m)) => Some(coordinate_map_errors(
+            case,
+            estimator.map(),
+            crop,
+            m,
+            gt,
+            &est.network_output,
+            estimator.options().mask_threshold,
+        )?),
+        _ => None,
+    };
+    let mut report = FrameReport {
+        case: case.name.clone(),
+        frame: label.to_string(),
+        gt: *gt,
+        estimate: None,
+        not_found: None,
+        inliers: 0,
+        correspondences: est.correspondences.image.len(),
+        rmse_px: None,
+        pose: None,
+        map: map_errors,
+        facial_nerve: None,
+        chorda: None,
+        total_ms: est.timings.total,
+    };
+    match &est.outcome {
+        Ok(r) => {
+            report.estimate = Some(r.pose);
+            report.inliers = r.inlier_count;
+            report.rmse_px = Some(r.rmse_px);
+            report.pose = Some(
+                pose_errors(&r.pose, gt, Some(&vertices), Some(&case.camera))
+                    .map_err(|e| err(e.to_string()))?,
+            );
+            let target = |mesh: &Option<incusreg_mesh::Mesh>| {
+                mesh.as_ref().map(|m| {
+                    let pts: Vec<Point3<f64>> =
+                        m.vertices.iter().map(|v| Point3::from(*v)).collect();
+                    TargetError {
+                        mean_mm: metrics::add(&r.pose, gt, &pts),
+                        max_mm: metrics::mssd(&r.pose, gt, &pts),
+                    }
+                })
+            };
+            report.facial_nerve = target(&case.facial_nerve);
+            report.chorda = target(&case.chorda);
+        }
+        Err(nf) => report.not_found = Some(nf.reason.clone()),
+    }
+    Ok(report)
+}
+
+/// The camera whose S×S image is exactly the crop: crop pixel (i, j) centred at frame
+/// coordinates (x0 + (i + ½)·s/S, y0 + (j + ½)·s/S) means u' = (u − x0)·S/s.
+pub fn crop_camera(k: &Intrinsics, crop: &Crop) -> Intrinsics {
+    let scale = crop.size as f64 / crop.side;
+    Intrinsics {
+        fx: k.fx * scale,
+        fy: k.fy * scale,
+        cx: (k.cx - crop.x0) * scale,
+        cy: (k.cy - crop.y0) * scale,
+        width: crop.size as u32,
+        height: crop.size as u32,
+    }
+}
+
+/// The network's (mask, μ, ν) against the truth in the same crop: the map rendered at the true
+/// pose (the whole ossicles occlude, only the mapped region counts) ∩ the hand mask.
+fn coordinate_map_errors(
+    case: &Case,
+    map: &AtlasMap,
+    crop: &Crop,
+    mask: &GrayImage,
+    gt: &Pose,
+    output: &[f32],
+    threshold: f32,
+) -> Result<MapErrors, EvalError> {
+    let s = crop.size;
+    let attrs: Vec<f64> = (0..map.num_vertices())
+        .flat_map(|v| match map.uv(v) {
+            Some((mu, nu)) => [mu, nu],
+            None => [f64::NAN, f64::NAN],
+        })
+        .collect();
+    let cam = crop_camera(&case.camera, crop);
+    let scene = [SceneMesh::new(&case.ossicles, *gt).with_attributes(Attributes::f64(&attrs, 2))];
+    let rendered =
+        render(&scene, &cam, None, RenderOptions::default()).map_err(|e| EvalError::Case {
+            case: case.name.clone(),
+            message: format!("cannot render the true map: {e}"),
+        })?;
+    let plane = s * s;
+    let attributes = rendered.attributes();
+    let (mut inter, mut union, mut truth, mut predicted) = (0usize, 0usize, 0usize, 0usize);
+    let (mut dmu, mut dnu) = (0.0, 0.0);
+    for j in 0..s {
+        for i in 0..s {
+            let p = j * s + i;
+            let (x, y) = crop.pixel_to_frame(i as f64, j as f64);
+            let in_mask = x >= 0.0
+                && y >= 0.0
+                && (x as u32) < mask.width()
+                && (y as u32) < mask.height()
+                && mask.get_pixel(x as u32, y as u32).0[0] > 127;
+            let a = &attributes[2 * p..2 * p + 2];
+            let true_uv = (in_mask && a[0].is_finite() && a[1].is_finite())
+                .then(|| (a[0] as f64, a[1] as f64));
+            let pred = output[p] > threshold;
+            truth += true_uv.is_some() as usize;
+            predicted += pred as usize;
+            if let (Some((mu, nu)), true) = (true_uv, pred) {
+                inter += 1;
+                dmu += (output[plane + p] as f64 - mu).abs();
+                dnu += (output[2 * plane + p] as f64 - nu).abs();
+            }
+            union += (true_uv.is_some() || pred) as usize;
+        }
+    }
+    Ok(MapErrors {
+        iou: if union > 0 {
+            inter as f64 / union as f64
+        } else {
+            0.0
+        },
+        mean_abs_dmu: if inter > 0 {
+            dmu / inter as f64
+        } else {
+            f64::NAN
+        },
+        mean_abs_dnu: if inter > 0 {
+            dnu / inter as f64
+        } else {
+            f64::NAN
+        },
+        true_pixels: truth,
+        predicted_pixels: predicted,
+    })
+}
+
+fn mask_centroid(mask: &GrayImage) -> Option<nalgebra::Point2<f64>> {
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0usize);
+    for (x, y, p) in mask.enumerate_pixels() {
+        if p.0[0] > 127 {
+            sx += x as f64 + 0.5;
+            sy += y as f64 + 0.5;
+            n += 1;
+        }
+    }
+    (n > 0).then(|| nalgebra::Point2::new(sx / n as f64, sy / n as f64))
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// JSON of one frame's report (NaN and missing values as null).
+pub fn frame_json(r: &FrameReport) -> Value {
+    let num = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+    let pose = r.pose.map(|e| {
+        json!({
+            "rotation_deg": num(e.rotation_deg),
+            "x_mm": num(e.translation_mm[0].abs()),
+            "y_mm": num(e.translation_mm[1].abs()),
+            "z_mm": num(e.translation_mm[2].abs()),
+            "z_percent": num(e.depth_error_pct.abs()),
+            "translation_norm_mm": num(e.translation_norm_mm),
+            "raw_t_error_mm": num(e.raw_translation_norm_mm),
+            "add_mm": e.add_mm.map(num),
+            "adds_mm": e.adds_mm.map(num),
+            "mssd_mm": e.mssd_mm.map(num),
+            "mspd_px": e.mspd_px.map(num),
+        })
+    });
+    let target = |t: Option<TargetError>| {
+        t.map(|t| json!({"mean_mm": num(t.mean_mm), "max_mm": num(t.max_mm)}))
+    };
+    json!({
+        "case": r.case,
+        "frame": r.frame,
+        "found": r.estimate.is_some(),
+        "not_found_reason": r.not_found,
+        "cam_T_obj": r.estimate.map(|p| rows(&p)),
+        "gt_cam_T_obj": rows(&r.gt),
+        "inliers": r.inliers,
+        "correspondences": r.correspondences,
+        "reprojection_rmse_px": r.rmse_px.map(num),
+        "pose_errors": pose,
+        "coordinate_map": r.map.map(|m| json!({
+            "mask_iou": num(m.iou),
+            "mean_abs_dmu": num(m.mean_abs_dmu),
+            "mean_abs_dnu": num(m.mean_abs_dnu),
+            "true_pixels": m.true_pixels,
+            "predicted_pixels": m.predicted_pixels,
+        })),
+        "targets": {"facial_nerve": target(r.facial_nerve), "chorda": target(r.chorda)},
+        "total_ms": num(r.total_ms),
+    })
+}
+
+fn rows(p: &Pose) -> Vec<Vec<f64>> {
+    let m = p.to_homogeneous();
+    (0..4)
+        .map(|i| (0..4).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+/// The quantities summarised over a set of frames, in the order of the Markdown table.
+pub const SUMMARY_COLUMNS: [&str; 9] = [
+    "rotation_deg",
+    "x_mm",
+    "y_mm",
+    "z_percent",
+    "add_mm",
+    "mask_iou",
+    "mean_abs_dmu",
+    "mean_abs_dnu",
+    "facial_nerve_mean_mm",
+];
+
+/// One value per frame of a summary column (`None` where the frame lacks it).
+pub fn column(r: &FrameReport, name: &str) -> Option<f64> {
+    let pose = r.pose.as_ref();
+    match name {
+        "rotation_deg" => pose.map(|e| e.rotation_deg),
+        "x_mm" => pose.map(|e| e.translation_mm[0].abs()),
+        "y_mm" => pose.map(|e| e.translation_mm[1].abs()),
+        "z_percent" => pose.map(|e| e.depth_error_pct.abs()),
+        "add_mm" => pose.and_then(|e| e.add_mm),
+        "mask_iou" => r.map.map(|m| m.iou),
+        "mean_abs_dmu" => r.map.map(|m| m.mean_abs_dmu),
+        "mean_abs_dnu" => r.map.map(|m| m.mean_abs_dnu),
+        "facial_nerve_mean_mm" => r.facial_nerve.map(|t| t.mean_mm),
+        _ => None,
+    }
+}
+
+/// Mean / median / max of every summary column over `frames`, plus how many had a pose.
+pub fn summarise(frames: &[&FrameReport]) -> Value {
+    let mut out = serde_json::Map::new();
+    out.insert("frames".into(), json!(frames.len()));
+    out.insert(
+        "found".into(),
+        json!(frames.iter().filter(|f| f.estimate.is_some()).count()),
+    );
+    for name in SUMMARY_COLUMNS {
+        let v: Vec<f64> = frames.iter().filter_map(|f| column(f, name)).collect();
+        out.insert(
+            name.into(),
+            Summary::of(&v).map_or(
+                Value::Null,
+                |s| json!({"mean": s.mean, "median": s.median, "max": s.max, "count": s.count}),
+            ),
+        );
+    }
+    Value::Object(out)
+}
