@@ -1,4 +1,7 @@
+use std::path::Path;
+
 use nalgebra::{Matrix3, Point2, Vector3};
+use serde_json::Value;
 
 use crate::PnpError;
 
@@ -18,8 +21,22 @@ impl Intrinsics {
     pub const MICROSCOPE_FOCAL_PX: f64 = 50_000.0;
 
     /// Validated constructor: focal lengths finite and positive, principal point finite.
-    pub fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: u32, height: u32) -> Result<Self, PnpError> {
-        let k = Intrinsics { fx, fy, cx, cy, width, height };
+    pub fn new(
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+        width: u32,
+        height: u32,
+    ) -> Result<Self, PnpError> {
+        let k = Intrinsics {
+            fx,
+            fy,
+            cx,
+            cy,
+            width,
+            height,
+        };
         k.validate()?;
         Ok(k)
     }
@@ -44,7 +61,9 @@ impl Intrinsics {
             )));
         }
         if !(self.cx.is_finite() && self.cy.is_finite()) {
-            return Err(PnpError::InvalidCamera("principal point is not finite".into()));
+            return Err(PnpError::InvalidCamera(
+                "principal point is not finite".into(),
+            ));
         }
         Ok(())
     }
@@ -69,4 +88,153 @@ impl Intrinsics {
     pub fn unproject(&self, uv: &Point2<f64>) -> Vector3<f64> {
         Vector3::new((uv.x - self.cx) / self.fx, (uv.y - self.cy) / self.fy, 1.0)
     }
+}
+
+/// Reading and writing intrinsics as JSON.
+///
+/// Accepted layouts (the first that matches wins):
+/// - BOP `camera.json`: `{"fx", "fy", "cx", "cy", "width", "height"}` (extra keys such as
+///   `depth_scale` are ignored);
+/// - the shared cases' `camera.json`: `{"K": [[fx,0,cx],[0,fy,cy],[0,0,1]], "image_size_wh": [w,h]}`;
+/// - BOP `scene_camera.json`-style `{"cam_K": [9 row-major], "width", "height"}`.
+impl Intrinsics {
+    /// Read intrinsics from a JSON file; errors name the file.
+    pub fn read_json(path: impl AsRef<Path>) -> Result<Self, PnpError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| PnpError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_json_str(&text, path)
+    }
+
+    /// Parse intrinsics from JSON text; `path` is only used to name the source in errors.
+    pub fn from_json_str(text: &str, path: &Path) -> Result<Self, PnpError> {
+        let parse_err = |message: String| PnpError::Parse {
+            path: path.to_path_buf(),
+            message,
+        };
+        let v: Value =
+            serde_json::from_str(text).map_err(|e| parse_err(format!("not valid JSON: {e}")))?;
+        let obj = v
+            .as_object()
+            .ok_or_else(|| parse_err("expected a JSON object with camera intrinsics".into()))?;
+        let num = |key: &str| -> Result<Option<f64>, PnpError> {
+            match obj.get(key) {
+                None => Ok(None),
+                Some(x) => x
+                    .as_f64()
+                    .map(Some)
+                    .ok_or_else(|| parse_err(format!("\"{key}\" must be a number"))),
+            }
+        };
+        let size = |key_w: &str, key_h: &str| -> Result<Option<(u32, u32)>, PnpError> {
+            if let Some(wh) = obj.get("image_size_wh") {
+                let a = json_numbers(wh).filter(|a| a.len() == 2).ok_or_else(|| {
+                    parse_err("\"image_size_wh\" must be an array of two numbers".into())
+                })?;
+                return Ok(Some((
+                    to_size(a[0], "width", &parse_err)?,
+                    to_size(a[1], "height", &parse_err)?,
+                )));
+            }
+            match (num(key_w)?, num(key_h)?) {
+                (Some(w), Some(h)) => Ok(Some((
+                    to_size(w, "width", &parse_err)?,
+                    to_size(h, "height", &parse_err)?,
+                ))),
+                (None, None) => Ok(None),
+                _ => Err(parse_err("both \"width\" and \"height\" are needed".into())),
+            }
+        };
+
+        let k = if let (Some(fx), Some(fy), Some(cx), Some(cy)) =
+            (num("fx")?, num("fy")?, num("cx")?, num("cy")?)
+        {
+            Matrix3::new(fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0)
+        } else if let Some(kv) = obj.get("K").or_else(|| obj.get("cam_K")) {
+            json_matrix3(kv).ok_or_else(|| {
+                parse_err("\"K\" / \"cam_K\" must be a 3×3 array or 9 numbers (row-major)".into())
+            })?
+        } else {
+            return Err(parse_err(
+                "no intrinsics found: expected \"fx\", \"fy\", \"cx\", \"cy\" or a \"K\" / \"cam_K\" matrix".into(),
+            ));
+        };
+        let (width, height) = size("width", "height")?.ok_or_else(|| {
+            parse_err(
+                "no image size: expected \"width\" and \"height\" or \"image_size_wh\"".into(),
+            )
+        })?;
+        Self::from_matrix(&k, width, height).map_err(|e| parse_err(e.to_string()))
+    }
+
+    /// Intrinsics from a camera matrix, which must be `[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`
+    /// (zero skew: the solvers and the renderer assume it).
+    pub fn from_matrix(k: &Matrix3<f64>, width: u32, height: u32) -> Result<Self, PnpError> {
+        if !k.iter().all(|x| x.is_finite()) {
+            return Err(PnpError::InvalidCamera("K has non-finite entries".into()));
+        }
+        if k[(0, 1)] != 0.0
+            || k[(1, 0)] != 0.0
+            || k[(2, 0)] != 0.0
+            || k[(2, 1)] != 0.0
+            || k[(2, 2)] != 1.0
+        {
+            return Err(PnpError::InvalidCamera(
+                "K must have the form [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew)".into(),
+            ));
+        }
+        Self::new(k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)], width, height)
+    }
+
+    /// The BOP `camera.json` layout.
+    pub fn to_json(&self) -> Value {
+        serde_json::json!({
+            "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
+            "width": self.width, "height": self.height,
+        })
+    }
+
+    /// Write the BOP `camera.json` layout.
+    pub fn write_json(&self, path: impl AsRef<Path>) -> Result<(), PnpError> {
+        let path = path.as_ref();
+        let text =
+            serde_json::to_string_pretty(&self.to_json()).expect("a JSON object always serialises");
+        std::fs::write(path, text + "\n").map_err(|source| PnpError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+}
+
+fn to_size(x: f64, what: &str, err: &dyn Fn(String) -> PnpError) -> Result<u32, PnpError> {
+    if x.is_finite() && x >= 1.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
+        Ok(x as u32)
+    } else {
+        Err(err(format!(
+            "the image {what} must be a positive integer, got {x}"
+        )))
+    }
+}
+
+/// A flat array of numbers, or `None` when any entry is not a number.
+pub(crate) fn json_numbers(v: &Value) -> Option<Vec<f64>> {
+    v.as_array()?.iter().map(|x| x.as_f64()).collect()
+}
+
+/// A 3×3 matrix given either as 9 numbers (row-major) or as 3 rows of 3.
+pub(crate) fn json_matrix3(v: &Value) -> Option<Matrix3<f64>> {
+    let arr = v.as_array()?;
+    let flat: Vec<f64> = if arr.len() == 3 && arr.iter().all(|r| r.is_array()) {
+        let rows: Option<Vec<Vec<f64>>> = arr.iter().map(json_numbers).collect();
+        let rows = rows?;
+        if rows.iter().any(|r| r.len() != 3) {
+            return None;
+        }
+        rows.concat()
+    } else {
+        json_numbers(v)?
+    };
+    (flat.len() == 9).then(|| Matrix3::from_row_slice(&flat))
 }

@@ -7,9 +7,19 @@
 //! `cx = width / 2` puts the optical axis at the image centre, as in the shared cases' camera.
 
 mod camera;
+pub mod epnp;
 mod error;
+pub mod lm;
+pub mod metrics;
+mod mirror;
 mod pose;
+pub mod ransac;
+mod solve;
 
 pub use camera::Intrinsics;
+pub use epnp::epnp;
 pub use error::PnpError;
-pub use pose::Pose;
+pub use lm::{LmOptions, LmResult, RobustLoss, refine_lm};
+pub use metrics::{PoseErrors, pose_errors};
+pub use pose::{Pose, read_pose};
+pub use solve::{PnpOptions, PnpResult, solve_pnp};

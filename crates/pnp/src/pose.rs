@@ -1,6 +1,10 @@
+use std::path::Path;
+
 use nalgebra::{Matrix3, Matrix4, Point3, Rotation3, Vector3};
+use serde_json::Value;
 
 use crate::PnpError;
+use crate::camera::{json_matrix3, json_numbers};
 
 /// A rigid camera-from-object transform, `X_cam = R X_obj + t` (millimetres).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,7 +22,10 @@ impl Pose {
     }
 
     pub fn new(rotation: Rotation3<f64>, translation: Vector3<f64>) -> Self {
-        Pose { rotation, translation }
+        Pose {
+            rotation,
+            translation,
+        }
     }
 
     /// Build from a matrix that must be a rotation (orthonormal, det +1, within `1e-6`) and a
@@ -35,15 +42,21 @@ impl Pose {
             )));
         }
         // Re-orthonormalise so that accumulated text rounding does not leak into later maths.
-        let rotation = Rotation3::from_matrix_eps(r, 1e-12, 100, Rotation3::identity());
-        Ok(Pose { rotation, translation: *t })
+        let rotation = nearest_rotation(r)
+            .ok_or_else(|| PnpError::InvalidPose("the 3×3 block has no SVD".into()))?;
+        Ok(Pose {
+            rotation,
+            translation: *t,
+        })
     }
 
     /// Build from a homogeneous 4×4 matrix whose last row must be `0 0 0 1`.
     pub fn from_homogeneous(m: &Matrix4<f64>) -> Result<Self, PnpError> {
         let last = m.row(3);
         if (last[0].abs() + last[1].abs() + last[2].abs() + (last[3] - 1.0).abs()) > 1e-9 {
-            return Err(PnpError::InvalidPose("the last row of a 4×4 pose must be 0 0 0 1".into()));
+            return Err(PnpError::InvalidPose(
+                "the last row of a 4×4 pose must be 0 0 0 1".into(),
+            ));
         }
         let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
         let t: Vector3<f64> = m.fixed_view::<3, 1>(0, 3).into_owned();
@@ -52,7 +65,8 @@ impl Pose {
 
     pub fn to_homogeneous(&self) -> Matrix4<f64> {
         let mut m = Matrix4::identity();
-        m.fixed_view_mut::<3, 3>(0, 0).copy_from(self.rotation.matrix());
+        m.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(self.rotation.matrix());
         m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.translation);
         m
     }
@@ -81,5 +95,203 @@ impl Pose {
             rotation: self.rotation * other.rotation,
             translation: self.rotation * other.translation + self.translation,
         }
+    }
+}
+
+/// The rotation R maximising tr(Rᵀ H), i.e. the rotation nearest to H in the Frobenius norm
+/// (Kabsch; Umeyama 1991, Eq. 39–40 without scale).
+pub(crate) fn nearest_rotation(h: &Matrix3<f64>) -> Option<Rotation3<f64>> {
+    let svd = h.svd(true, true);
+    let u = svd.u?;
+    let vt = svd.v_t?;
+    let d = (u * vt).determinant().signum();
+    let s = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d));
+    let r = u * s * vt;
+    r.iter()
+        .all(|x| x.is_finite())
+        .then(|| Rotation3::from_matrix_unchecked(r))
+}
+
+fn read_text_file(path: &Path) -> Result<String, PnpError> {
+    std::fs::read_to_string(path).map_err(|source| PnpError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn write_text_file(path: &Path, text: &str) -> Result<(), PnpError> {
+    std::fs::write(path, text).map_err(|source| PnpError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Pose I/O: the 4×4 text matrix of `gt_cam_T_obj.txt` and BOP JSON.
+impl Pose {
+    /// Parse a 4×4 text matrix: 16 numbers in 4 rows, whitespace- or comma-separated; blank lines
+    /// and lines starting with `#` are ignored. `path` only names the source in errors.
+    pub fn from_text(text: &str, path: &Path) -> Result<Self, PnpError> {
+        let parse_err = |message: String| PnpError::Parse {
+            path: path.to_path_buf(),
+            message,
+        };
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        for (lineno, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let row: Result<Vec<f64>, _> = line
+                .split(|c: char| c.is_whitespace() || c == ',')
+                .filter(|w| !w.is_empty())
+                .map(|w| w.parse::<f64>())
+                .collect();
+            let row =
+                row.map_err(|e| parse_err(format!("line {}: not a number ({e})", lineno + 1)))?;
+            if row.len() != 4 {
+                return Err(parse_err(format!(
+                    "line {}: expected 4 numbers per row of the 4×4 pose, got {}",
+                    lineno + 1,
+                    row.len()
+                )));
+            }
+            rows.push(row);
+        }
+        if rows.len() != 4 {
+            return Err(parse_err(format!(
+                "expected 4 rows of a 4×4 pose, got {}",
+                rows.len()
+            )));
+        }
+        let m = Matrix4::from_row_slice(&rows.concat());
+        Self::from_homogeneous(&m).map_err(|e| parse_err(e.to_string()))
+    }
+
+    /// Read a 4×4 text pose file.
+    pub fn read_text(path: impl AsRef<Path>) -> Result<Self, PnpError> {
+        let path = path.as_ref();
+        Self::from_text(&read_text_file(path)?, path)
+    }
+
+    /// The 4×4 text form with a comment line; numbers are printed in Rust's shortest
+    /// round-tripping form, so `from_text(to_text())` is exact.
+    pub fn to_text(&self) -> String {
+        let m = self.to_homogeneous();
+        let mut s =
+            String::from("# camera-from-object pose: X_cam = R X_obj + t (mm, OpenCV axes)\n");
+        for i in 0..4 {
+            let row: Vec<String> = (0..4).map(|j| format!("{}", m[(i, j)])).collect();
+            s.push_str(&row.join(" "));
+            s.push('\n');
+        }
+        s
+    }
+
+    /// Write the 4×4 text form.
+    pub fn write_text(&self, path: impl AsRef<Path>) -> Result<(), PnpError> {
+        write_text_file(path.as_ref(), &self.to_text())
+    }
+
+    /// The BOP object `{"cam_R_m2c": [9, row-major], "cam_t_m2c": [3, mm]}`.
+    pub fn to_bop_json(&self) -> Value {
+        let r = self.rotation.matrix();
+        let rv: Vec<f64> = (0..3)
+            .flat_map(|i| (0..3).map(move |j| r[(i, j)]))
+            .collect();
+        serde_json::json!({ "cam_R_m2c": rv, "cam_t_m2c": [self.translation.x, self.translation.y, self.translation.z] })
+    }
+
+    /// Write the BOP JSON object.
+    pub fn write_bop_json(&self, path: impl AsRef<Path>) -> Result<(), PnpError> {
+        let text = serde_json::to_string_pretty(&self.to_bop_json())
+            .expect("a JSON object always serialises");
+        write_text_file(path.as_ref(), &(text + "\n"))
+    }
+
+    /// A pose from a BOP JSON value: the object `{"cam_R_m2c", "cam_t_m2c"}` itself, a list holding
+    /// exactly one such object (BOP `scene_gt.json` entries), or an object whose values are such
+    /// entries (like `gt_bop_style.json`, keyed by case) — then `key` picks the entry, and may be
+    /// omitted when there is only one.
+    pub fn from_bop_value(v: &Value, key: Option<&str>, path: &Path) -> Result<Self, PnpError> {
+        let parse_err = |message: String| PnpError::Parse {
+            path: path.to_path_buf(),
+            message,
+        };
+        if let Some(obj) = v.as_object() {
+            if obj.contains_key("cam_R_m2c") || obj.contains_key("cam_t_m2c") {
+                let r = obj.get("cam_R_m2c").and_then(json_matrix3).ok_or_else(|| {
+                    parse_err("\"cam_R_m2c\" must be 9 numbers (row-major) or 3 rows of 3".into())
+                })?;
+                let t = obj
+                    .get("cam_t_m2c")
+                    .and_then(json_numbers)
+                    .filter(|t| t.len() == 3)
+                    .ok_or_else(|| parse_err("\"cam_t_m2c\" must be 3 numbers (mm)".into()))?;
+                return Self::from_matrix_parts(&r, &Vector3::new(t[0], t[1], t[2]))
+                    .map_err(|e| parse_err(e.to_string()));
+            }
+            let entry = match key {
+                Some(k) => obj.get(k).ok_or_else(|| {
+                    parse_err(format!("no pose \"{k}\" (keys: {})", key_list(obj.keys())))
+                })?,
+                None if obj.len() == 1 => obj.values().next().expect("one entry"),
+                None if obj.is_empty() => {
+                    return Err(parse_err("the JSON object holds no pose".into()));
+                }
+                None => {
+                    return Err(parse_err(format!(
+                        "the file holds {} poses ({}); choose one by its key",
+                        obj.len(),
+                        key_list(obj.keys())
+                    )));
+                }
+            };
+            return Self::from_bop_value(entry, None, path);
+        }
+        if let Some(list) = v.as_array() {
+            return match list.len() {
+                1 => Self::from_bop_value(&list[0], None, path),
+                n => Err(parse_err(format!(
+                    "expected a list with exactly one pose, got {n} entries"
+                ))),
+            };
+        }
+        Err(parse_err(
+            "expected a BOP pose object with \"cam_R_m2c\" and \"cam_t_m2c\"".into(),
+        ))
+    }
+
+    /// Parse BOP JSON text (see [`Pose::from_bop_value`]).
+    pub fn from_bop_json_str(text: &str, key: Option<&str>, path: &Path) -> Result<Self, PnpError> {
+        let v: Value = serde_json::from_str(text).map_err(|e| PnpError::Parse {
+            path: path.to_path_buf(),
+            message: format!("not valid JSON: {e}"),
+        })?;
+        Self::from_bop_value(&v, key, path)
+    }
+
+    /// Read a BOP JSON pose file (see [`Pose::from_bop_value`]).
+    pub fn read_bop_json(path: impl AsRef<Path>, key: Option<&str>) -> Result<Self, PnpError> {
+        let path = path.as_ref();
+        Self::from_bop_json_str(&read_text_file(path)?, key, path)
+    }
+}
+
+fn key_list<'a>(keys: impl Iterator<Item = &'a String>) -> String {
+    keys.map(|k| k.as_str()).collect::<Vec<_>>().join(", ")
+}
+
+/// Read a pose file of either format, told apart by content, not by extension: JSON when the first
+/// non-blank character is `{` or `[`, the 4×4 text matrix otherwise.
+pub fn read_pose(path: impl AsRef<Path>) -> Result<Pose, PnpError> {
+    let path = path.as_ref();
+    let text = read_text_file(path)?;
+    match text.trim_start().chars().next() {
+        Some('{') | Some('[') => Pose::from_bop_json_str(&text, None, path),
+        Some(_) => Pose::from_text(&text, path),
+        None => Err(PnpError::Parse {
+            path: path.to_path_buf(),
+            message: "empty file".into(),
+        }),
     }
 }
