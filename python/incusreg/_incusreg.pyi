@@ -1,14 +1,190 @@
 """Type stubs of the compiled extension ``incusreg._incusreg``."""
 
+import os
+
 import numpy as np
 import numpy.typing as npt
 
 __version__: str
 
 # --- mesh ---
+def load_mesh(path: str | os.PathLike[str]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Read a mesh (.obj, .ply or .mesh, by extension, any case) as (V (n, 3) float64, F (m, 3)
+    int64), vertices in the file's order and units (mm). Raises FileNotFoundError / OSError when
+    the file cannot be read and ValueError when its content is invalid; the message names the file."""
+
+def save_mesh(
+    path: str | os.PathLike[str],
+    V: npt.ArrayLike,
+    F: npt.ArrayLike,
+    colors: npt.ArrayLike | None = None,
+) -> None:
+    """Write (V, F) as .obj or .ply (binary little-endian, with per-vertex colours (n, 3) in
+    0..=255 when given). Raises ValueError on invalid arrays, OSError when writing fails."""
+
+def ossicles_phantom() -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """The procedural ossicles phantom: one closed, manifold, genus-0 surface of ossicle size (mm)."""
+
+def mesh_summary(V: npt.ArrayLike, F: npt.ArrayLike) -> dict[str, object]:
+    """What `incusreg mesh-info` reports for (V, F): vertices, triangles, edges, components, genus,
+    boundary_loops, closed, manifold, orientable, bbox_min_mm / bbox_max_mm, obtuse_fraction,
+    degenerate_triangles, ..."""
 
 # --- geodesic ---
+def geodesic_distance(
+    V: npt.ArrayLike,
+    F: npt.ArrayLike,
+    sources: int | npt.ArrayLike | None = None,
+    *,
+    triangles: npt.ArrayLike | None = None,
+    barycentric: npt.ArrayLike | None = None,
+) -> npt.NDArray[np.float64]:
+    """Geodesic distance (fast marching, Kimmel & Sethian 1998 with the obtuse-angle unfolding)
+    from the source vertices (an int or a sequence) and/or points inside triangles (`triangles`
+    (m,) with `barycentric` (m, 3)) to every vertex: float64 (n,), inf where unreachable. Any
+    numeric dtypes in. Raises ValueError on bad input. The GIL is released while computing."""
+
+class GeodesicSolver:
+    """A fast-marching solver prepared once for (V, F) (corner geometry and the obtuse-angle
+    unfolding), for many solves. Raises ValueError on an invalid mesh."""
+
+    def __init__(self, V: npt.ArrayLike, F: npt.ArrayLike) -> None: ...
+    @property
+    def num_vertices(self) -> int: ...
+    def distance(
+        self,
+        sources: int | npt.ArrayLike | None = None,
+        *,
+        triangles: npt.ArrayLike | None = None,
+        barycentric: npt.ArrayLike | None = None,
+    ) -> npt.NDArray[np.float64]:
+        """As `geodesic_distance`, on the prepared mesh; the GIL is released while solving."""
+
+def coordinate_map(
+    V: npt.ArrayLike,
+    F: npt.ArrayLike,
+    north: int | None = None,
+    south: int | None = None,
+    region: npt.ArrayLike | None = None,
+    *,
+    disk: tuple[int, float] | None = None,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The geodesic coordinate map (latitude mu, longitude nu), float64 (n,) each, NaN where
+    undefined. mu = d_north / (d_north + d_south); nu = dl / (dl + dr) to the left/right sides
+    of the prime meridian (or, on a region with a boundary, to the two boundary arcs between the
+    points nearest the poles). Poles default to the ends of the geodesic diameter; `region` is a
+    sequence of vertex indices, `disk=(centre, radius_mm)` a geodesic disk. Raises ValueError on
+    bad input (see docs/coordinate_map.md). The GIL is released while computing."""
 
 # --- pnp ---
 
+def solve_pnp(
+    object_points: npt.ArrayLike,
+    image_points: npt.ArrayLike,
+    K: npt.ArrayLike,
+    ransac: bool = True,
+    threshold_px: float = 8.0,
+    confidence: float = 0.999,
+    max_iterations: int = 1000,
+    seed: int = 0,
+    loss: str = "squared",
+    loss_scale_px: float | None = None,
+    sample_size: int = 6,
+    disambiguate_mirror: bool = True,
+) -> dict[str, object]:
+    """Pose ``X_cam = R X_obj + t`` (mm) from (n, 3) object points and (n, 2) pixel coordinates.
+
+    EPnP (Lepetit et al. 2009) then Levenberg-Marquardt on SO(3) x R^3; with ``ransac`` inside
+    RANSAC (MSAC scoring, adaptive iterations, LO, seeded PCG64). The mirrored pose of the
+    near-orthographic microscope is refined too and the lower cost kept. ``loss`` ("squared",
+    "huber", "cauchy"; scale ``loss_scale_px``, default threshold/2) applies to the final fit.
+    The GIL is released while solving.
+
+    Returns a dict: ``R`` (3, 3), ``t`` (3,), ``inliers`` (n,) bool, ``inlier_count``,
+    ``inlier_ratio``, ``rmse_px`` (over inliers), ``std_rot_deg``, ``std_t_mm`` (3,),
+    ``std_centroid_mm`` (3,), ``iterations`` (RANSAC hypotheses, 0 without RANSAC),
+    ``lm_iterations``, ``mirror_chosen``. Raises ValueError on bad input or when no pose is found.
+    """
+
+def pose_errors(
+    R: npt.ArrayLike,
+    t: npt.ArrayLike,
+    R_gt: npt.ArrayLike,
+    t_gt: npt.ArrayLike,
+    points: npt.ArrayLike | None = None,
+    K: npt.ArrayLike | None = None,
+) -> dict[str, object]:
+    """Errors of (R, t) against (R_gt, t_gt): ``rotation_deg``; at the centroid of ``points``
+    (the origin without them) ``translation_mm`` (3,), ``translation_norm_mm``,
+    ``depth_error_pct``; ``raw_translation_mm`` (3,) = t - t_gt, ``raw_translation_norm_mm``,
+    ``centroid`` (3,); with ``points`` ``add_mm``, ``adds_mm``, ``mssd_mm`` (else None); with
+    ``points`` and ``K`` also ``mspd_px``. Raises ValueError on bad input."""
+
 # --- render ---
+
+def render(
+    V: npt.ArrayLike,
+    F: npt.ArrayLike,
+    K: npt.ArrayLike,
+    R: npt.ArrayLike,
+    t: npt.ArrayLike,
+    size: tuple[int, int],
+    attributes: npt.ArrayLike | None = None,
+    roi: tuple[int, int, int, int] | None = None,
+) -> dict[str, object]:
+    """Rasterize one mesh (V (n, 3) mm, F (m, 3)) at pose X_cam = R X + t with intrinsics K into
+    an image of size = (width, height), or its window roi = (x, y, w, h). Pixel (i, j) is sampled
+    at its centre (i + 0.5, j + 0.5). Returns arrays over the window: "mask" bool (h, w),
+    "depth" float32 camera z (0 outside), "face_id" int32 (-1 outside), "barycentric" float32
+    (h, w, 3), perspective-correct, "attributes" float32 (h, w, c) from per-vertex attributes
+    (n,) or (n, c) (NaN outside; None without attributes), "roi". Winding is irrelevant; a mesh
+    behind the camera gives an empty mask. Raises ValueError on bad input. Releases the GIL."""
+
+def render_scene(
+    meshes: list[tuple[npt.ArrayLike, npt.ArrayLike, npt.ArrayLike, npt.ArrayLike, npt.ArrayLike | None]],
+    K: npt.ArrayLike,
+    size: tuple[int, int],
+    roi: tuple[int, int, int, int] | None = None,
+) -> dict[str, object]:
+    """Rasterize several meshes (V, F, R, t, attributes_or_None), z-buffered against each other;
+    the dict of render() plus "mesh_id" int32 (-1 outside). Attributes, where given, must share
+    one channel count; pixels of meshes without attributes are NaN."""
+
+# --- infer ---
+
+class Estimator:
+    """Frame → incus pose: the coordinate-map network, the locator (loaded on first use) and the
+    atlas map, loaded once. ``model`` / ``locator`` / ``map`` override the built-in files."""
+
+    def __init__(
+        self,
+        model: str | None = None,
+        locator: str | None = None,
+        map: str | None = None,
+        threads: int | None = None,
+        mask_threshold: float = 0.5,
+        uv_tolerance: float = 0.01,
+    ) -> None: ...
+    def estimate(
+        self,
+        frame: npt.NDArray[np.uint8],
+        V: npt.ArrayLike,
+        F: npt.ArrayLike,
+        K: npt.NDArray[np.float64],
+        mask: npt.NDArray[np.uint8] | None = None,
+        bbox: tuple[float, float, float, float] | None = None,
+    ) -> dict:
+        """The fields of ``incusreg pose``'s JSON entry (``found``, ``cam_R_m2c``, ``cam_t_m2c``,
+        ``cam_T_obj``, ``inliers``, ``correspondences``, ``reprojection_rmse_px``, ``std_rot_deg``,
+        ``std_t_mm``, ``timings_ms``, or ``reason``), plus ``image_points`` (n, 2),
+        ``object_points`` (n, 3) and ``inlier_mask`` (n,)."""
+        ...
+    def run_coordmap(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        """The coordinate-map network on a normalised (N, 3, S, S) batch → (N, 3, S, S)."""
+        ...
+    @property
+    def metadata(self) -> dict: ...
+
+def coordmap_id(F: npt.ArrayLike, north: int, south: int, region: list[int]) -> str:
+    """FNV-1a 64 identity of a coordinate map (docs/model_contract.md), 16 hex digits."""
+    ...

@@ -5,7 +5,10 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 /// An (n, 3) array of any numeric dtype as f64 rows.
-pub fn points3(name: &str, a: PyArrayLike2<'_, f64, numpy::AllowTypeChange>) -> PyResult<Vec<[f64; 3]>> {
+pub fn points3(
+    name: &str,
+    a: PyArrayLike2<'_, f64, numpy::AllowTypeChange>,
+) -> PyResult<Vec<[f64; 3]>> {
     let a = a.as_array();
     if a.ncols() != 3 {
         return Err(PyValueError::new_err(format!(
@@ -50,4 +53,24 @@ pub fn matrix3(name: &str, a: PyReadonlyArray2<'_, f64>) -> PyResult<nalgebra::M
         )));
     }
     Ok(nalgebra::Matrix3::from_fn(|i, j| a[[i, j]]))
+}
+
+/// f64 rows (vertices, points) as an (n, 3) float64 array.
+pub fn points3_array<'py>(py: Python<'py>, rows: &[[f64; 3]]) -> Bound<'py, numpy::PyArray2<f64>> {
+    use numpy::IntoPyArray;
+    ndarray::Array2::from_shape_vec((rows.len(), 3), rows.as_flattened().to_vec())
+        .expect("n rows of 3")
+        .into_pyarray(py)
+}
+
+/// u32 triangles as an (m, 3) int64 array (numpy's default index type).
+pub fn triangles_array<'py>(
+    py: Python<'py>,
+    tris: &[[u32; 3]],
+) -> Bound<'py, numpy::PyArray2<i64>> {
+    use numpy::IntoPyArray;
+    let flat: Vec<i64> = tris.as_flattened().iter().map(|&v| v as i64).collect();
+    ndarray::Array2::from_shape_vec((tris.len(), 3), flat)
+        .expect("m rows of 3")
+        .into_pyarray(py)
 }

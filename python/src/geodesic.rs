@@ -1,7 +1,205 @@
-//! Bindings of incusreg-geodesic.
+//! Bindings of incusreg-geodesic: `geodesic_distance`, `coordinate_map`.
 
+use incusreg_geodesic::{FastMarching, GeodesicError, Region, Source};
+use incusreg_mesh::Mesh;
+use numpy::{AllowTypeChange, PyArray1, PyArrayLike1, PyArrayLike2};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+use crate::convert;
+
+fn to_py_err(e: GeodesicError) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+fn mesh_from(
+    v: PyArrayLike2<'_, f64, AllowTypeChange>,
+    f: PyArrayLike2<'_, i64, AllowTypeChange>,
+) -> PyResult<Mesh> {
+    let vertices = convert::points3("V", v)?;
+    let triangles = convert::triangles(f)?;
+    Ok(Mesh {
+        vertices,
+        triangles,
+        normals: None,
+        colors: None,
+    })
+}
+
+/// An int or a 1-D sequence of ints as vertex indices (range-checked by the core).
+fn indices(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<u32>> {
+    let to_u32 = |x: i64| {
+        u32::try_from(x)
+            .map_err(|_| PyValueError::new_err(format!("{name}: {x} is not a vertex index")))
+    };
+    if let Ok(x) = obj.extract::<i64>() {
+        return Ok(vec![to_u32(x)?]);
+    }
+    let a: PyArrayLike1<'_, i64, AllowTypeChange> = obj.extract()?;
+    a.as_array().iter().map(|&x| to_u32(x)).collect()
+}
+
+/// Vertex sources plus points inside triangles, as the core's sources.
+fn sources_from(
+    sources: Option<&Bound<'_, PyAny>>,
+    triangles: Option<PyArrayLike1<'_, i64, AllowTypeChange>>,
+    barycentric: Option<PyArrayLike2<'_, f64, AllowTypeChange>>,
+) -> PyResult<Vec<Source>> {
+    let mut srcs: Vec<Source> = match sources {
+        Some(s) if !s.is_none() => indices("sources", s)?
+            .into_iter()
+            .map(Source::Vertex)
+            .collect(),
+        _ => Vec::new(),
+    };
+    match (triangles, barycentric) {
+        (None, None) => {}
+        (Some(t), Some(b)) => {
+            let (t, b) = (t.as_array(), b.as_array());
+            if b.ncols() != 3 || b.nrows() != t.len() {
+                return Err(PyValueError::new_err(format!(
+                    "barycentric must have shape ({}, 3), got {:?}",
+                    t.len(),
+                    b.shape()
+                )));
+            }
+            for (i, &tri) in t.iter().enumerate() {
+                let triangle = u32::try_from(tri).map_err(|_| {
+                    PyValueError::new_err(format!("triangles[{i}] = {tri} is not a triangle index"))
+                })?;
+                srcs.push(Source::Point {
+                    triangle,
+                    bary: [b[[i, 0]], b[[i, 1]], b[[i, 2]]],
+                });
+            }
+        }
+        _ => {
+            return Err(PyValueError::new_err(
+                "triangles and barycentric go together",
+            ));
+        }
+    }
+    Ok(srcs)
+}
+
+/// Geodesic distance from `sources` (vertex indices: an int or a sequence) to every vertex, by
+/// fast marching; float64, one per vertex, inf where unreachable. Points inside triangles can be
+/// added as sources with `triangles` (m,) and `barycentric` (m, 3).
+#[pyfunction]
+#[pyo3(signature = (V, F, sources=None, *, triangles=None, barycentric=None))]
+#[allow(non_snake_case)]
+fn geodesic_distance<'py>(
+    py: Python<'py>,
+    V: PyArrayLike2<'py, f64, AllowTypeChange>,
+    F: PyArrayLike2<'py, i64, AllowTypeChange>,
+    sources: Option<&Bound<'py, PyAny>>,
+    triangles: Option<PyArrayLike1<'py, i64, AllowTypeChange>>,
+    barycentric: Option<PyArrayLike2<'py, f64, AllowTypeChange>>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let mesh = mesh_from(V, F)?;
+    let srcs = sources_from(sources, triangles, barycentric)?;
+    let d = py
+        .detach(|| FastMarching::new(&mesh).and_then(|fm| fm.distances(&srcs)))
+        .map_err(to_py_err)?;
+    Ok(PyArray1::from_slice(py, d.as_slice_inf()))
+}
+
+/// A fast-marching solver prepared once for a mesh (`GeodesicSolver(V, F)`), for many solves:
+/// `solver.distance(sources, *, triangles=None, barycentric=None)` as `geodesic_distance`.
+#[pyclass(frozen, module = "incusreg._incusreg")]
+struct GeodesicSolver {
+    fm: FastMarching,
+}
+
+#[pymethods]
+impl GeodesicSolver {
+    #[new]
+    #[allow(non_snake_case)]
+    fn new(
+        py: Python<'_>,
+        V: PyArrayLike2<'_, f64, AllowTypeChange>,
+        F: PyArrayLike2<'_, i64, AllowTypeChange>,
+    ) -> PyResult<Self> {
+        let mesh = mesh_from(V, F)?;
+        let fm = py.detach(|| FastMarching::new(&mesh)).map_err(to_py_err)?;
+        Ok(GeodesicSolver { fm })
+    }
+
+    #[pyo3(signature = (sources=None, *, triangles=None, barycentric=None))]
+    fn distance<'py>(
+        &self,
+        py: Python<'py>,
+        sources: Option<&Bound<'py, PyAny>>,
+        triangles: Option<PyArrayLike1<'py, i64, AllowTypeChange>>,
+        barycentric: Option<PyArrayLike2<'py, f64, AllowTypeChange>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let srcs = sources_from(sources, triangles, barycentric)?;
+        let d = py.detach(|| self.fm.distances(&srcs)).map_err(to_py_err)?;
+        Ok(PyArray1::from_slice(py, d.as_slice_inf()))
+    }
+
+    #[getter]
+    fn num_vertices(&self) -> usize {
+        self.fm.num_vertices()
+    }
+}
+
+type LatLon<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
+/// The geodesic coordinate map (latitude μ, longitude ν), float64 per vertex, NaN where
+/// undefined. `north`/`south` default to the ends of the geodesic diameter; `region` is a
+/// sequence of vertex indices, or use `disk=(centre, radius_mm)`. Conventions:
+/// docs/coordinate_map.md.
+#[pyfunction]
+#[pyo3(signature = (V, F, north=None, south=None, region=None, *, disk=None))]
+#[allow(non_snake_case)]
+fn coordinate_map<'py>(
+    py: Python<'py>,
+    V: PyArrayLike2<'py, f64, AllowTypeChange>,
+    F: PyArrayLike2<'py, i64, AllowTypeChange>,
+    north: Option<i64>,
+    south: Option<i64>,
+    region: Option<&Bound<'py, PyAny>>,
+    disk: Option<(i64, f64)>,
+) -> PyResult<LatLon<'py>> {
+    let mesh = mesh_from(V, F)?;
+    let pole = |name: &str, p: Option<i64>| -> PyResult<Option<u32>> {
+        p.map(|x| {
+            u32::try_from(x)
+                .map_err(|_| PyValueError::new_err(format!("{name}: {x} is not a vertex index")))
+        })
+        .transpose()
+    };
+    let (north, south) = (pole("north", north)?, pole("south", south)?);
+    let region = match (region, disk) {
+        (Some(r), None) if !r.is_none() => Region::Vertices(indices("region", r)?),
+        (Some(r), Some(_)) if !r.is_none() => {
+            return Err(PyValueError::new_err("give region or disk, not both"));
+        }
+        (_, Some((c, radius))) => Region::Disk {
+            centre: u32::try_from(c)
+                .map_err(|_| PyValueError::new_err(format!("disk: {c} is not a vertex index")))?,
+            radius,
+        },
+        _ => Region::Whole,
+    };
+    let map = py
+        .detach(|| incusreg_geodesic::coordinate_map(&mesh, north, south, &region))
+        .map_err(to_py_err)?;
+    let nan = |v: &[Option<f64>]| {
+        v.iter()
+            .map(|x| x.unwrap_or(f64::NAN))
+            .collect::<Vec<f64>>()
+    };
+    Ok((
+        PyArray1::from_vec(py, nan(&map.latitude)),
+        PyArray1::from_vec(py, nan(&map.longitude)),
+    ))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(geodesic_distance, m)?)?;
+    m.add_function(wrap_pyfunction!(coordinate_map, m)?)?;
+    m.add_class::<GeodesicSolver>()?;
     Ok(())
 }

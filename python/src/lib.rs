@@ -5,6 +5,7 @@ use pyo3::prelude::*;
 
 mod convert;
 mod geodesic;
+mod infer;
 mod mesh;
 mod pnp;
 mod render;
@@ -16,5 +17,6 @@ fn _incusreg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     geodesic::register(m)?;
     pnp::register(m)?;
     render::register(m)?;
+    infer::register(m)?;
     Ok(())
 }

@@ -1,7 +1,141 @@
-//! Bindings of incusreg-mesh.
+//! Bindings of incusreg-mesh: `load_mesh`, `save_mesh`, `ossicles_phantom`, `mesh_summary`.
 
+use std::path::PathBuf;
+
+use incusreg_mesh::{Mesh, MeshError, MeshSummary};
+use numpy::{AllowTypeChange, PyArray2, PyArrayLike2};
+use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+use crate::convert;
+
+/// OS failures become OSError (FileNotFoundError for a missing file), bad content ValueError;
+/// the message names the file either way.
+fn to_py_err(e: MeshError) -> PyErr {
+    match &e {
+        MeshError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            PyFileNotFoundError::new_err(e.to_string())
+        }
+        MeshError::Io { .. } => PyOSError::new_err(e.to_string()),
+        _ => PyValueError::new_err(e.to_string()),
+    }
+}
+
+type Arrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>);
+
+fn arrays<'py>(py: Python<'py>, mesh: &Mesh) -> Arrays<'py> {
+    (
+        convert::points3_array(py, &mesh.vertices),
+        convert::triangles_array(py, &mesh.triangles),
+    )
+}
+
+fn mesh_from(
+    v: PyArrayLike2<'_, f64, AllowTypeChange>,
+    f: PyArrayLike2<'_, i64, AllowTypeChange>,
+) -> PyResult<Mesh> {
+    let vertices = convert::points3("V", v)?;
+    let triangles = convert::triangles(f)?;
+    Mesh::new(vertices, triangles).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// Read a mesh (.obj, .ply or .mesh, by extension) as (V float64 (n, 3), F int64 (m, 3)),
+/// vertices in the file's order and units (mm).
+#[pyfunction]
+fn load_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Arrays<'py>> {
+    let mesh = py
+        .detach(|| incusreg_mesh::read_mesh(&path))
+        .map_err(to_py_err)?;
+    Ok(arrays(py, &mesh))
+}
+
+/// Write a mesh as .obj or .ply (by extension). `colors`: optional (n, 3) integers in 0..=255.
+#[pyfunction]
+#[pyo3(signature = (path, V, F, colors=None))]
+#[allow(non_snake_case)]
+fn save_mesh(
+    py: Python<'_>,
+    path: PathBuf,
+    V: PyArrayLike2<'_, f64, AllowTypeChange>,
+    F: PyArrayLike2<'_, i64, AllowTypeChange>,
+    colors: Option<PyArrayLike2<'_, i64, AllowTypeChange>>,
+) -> PyResult<()> {
+    let mut mesh = mesh_from(V, F)?;
+    if let Some(c) = colors {
+        let c = c.as_array();
+        if c.shape() != [mesh.num_vertices(), 3] {
+            return Err(PyValueError::new_err(format!(
+                "colors must have shape ({}, 3), got {:?}",
+                mesh.num_vertices(),
+                c.shape()
+            )));
+        }
+        let rgb = c
+            .rows()
+            .into_iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let mut out = [0u8; 3];
+                for k in 0..3 {
+                    out[k] = u8::try_from(r[k]).map_err(|_| {
+                        PyValueError::new_err(format!("colors[{i}] = {} is outside 0..=255", r[k]))
+                    })?;
+                }
+                Ok(out)
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        mesh.colors = Some(rgb);
+    }
+    py.detach(|| incusreg_mesh::write_mesh(&path, &mesh))
+        .map_err(to_py_err)
+}
+
+/// The procedural ossicles phantom (closed, manifold, one component, mm) as (V, F).
+#[pyfunction]
+fn ossicles_phantom(py: Python<'_>) -> Arrays<'_> {
+    let mesh = py.detach(incusreg_mesh::shapes::ossicles_phantom);
+    arrays(py, &mesh)
+}
+
+/// The figures of `incusreg mesh-info` for (V, F), as a dict.
+#[pyfunction]
+#[allow(non_snake_case)]
+fn mesh_summary<'py>(
+    py: Python<'py>,
+    V: PyArrayLike2<'py, f64, AllowTypeChange>,
+    F: PyArrayLike2<'py, i64, AllowTypeChange>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let mesh = mesh_from(V, F)?;
+    let s = py.detach(|| MeshSummary::of(&mesh));
+    let d = PyDict::new(py);
+    d.set_item("vertices", s.vertices)?;
+    d.set_item("triangles", s.triangles)?;
+    d.set_item("edges", s.edges)?;
+    d.set_item("unreferenced_vertices", s.unreferenced_vertices)?;
+    d.set_item("components", s.components)?;
+    d.set_item("euler_characteristic", s.euler_characteristic)?;
+    d.set_item("genus", s.genus)?;
+    d.set_item("component_genus", s.component_genus)?;
+    d.set_item("boundary_loops", s.boundary_loops)?;
+    d.set_item("closed", s.closed)?;
+    d.set_item("manifold", s.manifold)?;
+    d.set_item("orientable", s.orientable)?;
+    d.set_item("consistently_oriented", s.consistently_oriented)?;
+    if let Some((lo, hi)) = s.bounding_box {
+        d.set_item("bbox_min_mm", lo.to_vec())?;
+        d.set_item("bbox_max_mm", hi.to_vec())?;
+    }
+    d.set_item("surface_area_mm2", s.surface_area)?;
+    d.set_item("obtuse_fraction", s.obtuse_fraction)?;
+    d.set_item("degenerate_triangles", s.degenerate_triangles)?;
+    Ok(d)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(load_mesh, m)?)?;
+    m.add_function(wrap_pyfunction!(save_mesh, m)?)?;
+    m.add_function(wrap_pyfunction!(ossicles_phantom, m)?)?;
+    m.add_function(wrap_pyfunction!(mesh_summary, m)?)?;
     Ok(())
 }

@@ -1,7 +1,215 @@
-//! Bindings of incusreg-pnp.
+//! Bindings of incusreg-pnp: `solve_pnp` and `pose_errors`.
 
+use incusreg_pnp::{Intrinsics, PnpOptions, Pose, RobustLoss};
+use nalgebra::{Matrix3, Point2, Point3, Vector3};
+use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+fn value_error(e: incusreg_pnp::PnpError) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+fn rows<const D: usize>(
+    name: &str,
+    a: &PyArrayLike2<'_, f64, AllowTypeChange>,
+) -> PyResult<Vec<[f64; D]>> {
+    let a = a.as_array();
+    if a.ncols() != D {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape (n, {D}), got {:?}",
+            a.shape()
+        )));
+    }
+    Ok(a.rows()
+        .into_iter()
+        .map(|r| std::array::from_fn(|k| r[k]))
+        .collect())
+}
+
+fn mat3(name: &str, a: &PyArrayLike2<'_, f64, AllowTypeChange>) -> PyResult<Matrix3<f64>> {
+    let a = a.as_array();
+    if a.shape() != [3, 3] {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape (3, 3), got {:?}",
+            a.shape()
+        )));
+    }
+    Ok(Matrix3::from_fn(|i, j| a[[i, j]]))
+}
+
+fn vec3(name: &str, a: &PyArrayLike1<'_, f64, AllowTypeChange>) -> PyResult<Vector3<f64>> {
+    let a = a.as_array();
+    if a.len() != 3 {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape (3,), got {:?}",
+            a.shape()
+        )));
+    }
+    Ok(Vector3::new(a[0], a[1], a[2]))
+}
+
+fn pose(
+    name: &str,
+    r: &PyArrayLike2<'_, f64, AllowTypeChange>,
+    t: &PyArrayLike1<'_, f64, AllowTypeChange>,
+) -> PyResult<Pose> {
+    let r = mat3(&format!("{name} R"), r)?;
+    let t = vec3(&format!("{name} t"), t)?;
+    Pose::from_matrix_parts(&r, &t).map_err(|e| PyValueError::new_err(format!("{name} pose: {e}")))
+}
+
+fn intrinsics(k: &PyArrayLike2<'_, f64, AllowTypeChange>) -> PyResult<Intrinsics> {
+    // The image size plays no part in solving or in the metrics.
+    Intrinsics::from_matrix(&mat3("K", k)?, 0, 0).map_err(value_error)
+}
+
+fn rotation_array<'py>(py: Python<'py>, p: &Pose) -> Bound<'py, PyArray2<f64>> {
+    let r = p.rotation.matrix();
+    let v: Vec<Vec<f64>> = (0..3)
+        .map(|i| (0..3).map(|j| r[(i, j)]).collect())
+        .collect();
+    PyArray2::from_vec2(py, &v).expect("3 rows of 3")
+}
+
+/// Pose from 2D–3D correspondences: EPnP + Levenberg–Marquardt, optionally inside RANSAC.
+#[pyfunction]
+#[pyo3(signature = (object_points, image_points, K, ransac=true, threshold_px=8.0, confidence=0.999,
+                    max_iterations=1000, seed=0, loss="squared", loss_scale_px=None, sample_size=6,
+                    disambiguate_mirror=true))]
+#[allow(non_snake_case, clippy::too_many_arguments)]
+fn solve_pnp<'py>(
+    py: Python<'py>,
+    object_points: PyArrayLike2<'py, f64, AllowTypeChange>,
+    image_points: PyArrayLike2<'py, f64, AllowTypeChange>,
+    K: PyArrayLike2<'py, f64, AllowTypeChange>,
+    ransac: bool,
+    threshold_px: f64,
+    confidence: f64,
+    max_iterations: i64,
+    seed: u64,
+    loss: &str,
+    loss_scale_px: Option<f64>,
+    sample_size: i64,
+    disambiguate_mirror: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let obj: Vec<Point3<f64>> = rows::<3>("object_points", &object_points)?
+        .into_iter()
+        .map(Point3::from)
+        .collect();
+    let img: Vec<Point2<f64>> = rows::<2>("image_points", &image_points)?
+        .into_iter()
+        .map(Point2::from)
+        .collect();
+    let k = intrinsics(&K)?;
+    let scale = loss_scale_px.unwrap_or(threshold_px / 2.0);
+    let loss = match loss {
+        "squared" | "linear" => RobustLoss::Squared,
+        "huber" => RobustLoss::Huber { scale_px: scale },
+        "cauchy" => RobustLoss::Cauchy { scale_px: scale },
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "loss must be 'squared', 'huber' or 'cauchy', got {other:?}"
+            )));
+        }
+    };
+    let count = |name: &str, v: i64| {
+        usize::try_from(v)
+            .map_err(|_| PyValueError::new_err(format!("{name} must be non-negative, got {v}")))
+    };
+    let max_iterations = count("max_iterations", max_iterations)?;
+    let sample_size = count("sample_size", sample_size)?;
+    let opts = PnpOptions {
+        ransac,
+        threshold_px,
+        confidence,
+        max_iterations,
+        sample_size,
+        seed,
+        loss,
+        disambiguate_mirror,
+    };
+    let res = py
+        .detach(|| incusreg_pnp::solve_pnp(&obj, &img, &k, &opts))
+        .map_err(value_error)?;
+    let d = PyDict::new(py);
+    d.set_item("R", rotation_array(py, &res.pose))?;
+    let t = res.pose.translation;
+    d.set_item("t", PyArray1::from_vec(py, vec![t.x, t.y, t.z]))?;
+    d.set_item("inliers", PyArray1::from_vec(py, res.inliers.clone()))?;
+    d.set_item("inlier_count", res.inlier_count)?;
+    d.set_item("inlier_ratio", res.inlier_ratio)?;
+    d.set_item("rmse_px", res.rmse_px)?;
+    d.set_item("std_rot_deg", res.std_rot_deg)?;
+    d.set_item("std_t_mm", PyArray1::from_vec(py, res.std_t_mm.to_vec()))?;
+    d.set_item(
+        "std_centroid_mm",
+        PyArray1::from_vec(py, res.std_centroid_mm.to_vec()),
+    )?;
+    d.set_item("iterations", res.iterations)?;
+    d.set_item("lm_iterations", res.lm_iterations)?;
+    d.set_item("mirror_chosen", res.mirror_chosen)?;
+    Ok(d)
+}
+
+/// Errors of an estimated pose (R, t) against ground truth (R_gt, t_gt).
+#[pyfunction]
+#[pyo3(signature = (R, t, R_gt, t_gt, points=None, K=None))]
+#[allow(non_snake_case)]
+fn pose_errors<'py>(
+    py: Python<'py>,
+    R: PyArrayLike2<'py, f64, AllowTypeChange>,
+    t: PyArrayLike1<'py, f64, AllowTypeChange>,
+    R_gt: PyArrayLike2<'py, f64, AllowTypeChange>,
+    t_gt: PyArrayLike1<'py, f64, AllowTypeChange>,
+    points: Option<PyArrayLike2<'py, f64, AllowTypeChange>>,
+    K: Option<PyArrayLike2<'py, f64, AllowTypeChange>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let est = pose("estimated", &R, &t)?;
+    let gt = pose("ground-truth", &R_gt, &t_gt)?;
+    let pts: Option<Vec<Point3<f64>>> = match &points {
+        Some(p) => Some(
+            rows::<3>("points", p)?
+                .into_iter()
+                .map(Point3::from)
+                .collect(),
+        ),
+        None => None,
+    };
+    let k = match &K {
+        Some(k) => Some(intrinsics(k)?),
+        None => None,
+    };
+    let e = py
+        .detach(|| incusreg_pnp::pose_errors(&est, &gt, pts.as_deref(), k.as_ref()))
+        .map_err(value_error)?;
+    let d = PyDict::new(py);
+    d.set_item("rotation_deg", e.rotation_deg)?;
+    d.set_item(
+        "translation_mm",
+        PyArray1::from_vec(py, e.translation_mm.to_vec()),
+    )?;
+    d.set_item("translation_norm_mm", e.translation_norm_mm)?;
+    d.set_item("depth_error_pct", e.depth_error_pct)?;
+    d.set_item(
+        "raw_translation_mm",
+        PyArray1::from_vec(py, e.raw_translation_mm.to_vec()),
+    )?;
+    d.set_item("raw_translation_norm_mm", e.raw_translation_norm_mm)?;
+    d.set_item(
+        "centroid",
+        PyArray1::from_vec(py, e.centroid.coords.as_slice().to_vec()),
+    )?;
+    d.set_item("add_mm", e.add_mm)?;
+    d.set_item("adds_mm", e.adds_mm)?;
+    d.set_item("mssd_mm", e.mssd_mm)?;
+    d.set_item("mspd_px", e.mspd_px)?;
+    Ok(d)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(solve_pnp, m)?)?;
+    m.add_function(wrap_pyfunction!(pose_errors, m)?)?;
     Ok(())
 }

@@ -11,12 +11,18 @@ pub struct CliError {
 impl CliError {
     /// Bad input: exit code 2.
     pub fn input(message: impl Display) -> Self {
-        CliError { code: 2, message: one_line(message) }
+        CliError {
+            code: 2,
+            message: one_line(message),
+        }
     }
 
     /// Failure at run time: exit code 1.
     pub fn runtime(message: impl Display) -> Self {
-        CliError { code: 1, message: one_line(message) }
+        CliError {
+            code: 1,
+            message: one_line(message),
+        }
     }
 }
 

@@ -33,6 +33,16 @@ enum Command {
     MeshInfo(commands::mesh_info::Args),
     /// Convert a mesh between formats (to OBJ or PLY).
     Convert(commands::convert::Args),
+    /// Write the built-in ossicles phantom mesh (OBJ or PLY), an example to try the tool on.
+    Phantom(commands::phantom::Args),
+    /// Estimate the incus pose (and AR overlay) in microscope frames.
+    Pose(commands::pose::Args),
+    /// Compute the geodesic (μ, ν) coordinate map of a mesh (JSON, optional coloured PLY).
+    MapMesh(commands::map_mesh::Args),
+    /// Render meshes at a pose: an AR overlay over a frame, or (--map) coordinate-map images.
+    Render(commands::render::Args),
+    /// Evaluate on cases with ground truth: pose, coordinate-map and target errors, box plot.
+    Eval(commands::eval::Args),
     // [subcommands: add new variants above this line]
 }
 
@@ -41,6 +51,11 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::MeshInfo(args) => commands::mesh_info::run(args),
         Command::Convert(args) => commands::convert::run(args),
+        Command::Phantom(args) => commands::phantom::run(args),
+        Command::Pose(args) => commands::pose::run(args),
+        Command::MapMesh(args) => commands::map_mesh::run(args),
+        Command::Render(args) => commands::render::run(args),
+        Command::Eval(args) => commands::eval::run(args),
         // [dispatch: add new arms above this line]
     };
     match result {

@@ -1,1 +1,38 @@
 //! ONNX Runtime sessions, pre/post-processing, (μ, ν) → 3D decoding and the pose pipeline.
+//!
+//! A frame goes: downscale → locator network → mask → bbox → zoomed square crop of the
+//! full-resolution frame → coordinate-map UNet → per pixel (visibility, μ, ν) → 3D point on the
+//! patient's mesh by exact inversion of the per-vertex map → robust PnP → pose with quality
+//! figures. The geometry of the crop and the model metadata follow docs/model_contract.md.
+
+mod atlas_map;
+mod crop;
+mod error;
+pub mod hypotheses;
+mod invert;
+mod model;
+#[cfg(test)]
+mod onnx_fixture;
+mod pipeline;
+pub mod prior;
+#[cfg(test)]
+mod real_cases_tests;
+pub mod refine;
+mod runtime;
+pub mod score;
+mod smooth;
+pub mod synthetic;
+
+pub use atlas_map::{AtlasMap, coordmap_id};
+pub use crop::{BBox, Component, Crop, Mask, downscale_area};
+pub use error::InferError;
+/// The frame type of the pipeline (8-bit RGB), re-exported for the bindings.
+pub use image::RgbImage;
+pub use invert::{Hit, UvInverter};
+pub use model::{ModelKind, ModelMeta, ModelSource, Network, SessionOptions, builtin};
+pub use pipeline::{
+    Correspondences, Estimator, EstimatorOptions, FrameEstimate, Hint, NotFound, Patient, Timings,
+    pose_json,
+};
+pub use runtime::{environment, find_library, library_available};
+pub use smooth::PoseSmoother;

@@ -1,0 +1,31 @@
+//! `incusreg convert IN OUT`: any readable mesh format to OBJ or PLY.
+
+use std::path::PathBuf;
+
+use crate::CliError;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Input mesh (.obj, .ply or .mesh).
+    pub input: PathBuf,
+    /// Output mesh (.obj or .ply; PLY keeps per-vertex colours and normals).
+    pub output: PathBuf,
+}
+
+pub fn run(args: Args) -> Result<(), CliError> {
+    let mesh = incusreg_mesh::read_mesh(&args.input).map_err(CliError::input)?;
+    incusreg_mesh::write_mesh(&args.output, &mesh).map_err(|e| {
+        if e.is_io() {
+            CliError::runtime(e)
+        } else {
+            CliError::input(e)
+        }
+    })?;
+    println!(
+        "wrote {} ({} vertices, {} triangles)",
+        args.output.display(),
+        mesh.num_vertices(),
+        mesh.num_triangles()
+    );
+    Ok(())
+}

@@ -1,0 +1,157 @@
+//! `incusreg eval CASE_DIR [CASE_DIR...]`: errors against the ground truth, the way the field
+//! reports them (the paper's box plot, BOP metrics, coordinate-map and target errors).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use incusreg_eval::evaluate::{EvalOptions, HintKind, evaluate_case};
+use incusreg_eval::report::{error_groups, markdown_table, report_json};
+use incusreg_eval::{Case, box_plot};
+use incusreg_infer::{
+    AtlasMap, Estimator, EstimatorOptions, InferError, ModelSource, SessionOptions,
+};
+use serde_json::json;
+
+use crate::CliError;
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum HintArg {
+    /// The locator network finds the incus (the fully automatic pipeline).
+    Locate,
+    /// The case's hand_mask.png gives the incus region.
+    HandMask,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Case folders: frame.png, ossicles.obj, gt_cam_T_obj.txt; optional camera.json (here or
+    /// up to two folders above), hand_mask.png, facial_nerve.obj, chorda.obj.
+    #[arg(required = true)]
+    pub cases: Vec<PathBuf>,
+    /// Coordinate-map network (ONNX) instead of the built-in one.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Locator network (ONNX) instead of the built-in one.
+    #[arg(long)]
+    pub locator: Option<PathBuf>,
+    /// The atlas map (`map-mesh` JSON) the network was trained on, instead of the built-in one.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Also evaluate N exact synthetic re-views per case (camera roll and pans: the frame warped by
+    /// K R K⁻¹, the truth R·R_gt, R·t_gt), reported separately from the real frame.
+    #[arg(long, default_value_t = 0)]
+    pub views: usize,
+    /// Seed of the re-views.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// How the incus is found in each frame.
+    #[arg(long, value_enum, default_value_t = HintArg::Locate)]
+    pub hint: HintArg,
+    /// Write the JSON report here.
+    #[arg(short = 'o', long)]
+    pub output: Option<PathBuf>,
+    /// Write the box plot (rotation, x, y, depth) here (PNG).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// ONNX Runtime threads per operator (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+fn infer_err(e: InferError) -> CliError {
+    if e.is_input() {
+        CliError::input(e)
+    } else {
+        CliError::runtime(e)
+    }
+}
+
+pub fn run(args: Args) -> Result<(), CliError> {
+    let cases = args
+        .cases
+        .iter()
+        .map(|d| Case::load(d).map_err(CliError::input))
+        .collect::<Result<Vec<_>, _>>()?;
+    let coordmap = match &args.model {
+        Some(p) => ModelSource::File(p.clone()),
+        None => Estimator::builtin_coordmap().map_err(infer_err)?,
+    };
+    let map: (AtlasMap, String) = match &args.map {
+        Some(p) => (
+            AtlasMap::read(p).map_err(infer_err)?,
+            p.display().to_string(),
+        ),
+        None => Estimator::builtin_map().map_err(infer_err)?,
+    };
+    let options = EstimatorOptions {
+        session: SessionOptions {
+            intra_threads: args.threads,
+            python_prefixes: Vec::new(),
+        },
+        ..EstimatorOptions::default()
+    };
+    let mut estimator = Estimator::new(
+        &coordmap,
+        args.locator.clone().map(ModelSource::File),
+        map,
+        options,
+    )
+    .map_err(infer_err)?;
+    let hint = match args.hint {
+        HintArg::Locate => {
+            estimator.load_locator().map_err(infer_err)?;
+            HintKind::Locate
+        }
+        HintArg::HandMask => HintKind::HandMask,
+    };
+    let eval_options = EvalOptions {
+        views: args.views,
+        seed: args.seed,
+        hint,
+        ..EvalOptions::default()
+    };
+    let progress = (std::io::stderr().is_terminal()).then(|| {
+        let bar = indicatif::ProgressBar::new(cases.len() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} cases, eta {eta} {msg}")
+                .expect("a valid template"),
+        );
+        bar
+    });
+    let mut frames = Vec::new();
+    for case in &cases {
+        if let Some(bar) = &progress {
+            bar.set_message(case.name.clone());
+        }
+        frames.extend(evaluate_case(case, &mut estimator, &eval_options).map_err(CliError::input)?);
+        if let Some(bar) = &progress {
+            bar.inc(1);
+        }
+    }
+    if let Some(bar) = progress {
+        bar.finish_and_clear();
+    }
+    let meta = estimator.coordmap_meta();
+    let report = report_json(
+        &frames,
+        json!({
+            "coordmap": coordmap.origin(),
+            "coordmap_id": meta.coordmap_id,
+            "training_cases": meta.training_cases,
+            "hint": match hint { HintKind::Locate => "locate", HintKind::HandMask => "hand-mask" },
+            "views_per_case": args.views,
+            "seed": args.seed,
+            "version": env!("CARGO_PKG_VERSION"),
+        }),
+    );
+    if let Some(p) = &args.output {
+        let text = serde_json::to_string_pretty(&report).expect("JSON values serialise");
+        std::fs::write(p, text + "\n")
+            .map_err(|e| CliError::runtime(format!("{}: cannot write ({e})", p.display())))?;
+    }
+    if let Some(p) = &args.plot {
+        box_plot(&error_groups(&frames), p).map_err(CliError::runtime)?;
+    }
+    print!("{}", markdown_table(&frames));
+    Ok(())
+}

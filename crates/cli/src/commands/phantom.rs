@@ -1,0 +1,32 @@
+//! `incusreg phantom OUT`: write the procedural ossicles phantom (a built-in example mesh for the
+//! demo and for trying the tool without patient data).
+
+use std::path::PathBuf;
+
+use incusreg_mesh::shapes;
+
+use crate::CliError;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Output mesh (.obj or .ply).
+    pub output: PathBuf,
+}
+
+pub fn run(args: Args) -> Result<(), CliError> {
+    let mesh = shapes::ossicles_phantom();
+    incusreg_mesh::write_mesh(&args.output, &mesh).map_err(|e| {
+        if e.is_io() {
+            CliError::runtime(e)
+        } else {
+            CliError::input(e)
+        }
+    })?;
+    println!(
+        "wrote {} (ossicles phantom: {} vertices, {} triangles, mm)",
+        args.output.display(),
+        mesh.num_vertices(),
+        mesh.num_triangles()
+    );
+    Ok(())
+}

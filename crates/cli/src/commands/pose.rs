@@ -1,0 +1,420 @@
+//! `incusreg pose FRAME [FRAME...] --mesh PATIENT_OSSICLES ...`: the incus pose in microscope
+//! frames, with quality figures, per-stage timings and optional AR overlays.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use image::RgbImage;
+use incusreg_infer::{
+    AtlasMap, BBox, Estimator, EstimatorOptions, Hint, InferError, Mask, ModelSource, Patient,
+    PoseSmoother, SessionOptions, pose_json,
+};
+use incusreg_mesh::Mesh;
+use incusreg_pnp::{Intrinsics, Pose};
+use incusreg_render::SceneMesh;
+use incusreg_render::overlay::{MeshStyle, Polyline, default_color, draw_overlay};
+use serde_json::{Value, json};
+
+use crate::CliError;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Microscope frames (PNG, JPEG, TIFF, BMP); several = a video as an image sequence.
+    #[arg(required = true)]
+    pub frames: Vec<PathBuf>,
+    /// The patient's ossicles mesh (CT frame, mm), in correspondence with the atlas (same vertices
+    /// and triangles).
+    #[arg(long)]
+    pub mesh: PathBuf,
+    /// Camera intrinsics JSON (BOP camera.json or the shared cases' camera.json); default: the
+    /// microscope's f = 50,000 px with the principal point at the frame's centre.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// A mask of the visible incus (grey PNG, > 127 = inside, frame size) instead of the locator;
+    /// only pixels inside it are used.
+    #[arg(long, conflicts_with = "bbox")]
+    pub mask: Option<PathBuf>,
+    /// The incus bbox `x,y,w,h` in frame pixels instead of the locator.
+    #[arg(long, allow_hyphen_values = true)]
+    pub bbox: Option<String>,
+    /// Coordinate-map network (ONNX) instead of the built-in one.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Locator network (ONNX) instead of the built-in one.
+    #[arg(long)]
+    pub locator: Option<PathBuf>,
+    /// The atlas map (`map-mesh` JSON) the coordinate-map network was trained on, instead of the
+    /// built-in one.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Write the registered ossicles, the --anatomy meshes and the --trajectory over the frame
+    /// (PNG). With several frames, `NAME_0000.png`, `NAME_0001.png`, ... beside it.
+    #[arg(long)]
+    pub overlay: Option<PathBuf>,
+    /// Further meshes in the same CT frame to draw in the overlay (facial nerve, chorda, ...).
+    #[arg(long, num_args = 1..)]
+    pub anatomy: Vec<PathBuf>,
+    /// The planned trajectory `x,y,z,x,y,z` (CT frame, mm) to draw in the overlay.
+    #[arg(long, allow_hyphen_values = true)]
+    pub trajectory: Option<String>,
+    /// Smooth the pose over the sequence (exponential smoothing on SE(3)); raw poses are kept as
+    /// `raw_cam_R_m2c` / `raw_cam_t_m2c`.
+    #[arg(long)]
+    pub smooth: bool,
+    /// The smoothing factor: the fraction of each new pose taken (1 = none).
+    #[arg(long, default_value_t = 0.5, requires = "smooth")]
+    pub smooth_alpha: f64,
+    /// In a sequence, run the locator on every frame instead of tracking the incus from the
+    /// previous frame (the locator then runs only after a miss and every 10th frame).
+    #[arg(long)]
+    pub no_track: bool,
+    /// ONNX Runtime threads per operator (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Write the JSON here instead of standard output.
+    #[arg(short = 'o', long)]
+    pub output: Option<PathBuf>,
+}
+
+/// Frames tracked from the previous one before the locator runs again regardless.
+const TRACK_REFRESH: usize = 9;
+
+fn infer_err(e: InferError) -> CliError {
+    if e.is_input() {
+        CliError::input(e)
+    } else {
+        CliError::runtime(e)
+    }
+}
+
+fn read_frame(path: &Path) -> Result<RgbImage, String> {
+    let img = image::ImageReader::open(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?
+        .with_guessed_format()
+        .map_err(|e| format!("{}: {e}", path.display()))?
+        .decode()
+        .map_err(|e| format!("{}: not a readable image ({e})", path.display()))?;
+    if img.width() < 2 || img.height() < 2 {
+        return Err(format!(
+            "{}: the frame is {}×{} pixels, too small",
+            path.display(),
+            img.width(),
+            img.height()
+        ));
+    }
+    Ok(img.to_rgb8())
+}
+
+fn parse_trajectory(s: &str) -> Result<[[f64; 3]; 2], CliError> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| {
+            CliError::input(format!(
+                "--trajectory {s:?}: expected six numbers x,y,z,x,y,z"
+            ))
+        })?;
+    if v.len() != 6 || !v.iter().all(|x| x.is_finite()) {
+        return Err(CliError::input(format!(
+            "--trajectory {s:?}: expected six finite numbers x,y,z,x,y,z"
+        )));
+    }
+    Ok([[v[0], v[1], v[2]], [v[3], v[4], v[5]]])
+}
+
+fn overlay_path(base: &Path, index: usize, count: usize) -> PathBuf {
+    if count == 1 {
+        return base.to_path_buf();
+    }
+    let stem = base
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("overlay");
+    base.with_file_name(format!("{stem}_{index:04}.png"))
+}
+
+fn timings_json(decode: f64) -> Value {
+    json!({"decode": decode, "locate": 0.0, "unet": 0.0, "correspond": 0.0, "pnp": 0.0, "total": 0.0})
+}
+
+/// Why a frame gave no estimate: its own bad input (a "not found" entry in a sequence) or a
+/// failure at run time (which stops the run).
+enum FrameFailure {
+    Input(String),
+    Runtime(String),
+}
+
+struct Scene {
+    ossicles: Mesh,
+    anatomy: Vec<Mesh>,
+    trajectory: Option<[[f64; 3]; 2]>,
+}
+
+fn draw(frame: &mut RgbImage, scene: &Scene, pose: &Pose, k: &Intrinsics) -> Result<(), CliError> {
+    let mut meshes = vec![SceneMesh::new(&scene.ossicles, *pose)];
+    let mut styles = vec![MeshStyle {
+        color: default_color(0),
+        opacity: 0.55,
+        outline: Some([255, 255, 255]),
+    }];
+    for (i, m) in scene.anatomy.iter().enumerate() {
+        meshes.push(SceneMesh::new(m, *pose));
+        styles.push(MeshStyle {
+            color: default_color(i + 1),
+            opacity: 0.5,
+            outline: None,
+        });
+    }
+    let lines: Vec<Polyline> = scene
+        .trajectory
+        .iter()
+        .map(|t| Polyline {
+            points: t.to_vec(),
+            pose: *pose,
+            color: [255, 60, 60],
+            width: 3.0,
+        })
+        .collect();
+    draw_overlay(frame, &meshes, &styles, &lines, k).map_err(CliError::runtime)?;
+    Ok(())
+}
+
+pub fn run(args: Args) -> Result<(), CliError> {
+    // Everything that can be checked before the first frame is, so a long sequence does not fail
+    // late on a typo.
+    let ossicles = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
+    let anatomy = args
+        .anatomy
+        .iter()
+        .map(|p| incusreg_mesh::read_mesh(p).map_err(CliError::input))
+        .collect::<Result<Vec<_>, _>>()?;
+    let trajectory = args
+        .trajectory
+        .as_deref()
+        .map(parse_trajectory)
+        .transpose()?;
+    let bbox = args
+        .bbox
+        .as_deref()
+        .map(BBox::parse)
+        .transpose()
+        .map_err(CliError::input)?;
+    let camera = args
+        .camera
+        .as_ref()
+        .map(|p| Intrinsics::read_json(p).map_err(CliError::input))
+        .transpose()?;
+    if !(args.smooth_alpha > 0.0 && args.smooth_alpha <= 1.0) {
+        return Err(CliError::input(format!(
+            "--smooth-alpha {} must lie in (0, 1]",
+            args.smooth_alpha
+        )));
+    }
+    let mask = match &args.mask {
+        Some(p) => {
+            let img = image::open(p).map_err(|e| {
+                CliError::input(format!("{}: not a readable mask image ({e})", p.display()))
+            })?;
+            let m = Mask::from_luma(&img.to_luma8());
+            if m.count() == 0 {
+                return Err(CliError::input(format!(
+                    "{}: the mask is empty (no pixel > 127)",
+                    p.display()
+                )));
+            }
+            Some(m)
+        }
+        None => None,
+    };
+    let coordmap = match &args.model {
+        Some(p) => ModelSource::File(p.clone()),
+        None => Estimator::builtin_coordmap().map_err(infer_err)?,
+    };
+    let map: (AtlasMap, String) = match &args.map {
+        Some(p) => (
+            AtlasMap::read(p).map_err(infer_err)?,
+            p.display().to_string(),
+        ),
+        None => Estimator::builtin_map().map_err(infer_err)?,
+    };
+    let options = EstimatorOptions {
+        session: SessionOptions {
+            intra_threads: args.threads,
+            python_prefixes: Vec::new(),
+        },
+        ..EstimatorOptions::default()
+    };
+    let mut estimator = Estimator::new(
+        &coordmap,
+        args.locator.clone().map(ModelSource::File),
+        map,
+        options,
+    )
+    .map_err(infer_err)?;
+    let patient: Patient = estimator
+        .prepare(&ossicles, &args.mesh.display().to_string())
+        .map_err(infer_err)?;
+    let hint_kind = if mask.is_some() {
+        "mask"
+    } else if bbox.is_some() {
+        "bbox"
+    } else {
+        estimator.load_locator().map_err(infer_err)?;
+        "locator"
+    };
+    let scene = Scene {
+        ossicles,
+        anatomy,
+        trajectory,
+    };
+
+    // One mask for the whole sequence: its bbox once.
+    let mask_bbox = mask.as_ref().and_then(|m| {
+        m.bbox_in_frame(m.width as u32, m.height as u32)
+            .map(|(b, _)| b)
+    });
+    let count = args.frames.len();
+    let progress = (count > 1 && std::io::stderr().is_terminal()).then(|| {
+        let bar = indicatif::ProgressBar::new(count as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} frames, {per_sec}, eta {eta}",
+            )
+            .expect("a valid template"),
+        );
+        bar
+    });
+    let mut smoother = args.smooth.then(|| PoseSmoother::new(args.smooth_alpha));
+    let mut entries = Vec::with_capacity(count);
+    let mut single_failure: Option<CliError> = None;
+    // Video tracking: the previous frame's visible-incus box places the next crop, and the locator
+    // runs again only after a miss or every TRACK_REFRESH frames.
+    let tracking = hint_kind == "locator" && count > 1 && !args.no_track;
+    let mut track: Option<BBox> = None;
+    let mut tracked_frames = 0usize;
+    for (index, path) in args.frames.iter().enumerate() {
+        let t = Instant::now();
+        let decoded = read_frame(path);
+        let decode_ms = t.elapsed().as_secs_f64() * 1e3;
+        let name = path.display().to_string();
+        let tracked = match track {
+            Some(b) if tracking && tracked_frames < TRACK_REFRESH => {
+                tracked_frames += 1;
+                Some(b)
+            }
+            _ => {
+                tracked_frames = 0;
+                None
+            }
+        };
+        let outcome = decoded.map_err(FrameFailure::Input).and_then(|frame| {
+            let k = camera.unwrap_or_else(|| Intrinsics::microscope(frame.width(), frame.height()));
+            let hint = match (&mask, bbox) {
+                (Some(m), _) => match mask_bbox {
+                    Some(b) => Hint::MaskWithBBox(m, b),
+                    None => Hint::Mask(m),
+                },
+                (None, Some(b)) => Hint::BBox(b),
+                (None, None) => tracked.map_or(Hint::Locate, Hint::BBox),
+            };
+            match estimator.estimate(&frame, &patient, &k, hint) {
+                Ok(est) => Ok((frame, k, est)),
+                Err(e) if e.is_input() => Err(FrameFailure::Input(format!("{name}: {e}"))),
+                Err(e) => Err(FrameFailure::Runtime(e.to_string())),
+            }
+        });
+        let entry = match outcome {
+            Err(FrameFailure::Runtime(msg)) => return Err(CliError::runtime(msg)),
+            Err(FrameFailure::Input(msg)) => {
+                track = None;
+                if count == 1 {
+                    return Err(CliError::input(msg));
+                }
+                json!({"frame": name, "found": false, "reason": msg, "timings_ms": timings_json(decode_ms)})
+            }
+            Ok((mut frame, k, est)) => {
+                let mut e = est.to_json();
+                e["frame"] = json!(name);
+                e["bbox_from"] = json!(if tracked.is_some() {
+                    "track"
+                } else {
+                    hint_kind
+                });
+                track = est.outcome.is_ok().then_some(est.visible_bbox).flatten();
+                e["timings_ms"]["decode"] = json!(decode_ms);
+                match &est.outcome {
+                    Err(nf) => {
+                        if count == 1 {
+                            single_failure = Some(CliError::input(format!(
+                                "{name}: incus not found: {}",
+                                nf.reason
+                            )));
+                        }
+                        if let Some(out) = &args.overlay {
+                            // The frame as it is: nothing registered to draw.
+                            save_overlay(&frame, &overlay_path(out, index, count))?;
+                        }
+                    }
+                    Ok(r) => {
+                        let pose = match smoother.as_mut() {
+                            Some(s) => {
+                                let smoothed = s.update(&r.pose);
+                                for (key, v) in pose_json(&r.pose) {
+                                    e[format!("raw_{key}")] = v;
+                                }
+                                for (key, v) in pose_json(&smoothed) {
+                                    e[key] = v;
+                                }
+                                smoothed
+                            }
+                            None => r.pose,
+                        };
+                        if let Some(out) = &args.overlay {
+                            draw(&mut frame, &scene, &pose, &k)?;
+                            save_overlay(&frame, &overlay_path(out, index, count))?;
+                        }
+                    }
+                }
+                e
+            }
+        };
+        entries.push(entry);
+        if let Some(bar) = &progress {
+            bar.inc(1);
+        }
+    }
+    if let Some(bar) = progress {
+        bar.finish_and_clear();
+    }
+    let meta = estimator.coordmap_meta();
+    let doc = json!({
+        "frames": entries,
+        "model": {
+            "coordmap": coordmap.origin(),
+            "coordmap_id": meta.coordmap_id,
+            "training_cases": meta.training_cases,
+            "version": meta.version,
+        },
+    });
+    let text = serde_json::to_string_pretty(&doc).expect("JSON values serialise");
+    match &args.output {
+        Some(p) => std::fs::write(p, text + "\n")
+            .map_err(|e| CliError::runtime(format!("{}: cannot write ({e})", p.display())))?,
+        None => println!("{text}"),
+    }
+    match single_failure {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+fn save_overlay(frame: &RgbImage, path: &Path) -> Result<(), CliError> {
+    frame.save(path).map_err(|e| {
+        CliError::runtime(format!(
+            "{}: cannot write the overlay ({e})",
+            path.display()
+        ))
+    })
+}

@@ -1,0 +1,33 @@
+//! Pre-processing cost per 1920×1080 frame: the locator's area downscale (non-integer factor 7.5 →
+//! 256×144, the training default, and the integer factor 10 → 192×108) and the contract's 64×64
+//! bilinear crop.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use incusreg_infer::{BBox, Crop, RgbImage, downscale_area};
+
+fn frame() -> RgbImage {
+    RgbImage::from_fn(1920, 1080, |c, r| {
+        image::Rgb([(c * 7 + r) as u8, (c ^ r) as u8, (c * r / 13) as u8])
+    })
+}
+
+fn benches(c: &mut Criterion) {
+    let f = frame();
+    let (m, s) = ([0.5; 3], [0.25; 3]);
+    c.bench_function("downscale_area/1920x1080_to_256x144", |b| {
+        b.iter(|| downscale_area(black_box(&f), 256, 144, m, s))
+    });
+    c.bench_function("downscale_area/1920x1080_to_192x108", |b| {
+        b.iter(|| downscale_area(black_box(&f), 192, 108, m, s))
+    });
+    let crop = Crop::from_bbox(&BBox::new(900.0, 500.0, 240.0, 180.0).unwrap(), 1.5, 64);
+    let mut out = vec![0f32; 3 * 64 * 64];
+    c.bench_function("crop_sample/64x64", |b| {
+        b.iter(|| crop.sample(black_box(&f), m, s, &mut out))
+    });
+}
+
+criterion_group!(preprocess, benches);
+criterion_main!(preprocess);

@@ -1,0 +1,57 @@
+use std::path::PathBuf;
+
+/// Errors of the inference crate.
+///
+/// [`InferError::is_input`] tells the CLI which are the caller's bad input (exit 2) and which are
+/// failures at run time (exit 1).
+#[derive(Debug, thiserror::Error)]
+pub enum InferError {
+    /// No ONNX Runtime shared library was found or it could not be loaded.
+    #[error("{0}")]
+    Runtime(String),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A model file (or the built-in model) is missing, corrupt, or breaks the model contract.
+    #[error("{origin}: {message}")]
+    Model { origin: String, message: String },
+    /// An atlas map file is unreadable or inconsistent.
+    #[error("{origin}: {message}")]
+    Map { origin: String, message: String },
+    /// An argument (frame, mask, bbox, mesh, camera) is unusable.
+    #[error("{0}")]
+    InvalidInput(String),
+    /// ONNX Runtime failed while running a valid model.
+    #[error("onnxruntime: {0}")]
+    Inference(String),
+}
+
+impl InferError {
+    /// Whether the error is the caller's input (exit 2) rather than a failure at run time (exit 1).
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
+            InferError::Io { .. }
+                | InferError::Model { .. }
+                | InferError::Map { .. }
+                | InferError::InvalidInput(_)
+        )
+    }
+
+    pub(crate) fn model(origin: &str, message: impl std::fmt::Display) -> Self {
+        InferError::Model {
+            origin: origin.to_string(),
+            message: message.to_string(),
+        }
+    }
+
+    pub(crate) fn map(origin: &str, message: impl std::fmt::Display) -> Self {
+        InferError::Map {
+            origin: origin.to_string(),
+            message: message.to_string(),
+        }
+    }
+}

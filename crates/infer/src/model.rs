@@ -1,0 +1,421 @@
+//! ONNX models of the model contract (docs/model_contract.md): their metadata, validation, and
+//! running them through ONNX Runtime.
+
+use std::path::{Path, PathBuf};
+
+use ort::session::Session;
+use ort::value::{TensorRef, ValueType};
+
+use crate::{InferError, runtime};
+
+/// Which network a model file holds (`incusreg.kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelKind {
+    /// The coordinate-map UNet: crop → (visibility, μ, ν) per pixel.
+    CoordMap,
+    /// The locator: downscaled frame → visibility probability per pixel.
+    Locator,
+}
+
+impl ModelKind {
+    fn name(self) -> &'static str {
+        match self {
+            ModelKind::CoordMap => "coordmap",
+            ModelKind::Locator => "locator",
+        }
+    }
+
+    fn output_channels(self) -> usize {
+        match self {
+            ModelKind::CoordMap => 3,
+            ModelKind::Locator => 1,
+        }
+    }
+
+    fn output_layout(self) -> &'static str {
+        match self {
+            ModelKind::CoordMap => "mask,mu,nu",
+            ModelKind::Locator => "mask",
+        }
+    }
+}
+
+/// The `incusreg.*` metadata of a model, parsed and checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelMeta {
+    pub kind: ModelKind,
+    /// Network input width and height in pixels (`incusreg.input_size` = `W,H`).
+    pub input_width: usize,
+    pub input_height: usize,
+    /// Per-channel normalisation of `x / 255` (RGB order).
+    pub mean: [f32; 3],
+    pub std: [f32; 3],
+    /// Coordmap only: side of the square crop / max(bbox w, bbox h).
+    pub crop_scale: Option<f64>,
+    /// Coordmap only: identity of the coordinate map the network regresses (see [`crate::coordmap_id`]).
+    pub coordmap_id: Option<String>,
+    pub training_cases: Vec<String>,
+    pub version: Option<String>,
+}
+
+/// Where a model comes from: a file, or bytes built into the binary.
+#[derive(Debug, Clone)]
+pub enum ModelSource {
+    File(PathBuf),
+    Bytes { name: String, bytes: &'static [u8] },
+}
+
+impl ModelSource {
+    /// How error messages name this model: the path, or e.g. "built-in coordmap model".
+    pub fn origin(&self) -> String {
+        match self {
+            ModelSource::File(p) => p.display().to_string(),
+            ModelSource::Bytes { name, .. } => name.clone(),
+        }
+    }
+}
+
+/// Options of ONNX Runtime sessions.
+#[derive(Debug, Clone, Default)]
+pub struct SessionOptions {
+    /// Threads inside one operator; `None` lets ONNX Runtime pick (one per core).
+    pub intra_threads: Option<usize>,
+    /// Extra Python environments to look for the `onnxruntime` wheel in (e.g. `sys.prefix`).
+    pub python_prefixes: Vec<PathBuf>,
+}
+
+/// A loaded network with its validated metadata.
+pub struct Network {
+    session: Session,
+    pub meta: ModelMeta,
+    origin: String,
+}
+
+fn parse_floats<const N: usize>(
+    origin: &str,
+    key: &str,
+    value: &str,
+) -> Result<[f64; N], InferError> {
+    let parts: Vec<&str> = value.split(',').map(str::trim).collect();
+    if parts.len() != N {
+        return Err(InferError::model(
+            origin,
+            format!("metadata {key} = {value:?} must have {N} comma-separated numbers"),
+        ));
+    }
+    let mut out = [0.0; N];
+    for (o, p) in out.iter_mut().zip(&parts) {
+        *o = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| {
+                InferError::model(origin, format!("metadata {key} = {value:?} is not numeric"))
+            })?;
+    }
+    Ok(out)
+}
+
+impl ModelMeta {
+    /// Parse and check the metadata given by a key → value lookup.
+    pub fn parse(
+        origin: &str,
+        expected: ModelKind,
+        get: impl Fn(&str) -> Option<String>,
+    ) -> Result<ModelMeta, InferError> {
+        let require = |key: &str| {
+            get(key).ok_or_else(|| {
+                InferError::model(
+                    origin,
+                    format!(
+                        "not an incusreg {} model (metadata {key} is missing)",
+                        expected.name()
+                    ),
+                )
+            })
+        };
+        let kind_str = require("incusreg.kind")?;
+        let kind = match kind_str.as_str() {
+            "coordmap" => ModelKind::CoordMap,
+            "locator" => ModelKind::Locator,
+            other => {
+                return Err(InferError::model(
+                    origin,
+                    format!("unknown incusreg.kind {other:?}"),
+                ));
+            }
+        };
+        if kind != expected {
+            return Err(InferError::model(
+                origin,
+                format!(
+                    "is a {} model, expected a {} model",
+                    kind.name(),
+                    expected.name()
+                ),
+            ));
+        }
+        let size = require("incusreg.input_size")?;
+        let [w, h] = parse_floats::<2>(origin, "incusreg.input_size", &size)?;
+        if w < 1.0 || h < 1.0 || w.fract() != 0.0 || h.fract() != 0.0 || w > 8192.0 || h > 8192.0 {
+            return Err(InferError::model(
+                origin,
+                format!("invalid incusreg.input_size {size:?}"),
+            ));
+        }
+        let mean = parse_floats::<3>(
+            origin,
+            "incusreg.normalize_mean",
+            &require("incusreg.normalize_mean")?,
+        )?;
+        let std = parse_floats::<3>(
+            origin,
+            "incusreg.normalize_std",
+            &require("incusreg.normalize_std")?,
+        )?;
+        if std.iter().any(|s| *s <= 0.0) {
+            return Err(InferError::model(
+                origin,
+                "incusreg.normalize_std must be positive",
+            ));
+        }
+        if let Some(layout) = get("incusreg.output_layout")
+            && layout != kind.output_layout()
+        {
+            return Err(InferError::model(
+                origin,
+                format!(
+                    "incusreg.output_layout is {layout:?}, expected {:?}",
+                    kind.output_layout()
+                ),
+            ));
+        }
+        let (crop_scale, coordmap_id) = if kind == ModelKind::CoordMap {
+            let [scale] = parse_floats::<1>(
+                origin,
+                "incusreg.crop_scale",
+                &require("incusreg.crop_scale")?,
+            )?;
+            if !(scale > 0.0 && scale <= 100.0) {
+                return Err(InferError::model(
+                    origin,
+                    format!("invalid incusreg.crop_scale {scale}"),
+                ));
+            }
+            let id = require("incusreg.coordmap_id")?.trim().to_ascii_lowercase();
+            (Some(scale), Some(id))
+        } else {
+            (None, None)
+        };
+        if kind == ModelKind::CoordMap && w != h {
+            return Err(InferError::model(
+                origin,
+                format!("a coordmap input must be square, got {size:?}"),
+            ));
+        }
+        Ok(ModelMeta {
+            kind,
+            input_width: w as usize,
+            input_height: h as usize,
+            mean: mean.map(|x| x as f32),
+            std: std.map(|x| x as f32),
+            crop_scale,
+            coordmap_id,
+            training_cases: get("incusreg.training_cases")
+                .map(|s| {
+                    s.split(',')
+                        .map(str::trim)
+                        .filter(|c| !c.is_empty())
+                        .map(String::from)
+                        .collect()
+                })
+                .unwrap_or_default(),
+            version: get("incusreg.version"),
+        })
+    }
+}
+
+impl ModelMeta {
+    /// The metadata as JSON (the keys without their `incusreg.` prefix).
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "kind": self.kind.name(),
+            "input_size": [self.input_width, self.input_height],
+            "normalize_mean": self.mean,
+            "normalize_std": self.std,
+            "crop_scale": self.crop_scale,
+            "coordmap_id": self.coordmap_id,
+            "training_cases": self.training_cases,
+            "version": self.version,
+        })
+    }
+}
+
+/// Check one input/output against `[N, channels, H, W]` float32 (dynamic dimensions allowed).
+fn check_outlet(
+    origin: &str,
+    what: &str,
+    name: &str,
+    dtype: &ValueType,
+    channels: usize,
+    meta: &ModelMeta,
+) -> Result<(), InferError> {
+    let ValueType::Tensor { ty, shape, .. } = dtype else {
+        return Err(InferError::model(
+            origin,
+            format!("{what} {name:?} is not a tensor"),
+        ));
+    };
+    if *ty != ort::value::TensorElementType::Float32 {
+        return Err(InferError::model(
+            origin,
+            format!("{what} {name:?} is {ty:?}, expected float32"),
+        ));
+    }
+    let expected = [
+        -1,
+        channels as i64,
+        meta.input_height as i64,
+        meta.input_width as i64,
+    ];
+    let ok = shape.len() == 4
+        && shape
+            .iter()
+            .zip(expected)
+            .enumerate()
+            .all(|(i, (&d, e))| d < 0 || i == 0 || d == e);
+    if !ok {
+        return Err(InferError::model(
+            origin,
+            format!(
+                "{what} {name:?} has shape {shape:?}, expected [N, {channels}, {}, {}]",
+                meta.input_height, meta.input_width
+            ),
+        ));
+    }
+    Ok(())
+}
+
+impl Network {
+    /// Load a model, read its metadata and check its input and output against the contract.
+    pub fn load(
+        source: &ModelSource,
+        expected: ModelKind,
+        options: &SessionOptions,
+    ) -> Result<Network, InferError> {
+        let origin = source.origin();
+        let env = runtime::environment(&options.python_prefixes)?;
+        let owned;
+        let bytes: &[u8] = match source {
+            ModelSource::File(path) => {
+                owned = read_file(path)?;
+                &owned
+            }
+            ModelSource::Bytes { bytes, .. } => bytes,
+        };
+        let mut builder =
+            Session::builder(env).map_err(|e| InferError::Inference(e.to_string()))?;
+        if let Some(n) = options.intra_threads {
+            builder = builder
+                .with_intra_threads(n.max(1))
+                .map_err(|e| InferError::Inference(e.to_string()))?;
+        }
+        let session = builder.commit_from_memory(bytes).map_err(|e| {
+            InferError::model(
+                &origin,
+                format!("not a loadable ONNX model ({})", e.message()),
+            )
+        })?;
+        let meta = {
+            let md = session.metadata().map_err(|e| {
+                InferError::model(&origin, format!("cannot read metadata ({})", e.message()))
+            })?;
+            ModelMeta::parse(&origin, expected, |k| md.custom(k))?
+        };
+        let (inputs, outputs) = (session.inputs(), session.outputs());
+        if inputs.len() != 1 || inputs[0].name() != "image" {
+            return Err(InferError::model(
+                &origin,
+                "expected one input named \"image\"",
+            ));
+        }
+        if outputs.is_empty() || !outputs.iter().any(|o| o.name() == "output") {
+            return Err(InferError::model(
+                &origin,
+                "expected an output named \"output\"",
+            ));
+        }
+        check_outlet(&origin, "input", "image", inputs[0].dtype(), 3, &meta)?;
+        let out = outputs
+            .iter()
+            .find(|o| o.name() == "output")
+            .expect("checked above");
+        check_outlet(
+            &origin,
+            "output",
+            "output",
+            out.dtype(),
+            expected.output_channels(),
+            &meta,
+        )?;
+        Ok(Network {
+            session,
+            meta,
+            origin,
+        })
+    }
+
+    /// Run on `n` images already laid out as `[n, 3, H, W]` (normalised); returns
+    /// `[n, C, H, W]` row-major.
+    pub fn run(&mut self, input: &[f32], n: usize) -> Result<Vec<f32>, InferError> {
+        let (h, w) = (self.meta.input_height, self.meta.input_width);
+        let c = self.meta.kind.output_channels();
+        if input.len() != n * 3 * h * w {
+            return Err(InferError::InvalidInput(format!(
+                "network input has {} values, expected {n}×3×{h}×{w}",
+                input.len()
+            )));
+        }
+        let tensor = TensorRef::from_array_view(([n, 3, h, w], input))
+            .map_err(|e| InferError::Inference(e.to_string()))?;
+        let outputs = self
+            .session
+            .run(ort::inputs!["image" => tensor])
+            .map_err(|e| InferError::Inference(e.to_string()))?;
+        let value = &outputs["output"];
+        let (shape, data) = value
+            .try_extract_tensor::<f32>()
+            .map_err(|e| InferError::Inference(e.to_string()))?;
+        let expected = [n as i64, c as i64, h as i64, w as i64];
+        if shape.len() != 4 || shape.iter().zip(expected).any(|(&a, b)| a != b) {
+            return Err(InferError::model(
+                &self.origin,
+                format!("produced an output of shape {shape:?}, expected {expected:?}"),
+            ));
+        }
+        if let Some(i) = data.iter().position(|x| !x.is_finite()) {
+            return Err(InferError::model(
+                &self.origin,
+                format!("produced a non-finite output at index {i}"),
+            ));
+        }
+        Ok(data.to_vec())
+    }
+
+    /// How error messages name this model.
+    pub fn origin(&self) -> &str {
+        &self.origin
+    }
+}
+
+fn read_file(path: &Path) -> Result<Vec<u8>, InferError> {
+    std::fs::read(path).map_err(|source| InferError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The models built into the binary at compile time (absent when `models/` had none).
+pub mod builtin {
+    include!(concat!(env!("OUT_DIR"), "/builtin_models.rs"));
+}

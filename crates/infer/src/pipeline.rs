@@ -1,0 +1,821 @@
+//! The pose pipeline: frame → (locator | mask | bbox) → zoomed crop → UNet → per-pixel
+//! (visibility, μ, ν) → 3D points on the patient's mesh → robust PnP → pose with quality figures.
+
+use std::time::Instant;
+
+use image::RgbImage;
+use incusreg_mesh::Mesh;
+use incusreg_pnp::{Intrinsics, PnpError, PnpOptions, PnpResult, Pose, solve_pnp};
+use nalgebra::{Point2, Point3};
+use serde_json::json;
+
+use crate::model::builtin;
+use crate::{
+    AtlasMap, BBox, Crop, InferError, Mask, ModelKind, ModelSource, Network, SessionOptions,
+    UvInverter, coordmap_id, downscale_area,
+};
+
+/// Settings of the [`Estimator`].
+#[derive(Debug, Clone)]
+pub struct EstimatorOptions {
+    pub session: SessionOptions,
+    /// A pixel is the incus when the network's visibility probability exceeds this.
+    pub mask_threshold: f32,
+    /// How far (μ, ν units) a prediction may lie outside the mapped region and still be snapped
+    /// onto its boundary (see [`UvInverter`]).
+    pub uv_tolerance: f64,
+    /// The robust PnP (RANSAC + LM + mirror disambiguation) settings.
+    pub pnp: PnpOptions,
+}
+
+impl Default for EstimatorOptions {
+    fn default() -> Self {
+        EstimatorOptions {
+            session: SessionOptions::default(),
+            mask_threshold: 0.5,
+            uv_tolerance: 0.01,
+            pnp: PnpOptions::default(),
+        }
+    }
+}
+
+/// How the incus is found in the frame before the zoomed crop.
+#[derive(Debug, Clone, Copy)]
+pub enum Hint<'a> {
+    /// Run the locator network on the downscaled frame.
+    Locate,
+    /// A full-resolution mask (e.g. drawn by hand): only pixels inside it are used, and its
+    /// largest component gives the bbox.
+    Mask(&'a Mask),
+    /// A mask with its bbox already known (one mask over a sequence: computed once).
+    MaskWithBBox(&'a Mask, BBox),
+    /// A bbox in frame pixels.
+    BBox(BBox),
+}
+
+/// A patient's mesh prepared for the (μ, ν) → 3D inversion.
+#[derive(Debug, Clone)]
+pub struct Patient {
+    pub vertices: Vec<[f64; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+    pub inverter: UvInverter,
+}
+
+/// Per-stage wall-clock times of one frame, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timings {
+    /// Finding the incus: downscale + locator network + largest component, or the mask's bbox
+    /// (≈ 0 with a bbox given).
+    pub locate: f64,
+    /// Crop sampling + coordinate-map network.
+    pub unet: f64,
+    /// Per-pixel thresholding and (μ, ν) → 3D inversion.
+    pub correspond: f64,
+    pub pnp: f64,
+    /// Everything above (no decoding or file I/O).
+    pub total: f64,
+}
+
+/// 2D–3D correspondences of one frame, with the crop pixel each came from.
+#[derive(Debug, Clone, Default)]
+pub struct Correspondences {
+    /// Continuous full-frame pixel coordinates.
+    pub image: Vec<Point2<f64>>,
+    /// Points on the patient's mesh (mm, CT frame).
+    pub object: Vec<Point3<f64>>,
+    /// Crop pixel index `j * S + i`.
+    pub pixel: Vec<u32>,
+}
+
+/// What one frame gave.
+#[derive(Debug, Clone)]
+pub struct FrameEstimate {
+    /// The bbox the crop was built from (`None` when the locator found nothing).
+    pub bbox: Option<BBox>,
+    pub crop: Option<Crop>,
+    /// The network's output on the crop, `[3, S, S]` (visibility, μ, ν), for scoring poses.
+    pub network_output: Vec<f32>,
+    /// Crop pixels above the visibility threshold (and inside a given mask).
+    pub mask_pixels: usize,
+    /// Tight frame bbox of those pixels (their squares in the crop): where the incus is seen, and
+    /// the hint for the next frame of a video (`incusreg pose` tracks it instead of re-running the
+    /// locator on every frame).
+    pub visible_bbox: Option<BBox>,
+    pub correspondences: Correspondences,
+    /// The pose, or why there is none.
+    pub outcome: Result<PnpResult, NotFound>,
+    pub timings: Timings,
+}
+
+/// Why a frame has no pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NotFound {
+    pub reason: String,
+}
+
+/// The loaded networks and atlas map, reused over frames.
+pub struct Estimator {
+    coordmap: Network,
+    locator: Option<Network>,
+    locator_source: Option<ModelSource>,
+    map: AtlasMap,
+    map_origin: String,
+    options: EstimatorOptions,
+}
+
+fn builtin_or(
+    name: &str,
+    bytes: Option<&'static [u8]>,
+    flag: &str,
+) -> Result<ModelSource, InferError> {
+    bytes
+        .map(|bytes| ModelSource::Bytes {
+            name: format!("built-in {name}"),
+            bytes,
+        })
+        .ok_or_else(|| {
+            InferError::model(
+                &format!("built-in {name}"),
+                format!("no built-in {name} in this build; pass {flag}"),
+            )
+        })
+}
+
+impl Estimator {
+    /// The built-in coordinate-map model (models/coordmap.onnx at build time), or an error
+    /// saying to pass `--model`.
+    pub fn builtin_coordmap() -> Result<ModelSource, InferError> {
+        builtin_or("coordmap model", builtin::COORDMAP_ONNX, "--model")
+    }
+
+    pub fn builtin_locator() -> Result<ModelSource, InferError> {
+        builtin_or("locator model", builtin::LOCATOR_ONNX, "--locator")
+    }
+
+    /// The built-in atlas map (models/atlas_map.json at build time).
+    pub fn builtin_map() -> Result<(AtlasMap, String), InferError> {
+        let origin = "built-in atlas map".to_string();
+        let bytes = builtin::ATLAS_MAP_JSON.ok_or_else(|| {
+            InferError::map(&origin, "no built-in atlas map in this build; pass --map")
+        })?;
+        Ok((AtlasMap::from_json(&origin, bytes)?, origin))
+    }
+
+    /// Load the coordinate-map network now; the locator is loaded on first use (a mask or bbox
+    /// hint never needs it). `map` is the atlas map the network was trained on, with the name
+    /// errors use for it.
+    pub fn new(
+        coordmap: &ModelSource,
+        locator: Option<ModelSource>,
+        map: (AtlasMap, String),
+        options: EstimatorOptions,
+    ) -> Result<Estimator, InferError> {
+        let coordmap = Network::load(coordmap, ModelKind::CoordMap, &options.session)?;
+        let (map, map_origin) = map;
+        // The model's coordmap_id covers the mesh triangles too, so it is checked against each
+        // patient's mesh in [`Estimator::prepare`].
+        Ok(Estimator {
+            coordmap,
+            locator: None,
+            locator_source: locator,
+            map,
+            map_origin,
+            options,
+        })
+    }
+
+    /// Load the locator now (to fail early, before a sequence starts).
+    pub fn load_locator(&mut self) -> Result<(), InferError> {
+        if self.locator.is_none() {
+            let source = match &self.locator_source {
+                Some(s) => s.clone(),
+                None => Self::builtin_locator()?,
+            };
+            self.locator = Some(Network::load(
+                &source,
+                ModelKind::Locator,
+                &self.options.session,
+            )?);
+        }
+        Ok(())
+    }
+
+    /// Run the coordinate-map network on `n` normalised crops `[n, 3, S, S]`.
+    pub fn run_coordmap(&mut self, input: &[f32], n: usize) -> Result<Vec<f32>, InferError> {
+        self.coordmap.run(input, n)
+    }
+
+    pub fn coordmap_meta(&self) -> &crate::ModelMeta {
+        &self.coordmap.meta
+    }
+
+    pub fn map(&self) -> &AtlasMap {
+        &self.map
+    }
+
+    pub fn options(&self) -> &EstimatorOptions {
+        &self.options
+    }
+
+    /// Check a patient's mesh against the map and the model (same vertex count as the atlas, same
+    /// coordinate-map identity) and index it for the inversion.
+    pub fn prepare(&self, mesh: &Mesh, origin: &str) -> Result<Patient, InferError> {
+        let n = self.map.num_vertices();
+        if mesh.vertices.len() != n {
+            return Err(InferError::InvalidInput(format!(
+                "{origin}: the mesh has {} vertices, but the atlas map ({}) has {n}: it is not in atlas correspondence",
+                mesh.vertices.len(),
+                self.map_origin
+            )));
+        }
+        let id = coordmap_id(
+            &mesh.triangles,
+            self.map.north,
+            self.map.south,
+            &self.map.region(),
+        );
+        let model_id = self.coordmap.meta.coordmap_id.as_deref().unwrap_or("");
+        if id != model_id {
+            return Err(InferError::InvalidInput(format!(
+                "{origin}: coordinate-map id {id} (mesh triangles + {}) does not match the model's {model_id} ({})",
+                self.map_origin,
+                self.coordmap.origin()
+            )));
+        }
+        let inverter = UvInverter::new(&self.map, &mesh.triangles, self.options.uv_tolerance)
+            .map_err(|e| InferError::InvalidInput(format!("{origin}: {e}")))?;
+        Ok(Patient {
+            vertices: mesh.vertices.clone(),
+            triangles: mesh.triangles.clone(),
+            inverter,
+        })
+    }
+
+    /// Estimate the incus pose in one frame.
+    ///
+    /// Errors are bad input (a frame of another size than the camera's or too small, a mask of
+    /// another size); a frame where the incus is not found is an `Ok` with `outcome` `Err`.
+    pub fn estimate(
+        &mut self,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        hint: Hint<'_>,
+    ) -> Result<FrameEstimate, InferError> {
+        k.validate()
+            .map_err(|e| InferError::InvalidInput(e.to_string()))?;
+        let (fw, fh) = frame.dimensions();
+        if fw < 2 || fh < 2 {
+            return Err(InferError::InvalidInput(format!(
+                "the frame is {fw}×{fh} pixels, too small"
+            )));
+        }
+        if (fw, fh) != (k.width, k.height) {
+            return Err(InferError::InvalidInput(format!(
+                "the frame is {fw}×{fh} but the camera is for {}×{}",
+                k.width, k.height
+            )));
+        }
+        if let Hint::Mask(m) | Hint::MaskWithBBox(m, _) = hint
+            && (m.width, m.height) != (fw as usize, fh as usize)
+        {
+            return Err(InferError::InvalidInput(format!(
+                "the mask is {}×{} but the frame is {fw}×{fh}",
+                m.width, m.height
+            )));
+        }
+        let start = Instant::now();
+        let mut est = FrameEstimate {
+            bbox: None,
+            crop: None,
+            network_output: Vec::new(),
+            mask_pixels: 0,
+            visible_bbox: None,
+            correspondences: Correspondences::default(),
+            outcome: Err(NotFound {
+                reason: String::new(),
+            }),
+            timings: Timings::default(),
+        };
+        let not_found = |mut est: FrameEstimate, reason: String, start: Instant| {
+            est.outcome = Err(NotFound { reason });
+            est.timings.total = ms(start);
+            Ok(est)
+        };
+
+        // 1. Where is the incus?
+        let t = Instant::now();
+        let bbox = match hint {
+            Hint::BBox(b) => Some(b),
+            Hint::Mask(m) => m.bbox_in_frame(fw, fh).map(|(b, _)| b),
+            Hint::MaskWithBBox(_, b) => Some(b),
+            Hint::Locate => {
+                self.load_locator()?;
+                let loc = self.locator.as_mut().expect("loaded above");
+                let (w, h) = (loc.meta.input_width, loc.meta.input_height);
+                let input = downscale_area(frame, w, h, loc.meta.mean, loc.meta.std);
+                let p = loc.run(&input, 1)?;
+                Mask::from_probabilities(w, h, &p, self.options.mask_threshold)
+                    .bbox_in_frame(fw, fh)
+                    .map(|(b, _)| b)
+            }
+        };
+        est.timings.locate = if matches!(hint, Hint::Locate) {
+            ms(t)
+        } else {
+            0.0
+        };
+        let Some(bbox) = bbox.filter(|b| b.overlaps(fw, fh)) else {
+            let reason = match hint {
+                Hint::Locate => "the locator found no incus in the frame",
+                Hint::Mask(_) | Hint::MaskWithBBox(..) => "the mask is empty",
+                Hint::BBox(_) => "the bbox lies outside the frame",
+            };
+            return not_found(est, reason.into(), start);
+        };
+        est.bbox = Some(bbox);
+
+        // 2. Zoomed crop of the full-resolution frame → UNet.
+        let t = Instant::now();
+        let meta = &self.coordmap.meta;
+        let s = meta.input_width;
+        let crop = Crop::from_bbox(
+            &bbox,
+            meta.crop_scale.expect("coordmap metadata has crop_scale"),
+            s,
+        );
+        let mut input = vec![0f32; 3 * s * s];
+        crop.sample(frame, meta.mean, meta.std, &mut input);
+        let out = self.coordmap.run(&input, 1)?;
+        est.crop = Some(crop);
+        est.timings.unet = ms(t);
+
+        // 3. Per pixel: visible → (μ, ν) → 3D point; the pixel's centre → frame coordinates.
+        let t = Instant::now();
+        let plane = s * s;
+        let thr = self.options.mask_threshold;
+        let user_mask = match hint {
+            Hint::Mask(m) | Hint::MaskWithBBox(m, _) => Some(m),
+            _ => None,
+        };
+        let c = &mut est.correspondences;
+        let (mut i_lo, mut i_hi, mut j_lo, mut j_hi) = (usize::MAX, 0, usize::MAX, 0);
+        for j in 0..s {
+            for i in 0..s {
+                let p = j * s + i;
+                if out[p] <= thr {
+                    continue;
+                }
+                let (x, y) = crop.pixel_to_frame(i as f64, j as f64);
+                if user_mask.is_some_and(|m| !m.contains(x, y)) {
+                    continue;
+                }
+                est.mask_pixels += 1;
+                (i_lo, i_hi, j_lo, j_hi) = (i_lo.min(i), i_hi.max(i), j_lo.min(j), j_hi.max(j));
+                let Some(hit) = patient
+                    .inverter
+                    .locate(out[plane + p] as f64, out[2 * plane + p] as f64)
+                else {
+                    continue;
+                };
+                let q = hit.point(&patient.vertices);
+                c.image.push(Point2::new(x, y));
+                c.object.push(Point3::new(q[0], q[1], q[2]));
+                c.pixel.push(p as u32);
+            }
+        }
+        if est.mask_pixels > 0 {
+            let step = crop.side / s as f64;
+            est.visible_bbox = Some(BBox {
+                x: crop.x0 + i_lo as f64 * step,
+                y: crop.y0 + j_lo as f64 * step,
+                w: (i_hi + 1 - i_lo) as f64 * step,
+                h: (j_hi + 1 - j_lo) as f64 * step,
+            });
+        }
+        est.network_output = out;
+        est.timings.correspond = ms(t);
+        if est.mask_pixels == 0 {
+            return not_found(est, "the network sees no incus in the crop".into(), start);
+        }
+        let n = est.correspondences.image.len();
+        if n < 4 {
+            let reason = format!(
+                "only {n} usable correspondences ({} visible pixels; need at least 4)",
+                est.mask_pixels
+            );
+            return not_found(est, reason, start);
+        }
+
+        // 4. Robust PnP.
+        let t = Instant::now();
+        let result = solve_pnp(
+            &est.correspondences.object,
+            &est.correspondences.image,
+            k,
+            &self.options.pnp,
+        );
+        est.timings.pnp = ms(t);
+        est.timings.total = ms(start);
+        est.outcome = match result {
+            Ok(r)
+                if r.pose
+                    .rotation
+                    .matrix()
+                    .iter()
+                    .chain(r.pose.translation.iter())
+                    .all(|x| x.is_finite()) =>
+            {
+                Ok(r)
+            }
+            Ok(_) => Err(NotFound {
+                reason: "PnP returned a non-finite pose".into(),
+            }),
+            Err(e @ PnpError::InvalidCamera(_)) => {
+                return Err(InferError::InvalidInput(e.to_string()));
+            }
+            Err(e) => Err(NotFound {
+                reason: format!("PnP failed: {e}"),
+            }),
+        };
+        Ok(est)
+    }
+}
+
+/// `cam_R_m2c` (9, row-major), `cam_t_m2c` (3, mm) and `cam_T_obj` (4×4 rows) of a pose.
+pub fn pose_json(pose: &Pose) -> [(&'static str, serde_json::Value); 3] {
+    let r = pose.rotation.matrix();
+    let t = pose.translation;
+    let m = pose.to_homogeneous();
+    [
+        (
+            "cam_R_m2c",
+            json!((0..9).map(|i| r[(i / 3, i % 3)]).collect::<Vec<_>>()),
+        ),
+        ("cam_t_m2c", json!([t.x, t.y, t.z])),
+        (
+            "cam_T_obj",
+            json!(
+                (0..4)
+                    .map(|i| (0..4).map(|j| m[(i, j)]).collect::<Vec<_>>())
+                    .collect::<Vec<_>>()
+            ),
+        ),
+    ]
+}
+
+impl FrameEstimate {
+    /// The frame's entry of the `incusreg pose` JSON (without the frame's name and decoding
+    /// time, which the caller knows): the pose with its quality figures, or `found: false` and
+    /// the reason, and the per-stage timings (ms).
+    pub fn to_json(&self) -> serde_json::Value {
+        let t = &self.timings;
+        let mut e = json!({
+            "found": self.outcome.is_ok(),
+            "bbox": self.bbox.map(|b| vec![b.x, b.y, b.w, b.h]),
+            "visible_pixels": self.mask_pixels,
+            "correspondences": self.correspondences.image.len(),
+            "timings_ms": {
+                "locate": t.locate,
+                "unet": t.unet,
+                "correspond": t.correspond,
+                "pnp": t.pnp,
+                "total": t.total,
+            },
+        });
+        match &self.outcome {
+            Err(nf) => e["reason"] = json!(nf.reason),
+            Ok(r) => {
+                for (k, v) in pose_json(&r.pose) {
+                    e[k] = v;
+                }
+                e["inliers"] = json!(r.inlier_count);
+                e["reprojection_rmse_px"] = json!(r.rmse_px);
+                e["std_rot_deg"] = json!(r.std_rot_deg);
+                e["std_t_mm"] = json!(r.std_t_mm);
+                e["std_centroid_mm"] = json!(r.std_centroid_mm);
+                e["mirror_chosen"] = json!(r.mirror_chosen);
+            }
+        }
+        e
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::invert::tests::uv_sphere;
+    use crate::onnx_fixture::{identity_coordmap, max_locator};
+    use incusreg_pnp::Pose;
+    use nalgebra::{Rotation3, Vector3};
+    use std::io::Write;
+
+    const RADIUS: f64 = 1.5;
+
+    /// A frame whose pixels encode what a perfect network would output — red = visible,
+    /// green = μ, blue = ν (8 bits each) — of a sphere of radius `RADIUS` with the exact
+    /// latitude/longitude map, ray-traced at `pose`.
+    fn coded_frame(k: &Intrinsics, pose: &Pose) -> RgbImage {
+        let c = pose.translation;
+        RgbImage::from_fn(k.width, k.height, |col, row| {
+            let d = Vector3::new(
+                (col as f64 + 0.5 - k.cx) / k.fx,
+                (row as f64 + 0.5 - k.cy) / k.fy,
+                1.0,
+            );
+            let (a, b, cc) = (d.dot(&d), -2.0 * d.dot(&c), c.dot(&c) - RADIUS * RADIUS);
+            let disc = b * b - 4.0 * a * cc;
+            if disc < 0.0 {
+                return image::Rgb([0, 0, 0]);
+            }
+            let s = (-b - disc.sqrt()) / (2.0 * a);
+            let x = pose.rotation.inverse() * (d * s - c);
+            let mu = (x.z / RADIUS).clamp(-1.0, 1.0).acos() / std::f64::consts::PI;
+            let nu = (x.y.atan2(x.x) / (2.0 * std::f64::consts::PI)).rem_euclid(1.0);
+            image::Rgb([255, (mu * 255.0).round() as u8, (nu * 255.0).round() as u8])
+        })
+    }
+
+    fn temp_model(bytes: &[u8]) -> tempfile::NamedTempFile {
+        let mut f = tempfile::Builder::new().suffix(".onnx").tempfile().unwrap();
+        f.write_all(bytes).unwrap();
+        f
+    }
+
+    struct Fixture {
+        estimator: Estimator,
+        patient: Patient,
+        k: Intrinsics,
+        _files: Vec<tempfile::NamedTempFile>,
+    }
+
+    fn fixture() -> Option<Fixture> {
+        if !crate::library_available() {
+            eprintln!(
+                "skipping: no ONNX Runtime library found (set ORT_DYLIB_PATH or run `make setup`)"
+            );
+            return None;
+        }
+        let (v, f, map) = uv_sphere(24, 48);
+        let v: Vec<[f64; 3]> = v.iter().map(|p| p.map(|x| x * RADIUS)).collect();
+        let mesh = Mesh::new(v, f).unwrap();
+        let id = coordmap_id(&mesh.triangles, map.north, map.south, &map.region());
+        let coord = temp_model(&identity_coordmap(64, 1.3, &id));
+        let loc = temp_model(&max_locator(64, 48));
+        let mut estimator = Estimator::new(
+            &ModelSource::File(coord.path().to_path_buf()),
+            Some(ModelSource::File(loc.path().to_path_buf())),
+            (map, "sphere map".into()),
+            EstimatorOptions::default(),
+        )
+        .unwrap();
+        estimator.load_locator().unwrap();
+        let patient = estimator.prepare(&mesh, "sphere.obj").unwrap();
+        let k = Intrinsics::new(50_000.0, 50_000.0, 320.0, 240.0, 640, 480).unwrap();
+        Some(Fixture {
+            estimator,
+            patient,
+            k,
+            _files: vec![coord, loc],
+        })
+    }
+
+    fn truth() -> Pose {
+        Pose::new(
+            Rotation3::from_euler_angles(0.6, -0.3, 0.4),
+            Vector3::new(0.3, -0.2, 400.0),
+        )
+    }
+
+    fn check_pose(est: &FrameEstimate, gt: &Pose) {
+        let r = est
+            .outcome
+            .as_ref()
+            .unwrap_or_else(|e| panic!("not found: {}", e.reason));
+        let rot = (r.pose.rotation.inverse() * gt.rotation)
+            .angle()
+            .to_degrees();
+        // The sphere's centre is the object origin: t is its camera-frame position.
+        let dt = r.pose.translation - gt.translation;
+        eprintln!(
+            "rotation error {rot:.4}°, t error {:.4} {:.4} {:.4} mm, inliers {}/{}",
+            dt.x,
+            dt.y,
+            dt.z,
+            r.inlier_count,
+            est.correspondences.image.len()
+        );
+        assert!(rot < 0.5, "rotation error {rot}°");
+        assert!(
+            dt.x.abs() < 0.01 && dt.y.abs() < 0.01,
+            "lateral error {dt:?}"
+        );
+        // Depth at f = 50,000 px and 400 mm is only seen through the image scale (≈ 0.1 % per 0.4 mm).
+        assert!(dt.z.abs() < 2.0, "depth error {}", dt.z);
+        assert!(r.inlier_count as f64 > 0.8 * est.correspondences.image.len() as f64);
+    }
+
+    #[test]
+    fn full_chain_recovers_a_known_pose_through_the_locator() {
+        let Some(mut fx) = fixture() else { return };
+        let gt = truth();
+        let frame = coded_frame(&fx.k, &gt);
+        let est = fx
+            .estimator
+            .estimate(&frame, &fx.patient, &fx.k, Hint::Locate)
+            .unwrap();
+        let b = est.bbox.unwrap();
+        // The network's visible region (here the whole disc) gives the same box, up to a crop pixel.
+        let v = est.visible_bbox.unwrap();
+        let step = est.crop.unwrap().side / 64.0;
+        assert!(
+            (v.x - b.x).abs() < 1.5 * step && (v.w - b.w).abs() < 3.0 * step,
+            "{v:?} vs {b:?}"
+        );
+        // The sphere projects to a disc of radius ≈ f r / z = 187.5 px around (357.5, 215).
+        let (u, v) = (
+            320.0 + 50_000.0 * 0.3 / 400.0,
+            240.0 - 50_000.0 * 0.2 / 400.0,
+        );
+        assert!(
+            (b.x + b.w / 2.0 - u).abs() < 10.0 && (b.y + b.h / 2.0 - v).abs() < 10.0,
+            "{b:?}"
+        );
+        assert!((b.w - 375.0).abs() < 20.0, "{b:?}");
+        check_pose(&est, &gt);
+        assert!(est.timings.total >= est.timings.unet + est.timings.pnp);
+        let j = est.to_json();
+        assert_eq!(j["found"], true);
+        assert_eq!(j["cam_R_m2c"].as_array().unwrap().len(), 9);
+        assert_eq!(j["cam_T_obj"][3], json!([0.0, 0.0, 0.0, 1.0]));
+        assert!(j["std_rot_deg"].as_f64().unwrap() > 0.0);
+    }
+
+    #[test]
+    fn full_chain_with_a_bbox_and_with_a_mask() {
+        let Some(mut fx) = fixture() else { return };
+        let gt = truth();
+        let frame = coded_frame(&fx.k, &gt);
+        let bbox = BBox::new(170.0, 27.5, 375.0, 375.0).unwrap();
+        let est = fx
+            .estimator
+            .estimate(&frame, &fx.patient, &fx.k, Hint::BBox(bbox))
+            .unwrap();
+        assert!(est.timings.locate < 1.0);
+        check_pose(&est, &gt);
+        let mask = Mask {
+            width: 640,
+            height: 480,
+            data: frame.pixels().map(|p| p[0] > 0).collect(),
+        };
+        let est = fx
+            .estimator
+            .estimate(&frame, &fx.patient, &fx.k, Hint::Mask(&mask))
+            .unwrap();
+        check_pose(&est, &gt);
+    }
+
+    #[test]
+    fn no_incus_gives_not_found_with_a_reason() {
+        let Some(mut fx) = fixture() else { return };
+        let black = RgbImage::new(640, 480);
+        let est = fx
+            .estimator
+            .estimate(&black, &fx.patient, &fx.k, Hint::Locate)
+            .unwrap();
+        assert!(
+            est.outcome
+                .unwrap_err()
+                .reason
+                .contains("locator found no incus")
+        );
+        let est = fx
+            .estimator
+            .estimate(
+                &black,
+                &fx.patient,
+                &fx.k,
+                Hint::BBox(BBox::new(10.0, 10.0, 50.0, 50.0).unwrap()),
+            )
+            .unwrap();
+        assert!(est.outcome.unwrap_err().reason.contains("sees no incus"));
+        let empty = Mask {
+            width: 640,
+            height: 480,
+            data: vec![false; 640 * 480],
+        };
+        let est = fx
+            .estimator
+            .estimate(&black, &fx.patient, &fx.k, Hint::Mask(&empty))
+            .unwrap();
+        assert!(est.outcome.unwrap_err().reason.contains("mask is empty"));
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let Some(mut fx) = fixture() else { return };
+        let small = RgbImage::new(320, 240);
+        let e = fx
+            .estimator
+            .estimate(&small, &fx.patient, &fx.k, Hint::Locate)
+            .unwrap_err();
+        assert!(
+            e.is_input() && e.to_string().contains("camera is for 640×480"),
+            "{e}"
+        );
+        let tiny = RgbImage::new(1, 1);
+        assert!(
+            fx.estimator
+                .estimate(&tiny, &fx.patient, &fx.k, Hint::Locate)
+                .unwrap_err()
+                .is_input()
+        );
+        let mask = Mask {
+            width: 10,
+            height: 10,
+            data: vec![true; 100],
+        };
+        let frame = RgbImage::new(640, 480);
+        assert!(
+            fx.estimator
+                .estimate(&frame, &fx.patient, &fx.k, Hint::Mask(&mask))
+                .unwrap_err()
+                .is_input()
+        );
+        // A mesh with another vertex count, and one with other triangles (another coordmap id).
+        let (v, f, _) = uv_sphere(12, 20);
+        let e = fx
+            .estimator
+            .prepare(&Mesh::new(v, f).unwrap(), "other.obj")
+            .unwrap_err();
+        assert!(e.to_string().contains("not in atlas correspondence"), "{e}");
+        let mut t = fx.patient.triangles.clone();
+        t.swap(0, 1);
+        let e = fx
+            .estimator
+            .prepare(&Mesh::new(fx.patient.vertices.clone(), t).unwrap(), "x.obj")
+            .unwrap_err();
+        assert!(e.to_string().contains("does not match the model"), "{e}");
+    }
+
+    #[test]
+    fn models_breaking_the_contract_are_refused() {
+        if !crate::library_available() {
+            eprintln!("skipping: no ONNX Runtime library found");
+            return;
+        }
+        let opts = SessionOptions::default();
+        let load = |bytes: &[u8], kind| {
+            let f = temp_model(bytes);
+            Network::load(&ModelSource::File(f.path().to_path_buf()), kind, &opts).map(|n| n.meta)
+        };
+        let ok = load(&identity_coordmap(32, 1.5, "00"), ModelKind::CoordMap).unwrap();
+        assert_eq!(
+            (ok.input_width, ok.crop_scale, ok.coordmap_id.as_deref()),
+            (32, Some(1.5), Some("00"))
+        );
+        let e = load(&identity_coordmap(32, 1.5, "00"), ModelKind::Locator).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("is a coordmap model, expected a locator"),
+            "{e}"
+        );
+        let e = load(&max_locator(16, 8), ModelKind::CoordMap).unwrap_err();
+        assert!(e.is_input(), "{e}");
+        let e = load(b"not an onnx file", ModelKind::CoordMap).unwrap_err();
+        assert!(
+            e.is_input() && e.to_string().contains("not a loadable ONNX model"),
+            "{e}"
+        );
+        // Metadata that contradicts the graph: 32 declared, 16 in the graph.
+        let mut meta = crate::onnx_fixture::coordmap_metadata(32, 1.5, "00");
+        let bytes =
+            crate::onnx_fixture::model("Identity", None, &[-1, 3, 16, 16], &[-1, 3, 16, 16], &meta);
+        let e = load(&bytes, ModelKind::CoordMap).unwrap_err();
+        assert!(e.to_string().contains("expected [N, 3, 32, 32]"), "{e}");
+        meta.retain(|(k, _)| *k != "incusreg.crop_scale");
+        let bytes =
+            crate::onnx_fixture::model("Identity", None, &[-1, 3, 32, 32], &[-1, 3, 32, 32], &meta);
+        let e = load(&bytes, ModelKind::CoordMap).unwrap_err();
+        assert!(
+            e.to_string().contains("incusreg.crop_scale is missing"),
+            "{e}"
+        );
+        let missing = Network::load(
+            &ModelSource::File("/nonexistent/m.onnx".into()),
+            ModelKind::CoordMap,
+            &opts,
+        );
+        assert!(
+            missing
+                .err()
+                .unwrap()
+                .to_string()
+                .starts_with("/nonexistent/m.onnx: ")
+        );
+    }
+}

@@ -1,0 +1,589 @@
+//! Render-and-compare refinement of a pose, and the selection among hypotheses.
+//!
+//! ## Refinement
+//! Levenberg–Marquardt over the 6 pose parameters on the robust (μ, ν) residuals of the score
+//! (`crate::score`), `r_p = (μ, ν)_pred(p) − (μ, ν)_render(p; pose)` at every crop pixel p both
+//! predicted visible and rendered in the mapped region, plus the prior's rotation residual.
+//! Derivatives are analytic, through the rendered triangle: with the triangle f at p held fixed,
+//! the pixel's ray `s·d` (crop camera, d_z = 1) meets f's plane `n·Y = g + n·t` (camera frame,
+//! n = R m) at `s = (g + n·t)/(n·d)`, the object point is `X = Rᵀ(s d − t)` and
+//! `(μ, ν) = G_f X + const` (G_f the in-plane gradient of f's affine map). For the update
+//! `R ← exp([ω]×) R`, `t ← exp([ω]×)(t − c) + c + δt` (rotation about the region's camera-frame
+//! centroid c, which decouples rotation from translation at a 400–950 mm lever arm), with
+//! `W = s d − t`:
+//!
+//! `∂X/∂ω = Rᵀ(d aᵀ + [W]×) + ∂X/∂t [c − t]×`, `a = (W × n)/(n·d)`;  `∂X/∂δt = Rᵀ(d nᵀ/(n·d) − I)`.
+//!
+//! The triangle assignment, the residual set and the IRLS weights (Geman–McClure,
+//! `w = 1/(1 + x)²`, `x = |r|²/σ²`) are refreshed by re-rendering after every accepted step; a step
+//! is accepted when it lowers the full score, so the silhouette term vetoes (μ, ν) steps that would
+//! slide the patch off the predicted mask. Coarse-to-fine: σ_uv is annealed from wide (every pixel
+//! pulls, for starts tens of degrees off) to the score's own (outliers of the network stop pulling).
+
+use incusreg_pnp::{Intrinsics, Pose};
+use nalgebra::{Cholesky, Matrix3, Matrix6, Rotation3, Vector3, Vector6};
+
+use crate::hypotheses::{self, CorrespondenceView, HypothesisSource};
+use crate::prior::{ViewingPrior, rotation_angle};
+use crate::score::{MappedScene, Observation, Score, ScoreOptions, Scorer, wrap};
+use crate::{Crop, InferError};
+
+/// Settings of [`refine_pose`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefineOptions {
+    /// σ_uv per coarse-to-fine level, ending at the score's own (`ScoreOptions::uv_scale`).
+    pub uv_scales: Vec<f64>,
+    /// Accepted LM steps at most, per level.
+    pub iterations_per_level: usize,
+    /// Stop the last level when a step rotates less than this (radians) and moves less than
+    /// `step_tolerance` mm.
+    pub step_tolerance: f64,
+    /// The same for the coarser levels, which only have to bring the pose into the last one's
+    /// basin.
+    pub coarse_step_tolerance: f64,
+    /// Include the viewing prior's MAP term in the local refinement. Off by default: the prior
+    /// then only ranks the refined hypotheses (which basin), and never pulls a pose the images
+    /// determine (docs/pose_refinement.md: on an exact synthetic render it moved the pose by
+    /// 0.26° / 0.5 mm in depth).
+    pub use_prior: bool,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        RefineOptions {
+            uv_scales: vec![0.25, 0.1, 0.05],
+            iterations_per_level: 12,
+            step_tolerance: 1e-6,
+            coarse_step_tolerance: 1e-4,
+            use_prior: false,
+        }
+    }
+}
+
+/// The outcome of [`refine_pose`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refined {
+    pub pose: Pose,
+    pub score: Score,
+    /// Accepted steps over all levels.
+    pub iterations: usize,
+}
+
+/// Normal equations of the (μ, ν) + prior residuals at the last render of the scorer.
+struct Normal {
+    h: Matrix6<f64>,
+    g: Vector6<f64>,
+}
+
+fn linearise(sc: &Scorer<'_>, pose: &Pose, uv_scale: f64, use_prior: bool) -> Option<Normal> {
+    let s = sc.scene;
+    let o = sc.obs;
+    let k = &sc.camera;
+    let r = pose.rotation.matrix();
+    let rt = r.transpose();
+    let t = pose.translation;
+    let c = pose.rotation * s.region_centroid + t;
+    let c_t = skew(&(c - t));
+    let inv_s2 = 1.0 / (uv_scale * uv_scale);
+    let norm = sc.options.uv_weight / o.count.max(1) as f64;
+    let mut h = Matrix6::zeros();
+    let mut g = Vector6::zeros();
+    let mut used = 0usize;
+    for px in &sc.mapped {
+        let i = px.index as usize;
+        if !o.visible[i] {
+            continue;
+        }
+        let res = [o.mu[i] as f64 - px.uv[0], wrap(o.nu[i] as f64 - px.uv[1])];
+        let x = (res[0] * res[0] + res[1] * res[1]) * inv_s2;
+        // d/dr of ρ(|r|²/σ²) with ρ(x) = x/(1+x) is 2ρ'(x) r/σ², ρ' = 1/(1+x)²: the IRLS weight.
+        let w = norm * 2.0 * inv_s2 / ((1.0 + x) * (1.0 + x));
+        let tri = s.triangles[px.face as usize];
+        let xo = tri.map(|v| Vector3::from(s.vertices[v as usize]));
+        let m = (xo[1] - xo[0]).cross(&(xo[2] - xo[0]));
+        let n = r * m;
+        let gp = m.dot(&xo[0]);
+        let (col, row) = ((i % o.size) as f64 + 0.5, (i / o.size) as f64 + 0.5);
+        let d = Vector3::new((col - k.cx) / k.fx, (row - k.cy) / k.fy, 1.0);
+        let nd = n.dot(&d);
+        if nd.abs() < 1e-12 * n.norm() {
+            continue;
+        }
+        let sd = (gp + n.dot(&t)) / nd;
+        let wv = d * sd - t;
+        let a = wv.cross(&n) / nd;
+        let dx_dt = rt * (d * n.transpose() / nd - Matrix3::identity());
+        let dx_dw = rt * (d * a.transpose() + skew(&wv)) + dx_dt * c_t;
+        let gf = s.uv_gradient[px.face as usize];
+        // r = pred − render: ∂r/∂δ = −G ∂X/∂δ.
+        let jw = -(gf * dx_dw);
+        let jt = -(gf * dx_dt);
+        for q in 0..2 {
+            let row6 = Vector6::new(
+                jw[(q, 0)],
+                jw[(q, 1)],
+                jw[(q, 2)],
+                jt[(q, 0)],
+                jt[(q, 1)],
+                jt[(q, 2)],
+            );
+            h += w * row6 * row6.transpose();
+            g += w * row6 * res[q];
+        }
+        used += 1;
+    }
+    if used < 6 {
+        return None;
+    }
+    if let Some(p) = sc.prior.filter(|_| use_prior) {
+        // ½ w (θ/σ)² with θ = |log(R R̄ᵀ)|; under R ← exp(ω)R, ∂log/∂ω ≈ I (first order in θ).
+        let sigma = p.spread_deg.to_radians();
+        let wp = sc.options.prior_weight / (sigma * sigma);
+        let e = p.log_residual(&pose.rotation, s.side());
+        for q in 0..3 {
+            h[(q, q)] += wp;
+            g[q] += wp * e[q];
+        }
+    }
+    Some(Normal { h, g })
+}
+
+pub(crate) fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// Apply a step (ω about the region centroid, δt) to a pose.
+pub(crate) fn apply(pose: &Pose, centroid_obj: &Vector3<f64>, delta: &Vector6<f64>) -> Pose {
+    let w = Vector3::new(delta[0], delta[1], delta[2]);
+    let dt = Vector3::new(delta[3], delta[4], delta[5]);
+    let q = Rotation3::new(w);
+    let c = pose.rotation * centroid_obj + pose.translation;
+    let rotation = Rotation3::from_matrix(&(q * pose.rotation).into_inner());
+    Pose::new(rotation, q * (pose.translation - c) + c + dt)
+}
+
+/// Refine `init` by Levenberg–Marquardt on the render-and-compare residuals (module docs).
+pub fn refine_pose(
+    sc: &mut Scorer<'_>,
+    init: &Pose,
+    opts: &RefineOptions,
+) -> Result<Refined, InferError> {
+    let final_scale = sc.options.uv_scale;
+    let start = sc.score(init)?;
+    let mut pose = *init;
+    let mut iterations = 0;
+    let levels: Vec<f64> = if opts.uv_scales.is_empty() {
+        vec![final_scale]
+    } else {
+        opts.uv_scales.clone()
+    };
+    let mut result = Ok(());
+    for (l, &scale) in levels.iter().enumerate() {
+        let tol = if l + 1 == levels.len() {
+            opts.step_tolerance
+        } else {
+            opts.coarse_step_tolerance
+        };
+        if let Err(e) = level(sc, &mut pose, scale, tol, opts, &mut iterations) {
+            result = Err(e);
+            break;
+        }
+    }
+    result?;
+    let score = sc.score(&pose)?;
+    let cost = |s: &Score| if opts.use_prior { s.cost } else { s.data_cost };
+    // The steps minimise the smooth (μ, ν) model; the full score (silhouette included) has the
+    // last word: a refinement that made it worse is not taken.
+    if cost(&score) > cost(&start) {
+        sc.score(init)?;
+        return Ok(Refined {
+            pose: *init,
+            score: start,
+            iterations: 0,
+        });
+    }
+    Ok(Refined {
+        pose,
+        score,
+        iterations,
+    })
+}
+
+/// A residual pixel of one linearisation: crop pixel, triangle held fixed, predicted (μ, ν).
+struct Residual {
+    index: u32,
+    face: u32,
+    pred: [f64; 2],
+}
+
+/// The robust (μ, ν) cost of `pose` with every residual pixel's triangle held fixed (its plane
+/// extended beyond its edges), plus the prior term when used: smooth in the pose, unlike the
+/// rendered score, whose pixel sets change in steps of one pixel (1/N of the IoU each, more than
+/// the (μ, ν) gain of a last sub-pixel step).
+fn model_cost(sc: &Scorer<'_>, res: &[Residual], pose: &Pose, scale: f64, use_prior: bool) -> f64 {
+    let s = sc.scene;
+    let k = &sc.camera;
+    let size = sc.obs.size;
+    let inv_s2 = 1.0 / (scale * scale);
+    let mut sum = 0.0;
+    for r in res {
+        let i = r.index as usize;
+        let tri = s.triangles[r.face as usize];
+        let v =
+            tri.map(|q| pose.rotation * Vector3::from(s.vertices[q as usize]) + pose.translation);
+        let (col, row) = ((i % size) as f64 + 0.5, (i / size) as f64 + 0.5);
+        let d = Vector3::new((col - k.cx) / k.fx, (row - k.cy) / k.fy, 1.0);
+        // Möller–Trumbore without the inside test: barycentrics of the ray's hit on the plane.
+        let (e1, e2) = (v[1] - v[0], v[2] - v[0]);
+        let pv = d.cross(&e2);
+        let det = e1.dot(&pv);
+        if det.abs() < 1e-300 {
+            sum += 1.0;
+            continue;
+        }
+        let tv = -v[0];
+        let b1 = tv.dot(&pv) / det;
+        let b2 = d.dot(&tv.cross(&e1)) / det;
+        let uv = s.tri_uv[r.face as usize].expect("residual pixels are on mapped triangles");
+        let b = [1.0 - b1 - b2, b1, b2];
+        let mu = b[0] * uv[0][0] + b[1] * uv[1][0] + b[2] * uv[2][0];
+        let nu = b[0] * uv[0][1] + b[1] * uv[1][1] + b[2] * uv[2][1];
+        let (dm, dn) = (r.pred[0] - mu, wrap(r.pred[1] - nu));
+        let x = (dm * dm + dn * dn) * inv_s2;
+        sum += x / (1.0 + x);
+    }
+    let mut cost = sc.options.uv_weight * sum / sc.obs.count.max(1) as f64;
+    if use_prior && let Some(p) = sc.prior {
+        cost += sc.options.prior_weight
+            * 0.5
+            * (p.angle_deg(&pose.rotation, s.side()) / p.spread_deg).powi(2);
+    }
+    cost
+}
+
+fn level(
+    sc: &mut Scorer<'_>,
+    pose: &mut Pose,
+    scale: f64,
+    tolerance: f64,
+    opts: &RefineOptions,
+    iterations: &mut usize,
+) -> Result<(), InferError> {
+    let centroid = sc.scene.region_centroid;
+    let mut lambda = 1e-3;
+    for _ in 0..opts.iterations_per_level {
+        sc.render_view(pose)?;
+        let res: Vec<Residual> = sc
+            .mapped
+            .iter()
+            .filter(|p| sc.obs.visible[p.index as usize])
+            .map(|p| {
+                let i = p.index as usize;
+                Residual {
+                    index: p.index,
+                    face: p.face,
+                    pred: [sc.obs.mu[i] as f64, sc.obs.nu[i] as f64],
+                }
+            })
+            .collect();
+        let Some(lin) = linearise(sc, pose, scale, opts.use_prior) else {
+            return Ok(());
+        };
+        let current = model_cost(sc, &res, pose, scale, opts.use_prior);
+        let mut accepted = false;
+        while lambda < 1e8 {
+            let mut a = lin.h;
+            for i in 0..6 {
+                a[(i, i)] += lambda * lin.h[(i, i)].max(1e-12);
+            }
+            let Some(ch) = Cholesky::new(a) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let delta = -ch.solve(&lin.g);
+            let trial = apply(pose, &centroid, &delta);
+            if model_cost(sc, &res, &trial, scale, opts.use_prior) < current {
+                *pose = trial;
+                lambda = (lambda / 10.0).max(1e-9);
+                accepted = true;
+                *iterations += 1;
+                let rot = Vector3::new(delta[0], delta[1], delta[2]).norm();
+                let tr = Vector3::new(delta[3], delta[4], delta[5]).norm();
+                if rot < tolerance && tr < tolerance {
+                    return Ok(());
+                }
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !accepted {
+            return Ok(());
+        }
+    }
+    Ok(())
+}
+
+/// Speed / thoroughness of [`select_and_refine`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Score every hypothesis, refine the best one (`refine_top`).
+    Fast,
+    /// Add perturbations of the best hypothesis and refine every hypothesis.
+    Thorough,
+}
+
+/// Settings of [`select_and_refine`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SelectOptions {
+    pub mode: Mode,
+    pub score: ScoreOptions,
+    pub refine: RefineOptions,
+    /// Hypotheses refined in [`Mode::Fast`], best initial score first.
+    pub refine_top: usize,
+    /// Two refined hypotheses closer than this (degrees) are the same answer (for the runner-up).
+    pub same_deg: f64,
+    /// Flag a pose whose margin over the runner-up is below this (score units).
+    pub flag_margin: f64,
+    pub hypotheses: hypotheses::HypothesisOptions,
+}
+
+impl Default for SelectOptions {
+    fn default() -> Self {
+        SelectOptions {
+            mode: Mode::Fast,
+            score: ScoreOptions::default(),
+            refine: RefineOptions::default(),
+            refine_top: 1,
+            same_deg: 5.0,
+            flag_margin: 0.05,
+            hypotheses: hypotheses::HypothesisOptions::default(),
+        }
+    }
+}
+
+/// What the pipeline hands over for one frame.
+#[derive(Debug, Clone, Copy)]
+pub struct RefineInputs<'a> {
+    pub scene: &'a MappedScene,
+    pub crop: &'a Crop,
+    /// The coordinate-map network's `[3, S, S]` output on the crop.
+    pub network_output: &'a [f32],
+    /// Crop pixels that may be the incus (e.g. inside a user mask); `None` for all.
+    pub allowed: Option<&'a [bool]>,
+    /// The frame camera.
+    pub camera: &'a Intrinsics,
+    /// The frame's 2D–3D correspondences (for RANSAC alternatives and the confident core).
+    pub correspondences: Option<CorrespondenceView<'a>>,
+    /// Poses already found (e.g. the robust PnP result).
+    pub candidates: &'a [Pose],
+    pub prior: Option<&'a ViewingPrior>,
+    pub options: &'a SelectOptions,
+}
+
+/// One hypothesis' scores.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HypothesisScore {
+    pub source: HypothesisSource,
+    pub initial_pose: Pose,
+    pub initial: Score,
+    /// After refinement, when it was refined.
+    pub refined: Option<Refined>,
+}
+
+impl HypothesisScore {
+    /// The refined pose and score when refined, else the initial ones.
+    pub fn best(&self) -> (Pose, Score) {
+        match &self.refined {
+            Some(r) => (r.pose, r.score),
+            None => (self.initial_pose, self.initial),
+        }
+    }
+}
+
+/// The selected pose with its confidence figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefineResult {
+    pub pose: Pose,
+    /// Index into `hypotheses` of the winner.
+    pub winner: usize,
+    pub source: HypothesisSource,
+    pub score: Score,
+    /// The best hypothesis more than `same_deg` away from the winner.
+    pub runner_up: Option<usize>,
+    pub runner_up_score: Option<f64>,
+    /// Runner-up cost − winner cost (∞ without a distinct runner-up).
+    pub margin: f64,
+    /// The margin is below `flag_margin`: the frame's pose is ambiguous.
+    pub flagged: bool,
+    pub hypotheses: Vec<HypothesisScore>,
+    /// Renders done (each ≈ one 64 × 64 rasterisation of the scene).
+    pub renders: usize,
+}
+
+/// Generate the hypotheses of a frame, score them all by render-and-compare, refine the best ones
+/// and pick the winner (lowest cost), with the runner-up's score as a confidence margin.
+///
+/// Errors on inconsistent input (output size, crop, camera); `Ok(None)` when the network sees no
+/// incus or no hypothesis can be made.
+pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResult>, InferError> {
+    let opts = inputs.options;
+    let obs = Observation::from_network_output(
+        inputs.network_output,
+        inputs.crop.size,
+        opts.score.threshold,
+        inputs.allowed,
+    )?;
+    if obs.count == 0 {
+        return Ok(None);
+    }
+    let mut sc = Scorer::new(
+        inputs.scene,
+        &obs,
+        inputs.camera,
+        inputs.crop,
+        inputs.prior,
+        opts.score,
+    )?;
+    let mut hyps = hypotheses::generate(&mut sc, inputs, &opts.hypotheses)?;
+    if hyps.is_empty() {
+        return Ok(None);
+    }
+    let mut scored: Vec<HypothesisScore> = Vec::with_capacity(hyps.len());
+    for h in hyps.drain(..) {
+        let s = sc.score(&h.pose)?;
+        scored.push(HypothesisScore {
+            source: h.source,
+            initial_pose: h.pose,
+            initial: s,
+            refined: None,
+        });
+    }
+    if opts.mode == Mode::Thorough {
+        let best = argmin(scored.iter().map(|h| h.initial.cost));
+        let base = scored[best].initial_pose;
+        for p in hypotheses::perturbations(
+            &base,
+            &inputs.scene.region_centroid,
+            opts.hypotheses.perturbation_deg,
+        ) {
+            let s = sc.score(&p)?;
+            scored.push(HypothesisScore {
+                source: HypothesisSource::Perturbed { of: best },
+                initial_pose: p,
+                initial: s,
+                refined: None,
+            });
+        }
+    }
+    let mut order: Vec<usize> = (0..scored.len()).collect();
+    order.sort_by(|&a, &b| scored[a].initial.cost.total_cmp(&scored[b].initial.cost));
+    let refine_count = match opts.mode {
+        Mode::Fast => opts.refine_top.min(order.len()),
+        Mode::Thorough => order.len(),
+    };
+    for &i in order.iter().take(refine_count) {
+        let init = scored[i].initial_pose;
+        scored[i].refined = Some(refine_pose(&mut sc, &init, &opts.refine)?);
+    }
+    let best: Vec<(Pose, Score)> = scored.iter().map(|h| h.best()).collect();
+    let winner = argmin(best.iter().map(|b| b.1.cost));
+    let (pose, score) = best[winner];
+    let runner_up = (0..best.len())
+        .filter(|&i| {
+            i != winner
+                && rotation_angle(&best[i].0.rotation, &pose.rotation).to_degrees() > opts.same_deg
+        })
+        .min_by(|&a, &b| best[a].1.cost.total_cmp(&best[b].1.cost));
+    let runner_up_score = runner_up.map(|i| best[i].1.cost);
+    let margin = runner_up_score.map_or(f64::INFINITY, |c| c - score.cost);
+    Ok(Some(RefineResult {
+        pose,
+        winner,
+        source: scored[winner].source,
+        score,
+        runner_up,
+        runner_up_score,
+        margin,
+        flagged: margin < opts.flag_margin,
+        hypotheses: scored,
+        renders: sc.renders,
+    }))
+}
+
+fn argmin(costs: impl Iterator<Item = f64>) -> usize {
+    costs
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(0, |(i, _)| i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The analytic Jacobian of a pixel's (μ, ν) against central differences of the exact
+    /// ray–plane intersection.
+    #[test]
+    fn analytic_uv_jacobian_matches_finite_differences() {
+        let xo = [
+            Vector3::new(1.0, 0.2, 0.3),
+            Vector3::new(2.1, 0.4, -0.2),
+            Vector3::new(1.3, 1.7, 0.5),
+        ];
+        let uv = [[0.1, 0.2], [0.5, 0.3], [0.2, 0.7]];
+        let e = nalgebra::Matrix3x2::from_columns(&[xo[1] - xo[0], xo[2] - xo[0]]);
+        let dm = nalgebra::Matrix2::new(
+            uv[1][0] - uv[0][0],
+            uv[2][0] - uv[0][0],
+            uv[1][1] - uv[0][1],
+            uv[2][1] - uv[0][1],
+        );
+        let gf = dm * (e.transpose() * e).try_inverse().unwrap() * e.transpose();
+        let centroid = Vector3::new(1.4, 0.8, 0.2);
+        let pose = Pose::new(
+            Rotation3::from_euler_angles(0.3, -0.5, 0.9),
+            Vector3::new(0.4, -0.3, 400.0),
+        );
+        let d = Vector3::new(0.001, -0.0005, 1.0);
+        // (μ, ν) where the ray s·d meets the triangle's plane, from the barycentric coordinates.
+        let uv_at = |p: &Pose| -> [f64; 2] {
+            let v = xo.map(|x| p.rotation * x + p.translation);
+            let (e1, e2) = (v[1] - v[0], v[2] - v[0]);
+            let pv = d.cross(&e2);
+            let det = e1.dot(&pv);
+            let tv = -v[0];
+            let b1 = tv.dot(&pv) / det;
+            let b2 = d.dot(&tv.cross(&e1)) / det;
+            let b = [1.0 - b1 - b2, b1, b2];
+            [0, 1].map(|q| b[0] * uv[0][q] + b[1] * uv[1][q] + b[2] * uv[2][q])
+        };
+        let r = pose.rotation.matrix();
+        let t = pose.translation;
+        let m = (xo[1] - xo[0]).cross(&(xo[2] - xo[0]));
+        let n = r * m;
+        let nd = n.dot(&d);
+        let sd = (m.dot(&xo[0]) + n.dot(&t)) / nd;
+        let wv = d * sd - t;
+        let a = wv.cross(&n) / nd;
+        let c = pose.rotation * centroid + t;
+        let dx_dt = r.transpose() * (d * n.transpose() / nd - Matrix3::identity());
+        let dx_dw = r.transpose() * (d * a.transpose() + skew(&wv)) + dx_dt * skew(&(c - t));
+        let jw = gf * dx_dw;
+        let jt = gf * dx_dt;
+        for k in 0..6 {
+            let h = if k < 3 { 1e-6 } else { 1e-4 };
+            let mut dp = Vector6::zeros();
+            dp[k] = h;
+            let plus = uv_at(&apply(&pose, &centroid, &dp));
+            let minus = uv_at(&apply(&pose, &centroid, &(-dp)));
+            for q in 0..2 {
+                let fd = (plus[q] - minus[q]) / (2.0 * h);
+                let an = if k < 3 { jw[(q, k)] } else { jt[(q, k - 3)] };
+                assert!(
+                    (fd - an).abs() < 1e-4 * (1.0 + an.abs()),
+                    "param {k} channel {q}: fd {fd} analytic {an}"
+                );
+            }
+        }
+    }
+}

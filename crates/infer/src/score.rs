@@ -1,0 +1,505 @@
+//! Render-and-compare scoring of a pose hypothesis against what the coordinate-map network saw.
+//!
+//! The patient's mapped mesh (and the other anatomy from the same CT, as occluders) is rendered at
+//! the hypothesis into the zoomed crop, with the crop's own pinhole camera (docs/model_contract.md:
+//! crop pixel (i, j) is centred at frame (x0 + (i + ½)s/S, y0 + (j + ½)s/S), so
+//! `K_crop = [[fx S/s, 0, (cx − x0) S/s], [0, fy S/s, (cy − y0) S/s]]` on an S × S image). Per
+//! crop pixel the render gives the visible triangle and its barycentric coordinates, hence the
+//! (μ, ν) the network should have predicted there. The score (lower is better) is
+//!
+//! `cost = w_mask (1 − IoU_soft) + w_uv · mean_p c_p + w_prior · ½ (θ/σ)²`
+//!
+//! - `IoU_soft = Σ pᵢ rᵢ / Σ (pᵢ + rᵢ − pᵢ rᵢ)` between the predicted visibility probabilities p and
+//!   the rendered mapped-region indicator r: the silhouette agreement, which is what tells a pose
+//!   from its near-orthographic mirror partner (same (μ, ν) gradients to first order, different
+//!   outline);
+//! - over the pixels predicted visible, `c_p = x/(1 + x)`, `x = (Δμ² + Δν²)/σ_uv²` (Geman–McClure,
+//!   bounded so that a wrong patch of the network costs at most as much as a missed pixel) where
+//!   the mapped region is rendered there, and `c_p = 1` where it is not; Δν is taken modulo 1 (the
+//!   seam);
+//! - the viewing prior's MAP term (`crate::prior`), θ the angle to the prior's mean rotation.
+
+use incusreg_pnp::{Intrinsics, Pose};
+use incusreg_render::{Render, RenderOptions, SceneMesh, render, render_into};
+use nalgebra::{Matrix2, Matrix2x3, Matrix3x2, Vector3};
+
+use crate::prior::{Side, ViewingPrior};
+use crate::{AtlasMap, Crop, InferError};
+
+/// The pinhole camera of an S × S crop: the frame camera `k` seen through the crop's window and
+/// zoom (docs/model_contract.md), so that rendering with it samples exactly the crop's pixel centres.
+pub fn crop_camera(k: &Intrinsics, crop: &Crop) -> Intrinsics {
+    let a = crop.size as f64 / crop.side;
+    Intrinsics {
+        fx: k.fx * a,
+        fy: k.fy * a,
+        cx: (k.cx - crop.x0) * a,
+        cy: (k.cy - crop.y0) * a,
+        width: crop.size as u32,
+        height: crop.size as u32,
+    }
+}
+
+/// Vertices and triangles of an occluding mesh.
+type Occluder = (Vec<[f64; 3]>, Vec<[u32; 3]>);
+
+/// A patient's mesh with its per-vertex (μ, ν) map, prepared for rendering and refinement, plus
+/// the occluding anatomy (facial nerve, chorda) from the same CT. Built once per patient.
+#[derive(Debug, Clone)]
+pub struct MappedScene {
+    pub(crate) vertices: Vec<[f64; 3]>,
+    pub(crate) triangles: Vec<[u32; 3]>,
+    /// Corner (μ, ν) per triangle; `None` outside the region.
+    pub(crate) tri_uv: Vec<Option<[[f64; 2]; 3]>>,
+    /// Per mapped triangle, the gradient of its affine (μ, ν) in the object frame (2 × 3).
+    pub(crate) uv_gradient: Vec<Matrix2x3<f64>>,
+    /// Vertices of the mapped region (object frame).
+    pub(crate) region: Vec<Vector3<f64>>,
+    pub(crate) region_centroid: Vector3<f64>,
+    occluders: Vec<Occluder>,
+    side: Option<Side>,
+}
+
+impl MappedScene {
+    /// `map` must have one entry per vertex. Errors on a size mismatch, out-of-range indices or an
+    /// empty mapped region.
+    pub fn new(
+        vertices: &[[f64; 3]],
+        triangles: &[[u32; 3]],
+        map: &AtlasMap,
+    ) -> Result<MappedScene, InferError> {
+        let n = vertices.len();
+        if map.latitude.len() != n || map.longitude.len() != n {
+            return Err(InferError::InvalidInput(format!(
+                "the map has {} entries for a mesh of {n} vertices",
+                map.latitude.len()
+            )));
+        }
+        if let Some(t) = triangles
+            .iter()
+            .position(|t| t.iter().any(|&v| v as usize >= n))
+        {
+            return Err(InferError::InvalidInput(format!(
+                "triangle {t} has a vertex index out of range"
+            )));
+        }
+        let mut tri_uv = Vec::with_capacity(triangles.len());
+        let mut uv_gradient = Vec::with_capacity(triangles.len());
+        for t in triangles {
+            let uv: Option<Vec<[f64; 2]>> = t
+                .iter()
+                .map(|&v| Some([map.latitude[v as usize]?, map.longitude[v as usize]?]))
+                .collect();
+            let Some(uv) = uv else {
+                tri_uv.push(None);
+                uv_gradient.push(Matrix2x3::zeros());
+                continue;
+            };
+            // Interpolated per vertex exactly as `incusreg_render::coordmap` renders the training
+            // targets (no seam unwrapping: the network learnt those values, and the region maps
+            // in use have no seam inside; ν differences are still compared modulo 1).
+            let x = t.map(|v| Vector3::from(vertices[v as usize]));
+            let e = Matrix3x2::from_columns(&[x[1] - x[0], x[2] - x[0]]);
+            let d = Matrix2::new(
+                uv[1][0] - uv[0][0],
+                uv[2][0] - uv[0][0],
+                uv[1][1] - uv[0][1],
+                uv[2][1] - uv[0][1],
+            );
+            let g = (e.transpose() * e)
+                .try_inverse()
+                .map(|inv| d * inv * e.transpose())
+                .unwrap_or_else(Matrix2x3::zeros);
+            tri_uv.push(Some([uv[0], uv[1], uv[2]]));
+            uv_gradient.push(g);
+        }
+        let region: Vec<Vector3<f64>> = (0..n)
+            .filter(|&v| map.latitude[v].is_some())
+            .map(|v| Vector3::from(vertices[v]))
+            .collect();
+        if region.is_empty() || tri_uv.iter().all(|t| t.is_none()) {
+            return Err(InferError::InvalidInput(
+                "the map defines no triangle of the mesh".into(),
+            ));
+        }
+        let region_centroid = region.iter().sum::<Vector3<f64>>() / region.len() as f64;
+        Ok(MappedScene {
+            vertices: vertices.to_vec(),
+            triangles: triangles.to_vec(),
+            tri_uv,
+            uv_gradient,
+            region,
+            region_centroid,
+            occluders: Vec::new(),
+            side: Side::of_atlas_mesh(vertices, triangles),
+        })
+    }
+
+    /// Add an occluding mesh in the same CT frame (facial nerve, chorda tympani).
+    pub fn with_occluder(
+        mut self,
+        vertices: &[[f64; 3]],
+        triangles: &[[u32; 3]],
+    ) -> Result<MappedScene, InferError> {
+        if triangles
+            .iter()
+            .flatten()
+            .any(|&v| v as usize >= vertices.len())
+        {
+            return Err(InferError::InvalidInput(
+                "an occluder triangle has a vertex index out of range".into(),
+            ));
+        }
+        self.occluders.push((vertices.to_vec(), triangles.to_vec()));
+        Ok(self)
+    }
+
+    /// Override the side detected from the mesh's signed volume ([`Side::of_atlas_mesh`]).
+    pub fn with_side(mut self, side: Option<Side>) -> MappedScene {
+        self.side = side;
+        self
+    }
+
+    pub fn side(&self) -> Option<Side> {
+        self.side
+    }
+
+    /// Centroid of the mapped region's vertices (object frame, mm).
+    pub fn region_centroid(&self) -> Vector3<f64> {
+        self.region_centroid
+    }
+
+    /// (μ, ν) at barycentric `b` of triangle `face`, ν modulo 1; `None` outside the region.
+    #[inline]
+    pub(crate) fn uv_at(&self, face: usize, b: [f64; 3]) -> Option<[f64; 2]> {
+        let uv = self.tri_uv[face]?;
+        let mu = b[0] * uv[0][0] + b[1] * uv[1][0] + b[2] * uv[2][0];
+        let nu = b[0] * uv[0][1] + b[1] * uv[1][1] + b[2] * uv[2][1];
+        Some([mu.clamp(0.0, 1.0), nu.rem_euclid(1.0)])
+    }
+}
+
+/// What the coordinate-map network saw in the crop.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    pub size: usize,
+    /// Visibility probability per crop pixel (row-major), 0 outside an allowed region.
+    pub prob: Vec<f32>,
+    pub mu: Vec<f32>,
+    pub nu: Vec<f32>,
+    /// `prob > threshold`.
+    pub visible: Vec<bool>,
+    pub count: usize,
+}
+
+impl Observation {
+    /// From the network's `[3, S, S]` output (visibility, μ, ν). `allowed`, when given, marks the
+    /// crop pixels that may be the incus (e.g. inside a user mask); others count as not visible.
+    pub fn from_network_output(
+        output: &[f32],
+        size: usize,
+        threshold: f32,
+        allowed: Option<&[bool]>,
+    ) -> Result<Observation, InferError> {
+        let plane = size * size;
+        if size == 0 || output.len() != 3 * plane {
+            return Err(InferError::InvalidInput(format!(
+                "the network output has {} values, expected 3 × {size} × {size}",
+                output.len()
+            )));
+        }
+        if allowed.is_some_and(|a| a.len() != plane) {
+            return Err(InferError::InvalidInput(
+                "the allowed-pixel mask does not match the crop".into(),
+            ));
+        }
+        if output.iter().any(|x| !x.is_finite()) {
+            return Err(InferError::InvalidInput(
+                "the network output has non-finite values".into(),
+            ));
+        }
+        let mut prob = output[..plane].to_vec();
+        if let Some(a) = allowed {
+            for (p, &ok) in prob.iter_mut().zip(a) {
+                if !ok {
+                    *p = 0.0;
+                }
+            }
+        }
+        let visible: Vec<bool> = prob.iter().map(|&p| p > threshold).collect();
+        let count = visible.iter().filter(|&&v| v).count();
+        Ok(Observation {
+            size,
+            prob,
+            mu: output[plane..2 * plane].to_vec(),
+            nu: output[2 * plane..].to_vec(),
+            visible,
+            count,
+        })
+    }
+
+    /// Centroid (continuous crop coordinates, pixel centres at +½) and RMS radius (crop pixels) of
+    /// the visible pixels; `None` when none is visible.
+    pub fn centroid_and_radius(&self) -> Option<([f64; 2], f64)> {
+        centroid_and_radius(&self.visible, self.size)
+    }
+}
+
+pub(crate) fn centroid_and_radius(mask: &[bool], size: usize) -> Option<([f64; 2], f64)> {
+    let (mut n, mut sx, mut sy, mut sxx) = (0.0, 0.0, 0.0, 0.0);
+    for (i, _) in mask.iter().enumerate().filter(|(_, v)| **v) {
+        let (x, y) = ((i % size) as f64 + 0.5, (i / size) as f64 + 0.5);
+        n += 1.0;
+        sx += x;
+        sy += y;
+        sxx += x * x + y * y;
+    }
+    if n == 0.0 {
+        return None;
+    }
+    let c = [sx / n, sy / n];
+    Some((c, (sxx / n - c[0] * c[0] - c[1] * c[1]).max(0.0).sqrt()))
+}
+
+/// Weights of the score's terms (see the module documentation and docs/pose_refinement.md).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScoreOptions {
+    pub mask_weight: f64,
+    pub uv_weight: f64,
+    /// σ_uv of the (μ, ν) term's robust loss.
+    pub uv_scale: f64,
+    /// w_prior of the MAP term `w_prior · ½(θ/σ)²`; 0 disables the prior.
+    pub prior_weight: f64,
+    /// Predicted visibility threshold (the pipeline's).
+    pub threshold: f32,
+}
+
+impl Default for ScoreOptions {
+    fn default() -> Self {
+        ScoreOptions {
+            mask_weight: 1.0,
+            uv_weight: 1.0,
+            uv_scale: 0.05,
+            // A hypothesis one prior-σ (≈ 20°) from the mean pays 0.025: less than a 3 % worse
+            // silhouette IoU, so the prior only decides between hypotheses the images cannot tell
+            // apart (docs/pose_refinement.md).
+            prior_weight: 0.05,
+            threshold: 0.5,
+        }
+    }
+}
+
+/// The score of one pose (lower `cost` is better) and its parts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Score {
+    /// The full score (data + prior).
+    pub cost: f64,
+    /// The image terms only, `w_mask (1 − IoU) + w_uv · uv_cost`.
+    pub data_cost: f64,
+    /// Soft IoU of predicted visibility and rendered mapped region.
+    pub mask_iou: f64,
+    /// Mean robust (μ, ν) cost over the predicted-visible pixels, in [0, 1].
+    pub uv_cost: f64,
+    /// RMS (μ, ν) disagreement over the pixels both predicted and rendered.
+    pub uv_rms: f64,
+    /// Pixels both predicted visible and rendered in the mapped region.
+    pub overlap: usize,
+    /// Pixels of the rendered mapped region.
+    pub rendered: usize,
+    /// Angle to the prior's mean rotation (degrees), when a prior is used.
+    pub prior_deg: Option<f64>,
+}
+
+/// One rendered mapped pixel: crop pixel index, triangle, barycentric coordinates, (μ, ν).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct MappedPixel {
+    pub index: u32,
+    pub face: u32,
+    pub uv: [f64; 2],
+}
+
+/// Renders a scene into one crop and scores poses against one observation, reusing its buffers.
+pub struct Scorer<'a> {
+    pub(crate) scene: &'a MappedScene,
+    pub(crate) obs: &'a Observation,
+    pub(crate) camera: Intrinsics,
+    pub(crate) prior: Option<&'a ViewingPrior>,
+    pub(crate) options: ScoreOptions,
+    render: Option<Render>,
+    /// The mapped pixels of the last render.
+    pub(crate) mapped: Vec<MappedPixel>,
+    /// Per crop pixel, the rendered mapped-region (μ, ν) of the last render.
+    rendered_uv: Vec<Option<[f64; 2]>>,
+    /// Number of renders done (for reporting).
+    pub renders: usize,
+}
+
+impl<'a> Scorer<'a> {
+    /// `camera` is the frame camera; `crop` the crop the network saw.
+    pub fn new(
+        scene: &'a MappedScene,
+        obs: &'a Observation,
+        camera: &Intrinsics,
+        crop: &Crop,
+        prior: Option<&'a ViewingPrior>,
+        options: ScoreOptions,
+    ) -> Result<Scorer<'a>, InferError> {
+        camera
+            .validate()
+            .map_err(|e| InferError::InvalidInput(e.to_string()))?;
+        if crop.size != obs.size || !(crop.side.is_finite() && crop.side > 0.0) {
+            return Err(InferError::InvalidInput(format!(
+                "the crop ({} px, side {}) does not match the observation ({} px)",
+                crop.size, crop.side, obs.size
+            )));
+        }
+        Ok(Scorer {
+            scene,
+            obs,
+            camera: crop_camera(camera, crop),
+            prior,
+            options,
+            render: None,
+            mapped: Vec::new(),
+            rendered_uv: vec![None; obs.size * obs.size],
+            renders: 0,
+        })
+    }
+
+    /// The crop camera used for rendering.
+    pub fn crop_camera(&self) -> &Intrinsics {
+        &self.camera
+    }
+
+    /// Render the scene at `pose` and collect the mapped pixels.
+    pub(crate) fn render_view(&mut self, pose: &Pose) -> Result<(), InferError> {
+        let s = self.scene;
+        let mut meshes = vec![SceneMesh {
+            vertices: &s.vertices,
+            triangles: &s.triangles,
+            pose: *pose,
+            attributes: None,
+        }];
+        for (v, t) in &s.occluders {
+            meshes.push(SceneMesh {
+                vertices: v,
+                triangles: t,
+                pose: *pose,
+                attributes: None,
+            });
+        }
+        let opts = RenderOptions {
+            barycentric: true,
+            attributes: false,
+        };
+        let err = |e: incusreg_render::RenderError| {
+            InferError::InvalidInput(format!("rendering a pose hypothesis: {e}"))
+        };
+        match &mut self.render {
+            Some(r) => render_into(r, &meshes, &self.camera, None, opts).map_err(err)?,
+            None => self.render = Some(render(&meshes, &self.camera, None, opts).map_err(err)?),
+        }
+        self.renders += 1;
+        let r = self.render.as_ref().expect("rendered above");
+        self.mapped.clear();
+        let bary = r.barycentric();
+        for (i, slot) in self.rendered_uv.iter_mut().enumerate() {
+            *slot = None;
+            let Some(h) = r.hit(i) else { continue };
+            if h.mesh != 0 {
+                continue;
+            }
+            let b = bary[i].map(|x| x as f64);
+            if let Some(uv) = s.uv_at(h.face, b) {
+                *slot = Some(uv);
+                self.mapped.push(MappedPixel {
+                    index: i as u32,
+                    face: h.face as u32,
+                    uv,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Render and score `pose`.
+    pub fn score(&mut self, pose: &Pose) -> Result<Score, InferError> {
+        if !pose
+            .rotation
+            .matrix()
+            .iter()
+            .chain(pose.translation.iter())
+            .all(|x| x.is_finite())
+        {
+            return Err(InferError::InvalidInput(
+                "a pose hypothesis is not finite".into(),
+            ));
+        }
+        self.render_view(pose)?;
+        Ok(self.score_current(pose))
+    }
+
+    /// Score the last render (of `pose`).
+    pub(crate) fn score_current(&self, pose: &Pose) -> Score {
+        let o = self.obs;
+        let opt = &self.options;
+        let (mut inter, mut union) = (0.0f64, 0.0f64);
+        let (mut uv_sum, mut sq_sum, mut overlap) = (0.0f64, 0.0f64, 0usize);
+        let inv_s2 = 1.0 / (opt.uv_scale * opt.uv_scale);
+        for (i, uv) in self.rendered_uv.iter().enumerate() {
+            let p = o.prob[i] as f64;
+            let r = if uv.is_some() { 1.0 } else { 0.0 };
+            inter += p * r;
+            union += p + r - p * r;
+            if !o.visible[i] {
+                continue;
+            }
+            match uv {
+                Some(uv) => {
+                    let dm = o.mu[i] as f64 - uv[0];
+                    let dn = wrap(o.nu[i] as f64 - uv[1]);
+                    let d2 = dm * dm + dn * dn;
+                    let x = d2 * inv_s2;
+                    uv_sum += x / (1.0 + x);
+                    sq_sum += d2;
+                    overlap += 1;
+                }
+                None => uv_sum += 1.0,
+            }
+        }
+        let mask_iou = if union > 0.0 { inter / union } else { 0.0 };
+        let uv_cost = if o.count > 0 {
+            uv_sum / o.count as f64
+        } else {
+            1.0
+        };
+        let prior_deg = self
+            .prior
+            .map(|p| p.angle_deg(&pose.rotation, self.scene.side));
+        let prior_term = match (self.prior, prior_deg) {
+            (Some(p), Some(a)) => opt.prior_weight * 0.5 * (a / p.spread_deg).powi(2),
+            _ => 0.0,
+        };
+        let data_cost = opt.mask_weight * (1.0 - mask_iou) + opt.uv_weight * uv_cost;
+        Score {
+            cost: data_cost + prior_term,
+            data_cost,
+            mask_iou,
+            uv_cost,
+            uv_rms: if overlap > 0 {
+                (sq_sum / overlap as f64).sqrt()
+            } else {
+                f64::NAN
+            },
+            overlap,
+            rendered: self.mapped.len(),
+            prior_deg,
+        }
+    }
+}
+
+/// A ν difference folded into [−½, ½) (ν is periodic).
+#[inline]
+pub(crate) fn wrap(d: f64) -> f64 {
+    d - (d + 0.5).floor()
+}

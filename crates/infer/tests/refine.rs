@@ -1,0 +1,313 @@
+//! Render-and-compare refinement and hypothesis selection on synthetic renders with a known pose
+//! (issue 9's required tests): the render of the mapped mesh stands in for the network's output.
+
+mod refine_common;
+
+use incusreg_infer::UvInverter;
+use incusreg_infer::hypotheses::{CorrespondenceView, HypothesisSource, mirror_pose};
+use incusreg_infer::prior::ViewingPrior;
+use incusreg_infer::refine::{
+    Mode, RefineInputs, RefineOptions, SelectOptions, refine_pose, select_and_refine,
+};
+use incusreg_infer::score::{Observation, ScoreOptions, Scorer};
+use nalgebra::{Point2, Point3, Vector3};
+use refine_common::{errors, fixture, perturb};
+
+#[test]
+fn the_truth_scores_perfectly_and_worse_poses_score_worse() {
+    let fx = fixture();
+    let obs = Observation::from_network_output(&fx.output, 64, 0.5, None).unwrap();
+    assert!(
+        obs.count > 300,
+        "{}: only {} visible pixels",
+        fx.name,
+        obs.count
+    );
+    let mut sc = Scorer::new(
+        &fx.scene,
+        &obs,
+        &fx.camera,
+        &fx.crop,
+        None,
+        ScoreOptions::default(),
+    )
+    .unwrap();
+    let s = sc.score(&fx.truth).unwrap();
+    assert!(
+        s.mask_iou > 0.999 && s.uv_rms < 1e-5 && s.cost < 1e-3,
+        "{}: {s:?}",
+        fx.name
+    );
+    let c = fx.scene.region_centroid();
+    let mut last = s.cost;
+    for deg in [2.0, 5.0, 10.0] {
+        let p = perturb(
+            &fx.truth,
+            &c,
+            Vector3::new(1.0, 1.0, 0.0),
+            deg,
+            Vector3::zeros(),
+        );
+        let s = sc.score(&p).unwrap();
+        assert!(s.cost > last, "{deg}°: cost {} not above {last}", s.cost);
+        last = s.cost;
+    }
+}
+
+#[test]
+fn refinement_returns_from_a_15_degree_2_mm_start() {
+    let fx = fixture();
+    let obs = Observation::from_network_output(&fx.output, 64, 0.5, None).unwrap();
+    let mut sc = Scorer::new(
+        &fx.scene,
+        &obs,
+        &fx.camera,
+        &fx.crop,
+        None,
+        ScoreOptions::default(),
+    )
+    .unwrap();
+    let c = fx.scene.region_centroid();
+    let starts = [
+        (Vector3::new(1.0, 0.0, 0.0), Vector3::new(2.0, 0.0, 0.0)),
+        (Vector3::new(0.0, 1.0, 0.0), Vector3::new(0.0, -2.0, 0.0)),
+        (
+            Vector3::new(1.0, -1.0, 0.5),
+            Vector3::new(1.2, 1.2, 1.0).normalize() * 2.0,
+        ),
+        (
+            Vector3::new(0.3, 0.2, 1.0),
+            Vector3::new(-1.0, 0.5, -1.5).normalize() * 2.0,
+        ),
+    ];
+    for (axis, shift) in starts {
+        let start = perturb(&fx.truth, &c, axis, 15.0, shift);
+        let (r0, d0) = errors(&start, &fx.truth, &c);
+        assert!((r0 - 15.0).abs() < 1e-6 && (d0.norm() - 2.0).abs() < 1e-6);
+        let out = refine_pose(&mut sc, &start, &RefineOptions::default()).unwrap();
+        let (rot, d) = errors(&out.pose, &fx.truth, &c);
+        eprintln!(
+            "{}: axis {axis:?} shift {shift:?} → {rot:.4}°, Δ at centroid {:.4} {:.4} {:.4} mm ({} steps, IoU {:.4})",
+            fx.name, d.x, d.y, d.z, out.iterations, out.score.mask_iou
+        );
+        assert!(rot < 1.0, "rotation error {rot}° from axis {axis:?}");
+        assert!(
+            d.norm() < 0.1,
+            "translation error {d:?} mm from axis {axis:?}"
+        );
+    }
+}
+
+#[test]
+fn the_mirror_ambiguous_hypothesis_is_rejected_by_its_contour() {
+    let fx = fixture();
+    let obs = Observation::from_network_output(&fx.output, 64, 0.5, None).unwrap();
+    let mut sc = Scorer::new(
+        &fx.scene,
+        &obs,
+        &fx.camera,
+        &fx.crop,
+        None,
+        ScoreOptions::default(),
+    )
+    .unwrap();
+    let points: Vec<Vector3<f64>> = fx
+        .mesh
+        .vertices
+        .iter()
+        .zip(&fx.map.latitude)
+        .filter(|(_, l)| l.is_some())
+        .map(|(v, _)| Vector3::from(*v))
+        .collect();
+    let mirror = mirror_pose(&fx.truth, &points);
+    let c = fx.scene.region_centroid();
+    let (rot, d) = errors(&mirror, &fx.truth, &c);
+    // A genuine ambiguity: far in rotation, same place.
+    assert!(rot > 20.0 && d.norm() < 1e-6, "mirror {rot}° {d:?}");
+    let st = sc.score(&fx.truth).unwrap();
+    let sm = sc.score(&mirror).unwrap();
+    eprintln!(
+        "{}: mirror {rot:.1}° away, IoU {:.3} vs {:.3}, cost {:.3} vs {:.3}",
+        fx.name, sm.mask_iou, st.mask_iou, sm.cost, st.cost
+    );
+    assert!(
+        sm.mask_iou < st.mask_iou - 0.05,
+        "the mirror's contour agrees: {sm:?}"
+    );
+    // Offered both (the truth slightly off): scoring alone already picks the true one, and after
+    // refinement the answer is the truth, not the mirror.
+    let near = perturb(
+        &fx.truth,
+        &c,
+        Vector3::new(0.0, 1.0, 0.0),
+        2.0,
+        Vector3::new(0.05, 0.0, 0.0),
+    );
+    let candidates = [mirror, near];
+    for refine_top in [0, 2] {
+        let opts = SelectOptions {
+            refine_top,
+            hypotheses: incusreg_infer::hypotheses::HypothesisOptions {
+                mirrors: false,
+                prior_pose: false,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let res = select_and_refine(&RefineInputs {
+            scene: &fx.scene,
+            crop: &fx.crop,
+            network_output: &fx.output,
+            allowed: None,
+            camera: &fx.camera,
+            correspondences: None,
+            candidates: &candidates,
+            prior: None,
+            options: &opts,
+        })
+        .unwrap()
+        .unwrap();
+        let (rot, _) = errors(&res.pose, &fx.truth, &c);
+        let (from_mirror, _) = errors(&res.pose, &mirror, &c);
+        eprintln!(
+            "refine_top {refine_top}: winner {}, {rot:.4}° from the truth, margin {:.3}",
+            res.source.name(),
+            res.margin
+        );
+        if refine_top == 0 {
+            assert_eq!(
+                res.source,
+                HypothesisSource::Candidate(1),
+                "{:?}",
+                res.hypotheses
+            );
+            assert!(res.margin > 0.05 && !res.flagged, "margin {}", res.margin);
+        } else {
+            assert!(
+                rot < 1.0 && from_mirror > 10.0,
+                "{rot}° from the truth, {from_mirror}° from the mirror"
+            );
+        }
+    }
+}
+
+/// Correspondences of a perfect network output through the pipeline's own inverter.
+fn correspondences(fx: &refine_common::Fixture) -> (Vec<Point2<f64>>, Vec<Point3<f64>>, Vec<u32>) {
+    let inv = UvInverter::new(&fx.map, &fx.mesh.triangles, 0.01).unwrap();
+    let plane = 64 * 64;
+    let (mut img, mut obj, mut pix) = (Vec::new(), Vec::new(), Vec::new());
+    for p in 0..plane {
+        if fx.output[p] <= 0.5 {
+            continue;
+        }
+        let Some(h) = inv.locate(fx.output[plane + p] as f64, fx.output[2 * plane + p] as f64)
+        else {
+            continue;
+        };
+        let q = h.point(&fx.mesh.vertices);
+        let (x, y) = fx.crop.pixel_to_frame((p % 64) as f64, (p / 64) as f64);
+        img.push(Point2::new(x, y));
+        obj.push(Point3::new(q[0], q[1], q[2]));
+        pix.push(p as u32);
+    }
+    (img, obj, pix)
+}
+
+#[test]
+fn selection_from_generated_hypotheses_finds_the_truth_and_reports_its_margin() {
+    let fx = fixture();
+    let (img, obj, pix) = correspondences(&fx);
+    assert!(img.len() > 200);
+    let prior = ViewingPrior::shared_cases();
+    let c = fx.scene.region_centroid();
+    // The pipeline's PnP answer, here its mirror partner: the other hypotheses must win.
+    let bad = mirror_pose(&fx.truth, &obj.iter().map(|p| p.coords).collect::<Vec<_>>());
+    for mode in [Mode::Fast, Mode::Thorough] {
+        let opts = SelectOptions {
+            mode,
+            ..Default::default()
+        };
+        let res = select_and_refine(&RefineInputs {
+            scene: &fx.scene,
+            crop: &fx.crop,
+            network_output: &fx.output,
+            allowed: None,
+            camera: &fx.camera,
+            correspondences: Some(CorrespondenceView {
+                image: &img,
+                object: &obj,
+                pixel: &pix,
+            }),
+            candidates: &[bad],
+            prior: Some(&prior),
+            options: &opts,
+        })
+        .unwrap()
+        .unwrap();
+        let (rot, d) = errors(&res.pose, &fx.truth, &c);
+        eprintln!(
+            "{} {mode:?}: winner {} ({} hypotheses, {} renders), {rot:.4}°, {:.4} mm, cost {:.4}, runner-up {:?}, margin {:.3}",
+            fx.name,
+            res.source.name(),
+            res.hypotheses.len(),
+            res.renders,
+            d.norm(),
+            res.score.cost,
+            res.runner_up_score,
+            res.margin
+        );
+        assert!(
+            res.hypotheses
+                .iter()
+                .any(|h| matches!(h.source, HypothesisSource::Mirror { .. }))
+        );
+        assert!(
+            res.hypotheses
+                .iter()
+                .any(|h| h.source == HypothesisSource::Prior)
+        );
+        assert!(rot < 1.0 && d.norm() < 0.1, "{rot}° {d:?}");
+        assert_ne!(res.source, HypothesisSource::Candidate(0));
+        // Every hypothesis that converged elsewhere is a runner-up; when all agree there is none.
+        assert!(!res.flagged, "margin {}", res.margin);
+    }
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let fx = fixture();
+    assert!(Observation::from_network_output(&fx.output[1..], 64, 0.5, None).is_err());
+    let mut nan = fx.output.clone();
+    nan[5] = f32::NAN;
+    assert!(Observation::from_network_output(&nan, 64, 0.5, None).is_err());
+    let obs = Observation::from_network_output(&fx.output, 64, 0.5, None).unwrap();
+    let mut crop = fx.crop;
+    crop.size = 32;
+    assert!(
+        Scorer::new(
+            &fx.scene,
+            &obs,
+            &fx.camera,
+            &crop,
+            None,
+            ScoreOptions::default()
+        )
+        .is_err()
+    );
+    // An empty network output: no pose, no error.
+    let empty = vec![0f32; 3 * 64 * 64];
+    let opts = SelectOptions::default();
+    let r = select_and_refine(&RefineInputs {
+        scene: &fx.scene,
+        crop: &fx.crop,
+        network_output: &empty,
+        allowed: None,
+        camera: &fx.camera,
+        correspondences: None,
+        candidates: &[fx.truth],
+        prior: None,
+        options: &opts,
+    })
+    .unwrap();
+    assert!(r.is_none());
+}

@@ -1,0 +1,204 @@
+//! The synthetic fixture of the refinement tests and benchmark: a mapped ossicles mesh rendered at
+//! a known pose into the zoomed crop, the render standing in for the network's output.
+//!
+//! With the shared data: case 5997's mesh (+ its facial nerve and chorda as occluders) at its
+//! ground-truth pose, mapped by `incusreg_geodesic` on the authors' v2 incus patch (vertices with
+//! latitude ≥ 0 in coordmap/ossiclesCoordinateMapping_v2.json, poles 2315 / 1084). Without it:
+//! the procedural phantom mapped on a 3 mm geodesic disk, at a pose of the same geometry.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use incusreg_geodesic::{Region, coordinate_map};
+use incusreg_infer::score::{MappedScene, crop_camera};
+use incusreg_infer::{AtlasMap, BBox, Crop};
+use incusreg_mesh::{Mesh, read_mesh};
+use incusreg_pnp::{Intrinsics, Pose};
+use incusreg_render::SceneMesh;
+use incusreg_render::coordmap::render_coordinate_map;
+use nalgebra::{Rotation3, Vector3};
+
+pub struct Fixture {
+    pub name: &'static str,
+    pub mesh: Mesh,
+    pub map: AtlasMap,
+    pub occluders: Vec<Mesh>,
+    pub scene: MappedScene,
+    pub truth: Pose,
+    pub camera: Intrinsics,
+    pub crop: Crop,
+    /// The rendered (visibility, μ, ν) planes, `[3, S, S]`.
+    pub output: Vec<f32>,
+}
+
+/// The shared data folder, unless absent or `INCUSREG_TEST_PHANTOM` is set (to exercise the
+/// phantom path that runs where the data is not).
+pub fn shared_data() -> Option<PathBuf> {
+    if std::env::var_os("INCUSREG_TEST_PHANTOM").is_some() {
+        return None;
+    }
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles");
+    p.join("cases/5997/ossicles.obj").exists().then_some(p)
+}
+
+fn v2_patch(root: &Path) -> Vec<u32> {
+    let text = std::fs::read(root.join("coordmap/ossiclesCoordinateMapping_v2.json")).unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&text).unwrap();
+    j["latitude"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.as_f64().unwrap() >= 0.0)
+        .map(|(i, _)| i as u32)
+        .collect()
+}
+
+fn to_atlas(m: incusreg_geodesic::CoordinateMap) -> AtlasMap {
+    AtlasMap {
+        north: m.north,
+        south: m.south,
+        latitude: m.latitude,
+        longitude: m.longitude,
+    }
+}
+
+/// Render the fixture's (visibility, μ, ν) planes at `pose` into `crop`.
+pub fn render_output(
+    mesh: &Mesh,
+    map: &AtlasMap,
+    occluders: &[Mesh],
+    pose: &Pose,
+    camera: &Intrinsics,
+    crop: &Crop,
+) -> Vec<f32> {
+    let kc = crop_camera(camera, crop);
+    let mut scene = vec![SceneMesh::new(mesh, *pose)];
+    scene.extend(occluders.iter().map(|m| SceneMesh::new(m, *pose)));
+    let lat: Vec<f64> = map.latitude.iter().map(|x| x.unwrap_or(f64::NAN)).collect();
+    let lon: Vec<f64> = map
+        .longitude
+        .iter()
+        .map(|x| x.unwrap_or(f64::NAN))
+        .collect();
+    let img = render_coordinate_map(&scene, 0, &lat, &lon, &kc, None).unwrap();
+    let plane = crop.size * crop.size;
+    let mut out = vec![0f32; 3 * plane];
+    for i in 0..plane {
+        if img.mask[i] {
+            out[i] = 1.0;
+            out[plane + i] = img.mu[i];
+            out[2 * plane + i] = img.nu[i];
+        }
+    }
+    out
+}
+
+/// The contract's crop (scale 1.5, 64 px) around the projected bbox of the mapped region.
+pub fn crop_around(mesh: &Mesh, map: &AtlasMap, pose: &Pose, camera: &Intrinsics) -> Crop {
+    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+    for (v, lat) in mesh.vertices.iter().zip(&map.latitude) {
+        if lat.is_none() {
+            continue;
+        }
+        let c = pose.rotation * Vector3::from(*v) + pose.translation;
+        let (u, w) = (
+            camera.fx * c.x / c.z + camera.cx,
+            camera.fy * c.y / c.z + camera.cy,
+        );
+        lo = [lo[0].min(u), lo[1].min(w)];
+        hi = [hi[0].max(u), hi[1].max(w)];
+    }
+    let bbox = BBox::new(lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]).unwrap();
+    Crop::from_bbox(&bbox, 1.5, 64)
+}
+
+pub fn fixture() -> Fixture {
+    let camera = Intrinsics::new(50_000.0, 50_000.0, 960.0, 540.0, 1920, 1080).unwrap();
+    let (name, mesh, map, occluders, truth) = match shared_data() {
+        Some(root) => {
+            let case = root.join("cases/5997");
+            let mesh = read_mesh(case.join("ossicles.obj")).unwrap();
+            let map = coordinate_map(
+                &mesh,
+                Some(2315),
+                Some(1084),
+                &Region::Vertices(v2_patch(&root)),
+            )
+            .unwrap();
+            let occluders = ["facial_nerve.obj", "chorda.obj"]
+                .map(|f| read_mesh(case.join(f)).unwrap())
+                .to_vec();
+            let truth = Pose::read_text(case.join("gt_cam_T_obj.txt")).unwrap();
+            ("case 5997", mesh, to_atlas(map), occluders, truth)
+        }
+        None => {
+            eprintln!("shared data absent (../shared/data/ossicles): using the ossicles phantom");
+            let mesh = incusreg_mesh::shapes::ossicles_phantom();
+            // The incus body's −z side faces the camera at this pose; map a disk on it.
+            let centre = nearest_vertex(&mesh, [0.0, 0.0, -1.3]);
+            let map = coordinate_map(
+                &mesh,
+                None,
+                None,
+                &Region::Disk {
+                    centre,
+                    radius: 3.0,
+                },
+            )
+            .unwrap();
+            let truth = Pose::new(
+                Rotation3::from_euler_angles(0.2, -0.15, 0.1),
+                Vector3::new(0.5, -0.3, 420.0),
+            );
+            ("phantom", mesh, to_atlas(map), Vec::new(), truth)
+        }
+    };
+    let mut scene = MappedScene::new(&mesh.vertices, &mesh.triangles, &map).unwrap();
+    for o in &occluders {
+        scene = scene.with_occluder(&o.vertices, &o.triangles).unwrap();
+    }
+    let crop = crop_around(&mesh, &map, &truth, &camera);
+    let output = render_output(&mesh, &map, &occluders, &truth, &camera, &crop);
+    Fixture {
+        name,
+        mesh,
+        map,
+        occluders,
+        scene,
+        truth,
+        camera,
+        crop,
+        output,
+    }
+}
+
+fn nearest_vertex(mesh: &Mesh, p: [f64; 3]) -> u32 {
+    let d = |v: &[f64; 3]| (0..3).map(|k| (v[k] - p[k]).powi(2)).sum::<f64>();
+    (0..mesh.vertices.len())
+        .min_by(|&a, &b| d(&mesh.vertices[a]).total_cmp(&d(&mesh.vertices[b])))
+        .unwrap() as u32
+}
+
+/// `pose` rotated by `deg` about `axis` through the mapped region's centroid and shifted by `shift` mm
+/// (camera frame).
+pub fn perturb(
+    pose: &Pose,
+    centroid: &Vector3<f64>,
+    axis: Vector3<f64>,
+    deg: f64,
+    shift: Vector3<f64>,
+) -> Pose {
+    let q = Rotation3::new(axis.normalize() * deg.to_radians());
+    let c = pose.rotation * centroid + pose.translation;
+    Pose::new(q * pose.rotation, q * (pose.translation - c) + c + shift)
+}
+
+/// Rotation error (degrees) and translation error at the mapped region's centroid (mm, camera frame).
+pub fn errors(est: &Pose, truth: &Pose, centroid: &Vector3<f64>) -> (f64, Vector3<f64>) {
+    let rot = incusreg_infer::prior::rotation_angle(&est.rotation, &truth.rotation).to_degrees();
+    let d = (est.rotation * centroid + est.translation)
+        - (truth.rotation * centroid + truth.translation);
+    (rot, d)
+}

@@ -1,0 +1,245 @@
+//! Bindings of incusreg-infer: `Estimator` (frame → pose) and `coordmap_id`.
+
+use std::path::PathBuf;
+
+use incusreg_infer::{
+    AtlasMap, BBox, Estimator as CoreEstimator, EstimatorOptions, Hint, InferError, Mask,
+    ModelSource, Patient, RgbImage, SessionOptions,
+};
+use incusreg_mesh::Mesh;
+use incusreg_pnp::Intrinsics;
+use numpy::{
+    AllowTypeChange, IntoPyArray, PyArrayLike2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3,
+    PyReadonlyArrayDyn,
+};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+
+use crate::convert;
+
+fn to_py(e: InferError) -> PyErr {
+    if e.is_input() {
+        PyValueError::new_err(e.to_string())
+    } else {
+        PyRuntimeError::new_err(e.to_string())
+    }
+}
+
+/// `json.loads` of the core's JSON text: the dict has exactly the fields of the CLI's JSON.
+fn json_to_py(py: Python<'_>, text: String) -> PyResult<Py<PyAny>> {
+    Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
+}
+
+/// The frame → pose estimator: the coordinate-map network, the locator (loaded on first use) and
+/// the atlas map, loaded once and reused.
+#[pyclass(module = "incusreg._incusreg")]
+struct Estimator {
+    core: CoreEstimator,
+    /// The last mesh prepared (vertices, triangles) and its index, reused while they repeat.
+    patient: Option<Patient>,
+}
+
+#[pymethods]
+impl Estimator {
+    /// `model` / `locator` / `map`: paths overriding the built-in coordinate-map network, locator
+    /// network and atlas map; `threads`: ONNX Runtime threads per operator.
+    #[new]
+    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01))]
+    fn new(
+        py: Python<'_>,
+        model: Option<PathBuf>,
+        locator: Option<PathBuf>,
+        map: Option<PathBuf>,
+        threads: Option<usize>,
+        mask_threshold: f32,
+        uv_tolerance: f64,
+    ) -> PyResult<Self> {
+        if !(0.0..1.0).contains(&mask_threshold) {
+            return Err(PyValueError::new_err(format!(
+                "mask_threshold {mask_threshold} must lie in [0, 1)"
+            )));
+        }
+        if !(uv_tolerance.is_finite() && uv_tolerance >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "uv_tolerance {uv_tolerance} must be finite and ≥ 0"
+            )));
+        }
+        // The running interpreter's environment holds the onnxruntime wheel's library.
+        let prefix: String = py.import("sys")?.getattr("prefix")?.extract()?;
+        let coordmap = match model {
+            Some(p) => ModelSource::File(p),
+            None => CoreEstimator::builtin_coordmap().map_err(to_py)?,
+        };
+        let map = match map {
+            Some(p) => (AtlasMap::read(&p).map_err(to_py)?, p.display().to_string()),
+            None => CoreEstimator::builtin_map().map_err(to_py)?,
+        };
+        let options = EstimatorOptions {
+            session: SessionOptions {
+                intra_threads: threads,
+                python_prefixes: vec![PathBuf::from(prefix)],
+            },
+            mask_threshold,
+            uv_tolerance,
+            ..EstimatorOptions::default()
+        };
+        let core = py
+            .detach(|| CoreEstimator::new(&coordmap, locator.map(ModelSource::File), map, options))
+            .map_err(to_py)?;
+        Ok(Estimator {
+            core,
+            patient: None,
+        })
+    }
+
+    /// Estimate the incus pose in `frame` ((H, W, 3) uint8 RGB) for the patient mesh (V, F) and
+    /// camera matrix K. `mask` ((H, W), nonzero = incus) or `bbox` (x, y, w, h) replace the locator.
+    /// Returns the fields of `incusreg pose`'s JSON entry, plus `image_points` / `object_points`
+    /// (the 2D–3D correspondences, (n, 2) and (n, 3)) and `inlier_mask`.
+    #[pyo3(signature = (frame, V, F, K, mask=None, bbox=None))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn estimate<'py>(
+        &mut self,
+        py: Python<'py>,
+        frame: PyReadonlyArray3<'py, u8>,
+        V: PyArrayLike2<'py, f64, AllowTypeChange>,
+        F: PyArrayLike2<'py, i64, AllowTypeChange>,
+        K: PyReadonlyArray2<'py, f64>,
+        mask: Option<PyReadonlyArrayDyn<'py, u8>>,
+        bbox: Option<(f64, f64, f64, f64)>,
+    ) -> PyResult<Py<PyAny>> {
+        let f = frame.as_array();
+        let (h, w, c) = f.dim();
+        if c != 3 {
+            return Err(PyValueError::new_err(format!(
+                "frame must have shape (H, W, 3), got {:?}",
+                f.shape()
+            )));
+        }
+        let img = RgbImage::from_raw(w as u32, h as u32, f.iter().copied().collect())
+            .ok_or_else(|| PyValueError::new_err("frame size overflow"))?;
+        let k = Intrinsics::from_matrix(&convert::matrix3("K", K)?, w as u32, h as u32)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let vertices = convert::points3("V", V)?;
+        let triangles = convert::triangles(F)?;
+        let user_mask = match mask {
+            Some(m) => {
+                let m = m.as_array();
+                if m.shape() != [h, w] {
+                    return Err(PyValueError::new_err(format!(
+                        "mask must have the frame's shape ({h}, {w}), got {:?}",
+                        m.shape()
+                    )));
+                }
+                Some(Mask {
+                    width: w,
+                    height: h,
+                    data: m.iter().map(|&x| x != 0).collect(),
+                })
+            }
+            None => None,
+        };
+        let bbox = bbox
+            .map(|(x, y, bw, bh)| BBox::new(x, y, bw, bh))
+            .transpose()
+            .map_err(to_py)?;
+        let reuse = self
+            .patient
+            .as_ref()
+            .is_some_and(|p| p.vertices == vertices && p.triangles == triangles);
+        if !reuse {
+            let mesh = Mesh::new(vertices, triangles)
+                .map_err(|e| PyValueError::new_err(format!("mesh: {e}")))?;
+            self.patient = Some(self.core.prepare(&mesh, "mesh").map_err(to_py)?);
+        }
+        let patient = self.patient.as_ref().expect("prepared above");
+        let core = &mut self.core;
+        let est = py
+            .detach(|| {
+                let hint = match (&user_mask, bbox) {
+                    (Some(m), _) => Hint::Mask(m),
+                    (None, Some(b)) => Hint::BBox(b),
+                    (None, None) => Hint::Locate,
+                };
+                core.estimate(&img, patient, &k, hint)
+            })
+            .map_err(to_py)?;
+        let out = json_to_py(py, est.to_json().to_string())?;
+        let d = out.bind(py);
+        let c = &est.correspondences;
+        let img_pts: Vec<Vec<f64>> = c.image.iter().map(|p| vec![p.x, p.y]).collect();
+        let obj_pts: Vec<[f64; 3]> = c.object.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let img_arr = if img_pts.is_empty() {
+            numpy::PyArray2::<f64>::zeros(py, [0, 2], false)
+        } else {
+            numpy::PyArray2::from_vec2(py, &img_pts).expect("rows of 2")
+        };
+        d.set_item("image_points", img_arr)?;
+        d.set_item("object_points", convert::points3_array(py, &obj_pts))?;
+        let inliers: Vec<bool> = match &est.outcome {
+            Ok(r) => r.inliers.clone(),
+            Err(_) => vec![false; c.image.len()],
+        };
+        d.set_item("inlier_mask", inliers.into_pyarray(py))?;
+        Ok(out)
+    }
+
+    /// Run the coordinate-map network on a normalised (N, 3, S, S) float32 batch; returns
+    /// (N, 3, S, S) (visibility, μ, ν).
+    fn run_coordmap<'py>(
+        &mut self,
+        py: Python<'py>,
+        x: PyReadonlyArrayDyn<'py, f32>,
+    ) -> PyResult<Py<PyAny>> {
+        let a = x.as_array();
+        let s = self.core.coordmap_meta().input_width;
+        if a.ndim() != 4 || a.shape()[1..] != [3, s, s] {
+            return Err(PyValueError::new_err(format!(
+                "input must have shape (N, 3, {s}, {s}), got {:?}",
+                a.shape()
+            )));
+        }
+        let n = a.shape()[0];
+        let data: Vec<f32> = a.iter().copied().collect();
+        let core = &mut self.core;
+        let out = py.detach(|| core.run_coordmap(&data, n)).map_err(to_py)?;
+        Ok(out
+            .into_pyarray(py)
+            .reshape([n, 3, s, s])?
+            .into_any()
+            .unbind())
+    }
+
+    /// The coordinate-map model's `incusreg.*` metadata as a dict.
+    #[getter]
+    fn metadata(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        json_to_py(py, self.core.coordmap_meta().to_json().to_string())
+    }
+}
+
+/// The identity hash of a coordinate map (docs/model_contract.md): FNV-1a 64 over north, south,
+/// the sorted region and the triangles, as 16 lowercase hex digits.
+#[pyfunction]
+#[allow(non_snake_case)]
+fn coordmap_id(
+    F: PyArrayLike2<'_, i64, AllowTypeChange>,
+    north: u32,
+    south: u32,
+    region: Vec<i64>,
+) -> PyResult<String> {
+    let f = convert::triangles(F)?;
+    let region: Vec<u32> = region
+        .iter()
+        .map(|&v| {
+            u32::try_from(v)
+                .map_err(|_| PyValueError::new_err(format!("invalid region vertex {v}")))
+        })
+        .collect::<PyResult<_>>()?;
+    Ok(incusreg_infer::coordmap_id(&f, north, south, &region))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Estimator>()?;
+    m.add_function(wrap_pyfunction!(coordmap_id, m)?)?;
+    Ok(())
+}

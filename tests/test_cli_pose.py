@@ -1,0 +1,355 @@
+"""End-to-end tests of `incusreg pose` on a phantom with a known pose.
+
+The phantom is a sphere with its exact latitude/longitude map; its frame is ray-traced with
+colours that encode what a perfect coordinate-map network would output (red = visible, green = μ,
+blue = ν), and the "networks" are one-node ONNX models written here with the onnx helper API: an
+Identity coordmap (returns the crop itself) and a channel-max locator. So everything but the
+learned weights runs for real: decoding, locator, bbox, the contract's crop, (μ,ν) → 3D inversion
+with the seam and the pole, RANSAC PnP, the JSON, overlays and the bad-input paths.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from conftest import assert_one_line_error
+
+onnx = pytest.importorskip("onnx")
+from onnx import TensorProto, helper  # noqa: E402
+
+RADIUS = 1.5
+W, H = 640, 480
+K = np.array([[50_000.0, 0, 320.0], [0, 50_000.0, 240.0], [0, 0, 1]])
+
+
+def uv_sphere(rings: int = 24, segments: int = 48, radius: float = RADIUS):
+    """Vertices, triangles, latitude, longitude, north, south: μ = polar angle / π, ν = azimuth / 2π."""
+    v, lat, lon = [[0.0, 0.0, radius]], [0.0], [0.0]
+    for i in range(1, rings):
+        th = math.pi * i / rings
+        for j in range(segments):
+            ph = 2 * math.pi * j / segments
+            v.append([radius * math.sin(th) * math.cos(ph), radius * math.sin(th) * math.sin(ph), radius * math.cos(th)])
+            lat.append(i / rings)
+            lon.append(j / segments)
+    v.append([0.0, 0.0, -radius])
+    lat.append(1.0)
+    lon.append(0.0)
+    south = len(v) - 1
+
+    def ring(i, j):
+        return 1 + (i - 1) * segments + j % segments
+
+    f = []
+    for j in range(segments):
+        f.append([0, ring(1, j), ring(1, j + 1)])
+        f.append([south, ring(rings - 1, j + 1), ring(rings - 1, j)])
+    for i in range(1, rings - 1):
+        for j in range(segments):
+            f.append([ring(i, j), ring(i + 1, j), ring(i + 1, j + 1)])
+            f.append([ring(i, j), ring(i + 1, j + 1), ring(i, j + 1)])
+    return np.array(v), np.array(f, dtype=np.int64), lat, lon, 0, south
+
+
+def fnv1a64_id(F, north: int, south: int, region) -> str:
+    """The contract's coordmap_id, implemented independently of the Rust code."""
+    words = [north, south, len(region), *sorted(region), len(F), *np.asarray(F).ravel().tolist()]
+    h = 0xCBF29CE484222325
+    for w in words:
+        for b in int(w).to_bytes(4, "little"):
+            h ^= b
+            h = (h * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    return f"{h:016x}"
+
+
+def rotation(rx: float, ry: float, rz: float) -> np.ndarray:
+    """R = Rz Ry Rx (nalgebra's from_euler_angles(roll, pitch, yaw))."""
+    cx, sx, cy, sy, cz, sz = math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry), math.cos(rz), math.sin(rz)
+    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def coded_frame(R: np.ndarray, t: np.ndarray, k: np.ndarray = K, w: int = W, h: int = H) -> np.ndarray:
+    """Ray-trace the sphere at (R, t): (H, W, 3) uint8 with red = 255 on it, green = μ, blue = ν."""
+    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    d = np.stack([(cols - k[0, 2]) / k[0, 0], (rows - k[1, 2]) / k[1, 1], np.ones_like(cols)], axis=-1)
+    a = (d * d).sum(-1)
+    b = -2 * (d @ t)
+    c = t @ t - RADIUS**2
+    disc = b * b - 4 * a * c
+    hit = disc >= 0
+    s = (-b - np.sqrt(np.where(hit, disc, 0))) / (2 * a)
+    x = (d * s[..., None] - t) @ R  # Rᵀ (P − t), row-vector form
+    mu = np.arccos(np.clip(x[..., 2] / RADIUS, -1, 1)) / math.pi
+    nu = np.mod(np.arctan2(x[..., 1], x[..., 0]) / (2 * math.pi), 1.0)
+    img = np.zeros((h, w, 3), np.uint8)
+    img[..., 0] = np.where(hit, 255, 0)
+    img[..., 1] = np.where(hit, np.round(mu * 255), 0)
+    img[..., 2] = np.where(hit, np.round(nu * 255), 0)
+    return img
+
+
+def coordmap_model(size: int, crop_scale: float, coordmap_id: str, op: str = "Identity") -> onnx.ModelProto:
+    x = helper.make_tensor_value_info("image", TensorProto.FLOAT, ["N", 3, size, size])
+    y = helper.make_tensor_value_info("output", TensorProto.FLOAT, ["N", 3, size, size])
+    graph = helper.make_graph([helper.make_node(op, ["image"], ["output"])], "oracle", [x], [y])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    helper.set_model_props(
+        model,
+        {
+            "incusreg.kind": "coordmap",
+            "incusreg.input_size": f"{size},{size}",
+            "incusreg.normalize_mean": "0,0,0",
+            "incusreg.normalize_std": "1,1,1",
+            "incusreg.crop_scale": str(crop_scale),
+            "incusreg.coordmap_id": coordmap_id,
+            "incusreg.output_layout": "mask,mu,nu",
+            "incusreg.training_cases": "phantom",
+            "incusreg.version": "0.1.0",
+        },
+    )
+    return model
+
+
+def locator_model(w: int, h: int) -> onnx.ModelProto:
+    x = helper.make_tensor_value_info("image", TensorProto.FLOAT, ["N", 3, h, w])
+    y = helper.make_tensor_value_info("output", TensorProto.FLOAT, ["N", 1, h, w])
+    node = helper.make_node("ReduceMax", ["image"], ["output"], axes=[1], keepdims=1)
+    model = helper.make_model(helper.make_graph([node], "locator", [x], [y]), opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    helper.set_model_props(
+        model,
+        {
+            "incusreg.kind": "locator",
+            "incusreg.input_size": f"{w},{h}",
+            "incusreg.normalize_mean": "0,0,0",
+            "incusreg.normalize_std": "1,1,1",
+            "incusreg.output_layout": "mask",
+        },
+    )
+    return model
+
+
+def write_obj(path: Path, V, F) -> None:
+    lines = [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in V] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in F]
+    path.write_text("\n".join(lines) + "\n")
+
+
+TRUE_R = rotation(0.6, -0.3, 0.4)
+TRUE_T = np.array([0.3, -0.2, 400.0])
+
+
+class Phantom:
+    """Files of the phantom case in a temporary folder."""
+
+    def __init__(self, root: Path, cap: float | None = None):
+        V, F, lat, lon, north, south = uv_sphere()
+        if cap is not None:  # map only μ ≤ cap
+            lat = [m if m <= cap + 1e-9 else None for m in lat]
+            lon = [n if m is not None else None for n, m in zip(lon, lat)]
+        self.V, self.F = V, F
+        region = [i for i, m in enumerate(lat) if m is not None]
+        self.id = fnv1a64_id(F, north, south, region)
+        self.mesh = root / "sphere.obj"
+        write_obj(self.mesh, V, F)
+        self.map = root / "map.json"
+        self.map.write_text(json.dumps({"north": north, "south": south, "latitude": lat, "longitude": lon, "meridian": []}))
+        self.model = root / "coordmap.onnx"
+        onnx.save(coordmap_model(64, 1.3, self.id), self.model)
+        self.locator = root / "locator.onnx"
+        onnx.save(locator_model(64, 48), self.locator)
+        self.camera = root / "camera.json"
+        self.camera.write_text(json.dumps({"fx": 50000.0, "fy": 50000.0, "cx": 320.0, "cy": 240.0, "width": W, "height": H}))
+        self.image = coded_frame(TRUE_R, TRUE_T)
+        self.frame = root / "frame.png"
+        Image.fromarray(self.image).save(self.frame)
+        self.root = root
+
+    def args(self, *frames, locator: bool = True):
+        a = [*(frames or [self.frame]), "--mesh", self.mesh, "--camera", self.camera, "--model", self.model, "--map", self.map]
+        return a + (["--locator", self.locator] if locator else [])
+
+
+def rotation_error_deg(Ra, Rb) -> float:
+    c = (np.trace(np.asarray(Ra).T @ np.asarray(Rb)) - 1) / 2
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+def assert_close_to_truth(entry: dict) -> None:
+    assert entry["found"], entry
+    R = np.array(entry["cam_R_m2c"]).reshape(3, 3)
+    t = np.array(entry["cam_t_m2c"])
+    assert rotation_error_deg(R, TRUE_R) < 0.5
+    # The sphere's centre is the object origin, so t is its camera-frame position.
+    assert abs(t[0] - TRUE_T[0]) < 0.01 and abs(t[1] - TRUE_T[1]) < 0.01, t
+    # Depth at f = 50,000 px and 400 mm shows only through the image scale (≈ 0.1 % per 0.4 mm).
+    assert abs(t[2] - TRUE_T[2]) < 2.0, t
+    assert entry["inliers"] > 0.8 * entry["correspondences"] > 500
+    assert entry["reprojection_rmse_px"] < 3.0
+    assert entry["std_rot_deg"] > 0 and len(entry["std_t_mm"]) == 3
+    T = np.array(entry["cam_T_obj"])
+    assert np.allclose(T[:3, :3], R) and np.allclose(T[:3, 3], t) and np.allclose(T[3], [0, 0, 0, 1])
+
+
+@pytest.fixture()
+def phantom(tmp_path):
+    return Phantom(tmp_path)
+
+
+def run_pose(run_cli, *args):
+    proc = run_cli("pose", *args)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_pose_through_the_locator_recovers_the_known_pose(run_cli, phantom):
+    doc = run_pose(run_cli, *phantom.args())
+    (entry,) = doc["frames"]
+    assert entry["frame"] == str(phantom.frame)
+    assert entry["bbox_from"] == "locator"
+    assert_close_to_truth(entry)
+    # The disc of radius f r / z = 187.5 px around the projected centre (357.5, 215).
+    x, y, w, h = entry["bbox"]
+    assert abs(x + w / 2 - 357.5) < 10 and abs(y + h / 2 - 215) < 10 and abs(w - 375) < 20
+    assert set(entry["timings_ms"]) == {"decode", "locate", "unet", "correspond", "pnp", "total"}
+    t = entry["timings_ms"]
+    assert t["total"] >= t["locate"] + t["unet"] + t["correspond"] + t["pnp"] - 1e-6
+    assert doc["model"]["coordmap_id"] == phantom.id
+
+
+def test_pose_with_bbox_mask_overlay_and_output_file(run_cli, phantom, tmp_path):
+    out = tmp_path / "out.json"
+    overlay = tmp_path / "overlay.png"
+    proc = run_cli("pose", *phantom.args(locator=False), "--bbox", "170,27.5,375,375", "-o", out, "--overlay", overlay,
+                   "--trajectory", "0,0,0,0,0,3")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == ""
+    entry = json.loads(out.read_text())["frames"][0]
+    assert entry["bbox_from"] == "bbox" and entry["timings_ms"]["locate"] < 1.0
+    assert_close_to_truth(entry)
+    drawn = np.asarray(Image.open(overlay).convert("RGB"))
+    assert drawn.shape == (H, W, 3)
+    assert (drawn != phantom.image).any(axis=-1).sum() > 1000  # the registered mesh is drawn
+
+    mask = tmp_path / "mask.png"
+    Image.fromarray(np.where(phantom.image[..., 0] > 0, 255, 0).astype(np.uint8)).save(mask)
+    entry = run_pose(run_cli, *phantom.args(locator=False), "--mask", mask)["frames"][0]
+    assert entry["bbox_from"] == "mask"
+    assert_close_to_truth(entry)
+
+
+def test_sequence_keeps_going_past_bad_frames_and_smooths(run_cli, phantom, tmp_path):
+    bad = tmp_path / "bad.png"
+    bad.write_text("not an image")
+    black = tmp_path / "black.png"
+    Image.fromarray(np.zeros((H, W, 3), np.uint8)).save(black)
+    doc = run_pose(run_cli, *phantom.args(phantom.frame, bad, black, phantom.frame), "--smooth")
+    a, b, c, d = doc["frames"]
+    assert a["found"] and d["found"]
+    assert not b["found"] and "bad.png" in b["reason"]
+    assert not c["found"] and "locator found no incus" in c["reason"] and "cam_R_m2c" not in c
+    assert "raw_cam_R_m2c" in a and "raw_cam_t_m2c" in d
+    # Identical frames: the smoothed pose equals the raw one.
+    assert np.allclose(d["cam_R_m2c"], d["raw_cam_R_m2c"], atol=1e-9)
+    assert_close_to_truth(d)
+
+
+def test_single_frame_not_found_is_an_error_with_the_reason(run_cli, phantom, tmp_path):
+    black = tmp_path / "black.png"
+    Image.fromarray(np.zeros((H, W, 3), np.uint8)).save(black)
+    proc = run_cli("pose", *phantom.args(black))
+    assert_one_line_error(proc, 2, "locator found no incus")
+    assert json.loads(proc.stdout)["frames"][0]["found"] is False
+
+
+def _bad_inputs(phantom: Phantom, root: Path):
+    """(name, extra-args builder, mention) of every bad input the issue lists."""
+    notimg = root / "notimage.png"
+    notimg.write_text("plain text")
+    tiny = root / "tiny.png"
+    Image.fromarray(np.zeros((1, 1, 3), np.uint8)).save(tiny)
+    small = root / "small.png"
+    Image.fromarray(phantom.image[:240, :320]).save(small)
+    corrupt = root / "corrupt.onnx"
+    corrupt.write_bytes(b"\x08\x01garbage")
+    wrong_id = root / "wrong_id.onnx"
+    onnx.save(coordmap_model(64, 1.3, "0123456789abcdef"), wrong_id)
+    small_mesh = root / "small.obj"
+    Vs, Fs, *_ = uv_sphere(8, 10)
+    write_obj(small_mesh, Vs, Fs)
+    zero_f = root / "zero_f.json"
+    zero_f.write_text(json.dumps({"fx": 0.0, "fy": 0.0, "cx": 320.0, "cy": 240.0, "width": W, "height": H}))
+    empty_mask = root / "empty_mask.png"
+    Image.fromarray(np.zeros((H, W), np.uint8)).save(empty_mask)
+    base = [phantom.frame, "--mesh", phantom.mesh, "--camera", phantom.camera, "--map", phantom.map, "--locator", phantom.locator]
+    return [
+        ("not an image", [notimg, *base[1:], "--model", phantom.model], "notimage.png"),
+        ("1x1 frame", [tiny, *base[1:], "--model", phantom.model], "tiny.png"),
+        ("frame size differs from the camera", [small, *base[1:], "--model", phantom.model], "camera is for 640×480"),
+        ("missing model", [*base, "--model", root / "missing.onnx"], "missing.onnx"),
+        ("corrupt model", [*base, "--model", corrupt], "corrupt.onnx"),
+        ("coordmap id mismatch", [*base, "--model", wrong_id], "does not match the model"),
+        ("wrong vertex count", [phantom.frame, "--mesh", small_mesh, *base[2:], "--model", phantom.model], "atlas correspondence"),
+        ("zero focal length", [phantom.frame, "--mesh", phantom.mesh, "--camera", zero_f, *base[4:], "--model", phantom.model], "zero_f.json"),
+        ("empty mask", [*base, "--model", phantom.model, "--mask", empty_mask], "mask is empty"),
+        ("bad bbox", [*base, "--model", phantom.model, "--bbox", "1,2,3"], "--bbox"),
+        ("bad trajectory", [*base, "--model", phantom.model, "--trajectory", "1,2,3"], "--trajectory"),
+        ("missing mesh", [phantom.frame, "--mesh", root / "nope.obj", *base[2:], "--model", phantom.model], "nope.obj"),
+    ]
+
+
+def test_bad_input_is_a_one_line_error(run_cli, phantom, tmp_path):
+    for name, args, mention in _bad_inputs(phantom, tmp_path):
+        proc = run_cli("pose", *args)
+        try:
+            assert_one_line_error(proc, 2, mention)
+        except AssertionError as e:
+            raise AssertionError(f"{name}: {e}") from None
+
+
+def test_fewer_than_four_usable_correspondences(run_cli, tmp_path):
+    # The map covers only μ ≤ 0.5; the frame shows a "visible" square whose μ = 1 is outside it
+    # (on a background of μ = 1 too, so that its blurred edges stay outside as well).
+    ph = Phantom(tmp_path, cap=0.5)
+    img = np.zeros((H, W, 3), np.uint8)
+    img[..., 1] = 255
+    img[200:260, 300:360, 0] = 255
+    frame = tmp_path / "outside.png"
+    Image.fromarray(img).save(frame)
+    proc = run_cli("pose", *ph.args(frame, locator=False), "--bbox", "300,200,60,60")
+    assert_one_line_error(proc, 2, "only 0 usable correspondences")
+
+
+def test_missing_onnxruntime_is_a_one_line_error(run_cli, phantom):
+    import os
+
+    env = dict(os.environ, ORT_DYLIB_PATH="/nonexistent/libonnxruntime.so")
+    proc = run_cli("pose", *phantom.args(), env=env)
+    assert_one_line_error(proc, 1, "ORT_DYLIB_PATH")
+
+
+def test_no_builtin_model_says_how_to_pass_one(run_cli, phantom, repo_root):
+    if (repo_root / "models" / "coordmap.onnx").exists():
+        pytest.skip("this build has a built-in coordmap model")
+    proc = run_cli("pose", phantom.frame, "--mesh", phantom.mesh, "--camera", phantom.camera)
+    assert_one_line_error(proc, 2, "pass --model")
+
+
+def test_sequence_tracks_the_incus_between_frames(run_cli, phantom):
+    frames = [phantom.frame] * 3
+    doc = run_pose(run_cli, *phantom.args(*frames))
+    assert [f["bbox_from"] for f in doc["frames"]] == ["locator", "track", "track"]
+    for f in doc["frames"]:
+        assert_close_to_truth(f)
+    assert doc["frames"][1]["timings_ms"]["locate"] < 1.0
+    doc = run_pose(run_cli, *phantom.args(*frames), "--no-track")
+    assert [f["bbox_from"] for f in doc["frames"]] == ["locator"] * 3

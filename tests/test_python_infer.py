@@ -1,0 +1,126 @@
+"""The Python API of the inference crate: `incusreg.Estimator` and `incusreg.coordmap_id`.
+
+Uses the phantom of test_cli_pose (a sphere with its exact map, frames whose colours encode a
+perfect network's output, one-node ONNX "networks"), plus a network with real weights to compare
+ONNX Runtime from Rust with ONNX Runtime from Python on the same input.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import incusreg
+from test_cli_pose import K, Phantom, assert_close_to_truth, coordmap_model, fnv1a64_id, uv_sphere
+
+onnx = pytest.importorskip("onnx")
+ort = pytest.importorskip("onnxruntime")
+from onnx import TensorProto, helper, numpy_helper  # noqa: E402
+
+
+@pytest.fixture()
+def phantom(tmp_path):
+    return Phantom(tmp_path)
+
+
+@pytest.fixture()
+def estimator(phantom):
+    return incusreg.Estimator(model=str(phantom.model), locator=str(phantom.locator), map=str(phantom.map), threads=1)
+
+
+def test_coordmap_id_matches_an_independent_implementation():
+    V, F, lat, lon, north, south = uv_sphere(6, 8)
+    region = [0, 3, 1, 7, 2]
+    assert incusreg.coordmap_id(F, north, south, region) == fnv1a64_id(F, north, south, region)
+    assert incusreg.coordmap_id(F, north, south, region) != incusreg.coordmap_id(F[::-1], north, south, region)
+    with pytest.raises(ValueError):
+        incusreg.coordmap_id(F, north, south, [-1])
+
+
+def test_estimate_recovers_the_known_pose(estimator, phantom):
+    r = estimator.estimate(phantom.image, phantom.V, phantom.F, K)
+    assert_close_to_truth(r)
+    n = r["correspondences"]
+    assert r["image_points"].shape == (n, 2) and r["object_points"].shape == (n, 3)
+    assert r["inlier_mask"].shape == (n,) and r["inlier_mask"].sum() == r["inliers"]
+    # Every object point lies on the sphere's mesh (within its chord sag of r (1 − cos(π/48))).
+    radii = np.linalg.norm(r["object_points"], axis=1)
+    assert np.all(radii <= 1.5 + 1e-9) and np.all(radii > 1.5 * 0.99)
+    assert set(r["timings_ms"]) == {"locate", "unet", "correspond", "pnp", "total"}
+    assert estimator.metadata["coordmap_id"] == phantom.id
+
+
+def test_estimate_with_mask_or_bbox(estimator, phantom):
+    mask = (phantom.image[..., 0] > 0).astype(np.uint8)
+    r = estimator.estimate(phantom.image, phantom.V, phantom.F, K, mask=mask)
+    assert_close_to_truth(r)
+    assert r["timings_ms"]["locate"] < 50  # the mask's bbox, no network
+    r = estimator.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375))
+    assert_close_to_truth(r)
+    r = estimator.estimate(np.zeros_like(phantom.image), phantom.V, phantom.F, K)
+    assert r["found"] is False and "locator found no incus" in r["reason"]
+    assert r["image_points"].shape == (0, 2)
+
+
+def test_bad_input_raises_value_error(estimator, phantom, tmp_path):
+    with pytest.raises(ValueError, match="shape"):
+        estimator.estimate(phantom.image[..., :2], phantom.V, phantom.F, K)
+    with pytest.raises(ValueError, match="too small"):
+        estimator.estimate(phantom.image[:1, :1], phantom.V, phantom.F, K)
+    with pytest.raises(ValueError, match="focal"):
+        estimator.estimate(phantom.image, phantom.V, phantom.F, np.diag([0.0, 0.0, 1.0]))
+    Vs, Fs, *_ = uv_sphere(8, 10)
+    with pytest.raises(ValueError, match="atlas correspondence"):
+        estimator.estimate(phantom.image, Vs, Fs, K)
+    with pytest.raises(ValueError, match="mask must have"):
+        estimator.estimate(phantom.image, phantom.V, phantom.F, K, mask=np.ones((4, 4), np.uint8))
+    with pytest.raises(ValueError, match="missing.onnx"):
+        incusreg.Estimator(model=str(tmp_path / "missing.onnx"), map=str(phantom.map))
+
+
+def conv_sigmoid_model(size: int, coordmap_id: str, seed: int = 0) -> onnx.ModelProto:
+    """A coordmap-shaped network with real (random) weights: 3×3 conv, ReLU, 3×3 conv, sigmoid."""
+    rng = np.random.default_rng(seed)
+    w1 = numpy_helper.from_array(rng.normal(0, 0.3, (8, 3, 3, 3)).astype(np.float32), "w1")
+    b1 = numpy_helper.from_array(rng.normal(0, 0.1, 8).astype(np.float32), "b1")
+    w2 = numpy_helper.from_array(rng.normal(0, 0.3, (3, 8, 3, 3)).astype(np.float32), "w2")
+    b2 = numpy_helper.from_array(rng.normal(0, 0.1, 3).astype(np.float32), "b2")
+    nodes = [
+        helper.make_node("Conv", ["image", "w1", "b1"], ["h1"], pads=[1, 1, 1, 1]),
+        helper.make_node("Relu", ["h1"], ["h2"]),
+        helper.make_node("Conv", ["h2", "w2", "b2"], ["h3"], pads=[1, 1, 1, 1]),
+        helper.make_node("Sigmoid", ["h3"], ["output"]),
+    ]
+    base = coordmap_model(size, 1.5, coordmap_id)
+    x = helper.make_tensor_value_info("image", TensorProto.FLOAT, ["N", 3, size, size])
+    y = helper.make_tensor_value_info("output", TensorProto.FLOAT, ["N", 3, size, size])
+    graph = helper.make_graph(nodes, "convnet", [x], [y], initializer=[w1, b1, w2, b2])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    model.metadata_props.extend(base.metadata_props)
+    return model
+
+
+def _compare(estimator: incusreg.Estimator, model_path, size: int) -> float:
+    x = np.random.default_rng(1).normal(0, 1, (2, 3, size, size)).astype(np.float32)
+    ours = estimator.run_coordmap(x)
+    sess = ort.InferenceSession(str(model_path), providers=["CPUExecutionProvider"])
+    theirs = sess.run(["output"], {"image": x})[0]
+    assert ours.shape == theirs.shape == (2, 3, size, size)
+    return float(np.abs(ours - theirs).max())
+
+
+def test_rust_and_python_onnxruntime_agree(phantom, tmp_path):
+    path = tmp_path / "conv.onnx"
+    onnx.save(conv_sigmoid_model(64, phantom.id), path)
+    est = incusreg.Estimator(model=str(path), map=str(phantom.map))
+    assert _compare(est, path, 64) <= 1e-5
+
+
+def test_rust_and_python_onnxruntime_agree_on_the_shipped_model(repo_root):
+    model, amap = repo_root / "models" / "coordmap.onnx", repo_root / "models" / "atlas_map.json"
+    if not (model.exists() and amap.exists()):
+        pytest.skip("no trained model in models/ (models/coordmap.onnx + models/atlas_map.json)")
+    est = incusreg.Estimator(model=str(model), map=str(amap))
+    size = est.metadata["input_size"][0]
+    assert _compare(est, model, size) <= 1e-5
