@@ -5,6 +5,7 @@ mod case;
 mod error;
 pub mod evaluate;
 pub mod plot;
+pub mod report;
 pub mod reviews;
 pub mod stats;
 

@@ -6,11 +6,11 @@ use std::path::Path;
 use std::sync::Once;
 
 use plotters::coord::Shift;
-use plotters::data::Quartiles;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::EvalError;
+use crate::stats::quantile;
 
 /// The errors of one group of frames (e.g. "6108, real frame" or "synthetic views").
 #[derive(Debug, Clone, Default)]
@@ -88,10 +88,9 @@ fn draw_panel(
 ) -> Result<(), Box<dyn std::error::Error>> {
     let (title, unit) = PANELS[k];
     let finite = |s: &&[f64]| {
-        s.iter()
-            .copied()
-            .filter(|x| x.is_finite())
-            .collect::<Vec<_>>()
+        let mut v: Vec<f64> = s.iter().copied().filter(|x| x.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        v
     };
     let y_max = samples
         .iter()
@@ -104,23 +103,31 @@ fn draw_panel(
         .margin(12)
         .x_label_area_size(60)
         .y_label_area_size(56)
-        .build_cartesian_2d((0..n).into_segmented(), 0f32..y_max as f32)?;
+        .build_cartesian_2d(-0.5f64..n as f64 - 0.5, 0f64..y_max)?;
     chart
         .configure_mesh()
         .disable_x_mesh()
+        .light_line_style(TRANSPARENT)
+        .y_labels(8)
+        .x_labels(n)
         .y_desc(unit)
-        .x_label_formatter(&|v| match v {
-            SegmentValue::CenterOf(i) => {
-                groups.get(*i).map(|g| g.label.clone()).unwrap_or_default()
+        .x_label_formatter(&|v| {
+            let i = v.round();
+            if (v - i).abs() < 1e-6 && i >= 0.0 {
+                groups
+                    .get(i as usize)
+                    .map(|g| g.label.clone())
+                    .unwrap_or_default()
+            } else {
+                String::new()
             }
-            _ => String::new(),
         })
         .label_style(("sans-serif", 13))
         .draw()?;
-    let paper = PAPER_LEVELS[k] as f32;
+    let paper = PAPER_LEVELS[k];
     chart
         .draw_series(DashedLineSeries::new(
-            [(SegmentValue::Exact(0), paper), (SegmentValue::Last, paper)],
+            [(-0.5, paper), (n as f64 - 0.5, paper)],
             6,
             4,
             RED.stroke_width(2),
@@ -133,21 +140,46 @@ fn draw_panel(
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], RED.stroke_width(2)));
     for (i, s) in samples.iter().enumerate() {
         let v = finite(s);
+        let x = i as f64;
         if v.len() >= 2 {
-            let q = Quartiles::new(&v);
-            chart.draw_series(std::iter::once(
-                Boxplot::new_vertical(SegmentValue::CenterOf(i), &q)
-                    .width(36)
-                    .style(BLUE.stroke_width(2)),
-            ))?;
+            // Tukey's box: quartiles, whiskers to the furthest samples within 1.5 IQR.
+            let (q1, med, q3) = (quantile(&v, 0.25), quantile(&v, 0.5), quantile(&v, 0.75));
+            let iqr = q3 - q1;
+            let lo = v
+                .iter()
+                .copied()
+                .find(|&y| y >= q1 - 1.5 * iqr)
+                .unwrap_or(q1);
+            let hi = v
+                .iter()
+                .rev()
+                .copied()
+                .find(|&y| y <= q3 + 1.5 * iqr)
+                .unwrap_or(q3);
+            let half = 0.18;
+            let style = BLUE.stroke_width(2);
+            chart.draw_series([
+                PathElement::new(
+                    [
+                        (x - half, q1),
+                        (x + half, q1),
+                        (x + half, q3),
+                        (x - half, q3),
+                        (x - half, q1),
+                    ],
+                    style,
+                ),
+                PathElement::new([(x - half, med), (x + half, med)], BLUE.stroke_width(3)),
+                PathElement::new([(x, q3), (x, hi)], style),
+                PathElement::new([(x, q1), (x, lo)], style),
+                PathElement::new([(x - half / 2.0, hi), (x + half / 2.0, hi)], style),
+                PathElement::new([(x - half / 2.0, lo), (x + half / 2.0, lo)], style),
+            ])?;
         }
-        chart.draw_series(v.iter().map(|&y| {
-            Circle::new(
-                (SegmentValue::CenterOf(i), y as f32),
-                4,
-                BLACK.mix(0.6).filled(),
-            )
-        }))?;
+        chart.draw_series(
+            v.iter()
+                .map(|&y| Circle::new((x, y), 4, BLACK.mix(0.6).filled())),
+        )?;
     }
     chart
         .configure_series_labels()

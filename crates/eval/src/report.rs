@@ -1,0 +1,105 @@
+//! The evaluation report: per-frame rows, summaries of the real frames and of the re-views, a
+//! Markdown table and the box-plot groups.
+
+use serde_json::{Value, json};
+
+use crate::evaluate::{FrameReport, column, frame_json, summarise};
+use crate::{ErrorGroup, Summary};
+
+/// The whole report as JSON: `{"frames": [...], "summary": {"real": {...}, "views": {...}}}`.
+pub fn report_json(frames: &[FrameReport], meta: Value) -> Value {
+    let real: Vec<&FrameReport> = frames.iter().filter(|f| f.is_real()).collect();
+    let views: Vec<&FrameReport> = frames.iter().filter(|f| !f.is_real()).collect();
+    json!({
+        "meta": meta,
+        "frames": frames.iter().map(frame_json).collect::<Vec<_>>(),
+        "summary": {
+            "real": summarise(&real),
+            "views": if views.is_empty() { Value::Null } else { summarise(&views) },
+        },
+    })
+}
+
+fn fmt(x: Option<f64>, digits: usize) -> String {
+    match x {
+        Some(v) if v.is_finite() => format!("{v:.digits$}"),
+        _ => "–".into(),
+    }
+}
+
+fn median(frames: &[&FrameReport], name: &str) -> Option<f64> {
+    let v: Vec<f64> = frames.iter().filter_map(|f| column(f, name)).collect();
+    Summary::of(&v).map(|s| s.median)
+}
+
+/// A Markdown table: one row per case's real frame, one per case's re-views (medians), and the
+/// paper's levels for comparison.
+pub fn markdown_table(frames: &[FrameReport]) -> String {
+    let mut out = String::from(
+        "| case | frames | found | rotation (°) | x (mm) | y (mm) | depth (%) | ADD (mm) | facial nerve (mm) | mask IoU | \\|Δμ\\| | \\|Δν\\| |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut cases: Vec<&str> = frames.iter().map(|f| f.case.as_str()).collect();
+    cases.dedup();
+    for case in cases {
+        for real in [true, false] {
+            let group: Vec<&FrameReport> = frames
+                .iter()
+                .filter(|f| f.case == case && f.is_real() == real)
+                .collect();
+            if group.is_empty() {
+                continue;
+            }
+            let label = if real {
+                "real frame".to_string()
+            } else {
+                format!("{} views (median)", group.len())
+            };
+            let found = group.iter().filter(|f| f.estimate.is_some()).count();
+            let m = |name: &str, d: usize| fmt(median(&group, name), d);
+            out.push_str(&format!(
+                "| {case} | {label} | {found}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                group.len(),
+                m("rotation_deg", 1),
+                m("x_mm", 2),
+                m("y_mm", 2),
+                m("z_percent", 2),
+                m("add_mm", 2),
+                m("facial_nerve_mean_mm", 2),
+                m("mask_iou", 2),
+                m("mean_abs_dmu", 3),
+                m("mean_abs_dnu", 3),
+            ));
+        }
+    }
+    out.push_str(
+        "| Zhang et al. (paper) | 30 predicted masks | | < 25 | < 2 | < 3 | 0.55 | | | | | |\n",
+    );
+    out
+}
+
+/// Box-plot groups: each case's real frame, then all re-views together.
+pub fn error_groups(frames: &[FrameReport]) -> Vec<ErrorGroup> {
+    let to_group = |label: String, group: Vec<&FrameReport>| ErrorGroup {
+        label,
+        rotation_deg: group
+            .iter()
+            .filter_map(|f| column(f, "rotation_deg"))
+            .collect(),
+        x_mm: group.iter().filter_map(|f| column(f, "x_mm")).collect(),
+        y_mm: group.iter().filter_map(|f| column(f, "y_mm")).collect(),
+        z_percent: group
+            .iter()
+            .filter_map(|f| column(f, "z_percent"))
+            .collect(),
+    };
+    let mut groups = vec![to_group(
+        "real frames".into(),
+        frames.iter().filter(|f| f.is_real()).collect(),
+    )];
+    let views: Vec<&FrameReport> = frames.iter().filter(|f| !f.is_real()).collect();
+    if !views.is_empty() {
+        groups.push(to_group("re-views".into(), views));
+    }
+    groups
+}
