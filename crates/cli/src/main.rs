@@ -43,6 +43,8 @@ enum Command {
     Render(commands::render::Args),
     /// Evaluate on cases with ground truth: pose, coordinate-map and target errors, box plot.
     Eval(commands::eval::Args),
+    /// Run the whole pipeline on the built-in phantom example (no outside data needed).
+    Demo(commands::demo::Args),
     // [subcommands: add new variants above this line]
 }
 
@@ -56,6 +58,7 @@ fn main() -> ExitCode {
         Command::MapMesh(args) => commands::map_mesh::run(args),
         Command::Render(args) => commands::render::run(args),
         Command::Eval(args) => commands::eval::run(args),
+        Command::Demo(args) => commands::demo::run(args),
         // [dispatch: add new arms above this line]
     };
     match result {

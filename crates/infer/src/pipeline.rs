@@ -9,7 +9,11 @@ use incusreg_pnp::{Intrinsics, PnpError, PnpOptions, PnpResult, Pose, solve_pnp}
 use nalgebra::{Point2, Point3};
 use serde_json::json;
 
+use crate::hypotheses::CorrespondenceView;
 use crate::model::builtin;
+use crate::prior::{Side, ViewingPrior};
+use crate::refine::{RefineInputs, SelectOptions, select_and_refine};
+use crate::score::MappedScene;
 use crate::{
     AtlasMap, BBox, Crop, InferError, Mask, ModelKind, ModelSource, Network, SessionOptions,
     UvInverter, coordmap_id, downscale_area,
@@ -26,6 +30,12 @@ pub struct EstimatorOptions {
     pub uv_tolerance: f64,
     /// The robust PnP (RANSAC + LM + mirror disambiguation) settings.
     pub pnp: PnpOptions,
+    /// Render-and-compare selection among pose hypotheses and refinement of the winner
+    /// (`crate::refine`); `None` keeps the PnP pose.
+    pub refine: Option<SelectOptions>,
+    /// The viewing prior used to rank hypotheses (only with `refine`). It must come from the
+    /// training cases only: a prior that saw the evaluated case leaks its pose.
+    pub prior: Option<ViewingPrior>,
 }
 
 impl Default for EstimatorOptions {
@@ -35,6 +45,8 @@ impl Default for EstimatorOptions {
             mask_threshold: 0.5,
             uv_tolerance: 0.01,
             pnp: PnpOptions::default(),
+            refine: None,
+            prior: None,
         }
     }
 }
@@ -59,6 +71,8 @@ pub struct Patient {
     pub vertices: Vec<[f64; 3]>,
     pub triangles: Vec<[u32; 3]>,
     pub inverter: UvInverter,
+    /// The mapped mesh for render-and-compare (built when refinement is on).
+    pub scene: Option<MappedScene>,
 }
 
 /// Per-stage wall-clock times of one frame, milliseconds.
@@ -72,6 +86,8 @@ pub struct Timings {
     /// Per-pixel thresholding and (μ, ν) → 3D inversion.
     pub correspond: f64,
     pub pnp: f64,
+    /// Hypotheses, render-and-compare scoring and refinement (0 when off).
+    pub refine: f64,
     /// Everything above (no decoding or file I/O).
     pub total: f64,
 }
@@ -102,9 +118,28 @@ pub struct FrameEstimate {
     /// locator on every frame).
     pub visible_bbox: Option<BBox>,
     pub correspondences: Correspondences,
-    /// The pose, or why there is none.
+    /// The pose, or why there is none. With refinement on, `pose` is the selected and refined
+    /// pose and `rmse_px` its reprojection error over the PnP inliers.
     pub outcome: Result<PnpResult, NotFound>,
+    /// Which hypothesis won the render-and-compare selection, when refinement is on.
+    pub refinement: Option<Refinement>,
     pub timings: Timings,
+}
+
+/// The outcome of the render-and-compare selection of a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refinement {
+    /// The robust PnP pose before selection.
+    pub pnp_pose: Pose,
+    /// The winning hypothesis ("candidate 0" is the PnP pose).
+    pub source: String,
+    pub score: f64,
+    pub runner_up_score: Option<f64>,
+    /// Runner-up cost − winner cost (∞ without a distinct runner-up).
+    pub margin: f64,
+    /// The margin is small: the pose is ambiguous.
+    pub flagged: bool,
+    pub hypotheses: usize,
 }
 
 /// Why a frame has no pose.
@@ -244,10 +279,19 @@ impl Estimator {
         }
         let inverter = UvInverter::new(&self.map, &mesh.triangles, self.options.uv_tolerance)
             .map_err(|e| InferError::InvalidInput(format!("{origin}: {e}")))?;
+        let scene = match self.options.refine {
+            Some(_) => Some(
+                MappedScene::new(&mesh.vertices, &mesh.triangles, &self.map)
+                    .map_err(|e| InferError::InvalidInput(format!("{origin}: {e}")))?
+                    .with_side(Side::of_atlas_mesh(&mesh.vertices, &mesh.triangles)),
+            ),
+            None => None,
+        };
         Ok(Patient {
             vertices: mesh.vertices.clone(),
             triangles: mesh.triangles.clone(),
             inverter,
+            scene,
         })
     }
 
@@ -295,6 +339,7 @@ impl Estimator {
             outcome: Err(NotFound {
                 reason: String::new(),
             }),
+            refinement: None,
             timings: Timings::default(),
         };
         let not_found = |mut est: FrameEstimate, reason: String, start: Instant| {
@@ -438,6 +483,50 @@ impl Estimator {
                 reason: format!("PnP failed: {e}"),
             }),
         };
+        if let (Some(select), Some(scene), Ok(r)) =
+            (&self.options.refine, &patient.scene, &mut est.outcome)
+        {
+            let t = Instant::now();
+            let allowed: Option<Vec<bool>> = user_mask.map(|m| {
+                (0..s * s)
+                    .map(|p| {
+                        let (x, y) = crop.pixel_to_frame((p % s) as f64, (p / s) as f64);
+                        m.contains(x, y)
+                    })
+                    .collect()
+            });
+            let c = &est.correspondences;
+            let inputs = RefineInputs {
+                scene,
+                crop: &crop,
+                network_output: &est.network_output,
+                allowed: allowed.as_deref(),
+                camera: k,
+                correspondences: Some(CorrespondenceView {
+                    image: &c.image,
+                    object: &c.object,
+                    pixel: &c.pixel,
+                }),
+                candidates: std::slice::from_ref(&r.pose),
+                prior: self.options.prior.as_ref(),
+                options: select,
+            };
+            if let Some(res) = select_and_refine(&inputs)? {
+                est.refinement = Some(Refinement {
+                    pnp_pose: r.pose,
+                    source: res.source.name(),
+                    score: res.score.cost,
+                    runner_up_score: res.runner_up_score,
+                    margin: res.margin,
+                    flagged: res.flagged,
+                    hypotheses: res.hypotheses.len(),
+                });
+                r.pose = res.pose;
+                r.rmse_px = inlier_rmse(&res.pose, c, &r.inliers, k);
+            }
+            est.timings.refine = ms(t);
+            est.timings.total = ms(start);
+        }
         Ok(est)
     }
 }
@@ -480,6 +569,7 @@ impl FrameEstimate {
                 "unet": t.unet,
                 "correspond": t.correspond,
                 "pnp": t.pnp,
+                "refine": t.refine,
                 "total": t.total,
             },
         });
@@ -497,7 +587,40 @@ impl FrameEstimate {
                 e["mirror_chosen"] = json!(r.mirror_chosen);
             }
         }
+        if let Some(f) = &self.refinement {
+            let num = |x: f64| {
+                if x.is_finite() {
+                    json!(x)
+                } else {
+                    serde_json::Value::Null
+                }
+            };
+            e["hypothesis"] = json!({
+                "winner": f.source,
+                "score": num(f.score),
+                "runner_up_score": f.runner_up_score.map(num),
+                "margin": num(f.margin),
+                "flagged": f.flagged,
+                "hypotheses": f.hypotheses,
+            });
+        }
         e
+    }
+}
+
+/// RMS reprojection error (px) of `pose` over the inlier correspondences.
+fn inlier_rmse(pose: &Pose, c: &Correspondences, inliers: &[bool], k: &Intrinsics) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for ((img, obj), &inlier) in c.image.iter().zip(&c.object).zip(inliers) {
+        if let (true, Some(p)) = (inlier, k.project(&pose.transform(obj).coords)) {
+            sum += (p - img).norm_squared();
+            n += 1;
+        }
+    }
+    if n == 0 {
+        f64::NAN
+    } else {
+        (sum / n as f64).sqrt()
     }
 }
 

@@ -7,11 +7,9 @@ use std::path::PathBuf;
 use incusreg_eval::evaluate::{EvalOptions, HintKind, evaluate_case};
 use incusreg_eval::report::{error_groups, markdown_table, report_json};
 use incusreg_eval::{Case, box_plot};
-use incusreg_infer::{
-    AtlasMap, Estimator, EstimatorOptions, InferError, ModelSource, SessionOptions,
-};
 use serde_json::json;
 
+use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator};
 use crate::CliError;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -56,14 +54,9 @@ pub struct Args {
     /// ONNX Runtime threads per operator (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
-}
-
-fn infer_err(e: InferError) -> CliError {
-    if e.is_input() {
-        CliError::input(e)
-    } else {
-        CliError::runtime(e)
-    }
+    /// Render-and-compare selection among pose hypotheses and refinement of the winner.
+    #[arg(long, value_enum, default_value_t = RefineArg::Off)]
+    pub refine: RefineArg,
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
@@ -72,31 +65,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
         .iter()
         .map(|d| Case::load(d).map_err(CliError::input))
         .collect::<Result<Vec<_>, _>>()?;
-    let coordmap = match &args.model {
-        Some(p) => ModelSource::File(p.clone()),
-        None => Estimator::builtin_coordmap().map_err(infer_err)?,
-    };
-    let map: (AtlasMap, String) = match &args.map {
-        Some(p) => (
-            AtlasMap::read(p).map_err(infer_err)?,
-            p.display().to_string(),
-        ),
-        None => Estimator::builtin_map().map_err(infer_err)?,
-    };
-    let options = EstimatorOptions {
-        session: SessionOptions {
-            intra_threads: args.threads,
-            python_prefixes: Vec::new(),
-        },
-        ..EstimatorOptions::default()
-    };
-    let mut estimator = Estimator::new(
-        &coordmap,
-        args.locator.clone().map(ModelSource::File),
-        map,
-        options,
-    )
-    .map_err(infer_err)?;
+    let (mut estimator, coordmap) = load_estimator(NetworkArgs {
+        model: args.model.as_ref(),
+        locator: args.locator.as_ref(),
+        map: args.map.as_ref(),
+        threads: args.threads,
+        refine: args.refine,
+    })?;
     let hint = match args.hint {
         HintArg::Locate => {
             estimator.load_locator().map_err(infer_err)?;
@@ -140,6 +115,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "training_cases": meta.training_cases,
             "hint": match hint { HintKind::Locate => "locate", HintKind::HandMask => "hand-mask" },
             "views_per_case": args.views,
+            "refine": format!("{:?}", args.refine).to_lowercase(),
             "seed": args.seed,
             "version": env!("CARGO_PKG_VERSION"),
         }),

@@ -1,4 +1,6 @@
+pub mod common;
 pub mod convert;
+pub mod demo;
 pub mod eval;
 pub mod map_mesh;
 pub mod mesh_info;

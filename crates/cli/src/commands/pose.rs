@@ -80,7 +80,7 @@ pub struct Args {
 /// Frames tracked from the previous one before the locator runs again regardless.
 const TRACK_REFRESH: usize = 9;
 
-fn infer_err(e: InferError) -> CliError {
+pub(crate) fn infer_err(e: InferError) -> CliError {
     if e.is_input() {
         CliError::input(e)
     } else {
@@ -146,13 +146,18 @@ enum FrameFailure {
     Runtime(String),
 }
 
-struct Scene {
-    ossicles: Mesh,
-    anatomy: Vec<Mesh>,
-    trajectory: Option<[[f64; 3]; 2]>,
+pub(crate) struct Scene {
+    pub(crate) ossicles: Mesh,
+    pub(crate) anatomy: Vec<Mesh>,
+    pub(crate) trajectory: Option<[[f64; 3]; 2]>,
 }
 
-fn draw(frame: &mut RgbImage, scene: &Scene, pose: &Pose, k: &Intrinsics) -> Result<(), CliError> {
+pub(crate) fn draw(
+    frame: &mut RgbImage,
+    scene: &Scene,
+    pose: &Pose,
+    k: &Intrinsics,
+) -> Result<(), CliError> {
     let mut meshes = vec![SceneMesh::new(&scene.ossicles, *pose)];
     let mut styles = vec![MeshStyle {
         color: default_color(0),
@@ -410,7 +415,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
 }
 
-fn save_overlay(frame: &RgbImage, path: &Path) -> Result<(), CliError> {
+pub(crate) fn save_overlay(frame: &RgbImage, path: &Path) -> Result<(), CliError> {
     frame.save(path).map_err(|e| {
         CliError::runtime(format!(
             "{}: cannot write the overlay ({e})",

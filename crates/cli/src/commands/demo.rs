@@ -1,0 +1,396 @@
+//! `incusreg demo [--out demo/]`: the whole pipeline (locator → crop → UNet → PnP → overlay) on
+//! the built-in phantom example, needing no outside data; and, when the shared data is beside the
+//! repository, the shipped real models on case 5997.
+
+use std::path::{Path, PathBuf};
+
+use image::RgbImage;
+use incusreg_infer::{
+    AtlasMap, BBox, Estimator, EstimatorOptions, FrameEstimate, Hint, ModelSource, builtin,
+};
+use incusreg_mesh::Mesh;
+use incusreg_pnp::{Intrinsics, Pose, PoseErrors, pose_errors};
+use nalgebra::{Matrix3, Point3, Vector3};
+use serde_json::{Value, json};
+
+use super::pose::{Scene, draw, infer_err, save_overlay};
+use crate::CliError;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Folder for overlay.png, pose.json (and overlay_5997.png when the shared data is found).
+    #[arg(long, default_value = "demo")]
+    pub out: PathBuf,
+    /// ONNX Runtime threads per operator (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// The shared case the shipped real models were trained on.
+const REAL_CASE: &str = "5997";
+
+fn missing(what: &str) -> CliError {
+    CliError::runtime(format!(
+        "this build has no built-in {what}: the binary was compiled without models/{what}; \
+         run `python -m incusreg.phantom --out models/` and `python -m incusreg.demo_frame --out models/`, then rebuild"
+    ))
+}
+
+/// The embedded demo truth (`models/phantom_demo.json`, written by `incusreg.demo_frame`).
+struct DemoTruth {
+    pose: Pose,
+    k: Intrinsics,
+    region_bbox: Option<BBox>,
+    seed: i64,
+}
+
+fn parse_truth(bytes: &[u8]) -> Result<DemoTruth, CliError> {
+    let bad = |m: &str| CliError::runtime(format!("built-in phantom_demo.json: {m}"));
+    let v: Value = serde_json::from_slice(bytes).map_err(|e| bad(&format!("not JSON ({e})")))?;
+    let nums = |key: &str, n: usize| -> Result<Vec<f64>, CliError> {
+        let a: Vec<f64> = v[key]
+            .as_array()
+            .map(|a| a.iter().filter_map(Value::as_f64).collect())
+            .unwrap_or_default();
+        if a.len() != n {
+            return Err(bad(&format!("\"{key}\" must hold {n} numbers")));
+        }
+        Ok(a)
+    };
+    let r = nums("cam_R_m2c", 9)?;
+    let t = nums("cam_t_m2c", 3)?;
+    let pose = Pose::from_matrix_parts(
+        &Matrix3::from_row_slice(&r),
+        &Vector3::new(t[0], t[1], t[2]),
+    )
+    .map_err(|e| bad(&e.to_string()))?;
+    let c = &v["camera"];
+    let f = |key: &str| {
+        c[key]
+            .as_f64()
+            .ok_or_else(|| bad(&format!("camera.{key} missing")))
+    };
+    let k = Intrinsics::new(
+        f("fx")?,
+        f("fy")?,
+        f("cx")?,
+        f("cy")?,
+        f("width")? as u32,
+        f("height")? as u32,
+    )
+    .map_err(|e| bad(&e.to_string()))?;
+    let region_bbox = v["region_bbox"].as_array().and_then(|a| {
+        let b: Vec<f64> = a.iter().filter_map(Value::as_f64).collect();
+        (b.len() == 4)
+            .then(|| BBox::new(b[0], b[1], b[2], b[3]).ok())
+            .flatten()
+    });
+    Ok(DemoTruth {
+        pose,
+        k,
+        region_bbox,
+        seed: v["seed"].as_i64().unwrap_or(-1),
+    })
+}
+
+fn errors_json(e: &PoseErrors) -> Value {
+    json!({
+        "rotation_deg": e.rotation_deg,
+        "centroid_x_mm": e.translation_mm[0],
+        "centroid_y_mm": e.translation_mm[1],
+        "centroid_depth_mm": e.translation_mm[2],
+        "centroid_norm_mm": e.translation_norm_mm,
+        "depth_error_pct": e.depth_error_pct,
+        "add_mm": e.add_mm,
+        "mspd_px": e.mspd_px,
+    })
+}
+
+fn print_estimate(est: &FrameEstimate) {
+    let t = &est.timings;
+    match &est.outcome {
+        Ok(r) => {
+            let p = &r.pose;
+            let m = p.rotation.matrix();
+            println!("  pose (X_cam = R X_obj + t, mm):");
+            for i in 0..3 {
+                println!(
+                    "    [{:>8.4} {:>8.4} {:>8.4}]   t = {:>9.3}",
+                    m[(i, 0)],
+                    m[(i, 1)],
+                    m[(i, 2)],
+                    p.translation[i]
+                );
+            }
+            println!(
+                "  quality: {} correspondences, {} inliers, reprojection RMSE {:.2} px, σ(rotation) {:.2}°, σ(centroid) x/y/z {:.3}/{:.3}/{:.2} mm",
+                est.correspondences.image.len(),
+                r.inlier_count,
+                r.rmse_px,
+                r.std_rot_deg,
+                r.std_centroid_mm[0],
+                r.std_centroid_mm[1],
+                r.std_centroid_mm[2]
+            );
+        }
+        Err(nf) => println!("  no pose: {}", nf.reason),
+    }
+    println!(
+        "  timings: locate {:.1} ms, crop + UNet {:.1} ms, correspondences {:.1} ms, PnP {:.1} ms, total {:.1} ms",
+        t.locate, t.unet, t.correspond, t.pnp, t.total
+    );
+}
+
+fn print_errors(e: &PoseErrors) {
+    println!(
+        "  error vs truth: rotation {:.2}°, centroid x {:+.3} mm, y {:+.3} mm, depth {:+.2} mm ({:+.2} %)",
+        e.rotation_deg,
+        e.translation_mm[0],
+        e.translation_mm[1],
+        e.translation_mm[2],
+        e.depth_error_pct
+    );
+}
+
+fn vertices(mesh: &Mesh) -> Vec<Point3<f64>> {
+    mesh.vertices
+        .iter()
+        .map(|v| Point3::new(v[0], v[1], v[2]))
+        .collect()
+}
+
+fn options(threads: Option<usize>) -> EstimatorOptions {
+    let mut o = EstimatorOptions::default();
+    o.session.intra_threads = threads;
+    o
+}
+
+/// Overlay + JSON entry of one estimate against its truth.
+fn finish(
+    mut frame: RgbImage,
+    est: &FrameEstimate,
+    truth: &Pose,
+    scene: &Scene,
+    k: &Intrinsics,
+    overlay: &Path,
+) -> Result<Value, CliError> {
+    let mut e = est.to_json();
+    print_estimate(est);
+    if let Ok(r) = &est.outcome {
+        let errs = pose_errors(&r.pose, truth, Some(&vertices(&scene.ossicles)), Some(k))
+            .map_err(CliError::runtime)?;
+        print_errors(&errs);
+        e["errors"] = errors_json(&errs);
+        draw(&mut frame, scene, &r.pose, k)?;
+    }
+    save_overlay(&frame, overlay)?;
+    println!("  overlay: {}", overlay.display());
+    Ok(e)
+}
+
+fn run_phantom(args: &Args) -> Result<Value, CliError> {
+    let coordmap =
+        builtin::PHANTOM_COORDMAP_ONNX.ok_or_else(|| missing("phantom_coordmap.onnx"))?;
+    let locator = builtin::PHANTOM_LOCATOR_ONNX.ok_or_else(|| missing("phantom_locator.onnx"))?;
+    let map_bytes = builtin::PHANTOM_MAP_JSON.ok_or_else(|| missing("phantom_map.json"))?;
+    let truth_bytes = builtin::PHANTOM_DEMO_JSON.ok_or_else(|| missing("phantom_demo.json"))?;
+    let frame_bytes =
+        builtin::PHANTOM_DEMO_FRAME.ok_or_else(|| missing("phantom_demo_frame.png (or .jpg)"))?;
+    let truth = parse_truth(truth_bytes)?;
+    let frame = image::load_from_memory(frame_bytes)
+        .map_err(|e| CliError::runtime(format!("built-in demo frame: not decodable ({e})")))?
+        .to_rgb8();
+    println!("== Phantom demo (built in, synthetic) ==");
+    println!(
+        "  frame: {}×{} synthetic microscope frame of the procedural ossicles phantom (seed {}), f = {} px",
+        frame.width(),
+        frame.height(),
+        truth.seed,
+        truth.k.fx
+    );
+    let mesh = incusreg_mesh::shapes::ossicles_phantom();
+    let map_origin = "built-in phantom map".to_string();
+    let map = AtlasMap::from_json(&map_origin, map_bytes).map_err(CliError::runtime)?;
+    let mut estimator = Estimator::new(
+        &ModelSource::Bytes {
+            name: "built-in phantom coordmap model".into(),
+            bytes: coordmap,
+        },
+        Some(ModelSource::Bytes {
+            name: "built-in phantom locator model".into(),
+            bytes: locator,
+        }),
+        (map, map_origin),
+        options(args.threads),
+    )
+    .map_err(infer_err)?;
+    // The map check: same vertex count as the phantom mesh built here, and the model's
+    // coordmap_id equal to that of (mesh triangles, map poles, map region).
+    let patient = estimator
+        .prepare(&mesh, "phantom mesh")
+        .map_err(infer_err)?;
+    println!(
+        "  mesh: {} vertices, {} triangles; map check: ok (coordmap_id {})",
+        mesh.vertices.len(),
+        mesh.triangles.len(),
+        estimator
+            .coordmap_meta()
+            .coordmap_id
+            .as_deref()
+            .unwrap_or("?")
+    );
+    estimator.load_locator().map_err(infer_err)?;
+    let mut est = estimator
+        .estimate(&frame, &patient, &truth.k, Hint::Locate)
+        .map_err(infer_err)?;
+    let mut bbox_from = "locator";
+    let mut locator_attempt = Value::Null;
+    if let (Err(nf), Some(b)) = (&est.outcome, truth.region_bbox) {
+        // Said loudly: the rest of the pipeline is still shown, but this is not end-to-end.
+        let what = match est.bbox {
+            None => "the built-in phantom locator did not find the incus".to_string(),
+            Some(lb) => format!(
+                "no pose from the built-in phantom locator's box ({:.0},{:.0},{:.0},{:.0})",
+                lb.x, lb.y, lb.w, lb.h
+            ),
+        };
+        println!(
+            "  WARNING: {what} ({}); falling back to the TRUE bbox of the visible region from the \
+             demo truth, so the result below tests crop → UNet → PnP only",
+            nf.reason
+        );
+        locator_attempt = est.to_json();
+        est = estimator
+            .estimate(&frame, &patient, &truth.k, Hint::BBox(b))
+            .map_err(infer_err)?;
+        bbox_from = "truth (no pose with the locator)";
+    }
+    let scene = Scene {
+        ossicles: mesh,
+        anatomy: Vec::new(),
+        trajectory: None,
+    };
+    let mut e = finish(
+        frame,
+        &est,
+        &truth.pose,
+        &scene,
+        &truth.k,
+        &args.out.join("overlay.png"),
+    )?;
+    e["bbox_from"] = json!(bbox_from);
+    if !locator_attempt.is_null() {
+        e["locator_attempt"] = locator_attempt;
+    }
+    e["seed"] = json!(truth.seed);
+    e["truth"] = json!({
+        "cam_R_m2c": truth.pose.rotation.matrix().transpose().as_slice(),
+        "cam_t_m2c": truth.pose.translation.as_slice(),
+    });
+    Ok(e)
+}
+
+/// `../shared/data/ossicles/cases/5997` from the current folder, or from the repository the
+/// executable was built in (`target/release/incusreg` → `../../../shared`).
+fn find_real_case() -> Option<PathBuf> {
+    let rel = Path::new("../shared/data/ossicles/cases").join(REAL_CASE);
+    let mut candidates = vec![rel.clone()];
+    if let Ok(exe) = std::env::current_exe()
+        && let Some(dir) = exe.parent()
+    {
+        candidates.push(dir.join("../../..").join(&rel));
+    }
+    candidates
+        .into_iter()
+        .find(|p| p.join("frame.png").is_file())
+}
+
+fn run_real(args: &Args, dir: &Path) -> Result<Value, CliError> {
+    println!();
+    println!(
+        "== Real case {REAL_CASE} (shared data at {}) ==",
+        dir.display()
+    );
+    println!(
+        "  NOTE: the shipped real model was trained on this case, so this is a TRAINING-SET number, not an accuracy claim"
+    );
+    let read = |name: &str| incusreg_mesh::read_mesh(dir.join(name)).map_err(CliError::input);
+    let ossicles = read("ossicles.obj")?;
+    let anatomy = ["facial_nerve.obj", "chorda.obj"]
+        .iter()
+        .map(|n| read(n))
+        .collect::<Result<Vec<_>, _>>()?;
+    let gt = incusreg_pnp::read_pose(dir.join("gt_cam_T_obj.txt")).map_err(CliError::input)?;
+    let frame_path = dir.join("frame.png");
+    let frame = image::open(&frame_path)
+        .map_err(|e| CliError::input(format!("{}: not readable ({e})", frame_path.display())))?
+        .to_rgb8();
+    let k = Intrinsics::microscope(frame.width(), frame.height());
+    let mut estimator = Estimator::new(
+        &Estimator::builtin_coordmap().map_err(infer_err)?,
+        None,
+        Estimator::builtin_map().map_err(infer_err)?,
+        options(args.threads),
+    )
+    .map_err(infer_err)?;
+    let patient = estimator
+        .prepare(&ossicles, &dir.join("ossicles.obj").display().to_string())
+        .map_err(infer_err)?;
+    estimator.load_locator().map_err(infer_err)?;
+    let est = estimator
+        .estimate(&frame, &patient, &k, Hint::Locate)
+        .map_err(infer_err)?;
+    let scene = Scene {
+        ossicles,
+        anatomy,
+        trajectory: None,
+    };
+    let mut e = finish(
+        frame,
+        &est,
+        &gt,
+        &scene,
+        &k,
+        &args.out.join(format!("overlay_{REAL_CASE}.png")),
+    )?;
+    e["case"] = json!(REAL_CASE);
+    e["training_set"] = json!(true);
+    Ok(e)
+}
+
+pub fn run(args: Args) -> Result<(), CliError> {
+    std::fs::create_dir_all(&args.out).map_err(|e| {
+        CliError::input(format!(
+            "{}: cannot create the folder ({e})",
+            args.out.display()
+        ))
+    })?;
+    let phantom = run_phantom(&args)?;
+    let real = match find_real_case() {
+        None => {
+            println!();
+            println!(
+                "(case {REAL_CASE} of the shared data not found at ../shared/data/ossicles/cases/{REAL_CASE}: skipping the real-data part)"
+            );
+            Value::Null
+        }
+        Some(dir) => match run_real(&args, &dir) {
+            Ok(v) => v,
+            // The phantom part stands on its own: report the real part's failure, keep going.
+            Err(e) => {
+                println!("  real case skipped: {}", e.message);
+                json!({"case": REAL_CASE, "error": e.message})
+            }
+        },
+    };
+    let doc = json!({"phantom": phantom, "real_case": real});
+    let path = args.out.join("pose.json");
+    std::fs::write(
+        &path,
+        serde_json::to_string_pretty(&doc).expect("JSON values serialise") + "\n",
+    )
+    .map_err(|e| CliError::runtime(format!("{}: cannot write ({e})", path.display())))?;
+    println!();
+    println!("wrote {}", path.display());
+    Ok(())
+}

@@ -1,0 +1,62 @@
+"""`incusreg eval`: the report, the box plot and the bad-input contract."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from conftest import CASES, assert_one_line_error, REPO
+
+MODELS = REPO / "models"
+
+
+def _model_args():
+    if not (MODELS / "coordmap.onnx").exists():
+        pytest.skip("models/coordmap.onnx is not present")
+    return ["--model", MODELS / "coordmap.onnx", "--map", MODELS / "atlas_map.json"]
+
+
+def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path):
+    report, plot = tmp_path / "report.json", tmp_path / "errors.png"
+    cases = [shared_data / "cases" / c for c in CASES]
+    p = run_cli("eval", *cases, *_model_args(), "--hint", "hand-mask", "--views", "2", "-o", report, "--plot", plot)
+    assert p.returncode == 0, p.stderr
+    # The Markdown table: one real-frame row and one re-view row per case, then the paper's line.
+    rows = [l for l in p.stdout.splitlines() if l.startswith("|")]
+    assert len(rows) == 2 + 2 * len(CASES) + 1, p.stdout
+    assert plot.stat().st_size > 10_000
+    r = json.loads(report.read_text())
+    assert len(r["frames"]) == 3 * len(CASES)
+    assert r["meta"]["hint"] == "hand-mask" and r["meta"]["views_per_case"] == 2
+    for f in r["frames"]:
+        assert f["case"] in CASES and f["frame"] in ("real", "view 1", "view 2")
+        assert len(f["gt_cam_T_obj"]) == 4
+        m = f["coordinate_map"]
+        assert 0.0 <= m["mask_iou"] <= 1.0 and m["true_pixels"] > 0
+        if f["found"]:
+            e = f["pose_errors"]
+            assert 0.0 <= e["rotation_deg"] <= 180.0
+            assert e["add_mm"] >= 0 and e["mssd_mm"] >= e["add_mm"]
+            assert f["targets"]["facial_nerve"]["max_mm"] >= f["targets"]["facial_nerve"]["mean_mm"] >= 0
+        else:
+            assert f["not_found_reason"]
+    real = r["summary"]["real"]
+    assert real["frames"] == len(CASES) and real["found"] <= len(CASES)
+    assert r["summary"]["views"]["frames"] == 2 * len(CASES)
+
+
+def test_a_case_folder_missing_a_file_is_one_line_naming_it(run_cli, shared_data, tmp_path):
+    case = tmp_path / "7777"
+    case.mkdir()
+    for f in ("frame.png", "gt_cam_T_obj.txt"):
+        shutil.copy(shared_data / "cases" / "5997" / f, case / f)
+    p = run_cli("eval", case, *_model_args())
+    assert_one_line_error(p, 2, mention="ossicles.obj is missing")
+    assert "case 7777" in p.stderr
+
+
+def test_a_missing_folder_is_bad_input(run_cli, tmp_path):
+    p = run_cli("eval", tmp_path / "nope")
+    assert_one_line_error(p, 2, mention="is not a folder")
