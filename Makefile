@@ -27,18 +27,19 @@ $(STAMPS)/python-package: $(STAMPS)/venv $(RUST_SOURCES)
 	@touch $@
 
 demo: setup
-	$(BIN) mesh-info --demo-phantom
+	$(BIN) demo --out demo
 
 test: setup test-rust test-python
 
+# The pyo3 extension is tested through pytest (it is built by maturin, not as a Rust test binary).
 test-rust:
-	cargo test --release --locked --workspace
+	cargo test --release --locked --workspace --exclude incusreg-py
 
 test-python: setup
 	$(PY) -m pytest -q tests
 
 bench: setup
-	cargo bench --workspace
+	cargo bench --workspace --exclude incusreg-py
 
 lint:
 	cargo fmt --all -- --check

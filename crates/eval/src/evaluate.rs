@@ -223,8 +223,11 @@ fn evaluate_frame(
             report.estimate = Some(r.pose);
             report.inliers = r.inlier_count;
             report.rmse_px = Some(r.rmse_px);
+            // MSPD is undefined when the estimate puts part of the mesh behind the camera; the
+            // other errors still are.
             report.pose = Some(
                 pose_errors(&r.pose, gt, Some(&vertices), Some(&case.camera))
+                    .or_else(|_| pose_errors(&r.pose, gt, Some(&vertices), None))
                     .map_err(|e| err(e.to_string()))?,
             );
             let target = |mesh: &Option<incusreg_mesh::Mesh>| {

@@ -28,6 +28,10 @@ pub struct EstimatorOptions {
     /// How far (μ, ν units) a prediction may lie outside the mapped region and still be snapped
     /// onto its boundary (see [`UvInverter`]).
     pub uv_tolerance: f64,
+    /// The RANSAC inlier threshold is at least this many crop pixels (converted to frame pixels):
+    /// the network's output is only as sharp as the crop's sampling, so a zoomed-out crop of a large
+    /// incus must tolerate proportionally larger reprojection errors than `pnp.threshold_px`.
+    pub threshold_crop_px: f64,
     /// The robust PnP (RANSAC + LM + mirror disambiguation) settings.
     pub pnp: PnpOptions,
     /// Render-and-compare selection among pose hypotheses and refinement of the winner
@@ -44,6 +48,7 @@ impl Default for EstimatorOptions {
             session: SessionOptions::default(),
             mask_threshold: 0.5,
             uv_tolerance: 0.01,
+            threshold_crop_px: 2.0,
             pnp: PnpOptions::default(),
             refine: None,
             prior: None,
@@ -458,7 +463,14 @@ impl Estimator {
             &est.correspondences.object,
             &est.correspondences.image,
             k,
-            &self.options.pnp,
+            &PnpOptions {
+                threshold_px: self
+                    .options
+                    .pnp
+                    .threshold_px
+                    .max(self.options.threshold_crop_px * crop.side / s as f64),
+                ..self.options.pnp
+            },
         );
         est.timings.pnp = ms(t);
         est.timings.total = ms(start);
