@@ -13,7 +13,8 @@ use incusreg_pnp::{Intrinsics, Pose, PoseErrors, pose_errors};
 use nalgebra::{Matrix3, Point3, Vector3};
 use serde_json::{Value, json};
 
-use super::pose::{Scene, draw, infer_err, save_overlay};
+use super::common::{RefineArg, infer_err};
+use super::pose::{Scene, draw, save_overlay};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -24,6 +25,9 @@ pub struct Args {
     /// ONNX Runtime threads per operator (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Render-and-compare selection among pose hypotheses and refinement of the winner.
+    #[arg(long, value_enum, default_value = "off")]
+    pub refine: RefineArg,
 }
 
 /// The shared case the shipped real models were trained on.
@@ -136,8 +140,8 @@ fn print_estimate(est: &FrameEstimate) {
         Err(nf) => println!("  no pose: {}", nf.reason),
     }
     println!(
-        "  timings: locate {:.1} ms, crop + UNet {:.1} ms, correspondences {:.1} ms, PnP {:.1} ms, total {:.1} ms",
-        t.locate, t.unet, t.correspond, t.pnp, t.total
+        "  timings: locate {:.1} ms, crop + UNet {:.1} ms, correspondences {:.1} ms, PnP {:.1} ms, refine {:.1} ms, total {:.1} ms",
+        t.locate, t.unet, t.correspond, t.pnp, t.refine, t.total
     );
 }
 
@@ -159,9 +163,12 @@ fn vertices(mesh: &Mesh) -> Vec<Point3<f64>> {
         .collect()
 }
 
-fn options(threads: Option<usize>) -> EstimatorOptions {
-    let mut o = EstimatorOptions::default();
-    o.session.intra_threads = threads;
+fn options(args: &Args) -> EstimatorOptions {
+    let mut o = EstimatorOptions {
+        refine: args.refine.select_options(),
+        ..EstimatorOptions::default()
+    };
+    o.session.intra_threads = args.threads;
     o
 }
 
@@ -221,7 +228,7 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
             bytes: locator,
         }),
         (map, map_origin),
-        options(args.threads),
+        options(args),
     )
     .map_err(infer_err)?;
     // The map check: same vertex count as the phantom mesh built here, and the model's
@@ -330,7 +337,7 @@ fn run_real(args: &Args, dir: &Path) -> Result<Value, CliError> {
         &Estimator::builtin_coordmap().map_err(infer_err)?,
         None,
         Estimator::builtin_map().map_err(infer_err)?,
-        options(args.threads),
+        options(args),
     )
     .map_err(infer_err)?;
     let patient = estimator
@@ -392,5 +399,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
     .map_err(|e| CliError::runtime(format!("{}: cannot write ({e})", path.display())))?;
     println!();
     println!("wrote {}", path.display());
+    if doc["phantom"]["found"] != json!(true) {
+        return Err(CliError::runtime(
+            "the phantom demo gave no pose: the built-in phantom models do not work in this build",
+        ));
+    }
     Ok(())
 }

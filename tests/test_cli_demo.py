@@ -1,0 +1,51 @@
+"""`incusreg demo`: the whole pipeline on the built-in phantom frame (no outside data needed).
+
+Thresholds come from the shipped phantom models (models/phantom_*.onnx, `python -m incusreg.phantom`, seed 0)
+on the shipped demo frame (`python -m incusreg.demo_frame --out models/`, seed 4), measured with
+`incusreg demo --out /tmp/demo/out`: locator → crop → UNet → PnP gave rotation 27.2°, centroid x −0.53 mm,
+y +0.10 mm, depth −58.4 mm (−6.6 % of 884 mm), reprojection RMSE 4.4 px; after a later change of the PnP /
+pipeline code (same models and frame) rotation 20.1°, x −0.30 mm, y −0.30 mm, depth −81.1 mm (−9.2 %),
+RMSE 7.9 px. The phantom models are small and briefly trained (models/phantom_train_summary.json), so
+rotation and depth are coarse; the lateral position is what a single view determines well, and is tested
+tightly. Margins: rotation 35°, lateral 2 mm, depth 15 %, RMSE 12 px.
+"""
+
+from __future__ import annotations
+
+import json
+
+from conftest import REPO
+
+
+def test_demo_runs_the_pipeline_on_the_builtin_phantom(run_cli, tmp_path):
+    out = tmp_path / "demo"
+    # cwd = the repository: the binary finds the ONNX Runtime in .venv and, when present, ../shared
+    proc = run_cli("demo", "--out", out, cwd=REPO, timeout=120)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    assert "panicked" not in proc.stderr
+    assert (out / "overlay.png").stat().st_size > 10_000
+    doc = json.loads((out / "pose.json").read_text())
+    ph = doc["phantom"]
+    assert ph["found"], ph
+    # end-to-end: the locator's box, not the fallback to the true one
+    assert ph["bbox_from"] == "locator", ph["bbox_from"]
+    assert ph["seed"] == 4
+    err = ph["errors"]
+    assert err["rotation_deg"] < 35.0, err
+    assert abs(err["centroid_x_mm"]) < 2.0 and abs(err["centroid_y_mm"]) < 2.0, err
+    assert abs(err["depth_error_pct"]) < 15.0, err
+    assert ph["reprojection_rmse_px"] < 12.0, ph
+    for line in ("map check: ok", "error vs truth: rotation", "timings:", "overlay:"):
+        assert line in proc.stdout, proc.stdout
+
+
+def test_demo_real_case_part_when_shared_data_is_present(run_cli, tmp_path, shared_data):
+    out = tmp_path / "demo"
+    proc = run_cli("demo", "--out", out, cwd=REPO, timeout=120)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    real = json.loads((out / "pose.json").read_text())["real_case"]
+    assert real is not None and real["case"] == "5997", real
+    assert "TRAINING-SET" in proc.stdout
+    if "error" not in real:
+        assert (out / "overlay_5997.png").is_file()
+        assert real["training_set"] is True
