@@ -581,7 +581,6 @@ impl FrameEstimate {
                 "unet": t.unet,
                 "correspond": t.correspond,
                 "pnp": t.pnp,
-                "refine": t.refine,
                 "total": t.total,
             },
         });
@@ -598,6 +597,9 @@ impl FrameEstimate {
                 e["std_centroid_mm"] = json!(r.std_centroid_mm);
                 e["mirror_chosen"] = json!(r.mirror_chosen);
             }
+        }
+        if self.refinement.is_some() || t.refine > 0.0 {
+            e["timings_ms"]["refine"] = json!(t.refine);
         }
         if let Some(f) = &self.refinement {
             let num = |x: f64| {

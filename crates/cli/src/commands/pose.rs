@@ -6,16 +6,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use image::RgbImage;
-use incusreg_infer::{
-    AtlasMap, BBox, Estimator, EstimatorOptions, Hint, InferError, Mask, ModelSource, Patient,
-    PoseSmoother, SessionOptions, pose_json,
-};
+use incusreg_infer::{BBox, Hint, Mask, Patient, PoseSmoother, pose_json};
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose};
 use incusreg_render::SceneMesh;
 use incusreg_render::overlay::{MeshStyle, Polyline, default_color, draw_overlay};
 use serde_json::{Value, json};
 
+use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -72,6 +70,10 @@ pub struct Args {
     /// ONNX Runtime threads per operator (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Render-and-compare selection among pose hypotheses and refinement of the winner (the
+    /// JSON then names the winning hypothesis, its score and the runner-up's margin).
+    #[arg(long, value_enum, default_value_t = RefineArg::Off)]
+    pub refine: RefineArg,
     /// Write the JSON here instead of standard output.
     #[arg(short = 'o', long)]
     pub output: Option<PathBuf>,
@@ -79,14 +81,6 @@ pub struct Args {
 
 /// Frames tracked from the previous one before the locator runs again regardless.
 const TRACK_REFRESH: usize = 9;
-
-pub(crate) fn infer_err(e: InferError) -> CliError {
-    if e.is_input() {
-        CliError::input(e)
-    } else {
-        CliError::runtime(e)
-    }
-}
 
 fn read_frame(path: &Path) -> Result<RgbImage, String> {
     let img = image::ImageReader::open(path)
@@ -233,31 +227,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
         }
         None => None,
     };
-    let coordmap = match &args.model {
-        Some(p) => ModelSource::File(p.clone()),
-        None => Estimator::builtin_coordmap().map_err(infer_err)?,
-    };
-    let map: (AtlasMap, String) = match &args.map {
-        Some(p) => (
-            AtlasMap::read(p).map_err(infer_err)?,
-            p.display().to_string(),
-        ),
-        None => Estimator::builtin_map().map_err(infer_err)?,
-    };
-    let options = EstimatorOptions {
-        session: SessionOptions {
-            intra_threads: args.threads,
-            python_prefixes: Vec::new(),
-        },
-        ..EstimatorOptions::default()
-    };
-    let mut estimator = Estimator::new(
-        &coordmap,
-        args.locator.clone().map(ModelSource::File),
-        map,
-        options,
-    )
-    .map_err(infer_err)?;
+    let (mut estimator, coordmap) = load_estimator(NetworkArgs {
+        model: args.model.as_ref(),
+        locator: args.locator.as_ref(),
+        map: args.map.as_ref(),
+        threads: args.threads,
+        refine: args.refine,
+    })?;
     let patient: Patient = estimator
         .prepare(&ossicles, &args.mesh.display().to_string())
         .map_err(infer_err)?;
