@@ -1,0 +1,154 @@
+"""Data synthesis on a real case: deterministic for a seed, and image / map / mask aligned after
+augmentation — each pixel's (μ, ν) decoded to a 3D point on the mesh projects back onto that pixel."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from incusreg.cases import CaseError, load_case  # noqa: E402
+from incusreg.decode import MapDecoder  # noqa: E402
+from incusreg.geometry import MIRROR, project  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def atlas():
+    from incusreg.atlas import atlas_map, find_v2
+
+    try:
+        v2 = find_v2()
+    except FileNotFoundError as e:
+        pytest.skip(str(e))
+    cmap, _ = atlas_map(v2)
+    return cmap
+
+
+@pytest.fixture(scope="module")
+def prepared(shared_data, atlas):
+    from incusreg.synthesis import prepare_case
+
+    return prepare_case(load_case(shared_data / "cases" / "5997", atlas_F=atlas.F), atlas)
+
+
+def test_atlas_map_region_and_poles(atlas):
+    assert len(atlas.region) == 721
+    assert atlas.lat[atlas.north] == pytest.approx(0.0, abs=1e-9)
+    assert atlas.lat[atlas.south] == pytest.approx(1.0, abs=1e-9)
+    r = atlas.region
+    assert np.all((atlas.lat[r] >= 0) & (atlas.lat[r] <= 1) & (atlas.lon[r] >= 0) & (atlas.lon[r] <= 1))
+
+
+def test_map_decoder_inverts_the_map(atlas):
+    """Face centroids' (μ, ν) decode to the face centroids (a few folded triangles aside)."""
+    from incusreg.atlas import find_v2, load_v2
+
+    V = load_v2(find_v2())[0]
+    ff = atlas.F[atlas.face_in_region]
+    P, ok = MapDecoder(atlas.lat, atlas.lon, atlas.F).points(V, atlas.lat[ff].mean(1), atlas.lon[ff].mean(1))
+    err = np.linalg.norm(P - V[ff].mean(1), axis=1)
+    assert ok.all() and np.median(err) < 1e-9 and np.percentile(err, 98) < 0.05
+
+
+def test_ground_truth_lies_inside_the_hand_mask(prepared):
+    vis = prepared.gt_visible
+    hand = prepared.case.hand_mask
+    assert vis.sum() > 0.5 * hand.sum()  # the hand mask lies on the mapped incus
+    assert not (vis & ~hand).any()
+
+
+def _sample(prepared, atlas, source, seed, index):
+    from incusreg.synthesis import SynthConfig, make_sample
+
+    p = {"real": (1.0, 0.0), "transfer": (0.0, 1.0), "procedural": (0.0, 0.0)}[source]
+    cfg = SynthConfig(seed=seed, p_real=p[0], p_transfer=p[1])
+    return make_sample([prepared], atlas, cfg, index)
+
+
+def test_synthesis_is_deterministic_for_a_seed(prepared, atlas):
+    for source in ("real", "procedural"):
+        a = _sample(prepared, atlas, source, 3, 5)
+        b = _sample(prepared, atlas, source, 3, 5)
+        c = _sample(prepared, atlas, source, 4, 5)
+        assert np.array_equal(a.image, b.image) and np.array_equal(a.mask, b.mask) and np.array_equal(a.mu, b.mu)
+        assert not np.array_equal(a.image, c.image)
+
+
+@pytest.mark.parametrize("source", ["real", "transfer", "procedural"])
+def test_map_decodes_to_points_that_project_onto_their_pixel(prepared, atlas, source):
+    """(μ, ν) → 3D (piecewise-linear inverse of the map) → projection lands on the pixel it came
+    from, for augmented samples (rotation, flip/mirror, zoom, occluders)."""
+    dec = MapDecoder(atlas.lat, atlas.lon, atlas.F)
+    case = prepared.case
+    errs = []
+    mirrors = set()
+    for index in range(6):
+        s = _sample(prepared, atlas, source, 11, index)
+        mirrors.add(s.mirror)
+        S = s.mask.shape[0]
+        j, i = np.nonzero(s.mask)
+        assert len(i) > 0
+        P, ok = dec.points(case.V, s.mu[s.mask], s.nu[s.mask])
+        assert ok.mean() > 0.99
+        if s.A is not None:  # a real crop: through the ground-truth pose into the original frame
+            uv, _ = project(case.K, case.R, case.t, P)
+            pix = np.stack([i + 0.5, j + 0.5, np.ones_like(i, dtype=float)], 1) @ s.A.T
+            scale = np.sqrt(abs(np.linalg.det(s.A[:2, :2])))  # frame px per crop px
+            errs.append(np.linalg.norm(uv - pix[:, :2], axis=1) / scale)
+        else:  # a re-rendered view: through the sample's (mirrored) camera into the crop
+            X = P @ MIRROR if s.mirror else P
+            uv, _ = project(s.K, s.R, s.t, X)
+            errs.append(np.linalg.norm(uv - np.stack([i + 0.5, j + 0.5], 1), axis=1))
+        assert s.image.shape == (S, S, 3) and s.image.dtype == np.uint8
+    e = np.concatenate(errs)
+    assert np.median(e) < 0.25, np.median(e)  # crop pixels
+    assert np.percentile(e, 99) < 1.0, np.percentile(e, 99)
+    assert mirrors == {False, True}
+
+
+def _copy_case(src, dst):
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_bad_case_folders_get_clear_errors(shared_data, atlas, tmp_path):
+    src = shared_data / "cases" / "5997"
+    (tmp_path / "camera.json").write_bytes((shared_data / "camera.json").read_bytes())
+    d = _copy_case(src, tmp_path / "c1")
+    (d / "hand_mask.png").chmod(0o644)
+    (d / "hand_mask.png").unlink()
+    with pytest.raises(CaseError, match=r"case c1: .*hand_mask.png: missing"):
+        load_case(d)
+    from PIL import Image
+
+    d = _copy_case(src, tmp_path / "c2")
+    (d / "frame.png").chmod(0o644)
+    Image.new("RGB", (640, 360)).save(d / "frame.png")
+    with pytest.raises(CaseError, match=r"case c2: .*frame.png: is 640x360"):
+        load_case(d)
+    d = _copy_case(src, tmp_path / "c3")
+    (d / "hand_mask.png").chmod(0o644)
+    Image.new("L", (1920, 1080)).save(d / "hand_mask.png")
+    with pytest.raises(CaseError, match=r"case c3: .*hand_mask.png: is empty"):
+        load_case(d)
+    d = _copy_case(src, tmp_path / "c4")
+    (d / "ossicles.obj").chmod(0o644)
+    (d / "ossicles.obj").write_bytes((src / "chorda.obj").read_bytes())
+    with pytest.raises(CaseError, match=r"case c4: .*ossicles.obj: not in atlas correspondence"):
+        load_case(d, atlas_F=atlas.F)
+
+
+def test_train_cli_rejects_a_bad_case_folder(shared_data, tmp_path):
+    import subprocess
+    import sys
+
+    bad = tmp_path / "9999"
+    bad.mkdir()
+    proc = subprocess.run([sys.executable, "-m", "incusreg.train", "--cases", str(bad), "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "case 9999" in proc.stderr and "frame.png: missing" in proc.stderr
+    assert "Traceback" not in proc.stderr
