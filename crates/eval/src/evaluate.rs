@@ -7,8 +7,9 @@
 //! them (mean and max over their vertices) — the error a surgeon would see in the overlay.
 
 use image::{GrayImage, RgbImage};
+use incusreg_infer::score::crop_camera;
 use incusreg_infer::{AtlasMap, Crop, Estimator, Hint, Mask, Patient};
-use incusreg_pnp::{Intrinsics, Pose, PoseErrors, metrics, pose_errors};
+use incusreg_pnp::{Pose, PoseErrors, metrics, pose_errors};
 use incusreg_render::{Attributes, RenderOptions, SceneMesh, render};
 use nalgebra::Point3;
 use serde_json::{Value, json};
@@ -246,20 +247,6 @@ fn evaluate_frame(
         Err(nf) => report.not_found = Some(nf.reason.clone()),
     }
     Ok(report)
-}
-
-/// The camera whose S×S image is exactly the crop: crop pixel (i, j) centred at frame
-/// coordinates (x0 + (i + ½)·s/S, y0 + (j + ½)·s/S) means u' = (u − x0)·S/s.
-pub fn crop_camera(k: &Intrinsics, crop: &Crop) -> Intrinsics {
-    let scale = crop.size as f64 / crop.side;
-    Intrinsics {
-        fx: k.fx * scale,
-        fy: k.fy * scale,
-        cx: (k.cx - crop.x0) * scale,
-        cy: (k.cy - crop.y0) * scale,
-        width: crop.size as u32,
-        height: crop.size as u32,
-    }
 }
 
 /// The network's (mask, μ, ν) against the truth in the same crop: the map rendered at the true

@@ -43,22 +43,35 @@ pub fn infer_err(e: InferError) -> CliError {
     }
 }
 
-/// The networks and map named by `--model`, `--locator`, `--map` (the built-in ones otherwise).
-pub struct NetworkArgs<'a> {
-    pub model: Option<&'a PathBuf>,
-    pub locator: Option<&'a PathBuf>,
-    pub map: Option<&'a PathBuf>,
+/// The networks, map, threads and pose refinement of the subcommands that run the pipeline.
+#[derive(clap::Args, Debug, Clone)]
+pub struct NetworkArgs {
+    /// Coordinate-map network (ONNX) instead of the built-in one.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Locator network (ONNX) instead of the built-in one.
+    #[arg(long)]
+    pub locator: Option<PathBuf>,
+    /// The atlas map (`map-mesh` JSON) the coordinate-map network was trained on, instead of the
+    /// built-in one.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// ONNX Runtime threads per operator (default: one per core).
+    #[arg(long)]
     pub threads: Option<usize>,
+    /// Render-and-compare selection among pose hypotheses and refinement of the winner (the
+    /// output then names the winning hypothesis, its score and the runner-up's margin).
+    #[arg(long, value_enum, default_value_t = RefineArg::Off)]
     pub refine: RefineArg,
 }
 
 /// Load the estimator; returns it with the coordinate-map model's source (for reports).
-pub fn load_estimator(args: NetworkArgs<'_>) -> Result<(Estimator, ModelSource), CliError> {
-    let coordmap = match args.model {
+pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), CliError> {
+    let coordmap = match &args.model {
         Some(p) => ModelSource::File(p.clone()),
         None => Estimator::builtin_coordmap().map_err(infer_err)?,
     };
-    let map: (AtlasMap, String) = match args.map {
+    let map: (AtlasMap, String) = match &args.map {
         Some(p) => (
             AtlasMap::read(p).map_err(infer_err)?,
             p.display().to_string(),
@@ -75,7 +88,7 @@ pub fn load_estimator(args: NetworkArgs<'_>) -> Result<(Estimator, ModelSource),
     };
     let estimator = Estimator::new(
         &coordmap,
-        args.locator.cloned().map(ModelSource::File),
+        args.locator.clone().map(ModelSource::File),
         map,
         options,
     )

@@ -9,7 +9,7 @@ use incusreg_eval::report::{error_groups, markdown_table, report_json};
 use incusreg_eval::{Case, box_plot};
 use serde_json::json;
 
-use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator};
+use super::common::{NetworkArgs, infer_err, load_estimator};
 use crate::CliError;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -26,15 +26,8 @@ pub struct Args {
     /// up to two folders above), hand_mask.png, facial_nerve.obj, chorda.obj.
     #[arg(required = true)]
     pub cases: Vec<PathBuf>,
-    /// Coordinate-map network (ONNX) instead of the built-in one.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// Locator network (ONNX) instead of the built-in one.
-    #[arg(long)]
-    pub locator: Option<PathBuf>,
-    /// The atlas map (`map-mesh` JSON) the network was trained on, instead of the built-in one.
-    #[arg(long)]
-    pub map: Option<PathBuf>,
+    #[command(flatten)]
+    pub network: NetworkArgs,
     /// Also evaluate N exact synthetic re-views per case (camera roll and pans: the frame warped by
     /// K R K⁻¹, the truth R·R_gt, R·t_gt), reported separately from the real frame.
     #[arg(long, default_value_t = 0)]
@@ -51,12 +44,6 @@ pub struct Args {
     /// Write the box plot (rotation, x, y, depth) here (PNG).
     #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// ONNX Runtime threads per operator (default: one per core).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Render-and-compare selection among pose hypotheses and refinement of the winner.
-    #[arg(long, value_enum, default_value_t = RefineArg::Off)]
-    pub refine: RefineArg,
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
@@ -65,13 +52,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         .iter()
         .map(|d| Case::load(d).map_err(CliError::input))
         .collect::<Result<Vec<_>, _>>()?;
-    let (mut estimator, coordmap) = load_estimator(NetworkArgs {
-        model: args.model.as_ref(),
-        locator: args.locator.as_ref(),
-        map: args.map.as_ref(),
-        threads: args.threads,
-        refine: args.refine,
-    })?;
+    let (mut estimator, coordmap) = load_estimator(&args.network)?;
     let hint = match args.hint {
         HintArg::Locate => {
             estimator.load_locator().map_err(infer_err)?;
@@ -115,7 +96,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "training_cases": meta.training_cases,
             "hint": match hint { HintKind::Locate => "locate", HintKind::HandMask => "hand-mask" },
             "views_per_case": args.views,
-            "refine": format!("{:?}", args.refine).to_lowercase(),
+            "refine": format!("{:?}", args.network.refine).to_lowercase(),
             "seed": args.seed,
             "version": env!("CARGO_PKG_VERSION"),
         }),

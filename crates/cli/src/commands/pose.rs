@@ -13,7 +13,7 @@ use incusreg_render::SceneMesh;
 use incusreg_render::overlay::{MeshStyle, Polyline, default_color, draw_overlay};
 use serde_json::{Value, json};
 
-use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator};
+use super::common::{NetworkArgs, infer_err, load_estimator};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -36,16 +36,8 @@ pub struct Args {
     /// The incus bbox `x,y,w,h` in frame pixels instead of the locator.
     #[arg(long, allow_hyphen_values = true)]
     pub bbox: Option<String>,
-    /// Coordinate-map network (ONNX) instead of the built-in one.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// Locator network (ONNX) instead of the built-in one.
-    #[arg(long)]
-    pub locator: Option<PathBuf>,
-    /// The atlas map (`map-mesh` JSON) the coordinate-map network was trained on, instead of the
-    /// built-in one.
-    #[arg(long)]
-    pub map: Option<PathBuf>,
+    #[command(flatten)]
+    pub network: NetworkArgs,
     /// Write the registered ossicles, the --anatomy meshes and the --trajectory over the frame
     /// (PNG). With several frames, `NAME_0000.png`, `NAME_0001.png`, ... beside it.
     #[arg(long)]
@@ -67,13 +59,6 @@ pub struct Args {
     /// previous frame (the locator then runs only after a miss and every 10th frame).
     #[arg(long)]
     pub no_track: bool,
-    /// ONNX Runtime threads per operator (default: one per core).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Render-and-compare selection among pose hypotheses and refinement of the winner (the
-    /// JSON then names the winning hypothesis, its score and the runner-up's margin).
-    #[arg(long, value_enum, default_value_t = RefineArg::Off)]
-    pub refine: RefineArg,
     /// Write the JSON here instead of standard output.
     #[arg(short = 'o', long)]
     pub output: Option<PathBuf>,
@@ -227,13 +212,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         }
         None => None,
     };
-    let (mut estimator, coordmap) = load_estimator(NetworkArgs {
-        model: args.model.as_ref(),
-        locator: args.locator.as_ref(),
-        map: args.map.as_ref(),
-        threads: args.threads,
-        refine: args.refine,
-    })?;
+    let (mut estimator, coordmap) = load_estimator(&args.network)?;
     let patient: Patient = estimator
         .prepare(&ossicles, &args.mesh.display().to_string())
         .map_err(infer_err)?;
