@@ -124,3 +124,26 @@ def test_rust_and_python_onnxruntime_agree_on_the_shipped_model(repo_root):
     est = incusreg.Estimator(model=str(model), map=str(amap))
     size = est.metadata["input_size"][0]
     assert _compare(est, model, size) <= 1e-5
+
+
+def test_map_to_points_inverts_a_planar_map_and_flags_points_outside():
+    import numpy as np
+    import incusreg
+
+    # A planar grid whose (μ, ν) map is its own (x, y), so the inverse is the identity. Its cells
+    # are small (a triangle spanning half of ν would read as crossing the map's ν seam); the poles are
+    # two unmapped vertices off the grid, so no triangle is a pole fan.
+    g = np.linspace(0.1, 0.9, 5)
+    xy = np.array([(x, y) for y in g for x in g])
+    V = np.vstack([np.c_[xy, np.zeros(len(xy))], [[5, 5, 5], [6, 6, 6]]])
+    F = np.array([t for j in range(4) for i in range(4)
+                  for t in ([5 * j + i, 5 * j + i + 1, 5 * j + i + 6], [5 * j + i, 5 * j + i + 6, 5 * j + i + 5])])
+    lat, lon = V[:, 0].copy(), V[:, 1].copy()
+    lat[-2:] = lon[-2:] = np.nan
+    mu = np.array([0.25, 0.8, 3.0])
+    nu = np.array([0.5, 0.15, 3.0])
+    P, ok = incusreg.map_to_points(V, F, lat, lon, 25, 26, mu, nu)
+    assert ok.tolist() == [True, True, False]
+    np.testing.assert_allclose(P[:2], [[0.25, 0.5, 0], [0.8, 0.15, 0]], atol=1e-12)
+    with pytest.raises(ValueError, match="one value per vertex"):
+        incusreg.map_to_points(V, F, lat[:3], lon, 25, 26, mu, nu)

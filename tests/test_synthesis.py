@@ -48,7 +48,8 @@ def test_map_decoder_inverts_the_map(atlas):
 
     V = load_v2(find_v2())[0]
     ff = atlas.F[atlas.face_in_region]
-    P, ok = MapDecoder(atlas.lat, atlas.lon, atlas.F).points(V, atlas.lat[ff].mean(1), atlas.lon[ff].mean(1))
+    dec = MapDecoder(atlas.lat, atlas.lon, atlas.F, atlas.north, atlas.south)
+    P, ok = dec.points(V, atlas.lat[ff].mean(1), atlas.lon[ff].mean(1))
     err = np.linalg.norm(P - V[ff].mean(1), axis=1)
     assert ok.all() and np.median(err) < 1e-9 and np.percentile(err, 98) < 0.05
 
@@ -81,7 +82,7 @@ def test_synthesis_is_deterministic_for_a_seed(prepared, atlas):
 def test_map_decodes_to_points_that_project_onto_their_pixel(prepared, atlas, source):
     """(μ, ν) → 3D (piecewise-linear inverse of the map) → projection lands on the pixel it came
     from, for augmented samples (rotation, flip/mirror, zoom, occluders)."""
-    dec = MapDecoder(atlas.lat, atlas.lon, atlas.F)
+    dec = MapDecoder(atlas.lat, atlas.lon, atlas.F, atlas.north, atlas.south)
     case = prepared.case
     errs = []
     mirrors = set()

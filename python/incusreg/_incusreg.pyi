@@ -152,6 +152,22 @@ def render_scene(
 
 # --- infer ---
 
+def map_to_points(
+    V: npt.ArrayLike,
+    F: npt.ArrayLike,
+    lat: npt.ArrayLike,
+    lon: npt.ArrayLike,
+    north: int,
+    south: int,
+    mu: npt.ArrayLike,
+    nu: npt.ArrayLike,
+    tolerance: float = 0.01,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """Invert a per-vertex (μ, ν) map (NaN outside its region): the point on mesh V of each
+    (μ, ν), and whether it lies in (or within `tolerance` of) the map's image."""
+    ...
+
+
 class Estimator:
     """Frame → incus pose: the coordinate-map network, the locator (loaded on first use) and the
     atlas map, loaded once. ``model`` / ``locator`` / ``map`` override the built-in files."""

@@ -102,7 +102,7 @@ def evaluate_case(model: OnnxModel, pc, cmap: CoordMap, tta: bool = False, locat
     mode = "paper" if not np.isfinite(crop_scale) else "zoom"
     img, mask, mu, nu, win = real_eval_crop(pc, cmap, S, crop_scale if mode == "zoom" else 1.5, mode)
     pred = predict_tta(model, img, tta)
-    dec = MapDecoder(cmap.lat, cmap.lon, cmap.F)
+    dec = MapDecoder(cmap.lat, cmap.lon, cmap.F, cmap.north, cmap.south)
     r = {"case": case.name, "tta": tta, "visible_px_crop": int(mask.sum())}
     r.update(map_metrics(pred, mask, mu, nu))
     res, n = pose_from_prediction(pred, win, case.K, case.V, dec)

@@ -238,8 +238,77 @@ fn coordmap_id(
     Ok(incusreg_infer::coordmap_id(&f, north, south, &region))
 }
 
+/// Points (n, 3) and validity flags (n,).
+type PointsAndFlags<'py> = (
+    Bound<'py, numpy::PyArray2<f64>>,
+    Bound<'py, numpy::PyArray1<bool>>,
+);
+
+/// The inverse of a per-vertex (μ, ν) map: each (μ, ν) located in the mapped triangle whose
+/// (μ, ν) image contains it (snapped onto the nearest within `tolerance`), and its barycentric point
+/// on the mesh `V`. The same index the pipeline uses (`incusreg_infer::UvInverter`). Returns the
+/// points (n, 3) and a validity flag per query (False: outside the map's image).
+#[pyfunction]
+#[pyo3(signature = (V, F, lat, lon, north, south, mu, nu, tolerance=0.01))]
+#[allow(non_snake_case, clippy::too_many_arguments)]
+fn map_to_points<'py>(
+    py: Python<'py>,
+    V: PyArrayLike2<'_, f64, AllowTypeChange>,
+    F: PyArrayLike2<'_, i64, AllowTypeChange>,
+    lat: Vec<f64>,
+    lon: Vec<f64>,
+    north: u32,
+    south: u32,
+    mu: Vec<f64>,
+    nu: Vec<f64>,
+    tolerance: f64,
+) -> PyResult<PointsAndFlags<'py>> {
+    let v = convert::points3("V", V)?;
+    let f = convert::triangles(F)?;
+    if lat.len() != v.len() || lon.len() != v.len() {
+        return Err(PyValueError::new_err(format!(
+            "lat and lon need one value per vertex ({}), got {} and {}",
+            v.len(),
+            lat.len(),
+            lon.len()
+        )));
+    }
+    if mu.len() != nu.len() {
+        return Err(PyValueError::new_err("mu and nu must have the same length"));
+    }
+    let defined = |x: f64| x.is_finite().then_some(x);
+    let map = AtlasMap {
+        north,
+        south,
+        latitude: lat.iter().map(|&x| defined(x)).collect(),
+        longitude: lon.iter().map(|&x| defined(x)).collect(),
+    };
+    let (points, ok) = py
+        .detach(|| -> Result<_, InferError> {
+            let inverter = incusreg_infer::UvInverter::new(&map, &f, tolerance)?;
+            let mut points = Vec::with_capacity(mu.len());
+            let mut ok = Vec::with_capacity(mu.len());
+            for (&m, &n) in mu.iter().zip(&nu) {
+                match inverter.locate(m, n) {
+                    Some(hit) => {
+                        points.push(hit.point(&v));
+                        ok.push(true);
+                    }
+                    None => {
+                        points.push([f64::NAN; 3]);
+                        ok.push(false);
+                    }
+                }
+            }
+            Ok((points, ok))
+        })
+        .map_err(to_py)?;
+    Ok((convert::points3_array(py, &points), ok.into_pyarray(py)))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Estimator>()?;
     m.add_function(wrap_pyfunction!(coordmap_id, m)?)?;
+    m.add_function(wrap_pyfunction!(map_to_points, m)?)?;
     Ok(())
 }
