@@ -87,21 +87,36 @@ pub(crate) fn inlier_indices(
     pose: &Pose,
     t2: f64,
 ) -> Vec<usize> {
+    inliers_with_error(obj, img, fx, fy, pose, t2).0
+}
+
+/// Inlier indices and the sum of their squared reprojection errors, in one pass.
+pub(crate) fn inliers_with_error(
+    obj: &[Vector3<f64>],
+    img: &[Vector2<f64>],
+    fx: f64,
+    fy: f64,
+    pose: &Pose,
+    t2: f64,
+) -> (Vec<usize>, f64) {
     let r = pose.rotation.matrix();
     let t = pose.translation;
     let mut out = Vec::with_capacity(obj.len());
+    let mut sum = 0.0;
     for (i, (p, q)) in obj.iter().zip(img).enumerate() {
         let c = r * p + t;
         if c.z > 0.0 {
             let iz = 1.0 / c.z;
             let du = fx * (c.x * iz - q.x);
             let dv = fy * (c.y * iz - q.y);
-            if du * du + dv * dv < t2 {
+            let e2 = du * du + dv * dv;
+            if e2 < t2 {
                 out.push(i);
+                sum += e2;
             }
         }
     }
-    out
+    (out, sum)
 }
 
 pub(crate) fn gather(

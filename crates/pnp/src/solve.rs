@@ -13,7 +13,9 @@ use nalgebra::{Matrix6, Point2, Point3, Vector2, Vector3};
 use crate::epnp::{check_configuration, epnp, principal_frame};
 use crate::lm::{LmOptions, LmResult, RobustLoss, refine_lm, robust_cost};
 use crate::mirror::mirror_pose;
-use crate::ransac::{RansacSettings, gather, inlier_indices, msac_cost, ransac};
+use crate::ransac::{
+    RansacSettings, gather, inlier_indices, inliers_with_error, msac_cost, ransac,
+};
 use crate::{Intrinsics, PnpError, Pose};
 
 /// Correspondences the mirror screening refines on.
@@ -129,33 +131,6 @@ fn refine_coarse_to_fine(
     let mut fine = refine_lm(obj, img, fx, fy, &coarse.pose, opts)?;
     fine.iterations += coarse.iterations;
     Ok(fine)
-}
-
-/// Inlier indices and the sum of their squared reprojection errors, in one pass.
-fn inliers_with_error(
-    obj: &[Vector3<f64>],
-    img: &[Vector2<f64>],
-    fx: f64,
-    fy: f64,
-    pose: &Pose,
-    t2: f64,
-) -> (Vec<usize>, f64) {
-    let r = pose.rotation.matrix();
-    let mut idx = Vec::with_capacity(obj.len());
-    let mut sum = 0.0;
-    for (i, (p, q)) in obj.iter().zip(img).enumerate() {
-        let c = r * p + pose.translation;
-        if c.z > 0.0 {
-            let du = fx * (c.x / c.z - q.x);
-            let dv = fy * (c.y / c.z - q.y);
-            let e2 = du * du + dv * dv;
-            if e2 < t2 {
-                idx.push(i);
-                sum += e2;
-            }
-        }
-    }
-    (idx, sum)
 }
 
 fn validate(
