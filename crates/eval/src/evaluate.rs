@@ -8,7 +8,7 @@
 
 use image::{GrayImage, RgbImage};
 use incusreg_infer::score::crop_camera;
-use incusreg_infer::{AtlasMap, Crop, Estimator, Hint, Mask, Patient};
+use incusreg_infer::{AtlasMap, Crop, Estimator, Hint, Mask, Patient, fnv1a64};
 use incusreg_pnp::{Pose, PoseErrors, metrics, pose_errors};
 use incusreg_render::{Attributes, RenderOptions, SceneMesh, render};
 use nalgebra::Point3;
@@ -132,7 +132,7 @@ pub fn evaluate_case(
     if options.views > 0 {
         let mask = hand_mask.as_ref().expect("checked above");
         let anchor = mask_centroid(mask).ok_or_else(|| err("the hand mask is empty".into()))?;
-        let seed = options.seed ^ fnv1a(case.name.as_bytes());
+        let seed = options.seed ^ fnv1a64(case.name.as_bytes());
         for (i, r) in random_camera_rotations(
             &case.camera,
             &anchor,
@@ -332,12 +332,6 @@ fn mask_centroid(mask: &GrayImage) -> Option<nalgebra::Point2<f64>> {
         }
     }
     (n > 0).then(|| nalgebra::Point2::new(sx / n as f64, sy / n as f64))
-}
-
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
 }
 
 /// JSON of one frame's report (NaN and missing values as null).

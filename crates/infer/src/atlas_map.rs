@@ -124,7 +124,7 @@ pub fn coordmap_id(triangles: &[[u32; 3]], north: u32, south: u32, region: &[u32
 }
 
 /// FNV-1a, 64-bit (Fowler, Noll, Vo): xor each byte in, then multiply by the FNV prime.
-fn fnv1a64(bytes: &[u8]) -> u64 {
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for &b in bytes {
         h ^= b as u64;

@@ -23,7 +23,7 @@ pub mod score;
 mod smooth;
 pub mod synthetic;
 
-pub use atlas_map::{AtlasMap, coordmap_id};
+pub use atlas_map::{AtlasMap, coordmap_id, fnv1a64};
 pub use crop::{BBox, Component, Crop, Mask, downscale_area};
 pub use error::InferError;
 /// The frame type of the pipeline (8-bit RGB), re-exported for the bindings.
