@@ -353,3 +353,59 @@ def test_sequence_tracks_the_incus_between_frames(run_cli, phantom):
     assert doc["frames"][1]["timings_ms"]["locate"] < 1.0
     doc = run_pose(run_cli, *phantom.args(*frames), "--no-track")
     assert [f["bbox_from"] for f in doc["frames"]] == ["locator"] * 3
+
+
+def test_tta_gives_the_same_pose_for_an_equivariant_network(run_cli, phantom):
+    # The oracle network is the identity, so averaging it over the 8 rotations and flips of the crop,
+    # each mapped back, must return the same planes: a wrong inverse would scramble (μ, ν).
+    args = (*phantom.args(locator=False), "--bbox", "170,27.5,375,375")
+    base = run_pose(run_cli, *args)
+    tta = run_pose(run_cli, *args, "--tta")
+    assert base["pipeline"]["tta"] is False and tta["pipeline"]["tta"] is True
+    e0, e1 = base["frames"][0], tta["frames"][0]
+    assert_close_to_truth(e1)
+    assert e1["correspondences"] == e0["correspondences"]
+    R0, R1 = (np.array(e["cam_R_m2c"]).reshape(3, 3) for e in (e0, e1))
+    assert rotation_error_deg(R0, R1) < 1e-3
+
+
+def with_prior(model_path: Path, out: Path, rotation, spread: str) -> Path:
+    m = onnx.load(model_path)
+    props = {p.key: p.value for p in m.metadata_props}
+    props["incusreg.prior_rotation"] = ",".join(f"{x:.12g}" for x in np.asarray(rotation).ravel())
+    props["incusreg.prior_spread_deg"] = spread
+    del m.metadata_props[:]
+    helper.set_model_props(m, props)
+    onnx.save(m, out)
+    return out
+
+
+def test_refinement_uses_the_prior_in_the_model_metadata(run_cli, phantom, tmp_path):
+    # A prior 10° off the truth about the camera's x axis: near, not at, the answer.
+    c, s = math.cos(math.radians(10)), math.sin(math.radians(10))
+    tilt = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    model = with_prior(phantom.model, tmp_path / "prior.onnx", tilt @ TRUE_R, "15")
+    args = [a if a != phantom.model else model for a in phantom.args(locator=False)]
+    args += ["--bbox", "170,27.5,375,375", "--refine", "fast"]
+    doc = run_pose(run_cli, *args)
+    prior = doc["pipeline"]["prior"]
+    assert prior["source"] == "model" and prior["spread_deg"] == 15
+    assert np.allclose(np.array(prior["rotation"]).reshape(3, 3), tilt @ TRUE_R, atol=1e-9)
+    entry = doc["frames"][0]
+    assert_close_to_truth(entry)
+    h = entry["hypothesis"]
+    assert h["hypotheses"] > 1 and h["winner"] and 5 < h["prior_deg"] < 15
+    off = run_pose(run_cli, *args, "--prior", "off")
+    assert off["pipeline"]["prior"] is None and off["frames"][0]["hypothesis"]["prior_deg"] is None
+    assert_close_to_truth(off["frames"][0])
+    # Without --refine the prior is not used and not reported.
+    plain = run_pose(run_cli, *args[:-2])
+    assert plain["pipeline"]["prior"] is None and "hypothesis" not in plain["frames"][0]
+
+
+def test_a_bad_prior_in_the_model_is_a_one_line_error(run_cli, phantom, tmp_path):
+    model = with_prior(phantom.model, tmp_path / "bad.onnx", np.diag([1.0, 1.0, -1.0]), "15")
+    args = [a if a != phantom.model else model for a in phantom.args(locator=False)]
+    proc = run_cli("pose", *args, "--bbox", "170,27.5,375,375")
+    assert_one_line_error(proc, 2, "incusreg.prior_rotation")
+    assert "bad.onnx" in proc.stderr

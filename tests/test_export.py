@@ -73,3 +73,71 @@ def test_coordmap_id_is_fnv1a_of_the_contract_bytes():
     if not hasattr(incusreg, "coordmap_id"):
         pytest.skip("the Rust incusreg.coordmap_id binding is not built in this extension")
     assert incusreg.coordmap_id(F, 0, 2, region) == h
+
+
+def _rot(axis: int, deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    i, j = [k for k in range(3) if k != axis]
+    R = np.eye(3)
+    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+    return R
+
+
+def test_viewing_prior_binding_mirrors_left_ears_and_pools_the_spread():
+    base = _rot(1, 80) @ _rot(0, -20)
+    rots = [_rot(0, 10) @ base, _rot(0, -10) @ base]
+    mean, spread = incusreg.viewing_prior(rots, ["right", "right"])
+    axis = lambda R: R.T @ np.array([0, 0, 1.0])  # noqa: E731
+    assert np.allclose(axis(mean), axis(base), atol=1e-9)
+    # σ² = (n σ̂² + 2 · 20²) / (n + 2) with σ̂ = 10°, n = 2.
+    assert abs(spread - np.sqrt((2 * 100 + 2 * 400) / 4)) < 1e-6
+    S = np.diag([-1.0, 1, 1])
+    mean_l, spread_l = incusreg.viewing_prior([S @ R @ S for R in rots], ["left", "left"])
+    assert np.allclose(mean_l, mean, atol=1e-9) and abs(spread_l - spread) < 1e-9
+    with pytest.raises(ValueError, match="sides"):
+        incusreg.viewing_prior(rots, ["right"])
+    with pytest.raises(ValueError, match="expected"):
+        incusreg.viewing_prior(rots, ["right", "up"])
+    with pytest.raises(ValueError, match="not a rotation"):
+        incusreg.viewing_prior([2 * np.eye(3)], ["right"])
+
+
+def test_mesh_side_is_the_sign_of_the_enclosed_volume():
+    V, F = incusreg.ossicles_phantom()
+    side = incusreg.mesh_side(V, F)
+    assert side in ("right", "left")
+    flipped = np.asarray(F)[:, ::-1]
+    assert incusreg.mesh_side(V, flipped) == ({"right": "left", "left": "right"}[side])
+    assert incusreg.mesh_side(np.zeros((3, 3)), np.array([[0, 1, 2]])) is None
+    with pytest.raises(ValueError, match="refers to vertex"):
+        incusreg.mesh_side(V, np.array([[0, 1, len(V)]]))
+
+
+def test_prior_metadata_of_the_shared_cases(shared_data):
+    from incusreg.cases import load_case
+    from incusreg.export import prior_metadata
+
+    cases = [load_case(shared_data / "cases" / c, with_occluders=False) for c in ("5997", "6742")]
+    md = prior_metadata(cases)
+    R = np.array([float(x) for x in md["incusreg.prior_rotation"].split(",")]).reshape(3, 3)
+    assert np.allclose(R @ R.T, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0
+    # 5997 and 6742 (mirrored) look along axes 7.6° apart: σ̂ = 3.8°, pooled with 2 × 20°.
+    assert abs(float(md["incusreg.prior_spread_deg"]) - np.sqrt((2 * 3.8**2 + 800) / 4)) < 0.1
+
+
+def test_export_refuses_a_prior_from_cases_the_checkpoint_did_not_train_on(tmp_path, shared_data):
+    from incusreg import export
+    from incusreg.nets import NetConfig, build_net
+
+    cfg = NetConfig(kind="coordmap", arch="unet", base=4, levels=2, out_channels=3)
+    net = build_net(cfg)
+    md = contract_metadata("coordmap", (64, 64), (0.5,) * 3, (0.25,) * 3, ["5997", "6742"], crop_scale=1.5,
+                           coordmap_id="0123456789abcdef")
+    ckpt = tmp_path / "c.pt"
+    torch.save({"state_dict": net.state_dict(), "meta": {"net": cfg.to_dict(), "input_wh": [64, 64], "onnx_metadata": md}}, ckpt)
+    cases = shared_data / "cases"
+    assert export.main([str(ckpt), str(tmp_path / "bad.onnx"), "--prior-cases", str(cases / "5997"), str(cases / "6088")]) == 2
+    assert not (tmp_path / "bad.onnx").exists()
+    assert export.main([str(ckpt), str(tmp_path / "ok.onnx"), "--prior-cases", str(cases / "6742"), str(cases / "5997")]) == 0
+    got = read_metadata(tmp_path / "ok.onnx")
+    assert "incusreg.prior_rotation" in got and float(got["incusreg.prior_spread_deg"]) > 10

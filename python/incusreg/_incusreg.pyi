@@ -180,6 +180,7 @@ class Estimator:
         threads: int | None = None,
         mask_threshold: float = 0.5,
         uv_tolerance: float = 0.01,
+        tta: bool = False,
     ) -> None: ...
     def estimate(
         self,
@@ -200,6 +201,17 @@ class Estimator:
         ...
     @property
     def metadata(self) -> dict: ...
+
+def mesh_side(V: npt.ArrayLike, F: npt.ArrayLike) -> str | None:
+    """Which ear an ossicles mesh in atlas correspondence shows ("right" / "left"), from the sign of
+    the volume its shared triangle list encloses; None for a mesh enclosing no volume."""
+    ...
+
+def viewing_prior(rotations: list[npt.NDArray[np.float64]], sides: list[str]) -> tuple[npt.NDArray[np.float64], float]:
+    """The viewing prior of training cases: the chordal mean of their camera-from-CT rotations in
+    the right-ear convention (left ears mirrored, R → S R S, S = diag(−1, 1, 1)) and the RMS angle
+    (degrees) of the rotations to it."""
+    ...
 
 def coordmap_id(F: npt.ArrayLike, north: int, south: int, region: list[int]) -> str:
     """FNV-1a 64 identity of a coordinate map (docs/model_contract.md), 16 hex digits."""

@@ -42,6 +42,25 @@ def contract_metadata(kind: str, input_wh, mean, std, training_cases, crop_scale
     return md
 
 
+def prior_metadata(cases) -> dict[str, str]:
+    """The viewing prior of the training cases (``incusreg.prior_rotation``, row-major, right-ear
+    convention, and ``incusreg.prior_spread_deg``): it ships with the model, so a model never
+    carries the prior of a case it was not trained on (docs/model_contract.md)."""
+    import incusreg
+
+    sides = []
+    for c in cases:
+        side = incusreg.mesh_side(c.V, c.F)
+        if side is None:
+            raise ValueError(f"case {c.name}: the ossicles mesh encloses no volume; cannot tell its side")
+        sides.append(side)
+    mean, spread = incusreg.viewing_prior([np.asarray(c.R, dtype=np.float64) for c in cases], sides)
+    return {
+        "incusreg.prior_rotation": ",".join(f"{x:.12g}" for x in np.asarray(mean).ravel()),
+        "incusreg.prior_spread_deg": f"{spread:.6g}",
+    }
+
+
 def export_onnx(net: torch.nn.Module, path: Path, input_wh, metadata: dict[str, str], check: bool = True) -> float | None:
     """Export ``net`` (eval mode, CPU, fp32) with a dynamic batch axis; write ``metadata`` into
     metadata_props; return the max |PyTorch − onnxruntime| on a random batch when ``check``."""
@@ -103,12 +122,29 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m incusreg.export", description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint", type=Path)
     ap.add_argument("out", type=Path)
+    ap.add_argument("--prior-cases", nargs="+", type=Path, default=None,
+                    help="case folders to (re)compute the viewing prior from: exactly the checkpoint's training cases")
     a = ap.parse_args(argv)
     if not a.checkpoint.is_file():
         print(f"incusreg.export: error: {a.checkpoint}: no such checkpoint", file=sys.stderr)
         return 2
     net, meta = net_from_checkpoint(a.checkpoint)
-    diff = export_onnx(net, a.out, meta["input_wh"], meta["onnx_metadata"])
+    md = dict(meta["onnx_metadata"])
+    if a.prior_cases:
+        from incusreg.cases import CaseError, load_case
+
+        try:
+            cases = [load_case(d, with_occluders=False) for d in a.prior_cases]
+        except CaseError as e:
+            print(f"incusreg.export: error: {e}", file=sys.stderr)
+            return 2
+        trained = sorted(x for x in md.get("incusreg.training_cases", "").split(",") if x)
+        if sorted(c.name for c in cases) != trained:
+            print(f"incusreg.export: error: --prior-cases {', '.join(c.name for c in cases)} are not the checkpoint's "
+                  f"training cases ({', '.join(trained)}): a prior from other cases would leak their poses", file=sys.stderr)
+            return 2
+        md.update(prior_metadata(cases))
+    diff = export_onnx(net, a.out, meta["input_wh"], md)
     print(f"{a.out}: exported, max |torch - onnxruntime| = {diff:.2e}")
     return 0
 

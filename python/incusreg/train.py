@@ -111,7 +111,7 @@ def generate_timed(prepared, cmap, cfg: SynthConfig, n: int | None, budget_s: fl
 
 
 def run(a) -> dict:
-    from incusreg.export import contract_metadata, export_onnx
+    from incusreg.export import contract_metadata, export_onnx, prior_metadata
 
     torch.set_num_threads(a.threads or auto_threads())
     dist = trainer.init_distributed()
@@ -138,6 +138,7 @@ def run(a) -> dict:
     mean, std = default_normalisation(net_cfg)
     out = Path(a.out)
     md = contract_metadata("coordmap", (a.size, a.size), mean, std, names, crop_scale=a.crop_scale if a.crop_mode == "zoom" else float("nan"), coordmap_id=cmap.id)
+    md.update(prior_metadata(cases))
     meta = {"net": net_cfg.to_dict(), "synth": cfg.to_dict(), "input_wh": [a.size, a.size], "onnx_metadata": md,
             "mean": list(mean), "std": list(std), "training_cases": names}
     remaining = budget - (time.monotonic() - t_start)

@@ -2,12 +2,14 @@
 
 use std::path::PathBuf;
 
+use incusreg_infer::prior::{Side, ViewingPrior};
 use incusreg_infer::{
     AtlasMap, BBox, Estimator as CoreEstimator, EstimatorOptions, Hint, InferError, Mask,
     ModelSource, Patient, RgbImage, SessionOptions,
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::Intrinsics;
+use nalgebra::Rotation3;
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArrayLike2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3,
     PyReadonlyArrayDyn,
@@ -42,9 +44,11 @@ struct Estimator {
 #[pymethods]
 impl Estimator {
     /// `model` / `locator` / `map`: paths overriding the built-in coordinate-map network, locator
-    /// network and atlas map; `threads`: ONNX Runtime threads per operator.
+    /// network and atlas map; `threads`: ONNX Runtime threads per operator; `tta`: average the
+    /// coordinate-map network over the 8 rotations and flips of the crop.
     #[new]
-    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01))]
+    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         model: Option<PathBuf>,
@@ -53,6 +57,7 @@ impl Estimator {
         threads: Option<usize>,
         mask_threshold: f32,
         uv_tolerance: f64,
+        tta: bool,
     ) -> PyResult<Self> {
         if !(0.0..1.0).contains(&mask_threshold) {
             return Err(PyValueError::new_err(format!(
@@ -81,6 +86,7 @@ impl Estimator {
             },
             mask_threshold,
             uv_tolerance,
+            tta,
             ..EstimatorOptions::default()
         };
         let core = py
@@ -306,8 +312,75 @@ fn map_to_points<'py>(
     Ok((convert::points3_array(py, &points), ok.into_pyarray(py)))
 }
 
+/// Which ear an ossicles mesh in atlas correspondence shows: "right", "left", or None for a mesh
+/// enclosing no volume (see `incusreg_infer::prior::Side::of_atlas_mesh`).
+#[pyfunction]
+#[allow(non_snake_case)]
+fn mesh_side(
+    V: PyArrayLike2<'_, f64, AllowTypeChange>,
+    F: PyArrayLike2<'_, i64, AllowTypeChange>,
+) -> PyResult<Option<&'static str>> {
+    let v = convert::points3("V", V)?;
+    let f = convert::triangles(F)?;
+    if let Some(bad) = f.iter().flatten().find(|&&i| i as usize >= v.len()) {
+        return Err(PyValueError::new_err(format!(
+            "F refers to vertex {bad}, but V has {} vertices",
+            v.len()
+        )));
+    }
+    Ok(Side::of_atlas_mesh(&v, &f).map(|s| match s {
+        Side::Right => "right",
+        Side::Left => "left",
+    }))
+}
+
+/// The viewing prior of training cases: the chordal mean of their camera-from-CT rotations in
+/// the right-ear convention (left ears mirrored, `R → S R S`) and the RMS angle to it.
+/// Returns `(mean (3, 3), spread_deg)`.
+#[pyfunction]
+fn viewing_prior<'py>(
+    py: Python<'py>,
+    rotations: Vec<PyReadonlyArray2<'py, f64>>,
+    sides: Vec<String>,
+) -> PyResult<(Bound<'py, numpy::PyArray2<f64>>, f64)> {
+    if rotations.len() != sides.len() {
+        return Err(PyValueError::new_err(format!(
+            "{} rotations but {} sides",
+            rotations.len(),
+            sides.len()
+        )));
+    }
+    let mut rs = Vec::with_capacity(rotations.len());
+    for (i, (r, side)) in rotations.into_iter().zip(&sides).enumerate() {
+        let m = convert::matrix3(&format!("rotations[{i}]"), r)?;
+        let rot = Rotation3::from_matrix(&m);
+        if (rot.matrix() - m).amax() > 1e-4 {
+            return Err(PyValueError::new_err(format!(
+                "rotations[{i}] is not a rotation matrix"
+            )));
+        }
+        let side = match side.as_str() {
+            "right" => Side::Right,
+            "left" => Side::Left,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "sides[{i}] is {other:?}, expected \"right\" or \"left\""
+                )));
+            }
+        };
+        rs.push((rot, side));
+    }
+    let prior = ViewingPrior::from_rotations(&rs)
+        .ok_or_else(|| PyValueError::new_err("no rotations (or their mean is undefined)"))?;
+    let m = prior.mean.matrix();
+    let arr = numpy::ndarray::Array2::from_shape_fn((3, 3), |(i, j)| m[(i, j)]);
+    Ok((arr.into_pyarray(py), prior.spread_deg))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Estimator>()?;
+    m.add_function(wrap_pyfunction!(mesh_side, m)?)?;
+    m.add_function(wrap_pyfunction!(viewing_prior, m)?)?;
     m.add_function(wrap_pyfunction!(coordmap_id, m)?)?;
     m.add_function(wrap_pyfunction!(map_to_points, m)?)?;
     Ok(())

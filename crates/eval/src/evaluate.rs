@@ -84,6 +84,8 @@ pub struct FrameReport {
     pub facial_nerve: Option<TargetError>,
     pub chorda: Option<TargetError>,
     pub total_ms: f64,
+    /// The render-and-compare selection's outcome, with refinement on.
+    pub refinement: Option<incusreg_infer::Refinement>,
 }
 
 impl FrameReport {
@@ -218,6 +220,7 @@ fn evaluate_frame(
         facial_nerve: None,
         chorda: None,
         total_ms: est.timings.total,
+        refinement: est.refinement.clone(),
     };
     match &est.outcome {
         Ok(r) => {
@@ -375,6 +378,14 @@ pub fn frame_json(r: &FrameReport) -> Value {
         })),
         "targets": {"facial_nerve": target(r.facial_nerve), "chorda": target(r.chorda)},
         "total_ms": num(r.total_ms),
+        "hypothesis": r.refinement.as_ref().map(|f| json!({
+            "winner": f.source,
+            "score": num(f.score),
+            "runner_up_score": f.runner_up_score.map(num),
+            "margin": num(f.margin),
+            "flagged": f.flagged,
+            "prior_deg": f.prior_deg.map(num),
+        })),
     })
 }
 

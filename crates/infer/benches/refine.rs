@@ -11,7 +11,6 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use incusreg_infer::UvInverter;
 use incusreg_infer::hypotheses::CorrespondenceView;
-use incusreg_infer::prior::ViewingPrior;
 use incusreg_infer::refine::{
     Mode, RefineInputs, RefineOptions, SelectOptions, refine_pose, select_and_refine,
 };
@@ -88,7 +87,7 @@ fn bench(c: &mut Criterion) {
             pix.push(p as u32);
         }
     }
-    let prior = ViewingPrior::shared_cases();
+    let prior = refine_common::test_prior(&fx);
     for mode in [Mode::Fast, Mode::Thorough] {
         let opts = SelectOptions {
             mode,

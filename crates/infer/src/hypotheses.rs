@@ -9,8 +9,8 @@
 //!   on its own inliers;
 //! - PnP on the correspondences of the predicted mask's confident core (probability ≥
 //!   `core_probability`, `core_erosion` pixels inside the mask's edge), where the network is best;
-//! - the viewing prior's mean rotation, placed so that the rendered patch matches the predicted
-//!   mask's centroid and area;
+//! - the viewing prior's mean rotation (at 12 rolls about the optical axis when roll is free),
+//!   placed so that the rendered patch matches the predicted mask's centroid and area;
 //! - the near-orthographic mirror partner of each of the above: `R′ = H R D`, H the reflection
 //!   across the plane through the object's centroid perpendicular to its viewing ray, D the
 //!   reflection across the object points' plane of least spread (so that det R′ = +1; for points on
@@ -92,6 +92,8 @@ pub struct HypothesisOptions {
     pub core_erosion: usize,
     pub mirrors: bool,
     pub prior_pose: bool,
+    /// Rolls of the prior's mean tried when its roll is free.
+    pub prior_rolls: usize,
     /// Rotation of the slow mode's perturbations (degrees).
     pub perturbation_deg: f64,
     pub seed: u64,
@@ -109,6 +111,7 @@ impl Default for HypothesisOptions {
             core_erosion: 2,
             mirrors: true,
             prior_pose: true,
+            prior_rolls: 12,
             perturbation_deg: 12.0,
             seed: 0,
         }
@@ -154,12 +157,26 @@ pub(crate) fn generate(
             Some(s) => vec![s],
             None => vec![Side::Right, Side::Left],
         };
+        // With roll free, the prior fixes only the axis: try the mean at `prior_rolls` rolls
+        // about the camera's axis and let the images decide.
+        let rolls = if prior.roll_spread_deg.is_some() {
+            1
+        } else {
+            opts.prior_rolls.max(1)
+        };
         for side in sides {
-            if let Some(pose) = place_rotation(sc, &prior.mean_for(side))? {
-                out.push(Hypothesis {
-                    source: HypothesisSource::Prior,
-                    pose,
-                });
+            let mean = prior.mean_for(side);
+            for k in 0..rolls {
+                let roll = Rotation3::from_axis_angle(
+                    &Vector3::z_axis(),
+                    std::f64::consts::TAU * k as f64 / rolls as f64,
+                );
+                if let Some(pose) = place_rotation(sc, &(roll * mean))? {
+                    out.push(Hypothesis {
+                        source: HypothesisSource::Prior,
+                        pose,
+                    });
+                }
             }
         }
     }

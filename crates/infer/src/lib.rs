@@ -32,7 +32,7 @@ pub use invert::{Hit, UvInverter};
 pub use model::{ModelKind, ModelMeta, ModelSource, Network, SessionOptions, builtin};
 pub use pipeline::{
     Correspondences, Estimator, EstimatorOptions, FrameEstimate, Hint, NotFound, Patient,
-    Refinement, Timings, pose_json,
+    PriorSource, Refinement, Timings, pose_json,
 };
 pub use runtime::{environment, find_library, library_available};
 pub use smooth::PoseSmoother;

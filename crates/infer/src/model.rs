@@ -6,6 +6,9 @@ use std::path::{Path, PathBuf};
 use ort::session::Session;
 use ort::value::{TensorRef, ValueType};
 
+use nalgebra::{Matrix3, Rotation3};
+
+use crate::prior::ViewingPrior;
 use crate::{InferError, runtime};
 
 /// Which network a model file holds (`incusreg.kind`).
@@ -56,6 +59,11 @@ pub struct ModelMeta {
     pub coordmap_id: Option<String>,
     pub training_cases: Vec<String>,
     pub version: Option<String>,
+    /// Coordmap only: the viewing prior of the training cases (`incusreg.prior_rotation`, the
+    /// right-ear mean camera-from-CT rotation row-major, and `incusreg.prior_spread_deg`). It ships
+    /// with the model so that a leave-one-case-out model carries the prior of its own training
+    /// cases only; `None` for models exported without it.
+    pub viewing_prior: Option<ViewingPrior>,
 }
 
 /// Where a model comes from: a file, or bytes built into the binary.
@@ -213,6 +221,19 @@ impl ModelMeta {
                 format!("a coordmap input must be square, got {size:?}"),
             ));
         }
+        let viewing_prior = match (
+            get("incusreg.prior_rotation"),
+            get("incusreg.prior_spread_deg"),
+        ) {
+            (None, None) => None,
+            (Some(r), Some(sd)) => Some(parse_prior(origin, &r, &sd)?),
+            _ => {
+                return Err(InferError::model(
+                    origin,
+                    "metadata incusreg.prior_rotation and incusreg.prior_spread_deg must come together",
+                ));
+            }
+        };
         Ok(ModelMeta {
             kind,
             input_width: w as usize,
@@ -231,8 +252,35 @@ impl ModelMeta {
                 })
                 .unwrap_or_default(),
             version: get("incusreg.version"),
+            viewing_prior,
         })
     }
+}
+
+/// The prior of the metadata: a proper rotation (orthonormal to 1e-4, det +1) and a positive,
+/// finite spread.
+fn parse_prior(origin: &str, rotation: &str, spread: &str) -> Result<ViewingPrior, InferError> {
+    let r = parse_floats::<9>(origin, "incusreg.prior_rotation", rotation)?;
+    let [spread_deg] = parse_floats::<1>(origin, "incusreg.prior_spread_deg", spread)?;
+    let m = Matrix3::from_row_slice(&r);
+    let orthonormal = (m * m.transpose() - Matrix3::identity()).amax() < 1e-4;
+    if !orthonormal || m.determinant() < 0.0 {
+        return Err(InferError::model(
+            origin,
+            format!("metadata incusreg.prior_rotation = {rotation:?} is not a rotation"),
+        ));
+    }
+    if !(spread_deg > 0.0 && spread_deg <= 180.0) {
+        return Err(InferError::model(
+            origin,
+            format!("metadata incusreg.prior_spread_deg = {spread:?} must be in (0, 180]"),
+        ));
+    }
+    Ok(ViewingPrior {
+        mean: Rotation3::from_matrix(&m),
+        spread_deg,
+        roll_spread_deg: None,
+    })
 }
 
 impl ModelMeta {
@@ -247,6 +295,10 @@ impl ModelMeta {
             "coordmap_id": self.coordmap_id,
             "training_cases": self.training_cases,
             "version": self.version,
+            "viewing_prior": self.viewing_prior.map(|p| serde_json::json!({
+                "rotation": p.mean.matrix().transpose().iter().copied().collect::<Vec<f64>>(),
+                "spread_deg": p.spread_deg,
+            })),
         })
     }
 }
@@ -418,4 +470,90 @@ fn read_file(path: &Path) -> Result<Vec<u8>, InferError> {
 /// The models built into the binary at compile time (absent when `models/` had none).
 pub mod builtin {
     include!(concat!(env!("OUT_DIR"), "/builtin_models.rs"));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashMap;
+
+    fn coordmap_meta(extra: &[(&str, &str)]) -> Result<ModelMeta, InferError> {
+        let mut md: HashMap<String, String> = [
+            ("incusreg.kind", "coordmap"),
+            ("incusreg.input_size", "64,64"),
+            ("incusreg.normalize_mean", "0.5,0.5,0.5"),
+            ("incusreg.normalize_std", "0.5,0.5,0.5"),
+            ("incusreg.crop_scale", "1.5"),
+            ("incusreg.coordmap_id", "9d7cd30e8e9fc2fd"),
+            ("incusreg.training_cases", "6088,6742"),
+        ]
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+        for (k, v) in extra {
+            md.insert(k.to_string(), v.to_string());
+        }
+        ModelMeta::parse("m.onnx", ModelKind::CoordMap, |k| md.get(k).cloned())
+    }
+
+    #[test]
+    fn the_viewing_prior_ships_in_the_metadata() {
+        assert!(coordmap_meta(&[]).unwrap().viewing_prior.is_none());
+        let r = Rotation3::from_euler_angles(0.3, -1.1, 0.4);
+        let text: Vec<String> = r
+            .matrix()
+            .transpose()
+            .iter()
+            .map(|x| format!("{x:.12}"))
+            .collect();
+        let text = text.join(",");
+        let m = coordmap_meta(&[
+            ("incusreg.prior_rotation", &text),
+            ("incusreg.prior_spread_deg", "17.5"),
+        ])
+        .unwrap();
+        let p = m.viewing_prior.unwrap();
+        assert!((p.mean.matrix() - r.matrix()).amax() < 1e-9);
+        assert_eq!(p.spread_deg, 17.5);
+        assert_eq!(m.training_cases, ["6088", "6742"]);
+    }
+
+    #[test]
+    fn a_bad_prior_in_the_metadata_is_a_clear_error() {
+        let id = "1,0,0,0,1,0,0,0,1";
+        for (extra, needle) in [
+            (vec![("incusreg.prior_rotation", id)], "must come together"),
+            (
+                vec![
+                    ("incusreg.prior_rotation", "1,0,0,0,1,0,0,0,-1"),
+                    ("incusreg.prior_spread_deg", "10"),
+                ],
+                "is not a rotation",
+            ),
+            (
+                vec![
+                    ("incusreg.prior_rotation", "2,0,0,0,1,0,0,0,1"),
+                    ("incusreg.prior_spread_deg", "10"),
+                ],
+                "is not a rotation",
+            ),
+            (
+                vec![
+                    ("incusreg.prior_rotation", id),
+                    ("incusreg.prior_spread_deg", "0"),
+                ],
+                "must be in (0, 180]",
+            ),
+            (
+                vec![
+                    ("incusreg.prior_rotation", "1,0,0"),
+                    ("incusreg.prior_spread_deg", "10"),
+                ],
+                "must have 9",
+            ),
+        ] {
+            let e = coordmap_meta(&extra).unwrap_err().to_string();
+            assert!(e.contains("m.onnx") && e.contains(needle), "{e}");
+        }
+    }
 }

@@ -39,7 +39,22 @@ pub struct EstimatorOptions {
     pub refine: Option<SelectOptions>,
     /// The viewing prior used to rank hypotheses (only with `refine`). It must come from the
     /// training cases only: a prior that saw the evaluated case leaks its pose.
-    pub prior: Option<ViewingPrior>,
+    pub prior: PriorSource,
+    /// Test-time augmentation: run the coordinate-map network on the 8 rotations and flips of the
+    /// crop and average its outputs, each mapped back onto the crop's pixels (8 network runs in
+    /// one batch).
+    pub tta: bool,
+}
+
+/// Where the pipeline's viewing prior comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum PriorSource {
+    /// The coordinate-map model's metadata (the prior of the cases it was trained on); none when
+    /// the model has none.
+    #[default]
+    Model,
+    Given(ViewingPrior),
+    Off,
 }
 
 impl Default for EstimatorOptions {
@@ -51,7 +66,8 @@ impl Default for EstimatorOptions {
             threshold_crop_px: 2.0,
             pnp: PnpOptions::default(),
             refine: None,
-            prior: None,
+            prior: PriorSource::Model,
+            tta: false,
         }
     }
 }
@@ -145,6 +161,8 @@ pub struct Refinement {
     /// The margin is small: the pose is ambiguous.
     pub flagged: bool,
     pub hypotheses: usize,
+    /// Angle (degrees) of the winner's rotation to the viewing prior's mean, when a prior is used.
+    pub prior_deg: Option<f64>,
 }
 
 /// Why a frame has no pose.
@@ -255,6 +273,15 @@ impl Estimator {
 
     pub fn options(&self) -> &EstimatorOptions {
         &self.options
+    }
+
+    /// The viewing prior the pipeline ranks hypotheses with (see [`PriorSource`]).
+    pub fn prior(&self) -> Option<ViewingPrior> {
+        match self.options.prior {
+            PriorSource::Model => self.coordmap.meta.viewing_prior,
+            PriorSource::Given(p) => Some(p),
+            PriorSource::Off => None,
+        }
     }
 
     /// Check a patient's mesh against the map and the model (same vertex count as the atlas, same
@@ -396,7 +423,12 @@ impl Estimator {
         );
         let mut input = vec![0f32; 3 * s * s];
         crop.sample(frame, meta.mean, meta.std, &mut input);
-        let out = self.coordmap.run(&input, 1)?;
+        let out = if self.options.tta {
+            let batch = dihedral_batch(&input, s);
+            dihedral_mean(&self.coordmap.run(&batch, 8)?, s, 3)
+        } else {
+            self.coordmap.run(&input, 1)?
+        };
         est.crop = Some(crop);
         est.timings.unet = ms(t);
 
@@ -508,6 +540,7 @@ impl Estimator {
                     .collect()
             });
             let c = &est.correspondences;
+            let prior = self.prior();
             let inputs = RefineInputs {
                 scene,
                 crop: &crop,
@@ -520,7 +553,7 @@ impl Estimator {
                     pixel: &c.pixel,
                 }),
                 candidates: std::slice::from_ref(&r.pose),
-                prior: self.options.prior.as_ref(),
+                prior: prior.as_ref(),
                 options: select,
             };
             if let Some(res) = select_and_refine(&inputs)? {
@@ -532,6 +565,7 @@ impl Estimator {
                     margin: res.margin,
                     flagged: res.flagged,
                     hypotheses: res.hypotheses.len(),
+                    prior_deg: res.score.prior_deg,
                 });
                 r.pose = res.pose;
                 r.rmse_px = inlier_rmse(&res.pose, c, &r.inliers, k);
@@ -616,10 +650,61 @@ impl FrameEstimate {
                 "margin": num(f.margin),
                 "flagged": f.flagged,
                 "hypotheses": f.hypotheses,
+                "prior_deg": f.prior_deg.map(num),
             });
         }
         e
     }
+}
+
+/// The pixel of an `s × s` image that pixel `(i, j)` of its `k`-th dihedral transform (`k < 8`:
+/// `k / 4` flips left–right, then `k % 4` quarter turns) shows.
+fn dihedral_source(k: usize, i: usize, j: usize, s: usize) -> (usize, usize) {
+    let (mut a, mut b) = (i, j);
+    if k >= 4 {
+        a = s - 1 - a;
+    }
+    for _ in 0..k % 4 {
+        (a, b) = (b, s - 1 - a);
+    }
+    (a, b)
+}
+
+/// The 8 dihedral transforms of a `[C, s, s]` image, as a `[8, C, s, s]` batch.
+fn dihedral_batch(image: &[f32], s: usize) -> Vec<f32> {
+    let plane = s * s;
+    let channels = image.len() / plane;
+    let mut out = vec![0f32; 8 * image.len()];
+    for k in 0..8 {
+        for j in 0..s {
+            for i in 0..s {
+                let (a, b) = dihedral_source(k, i, j, s);
+                for c in 0..channels {
+                    out[(k * channels + c) * plane + j * s + i] = image[c * plane + b * s + a];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The mean of a `[8, C, s, s]` batch of outputs of [`dihedral_batch`]'s images, each pixel
+/// returned to where it came from: `[C, s, s]`.
+fn dihedral_mean(outputs: &[f32], s: usize, channels: usize) -> Vec<f32> {
+    let plane = s * s;
+    let mut sum = vec![0f32; channels * plane];
+    for k in 0..8 {
+        for j in 0..s {
+            for i in 0..s {
+                let (a, b) = dihedral_source(k, i, j, s);
+                for c in 0..channels {
+                    sum[c * plane + b * s + a] += outputs[(k * channels + c) * plane + j * s + i];
+                }
+            }
+        }
+    }
+    sum.iter_mut().for_each(|x| *x /= 8.0);
+    sum
 }
 
 /// RMS reprojection error (px) of `pose` over the inlier correspondences.
@@ -652,6 +737,33 @@ mod tests {
     use std::io::Write;
 
     const RADIUS: f64 = 1.5;
+
+    #[test]
+    fn the_dihedral_transforms_are_eight_distinct_bijections_undone_by_the_mean() {
+        let s = 5;
+        let mut seen = std::collections::HashSet::new();
+        for k in 0..8 {
+            let map: Vec<(usize, usize)> = (0..s * s)
+                .map(|p| dihedral_source(k, p % s, p / s, s))
+                .collect();
+            let mut sorted = map.clone();
+            sorted.sort();
+            sorted.dedup();
+            assert_eq!(sorted.len(), s * s, "transform {k} is not a bijection");
+            assert!(seen.insert(map), "transform {k} repeats another");
+        }
+        // A network that is the identity on each image: the mean of its mapped-back outputs is
+        // the input itself.
+        let image: Vec<f32> = (0..3 * s * s).map(|x| (x * 7 % 11) as f32).collect();
+        let batch = dihedral_batch(&image, s);
+        assert_eq!(batch.len(), 8 * image.len());
+        assert_eq!(
+            &batch[..image.len()],
+            &image[..],
+            "transform 0 is the identity"
+        );
+        assert_eq!(dihedral_mean(&batch, s, 3), image);
+    }
 
     /// A frame whose pixels encode what a perfect network would output — red = visible,
     /// green = μ, blue = ν (8 bits each) — of a sphere of radius `RADIUS` with the exact

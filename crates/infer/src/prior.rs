@@ -7,12 +7,13 @@
 //! of a mirrored scene is the mirrored view, so a left ear's rotation maps onto the right-ear
 //! convention by `R → S R S`, `S = diag(−1, 1, 1)` (mirroring both the CT and the camera frame).
 //!
-//! The prior is an isotropic distribution on SO(3) about a mean rotation `R̄` with angular spread
-//! σ: its negative log-density, up to a constant, is `½ (θ/σ)²` with θ the angle of `R R̄ᵀ`. It
-//! enters the render-and-compare score (`crate::score`) as a MAP term with a small weight
-//! (docs/pose_refinement.md), never as a constraint.
+//! The prior constrains the direction of view (the optical axis in the CT frame), with roll about
+//! the axis free unless a roll spread is given ([`ViewingPrior`]). It is computed from the training
+//! cases when a model is trained and ships in the model's metadata, so that a model never carries
+//! the prior of a case it did not train on. It enters the render-and-compare score
+//! (`crate::score`) as a MAP term (docs/pose_refinement.md), never as a constraint.
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 /// Which ear a patient's CT shows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -59,39 +60,54 @@ pub fn mirror_rotation(r: &Rotation3<f64>) -> Rotation3<f64> {
     Rotation3::from_matrix_unchecked(s * r.matrix() * s)
 }
 
-/// Isotropic rotation prior in the right-ear convention.
+/// The viewing prior in the right-ear convention: a Gaussian on the angle θ_d between the camera's
+/// optical axis and the mean axis (both in the CT frame), and optionally one on the roll ψ about
+/// the axis. Negative log-density, up to a constant: `½ (θ_d/σ_d)² + ½ (ψ/σ_r)²`.
+///
+/// Roll is free by default ([`ViewingPrior::roll_spread_deg`] `None`): the microscope's image can
+/// be turned about its axis at will (and the exact re-views of the evaluation roll it by up to
+/// ±180°), whereas the direction of view is fixed by the approach through the facial recess.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewingPrior {
-    /// Mean camera-from-CT rotation of a right ear.
+    /// Mean camera-from-CT rotation of a right ear: its third row is the mean optical axis.
     pub mean: Rotation3<f64>,
-    /// Angular spread σ (degrees): the RMS angle of the training rotations to the mean.
+    /// σ_d (degrees) of the viewing direction.
     pub spread_deg: f64,
+    /// σ_r (degrees) of the roll about the optical axis; `None`: roll is free.
+    pub roll_spread_deg: Option<f64>,
+}
+
+/// The spread a few training cases are shrunk towards (degrees): two or three views
+/// under-estimate a spread badly (two cases 8° apart would claim σ = 4°), so the estimate is
+/// pooled with [`PRIOR_SPREAD_WEIGHT`] pseudo-cases at this spread (docs/pose_refinement.md).
+pub const PRIOR_SPREAD_DEG: f64 = 20.0;
+/// Pseudo-case count of [`PRIOR_SPREAD_DEG`].
+pub const PRIOR_SPREAD_WEIGHT: f64 = 2.0;
+
+/// Swing–twist split of the camera-frame rotation `q` about the optical axis z: the swing's
+/// rotation vector (⊥ z; its norm is the angle between z and `q z`) and the twist angle (radians,
+/// in (−π, π]) with `q = swing · twist`.
+pub fn swing_twist(q: &Rotation3<f64>) -> (Vector3<f64>, f64) {
+    let uq = UnitQuaternion::from_rotation_matrix(q);
+    let (w, k) = (uq.w, uq.k);
+    let psi = if w == 0.0 && k == 0.0 {
+        0.0
+    } else {
+        2.0 * k.atan2(w)
+    };
+    let psi = (psi + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    let twist = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), psi);
+    let swing = uq * twist.inverse();
+    (swing.scaled_axis(), psi)
 }
 
 impl ViewingPrior {
-    /// The prior of the three shared cases (5997, 6088 right; 6742 left, mirrored), as computed by
-    /// [`ViewingPrior::from_rotations`] from their `gt_cam_T_obj.txt` (the test
-    /// `refine_prior::shared_cases_prior_matches_the_data` recomputes it when the data is present).
-    pub fn shared_cases() -> ViewingPrior {
-        ViewingPrior {
-            mean: Rotation3::from_matrix_unchecked(Matrix3::new(
-                SHARED_MEAN[0],
-                SHARED_MEAN[1],
-                SHARED_MEAN[2],
-                SHARED_MEAN[3],
-                SHARED_MEAN[4],
-                SHARED_MEAN[5],
-                SHARED_MEAN[6],
-                SHARED_MEAN[7],
-                SHARED_MEAN[8],
-            )),
-            spread_deg: SHARED_SPREAD_DEG,
-        }
-    }
-
-    /// The chordal L2 mean (Hartley et al., "Rotation averaging", IJCV 2013, §5.3: the projection
-    /// of Σ Rᵢ onto SO(3)) of the training rotations, each brought to the right-ear convention, and
-    /// their RMS angle to it. `None` for no rotations.
+    /// The prior of training views: the chordal L2 mean (Hartley et al., "Rotation averaging",
+    /// IJCV 2013, §5.3: the projection of Σ Rᵢ onto SO(3)) of their rotations, each brought to the
+    /// right-ear convention, turned so that its optical axis is the normalised mean of theirs; the
+    /// direction spread is their RMS axis angle to it, pooled with the default spread
+    /// (`σ² = (n σ̂² + n₀ σ₀²) / (n + n₀)`, [`PRIOR_SPREAD_DEG`]); roll is free. `None` for no
+    /// rotations.
     pub fn from_rotations(rotations: &[(Rotation3<f64>, Side)]) -> Option<ViewingPrior> {
         if rotations.is_empty() {
             return None;
@@ -104,16 +120,26 @@ impl ViewingPrior {
             })
             .collect();
         let sum: Matrix3<f64> = right.iter().map(|r| *r.matrix()).sum();
-        let mean = project_to_rotation(&sum)?;
+        let chordal = project_to_rotation(&sum)?;
+        let axis = |r: &Rotation3<f64>| r.inverse() * Vector3::z();
+        let axis_sum: Vector3<f64> = right.iter().map(axis).sum();
+        let mean_axis = axis_sum.try_normalize(1e-9)?;
+        // The smallest CT-frame rotation taking the chordal mean's axis onto the mean axis.
+        let turn = Rotation3::rotation_between(&axis(&chordal), &mean_axis)
+            .unwrap_or_else(Rotation3::identity);
+        let mean = chordal * turn.inverse();
+        let n = right.len() as f64;
         let ms = right
             .iter()
-            .map(|r| rotation_angle(r, &mean).powi(2))
+            .map(|r| axis(r).angle(&mean_axis).powi(2))
             .sum::<f64>()
-            / right.len() as f64;
+            / n;
+        let s0 = PRIOR_SPREAD_DEG.to_radians();
+        let pooled = (n * ms + PRIOR_SPREAD_WEIGHT * s0 * s0) / (n + PRIOR_SPREAD_WEIGHT);
         Some(ViewingPrior {
             mean,
-            // A single case has no spread; keep σ positive so the prior stays a density.
-            spread_deg: ms.sqrt().to_degrees().max(1.0),
+            spread_deg: pooled.sqrt().to_degrees(),
+            roll_spread_deg: None,
         })
     }
 
@@ -125,7 +151,19 @@ impl ViewingPrior {
         }
     }
 
-    /// Angle (degrees) of `r` to the mean for `side`; with no side, to the nearer of the two.
+    /// The side whose mean is nearer `r` (`side` when known).
+    fn side_of(&self, r: &Rotation3<f64>, side: Option<Side>) -> Side {
+        side.unwrap_or_else(|| {
+            if self.angle_deg(r, Some(Side::Right)) <= self.angle_deg(r, Some(Side::Left)) {
+                Side::Right
+            } else {
+                Side::Left
+            }
+        })
+    }
+
+    /// Full rotation angle (degrees) of `r` to the mean for `side`; with no side, to the nearer
+    /// of the two.
     pub fn angle_deg(&self, r: &Rotation3<f64>, side: Option<Side>) -> f64 {
         let to = |m: Rotation3<f64>| rotation_angle(r, &m).to_degrees();
         match side {
@@ -134,17 +172,37 @@ impl ViewingPrior {
         }
     }
 
-    /// The rotation vector (camera frame, radians) from the mean to `r`: `log(R R̄ᵀ)`, whose norm is
-    /// θ; the Gauss–Newton residual of the prior term.
-    pub fn log_residual(&self, r: &Rotation3<f64>, side: Option<Side>) -> Vector3<f64> {
-        let side = side.unwrap_or_else(|| {
-            if self.angle_deg(r, Some(Side::Right)) <= self.angle_deg(r, Some(Side::Left)) {
-                Side::Right
-            } else {
-                Side::Left
-            }
-        });
-        (r * self.mean_for(side).inverse()).scaled_axis()
+    /// Angle (degrees) between the optical axis of `r` and the mean axis, and the roll (degrees)
+    /// about it, both of `r R̄ᵀ` ([`swing_twist`]).
+    pub fn direction_and_roll_deg(&self, r: &Rotation3<f64>, side: Option<Side>) -> (f64, f64) {
+        let m = self.mean_for(self.side_of(r, side));
+        let (swing, psi) = swing_twist(&(r * m.inverse()));
+        (swing.norm().to_degrees(), psi.to_degrees())
+    }
+
+    /// The negative log-density `½ (θ_d/σ_d)² (+ ½ (ψ/σ_r)²)`.
+    pub fn cost(&self, r: &Rotation3<f64>, side: Option<Side>) -> f64 {
+        let (d, psi) = self.direction_and_roll_deg(r, side);
+        let mut c = 0.5 * (d / self.spread_deg).powi(2);
+        if let Some(sr) = self.roll_spread_deg {
+            c += 0.5 * (psi / sr).powi(2);
+        }
+        c
+    }
+
+    /// The whitened Gauss–Newton residual `e` (camera frame, `cost = ½|e|²`) and the diagonal of
+    /// its Jacobian under `R ← exp(ω) R` (first order: swing ≈ (ω_x, ω_y), twist ≈ ω_z).
+    pub fn whitened_residual(
+        &self,
+        r: &Rotation3<f64>,
+        side: Option<Side>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let m = self.mean_for(self.side_of(r, side));
+        let (swing, psi) = swing_twist(&(r * m.inverse()));
+        let inv_d = 1.0 / self.spread_deg.to_radians();
+        let inv_r = self.roll_spread_deg.map_or(0.0, |s| 1.0 / s.to_radians());
+        let e = Vector3::new(swing.x * inv_d, swing.y * inv_d, psi * inv_r);
+        (e, Vector3::new(inv_d, inv_d, inv_r))
     }
 }
 
@@ -158,18 +216,3 @@ fn project_to_rotation(m: &Matrix3<f64>) -> Option<Rotation3<f64>> {
         .all(|x| x.is_finite())
         .then(|| Rotation3::from_matrix_unchecked(r))
 }
-
-/// Row-major mean rotation of the shared cases (right-ear convention).
-const SHARED_MEAN: [f64; 9] = [
-    0.0669097129,
-    -0.0729376211,
-    -0.9950895406,
-    0.3732552411,
-    0.9267395041,
-    -0.0428300892,
-    0.9253127122,
-    -0.3685566374,
-    0.0892322235,
-];
-/// RMS angle (degrees) of the shared cases' rotations to [`SHARED_MEAN`].
-const SHARED_SPREAD_DEG: f64 = 19.72;

@@ -136,13 +136,12 @@ fn linearise(sc: &Scorer<'_>, pose: &Pose, uv_scale: f64, use_prior: bool) -> Op
         return None;
     }
     if let Some(p) = sc.prior.filter(|_| use_prior) {
-        // ½ w (θ/σ)² with θ = |log(R R̄ᵀ)|; under R ← exp(ω)R, ∂log/∂ω ≈ I (first order in θ).
-        let sigma = p.spread_deg.to_radians();
-        let wp = sc.options.prior_weight / (sigma * sigma);
-        let e = p.log_residual(&pose.rotation, s.side());
+        // ½ w |e|² with e the whitened swing–twist residual (crate::prior), J ≈ diag(j).
+        let (e, j) = p.whitened_residual(&pose.rotation, s.side());
+        let wp = sc.options.prior_weight;
         for q in 0..3 {
-            h[(q, q)] += wp;
-            g[q] += wp * e[q];
+            h[(q, q)] += wp * j[q] * j[q];
+            g[q] += wp * j[q] * e[q];
         }
     }
     Some(Normal { h, g })
@@ -254,9 +253,7 @@ fn model_cost(sc: &Scorer<'_>, res: &[Residual], pose: &Pose, scale: f64, use_pr
     }
     let mut cost = sc.options.uv_weight * sum / sc.obs.count.max(1) as f64;
     if use_prior && let Some(p) = sc.prior {
-        cost += sc.options.prior_weight
-            * 0.5
-            * (p.angle_deg(&pose.rotation, s.side()) / p.spread_deg).powi(2);
+        cost += sc.options.prior_weight * p.cost(&pose.rotation, s.side());
     }
     cost
 }

@@ -306,7 +306,7 @@ pub struct Score {
     pub overlap: usize,
     /// Pixels of the rendered mapped region.
     pub rendered: usize,
-    /// Angle to the prior's mean rotation (degrees), when a prior is used.
+    /// Angle (degrees) of the optical axis to the prior's mean axis, when a prior is used.
     pub prior_deg: Option<f64>,
 }
 
@@ -475,11 +475,10 @@ impl<'a> Scorer<'a> {
         };
         let prior_deg = self
             .prior
-            .map(|p| p.angle_deg(&pose.rotation, self.scene.side));
-        let prior_term = match (self.prior, prior_deg) {
-            (Some(p), Some(a)) => opt.prior_weight * 0.5 * (a / p.spread_deg).powi(2),
-            _ => 0.0,
-        };
+            .map(|p| p.direction_and_roll_deg(&pose.rotation, self.scene.side).0);
+        let prior_term = self.prior.map_or(0.0, |p| {
+            opt.prior_weight * p.cost(&pose.rotation, self.scene.side)
+        });
         let data_cost = opt.mask_weight * (1.0 - mask_iou) + opt.uv_weight * uv_cost;
         Score {
             cost: data_cost + prior_term,

@@ -5,7 +5,6 @@ mod refine_common;
 
 use incusreg_infer::UvInverter;
 use incusreg_infer::hypotheses::{CorrespondenceView, HypothesisSource, mirror_pose};
-use incusreg_infer::prior::ViewingPrior;
 use incusreg_infer::refine::{
     Mode, RefineInputs, RefineOptions, SelectOptions, refine_pose, select_and_refine,
 };
@@ -218,7 +217,7 @@ fn selection_from_generated_hypotheses_finds_the_truth_and_reports_its_margin() 
     let fx = fixture();
     let (img, obj, pix) = correspondences(&fx);
     assert!(img.len() > 200);
-    let prior = ViewingPrior::shared_cases();
+    let prior = refine_common::test_prior(&fx);
     let c = fx.scene.region_centroid();
     // The pipeline's PnP answer, here its mirror partner: the other hypotheses must win.
     let bad = mirror_pose(&fx.truth, &obj.iter().map(|p| p.coords).collect::<Vec<_>>());

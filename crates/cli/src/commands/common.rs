@@ -4,8 +4,9 @@ use std::path::PathBuf;
 
 use incusreg_infer::refine::{Mode, SelectOptions};
 use incusreg_infer::{
-    AtlasMap, Estimator, EstimatorOptions, InferError, ModelSource, SessionOptions,
+    AtlasMap, Estimator, EstimatorOptions, InferError, ModelSource, PriorSource, SessionOptions,
 };
+use serde_json::json;
 
 use crate::CliError;
 
@@ -21,17 +22,31 @@ pub enum RefineArg {
 }
 
 impl RefineArg {
-    pub fn select_options(self) -> Option<SelectOptions> {
+    /// The selection settings, with the prior's weight when given (else the default).
+    pub fn select_options(self, prior_weight: Option<f64>) -> Option<SelectOptions> {
         let mode = match self {
             RefineArg::Off => return None,
             RefineArg::Fast => Mode::Fast,
             RefineArg::Thorough => Mode::Thorough,
         };
-        Some(SelectOptions {
+        let mut o = SelectOptions {
             mode,
             ..SelectOptions::default()
-        })
+        };
+        if let Some(w) = prior_weight {
+            o.score.prior_weight = w;
+        }
+        Some(o)
     }
+}
+
+/// `--prior`: the viewing prior that ranks pose hypotheses (with `--refine`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PriorArg {
+    /// The prior of the model's training cases, stored in its metadata (none if it has none).
+    Model,
+    /// No prior: hypotheses are ranked by the images alone.
+    Off,
 }
 
 /// Bad input (exit 2) or a failure at run time (exit 1), as the inference crate classifies it.
@@ -63,6 +78,43 @@ pub struct NetworkArgs {
     /// output then names the winning hypothesis, its score and the runner-up's margin).
     #[arg(long, value_enum, default_value_t = RefineArg::Off)]
     pub refine: RefineArg,
+    /// The viewing prior (used with --refine).
+    #[arg(long, value_enum, default_value_t = PriorArg::Model)]
+    pub prior: PriorArg,
+    /// Weight of the prior's MAP term against the images' (default 0.05: a hypothesis one σ
+    /// from the mean axis pays as much as a 2.5 % worse silhouette IoU).
+    #[arg(long, value_parser = parse_weight)]
+    pub prior_weight: Option<f64>,
+    /// Test-time augmentation: average the coordinate-map network over the 8 rotations and
+    /// flips of the crop (8 network runs per frame).
+    #[arg(long)]
+    pub tta: bool,
+}
+
+fn parse_weight(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(w) if w.is_finite() && w >= 0.0 => Ok(w),
+        _ => Err(format!("{s:?} is not a finite weight ≥ 0")),
+    }
+}
+
+/// The pose step's settings as the reports state them.
+pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
+    let o = estimator.options();
+    json!({
+        "refine": o.refine.as_ref().map(|r| format!("{:?}", r.mode).to_lowercase()).unwrap_or_else(|| "off".into()),
+        "tta": o.tta,
+        "prior_weight": o.refine.as_ref().map(|r| r.score.prior_weight),
+        "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| json!({
+            "source": match o.prior {
+                PriorSource::Model => "model",
+                PriorSource::Given(_) => "given",
+                PriorSource::Off => "off",
+            },
+            "rotation": p.mean.matrix().transpose().iter().copied().collect::<Vec<f64>>(),
+            "spread_deg": p.spread_deg,
+        })),
+    })
 }
 
 /// Load the estimator; returns it with the coordinate-map model's source (for reports).
@@ -83,7 +135,12 @@ pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), Cl
             intra_threads: args.threads,
             python_prefixes: Vec::new(),
         },
-        refine: args.refine.select_options(),
+        refine: args.refine.select_options(args.prior_weight),
+        prior: match args.prior {
+            PriorArg::Model => PriorSource::Model,
+            PriorArg::Off => PriorSource::Off,
+        },
+        tta: args.tta,
         ..EstimatorOptions::default()
     };
     let estimator = Estimator::new(

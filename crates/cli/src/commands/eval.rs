@@ -96,7 +96,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "training_cases": meta.training_cases,
             "hint": match hint { HintKind::Locate => "locate", HintKind::HandMask => "hand-mask" },
             "views_per_case": args.views,
-            "refine": format!("{:?}", args.network.refine).to_lowercase(),
+            "pipeline": super::common::pipeline_json(&estimator),
             "seed": args.seed,
             "version": env!("CARGO_PKG_VERSION"),
         }),

@@ -11,6 +11,7 @@
 use std::path::{Path, PathBuf};
 
 use incusreg_geodesic::{Region, coordinate_map};
+use incusreg_infer::prior::{Side, ViewingPrior};
 use incusreg_infer::score::{MappedScene, crop_camera};
 use incusreg_infer::{AtlasMap, BBox, Crop};
 use incusreg_mesh::{Mesh, read_mesh};
@@ -179,6 +180,14 @@ fn nearest_vertex(mesh: &Mesh, p: [f64; 3]) -> u32 {
     (0..mesh.vertices.len())
         .min_by(|&a, &b| d(&mesh.vertices[a]).total_cmp(&d(&mesh.vertices[b])))
         .unwrap() as u32
+}
+
+/// A prior whose mean is the truth tilted by 20° about the camera's x axis: near, not at, the
+/// answer (as a prior from other patients is), with the pooled spread of one case.
+pub fn test_prior(fx: &Fixture) -> ViewingPrior {
+    let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), 20f64.to_radians());
+    let side = Side::of_atlas_mesh(&fx.mesh.vertices, &fx.mesh.triangles).unwrap_or(Side::Right);
+    ViewingPrior::from_rotations(&[(tilt * fx.truth.rotation, side)]).unwrap()
 }
 
 /// `pose` rotated by `deg` about `axis` through the mapped region's centroid and shifted by `shift` mm
