@@ -60,3 +60,29 @@ def test_a_case_folder_missing_a_file_is_one_line_naming_it(run_cli, shared_data
 def test_a_missing_folder_is_bad_input(run_cli, tmp_path):
     p = run_cli("eval", tmp_path / "nope")
     assert_one_line_error(p, 2, mention="is not a folder")
+
+
+def test_refinement_with_the_prior_and_the_recess_cue_is_reported(run_cli, shared_data, tmp_path):
+    report = tmp_path / "report.json"
+    case = shared_data / "cases" / "5997"
+    p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--refine", "fast", "--tta", "--recess",
+                "-o", report)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(report.read_text())
+    pipe = r["meta"]["pipeline"]
+    assert pipe["refine"] == "fast" and pipe["tta"] is True and pipe["prior"]["source"] == "model"
+    assert r["meta"]["recess"] == 0.2
+    (f,) = r["frames"]
+    h = f["hypothesis"]
+    assert h["winner"] and h["score"] is not None and 0 <= h["prior_deg"] <= 180
+    # 5997's nerve and chorda are in view at any pose near the truth: the cue is defined.
+    assert h["recess"] is not None and 0 < h["recess"] < 2
+
+
+def test_the_recess_cue_needs_the_nerve_and_chorda(run_cli, shared_data, tmp_path):
+    case = tmp_path / "5997"
+    case.mkdir()
+    for f in ("frame.png", "gt_cam_T_obj.txt", "ossicles.obj", "hand_mask.png"):
+        shutil.copy(shared_data / "cases" / "5997" / f, case / f)
+    p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--refine", "fast", "--recess")
+    assert_one_line_error(p, 2, mention="facial_nerve.obj and chorda.obj")

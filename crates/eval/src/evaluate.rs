@@ -34,6 +34,8 @@ pub struct EvalOptions {
     pub hint: HintKind,
     /// Largest camera roll of a re-view (degrees).
     pub max_roll_deg: f64,
+    /// Give the refinement the case's facial nerve and chorda for the facial-recess cue.
+    pub recess: bool,
 }
 
 impl Default for EvalOptions {
@@ -43,6 +45,7 @@ impl Default for EvalOptions {
             seed: 0,
             hint: HintKind::Locate,
             max_roll_deg: 180.0,
+            recess: false,
         }
     }
 }
@@ -110,6 +113,15 @@ pub fn evaluate_case(
             &case.dir.join("ossicles.obj").display().to_string(),
         )
         .map_err(|e| err(e.to_string()))?;
+    let patient = match (options.recess, &case.facial_nerve, &case.chorda) {
+        (false, ..) => patient,
+        (true, Some(n), Some(c)) => patient.with_recess(n, c),
+        (true, ..) => {
+            return Err(err(
+                "the recess cue needs facial_nerve.obj and chorda.obj in the case folder".into(),
+            ));
+        }
+    };
     let needs_mask = options.hint == HintKind::HandMask || options.views > 0;
     let hand_mask = match (&case.hand_mask, needs_mask) {
         (Some(m), _) => Some(m.clone()),
@@ -385,6 +397,7 @@ pub fn frame_json(r: &FrameReport) -> Value {
             "margin": num(f.margin),
             "flagged": f.flagged,
             "prior_deg": f.prior_deg.map(num),
+            "recess": f.recess.map(num),
         })),
     })
 }

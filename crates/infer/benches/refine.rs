@@ -109,6 +109,7 @@ fn bench(c: &mut Criterion) {
                         }),
                         candidates: &[start],
                         prior: Some(&prior),
+                        recess: None,
                         options: &opts,
                     })
                     .unwrap(),

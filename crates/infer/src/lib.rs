@@ -17,6 +17,7 @@ mod pipeline;
 pub mod prior;
 #[cfg(test)]
 mod real_cases_tests;
+pub mod recess;
 pub mod refine;
 mod runtime;
 pub mod score;

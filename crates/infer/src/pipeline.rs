@@ -12,6 +12,7 @@ use serde_json::json;
 use crate::hypotheses::CorrespondenceView;
 use crate::model::builtin;
 use crate::prior::{Side, ViewingPrior};
+use crate::recess::{RecessAnatomy, RecessCue, Structure};
 use crate::refine::{RefineInputs, SelectOptions, select_and_refine};
 use crate::score::MappedScene;
 use crate::{
@@ -94,6 +95,24 @@ pub struct Patient {
     pub inverter: UvInverter,
     /// The mapped mesh for render-and-compare (built when refinement is on).
     pub scene: Option<MappedScene>,
+    /// The patient's facial nerve and chorda, for the facial-recess cue of the refinement.
+    pub recess: Option<RecessAnatomy>,
+}
+
+impl Patient {
+    /// Add the facial nerve and chorda tympani (same CT frame) for the facial-recess cue
+    /// (`crate::recess`), used with refinement.
+    pub fn with_recess(mut self, nerve: &Mesh, chorda: &Mesh) -> Patient {
+        let s = |m: &Mesh| Structure {
+            vertices: m.vertices.clone(),
+            triangles: m.triangles.clone(),
+        };
+        self.recess = Some(RecessAnatomy {
+            nerve: s(nerve),
+            chorda: s(chorda),
+        });
+        self
+    }
 }
 
 /// Per-stage wall-clock times of one frame, milliseconds.
@@ -163,6 +182,8 @@ pub struct Refinement {
     pub hypotheses: usize,
     /// Angle (degrees) of the winner's rotation to the viewing prior's mean, when a prior is used.
     pub prior_deg: Option<f64>,
+    /// The winner's facial-recess cost, when the cue is used and defined (lower: darker gap).
+    pub recess: Option<f64>,
 }
 
 /// Why a frame has no pose.
@@ -275,6 +296,11 @@ impl Estimator {
         &self.options
     }
 
+    /// The render-and-compare settings, to adjust after loading (`None` with refinement off).
+    pub fn refine_options_mut(&mut self) -> Option<&mut SelectOptions> {
+        self.options.refine.as_mut()
+    }
+
     /// The viewing prior the pipeline ranks hypotheses with (see [`PriorSource`]).
     pub fn prior(&self) -> Option<ViewingPrior> {
         match self.options.prior {
@@ -324,6 +350,7 @@ impl Estimator {
             triangles: mesh.triangles.clone(),
             inverter,
             scene,
+            recess: None,
         })
     }
 
@@ -541,6 +568,10 @@ impl Estimator {
             });
             let c = &est.correspondences;
             let prior = self.prior();
+            let cue = match &patient.recess {
+                Some(a) => Some(RecessCue::new(frame, a)?),
+                None => None,
+            };
             let inputs = RefineInputs {
                 scene,
                 crop: &crop,
@@ -554,18 +585,20 @@ impl Estimator {
                 }),
                 candidates: std::slice::from_ref(&r.pose),
                 prior: prior.as_ref(),
+                recess: cue.as_ref(),
                 options: select,
             };
             if let Some(res) = select_and_refine(&inputs)? {
                 est.refinement = Some(Refinement {
                     pnp_pose: r.pose,
                     source: res.source.name(),
-                    score: res.score.cost,
+                    score: res.cost,
                     runner_up_score: res.runner_up_score,
                     margin: res.margin,
                     flagged: res.flagged,
                     hypotheses: res.hypotheses.len(),
                     prior_deg: res.score.prior_deg,
+                    recess: res.recess,
                 });
                 r.pose = res.pose;
                 r.rmse_px = inlier_rmse(&res.pose, c, &r.inliers, k);
@@ -651,6 +684,7 @@ impl FrameEstimate {
                 "flagged": f.flagged,
                 "hypotheses": f.hypotheses,
                 "prior_deg": f.prior_deg.map(num),
+                "recess": f.recess.map(num),
             });
         }
         e

@@ -25,6 +25,7 @@ use nalgebra::{Cholesky, Matrix3, Matrix6, Rotation3, Vector3, Vector6};
 
 use crate::hypotheses::{self, CorrespondenceView, HypothesisSource};
 use crate::prior::{ViewingPrior, rotation_angle};
+use crate::recess::RecessCue;
 use crate::score::{MappedScene, Observation, Score, ScoreOptions, Scorer, wrap};
 use crate::{Crop, InferError};
 
@@ -342,6 +343,9 @@ pub struct SelectOptions {
     /// Flag a pose whose margin over the runner-up is below this (score units).
     pub flag_margin: f64,
     pub hypotheses: hypotheses::HypothesisOptions,
+    /// Weight of the facial-recess cue (`crate::recess`) added to each hypothesis' cost when the
+    /// inputs carry one.
+    pub recess_weight: f64,
 }
 
 impl Default for SelectOptions {
@@ -354,6 +358,7 @@ impl Default for SelectOptions {
             same_deg: 5.0,
             flag_margin: 0.05,
             hypotheses: hypotheses::HypothesisOptions::default(),
+            recess_weight: 0.2,
         }
     }
 }
@@ -374,6 +379,8 @@ pub struct RefineInputs<'a> {
     /// Poses already found (e.g. the robust PnP result).
     pub candidates: &'a [Pose],
     pub prior: Option<&'a ViewingPrior>,
+    /// The facial-recess cue of the frame (nerve and chorda of the patient), if any.
+    pub recess: Option<&'a RecessCue<'a>>,
     pub options: &'a SelectOptions,
 }
 
@@ -415,6 +422,10 @@ pub struct RefineResult {
     pub hypotheses: Vec<HypothesisScore>,
     /// Renders done (each ≈ one 64 × 64 rasterisation of the scene).
     pub renders: usize,
+    /// The winner's facial-recess cost (`crate::recess`), when the cue was used and defined.
+    pub recess: Option<f64>,
+    /// The winner's cost as ranked: `score.cost` plus the weighted recess cost.
+    pub cost: f64,
 }
 
 /// Generate the hypotheses of a frame, score them all by render-and-compare, refine the best ones
@@ -472,8 +483,26 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
             });
         }
     }
+    // The recess cue joins the cost; where it is undefined (nerve or chorda out of view) it takes
+    // the uninformative value 1 (a gap as bright as the frame's median).
+    let recess_cost = |pose: &Pose| -> Result<(f64, Option<f64>), InferError> {
+        match inputs.recess.filter(|_| opts.recess_weight > 0.0) {
+            Some(cue) => {
+                let c = cue.cost(pose, inputs.camera)?;
+                Ok((opts.recess_weight * c.unwrap_or(1.0), c))
+            }
+            None => Ok((0.0, None)),
+        }
+    };
+    let initial_recess: Vec<f64> = scored
+        .iter()
+        .map(|h| recess_cost(&h.initial_pose).map(|r| r.0))
+        .collect::<Result<_, _>>()?;
     let mut order: Vec<usize> = (0..scored.len()).collect();
-    order.sort_by(|&a, &b| scored[a].initial.cost.total_cmp(&scored[b].initial.cost));
+    order.sort_by(|&a, &b| {
+        (scored[a].initial.cost + initial_recess[a])
+            .total_cmp(&(scored[b].initial.cost + initial_recess[b]))
+    });
     let refine_count = match opts.mode {
         Mode::Fast => opts.refine_top.min(order.len()),
         Mode::Thorough => order.len(),
@@ -483,16 +512,25 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
         scored[i].refined = Some(refine_pose(&mut sc, &init, &opts.refine)?);
     }
     let best: Vec<(Pose, Score)> = scored.iter().map(|h| h.best()).collect();
-    let winner = argmin(best.iter().map(|b| b.1.cost));
+    let recess: Vec<(f64, Option<f64>)> = best
+        .iter()
+        .map(|b| recess_cost(&b.0))
+        .collect::<Result<_, _>>()?;
+    let total: Vec<f64> = best
+        .iter()
+        .zip(&recess)
+        .map(|(b, r)| b.1.cost + r.0)
+        .collect();
+    let winner = argmin(total.iter().copied());
     let (pose, score) = best[winner];
     let runner_up = (0..best.len())
         .filter(|&i| {
             i != winner
                 && rotation_angle(&best[i].0.rotation, &pose.rotation).to_degrees() > opts.same_deg
         })
-        .min_by(|&a, &b| best[a].1.cost.total_cmp(&best[b].1.cost));
-    let runner_up_score = runner_up.map(|i| best[i].1.cost);
-    let margin = runner_up_score.map_or(f64::INFINITY, |c| c - score.cost);
+        .min_by(|&a, &b| total[a].total_cmp(&total[b]));
+    let runner_up_score = runner_up.map(|i| total[i]);
+    let margin = runner_up_score.map_or(f64::INFINITY, |c| c - total[winner]);
     Ok(Some(RefineResult {
         pose,
         winner,
@@ -504,6 +542,8 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
         flagged: margin < opts.flag_margin,
         hypotheses: scored,
         renders: sc.renders,
+        recess: recess[winner].1,
+        cost: total[winner],
     }))
 }
 

@@ -162,6 +162,7 @@ fn the_mirror_ambiguous_hypothesis_is_rejected_by_its_contour() {
             correspondences: None,
             candidates: &candidates,
             prior: None,
+            recess: None,
             options: &opts,
         })
         .unwrap()
@@ -239,6 +240,7 @@ fn selection_from_generated_hypotheses_finds_the_truth_and_reports_its_margin() 
             }),
             candidates: &[bad],
             prior: Some(&prior),
+            recess: None,
             options: &opts,
         })
         .unwrap()
@@ -305,6 +307,7 @@ fn bad_input_is_an_error_not_a_panic() {
         correspondences: None,
         candidates: &[fx.truth],
         prior: None,
+        recess: None,
         options: &opts,
     })
     .unwrap();

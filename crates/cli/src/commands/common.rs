@@ -91,7 +91,7 @@ pub struct NetworkArgs {
     pub tta: bool,
 }
 
-fn parse_weight(s: &str) -> Result<f64, String> {
+pub fn parse_weight(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(w) if w.is_finite() && w >= 0.0 => Ok(w),
         _ => Err(format!("{s:?} is not a finite weight ≥ 0")),

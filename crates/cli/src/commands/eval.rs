@@ -44,6 +44,13 @@ pub struct Args {
     /// Write the box plot (rotation, x, y, depth) here (PNG).
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// With --refine: also score hypotheses by the facial recess between each case's facial nerve
+    /// and chorda (facial_nerve.obj, chorda.obj in the case folder).
+    #[arg(long)]
+    pub recess: bool,
+    /// Weight of the recess cue against the image score (with --recess).
+    #[arg(long, default_value_t = 0.2, value_parser = super::common::parse_weight)]
+    pub recess_weight: f64,
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
@@ -53,6 +60,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
         .map(|d| Case::load(d).map_err(CliError::input))
         .collect::<Result<Vec<_>, _>>()?;
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
+    if let Some(r) = estimator.refine_options_mut() {
+        r.recess_weight = args.recess_weight;
+    }
     let hint = match args.hint {
         HintArg::Locate => {
             estimator.load_locator().map_err(infer_err)?;
@@ -64,6 +74,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         views: args.views,
         seed: args.seed,
         hint,
+        recess: args.recess,
         ..EvalOptions::default()
     };
     let progress = (std::io::stderr().is_terminal()).then(|| {
@@ -97,6 +108,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "hint": match hint { HintKind::Locate => "locate", HintKind::HandMask => "hand-mask" },
             "views_per_case": args.views,
             "pipeline": super::common::pipeline_json(&estimator),
+            "recess": args.recess.then_some(args.recess_weight),
             "seed": args.seed,
             "version": env!("CARGO_PKG_VERSION"),
         }),
