@@ -1,6 +1,7 @@
 """Latency of `incusreg pose` over a 30-frame 1920×1080 sequence, per stage (median and p90).
 
     python benchmarks/infer_latency.py [--case 5997] [--frames 30] [--model M --locator L --map J]
+        [--refine fast] [--tta]     # the accuracy mode: render-and-compare refinement, 8× TTA
 
 The sequence is a shared case's frame panned by a few pixels per frame (so no two frames are equal);
 the binary loads the models once and reports `timings_ms` per frame (`total` excludes decoding and
@@ -68,6 +69,8 @@ def main() -> int:
     ap.add_argument("--mask", action="store_true", help="use the case's hand mask instead of the locator")
     ap.add_argument("--threads", type=int)
     ap.add_argument("--untrained", action="store_true", help="time untrained networks of the default architectures")
+    ap.add_argument("--refine", choices=("off", "fast", "thorough"), default="off")
+    ap.add_argument("--tta", action="store_true")
     a = ap.parse_args()
     case = DATA / "cases" / a.case
     if not case.is_dir():
@@ -88,6 +91,7 @@ def main() -> int:
                 cmd += [f"--{flag}", str(getattr(a, flag))]
         if a.mask:
             cmd += ["--mask", str(case / "hand_mask.png")]
+        cmd += ["--refine", a.refine] + (["--tta"] if a.tta else [])
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             print(proc.stderr.strip(), file=sys.stderr)
@@ -96,8 +100,9 @@ def main() -> int:
     found = sum(f["found"] for f in frames)
     print(f"case {a.case}: {len(frames)} frames of {frame.shape[1]}×{frame.shape[0]}, {found} with a pose")
     print(f"{'stage':<12}{'median ms':>10}{'p90 ms':>10}")
-    for stage in ("decode", "locate", "unet", "correspond", "pnp", "total"):
-        v = sorted(f["timings_ms"][stage] for f in frames)
+    stages = ["decode", "locate", "unet", "correspond", "pnp"] + (["refine"] if a.refine != "off" else []) + ["total"]
+    for stage in stages:
+        v = sorted(f["timings_ms"].get(stage, 0.0) for f in frames)
         print(f"{stage:<12}{statistics.median(v):>10.2f}{v[int(0.9 * (len(v) - 1))]:>10.2f}")
     return 0
 
