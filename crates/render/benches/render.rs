@@ -1,7 +1,8 @@
 //! Rasterizer speed on the shared case 5997 (ossicles, 2454 vertices / 4908 triangles, at its
 //! ground-truth pose): a full 1920×1080 render, and 64×64 crops of the incus patch with the (μ, ν)
 //! map as attributes, singly and as a batch over 2 threads (the throughput target is ≥ 10,000
-//! crops per second on 2 cores). Skipped, saying so, when the shared data is absent.
+//! crops per second on 2 cores), with `render` and from a `PosedScene` posed once. Skipped, saying
+//! so, when the shared data is absent.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -10,7 +11,9 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use incusreg_mesh::read_mesh;
 use incusreg_pnp::{Intrinsics, Pose};
 use incusreg_render::coordmap::render_coordinate_map;
-use incusreg_render::{Attributes, RenderOptions, Roi, SceneMesh, render, render_into};
+use incusreg_render::{
+    Attributes, PosedScene, RenderOptions, Roi, SceneMesh, render, render_into, render_posed_into,
+};
 use rayon::prelude::*;
 
 fn read_pose(path: &Path) -> Pose {
@@ -150,6 +153,21 @@ fn benches(c: &mut Criterion) {
             .unwrap()
         })
     });
+    // The same crop from a scene posed once (the synthesis case: many crops of one pose), into a
+    // reused result: no vertex transform, input check or allocation per crop.
+    let posed = PosedScene::new(&mapped, &zoomed).unwrap();
+    let mut reused = render(&mapped, &zoomed, Some(roi), RenderOptions::default()).unwrap();
+    g.bench_function("posed_render_into", |b| {
+        b.iter(|| {
+            render_posed_into(
+                &mut reused,
+                black_box(&posed),
+                Some(roi),
+                RenderOptions::default(),
+            )
+            .unwrap()
+        })
+    });
     g.bench_function("coordinate_map", |b| {
         b.iter(|| {
             render_coordinate_map(black_box(&scene), 0, &lat, &lon, &zoomed, Some(roi)).unwrap()
@@ -169,6 +187,20 @@ fn benches(c: &mut Criterion) {
                         render(&mapped, &zoomed, Some(roi), RenderOptions::default()).unwrap(),
                     );
                 })
+            })
+        })
+    });
+    g.bench_function("batch_256_on_2_threads_posed", |b| {
+        b.iter(|| {
+            pool.install(|| {
+                (0..BATCH).into_par_iter().for_each_init(
+                    || render(&mapped, &zoomed, Some(roi), RenderOptions::default()).unwrap(),
+                    |target, _| {
+                        render_posed_into(target, &posed, Some(roi), RenderOptions::default())
+                            .unwrap();
+                        black_box(&*target);
+                    },
+                )
             })
         })
     });

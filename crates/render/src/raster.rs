@@ -24,6 +24,15 @@
 //!
 //! Triangles crossing the near plane `z = Z_NEAR` are clipped in camera space before projection;
 //! a mesh entirely behind the camera simply covers nothing.
+//!
+//! Windows below `PARALLEL_MIN_PIXELS` (the 64×64 training crops) take a one-band path on the
+//! calling thread (callers parallelise over crops): a branch-free pass picks the triangles whose
+//! bounding box holds a pixel centre of the window, then each is set up and rasterized at once, in
+//! scene order, tiny ones four columns at a time in SIMD, and only those that won a pixel are
+//! kept for the resolve. [`PosedScene`] poses and projects the meshes once for many windows. The
+//! hot loops are also built for AVX2 and chosen at run time (see `avx2_dispatch`). Every path
+//! gives bit-identical outputs: the same IEEE operations on the same operands in the same order
+//! (`tests/fast_path_identity.rs` checks them against the renderer before these paths).
 
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose};
@@ -38,25 +47,79 @@ pub const Z_NEAR: f64 = 1e-3;
 /// Triangles at most this many columns wide test each column instead of estimating the span.
 const NARROW: f64 = 3.0;
 
-/// `floor` for |x| < 2⁶², inlined (the libm call is not, on the x86-64 baseline).
+/// 1.5 · 2⁵²: adding and subtracting it rounds an |x| ≤ 2⁵¹ to the nearest integer (the sum lies in
+/// [2⁵², 2⁵³), where the spacing of doubles is 1).
+const ROUND: f64 = 6_755_399_441_055_744.0;
+
+/// `floor`, exact for |x| ≤ 2⁵¹, inlined (the libm call is not, on the x86-64 baseline) and
+/// without branches or integer conversions (a saturating `as i64` is a chain of compares and
+/// moves; whether a coordinate lies above or below its rounding is random, so a branch would be
+/// mispredicted half the time). Every caller only compares the result with a window of at most
+/// 2²⁰ pixels or clamps it to one: beyond 2⁵¹ it is still as far outside, and an infinite
+/// coordinate (which gives NaN here) also makes the triangle's area non-finite, which rejects
+/// it in `setup_piece` whatever its box.
 #[inline(always)]
 fn floor(x: f64) -> f64 {
-    let t = x as i64 as f64;
-    if t > x { t - 1.0 } else { t }
+    let r = (x + ROUND) - ROUND;
+    r - (r > x) as u32 as f64
 }
 
+/// `ceil`, as [`floor`].
 #[inline(always)]
 fn ceil(x: f64) -> f64 {
-    let t = x as i64 as f64;
-    if t < x { t + 1.0 } else { t }
+    let r = (x + ROUND) - ROUND;
+    r + (r < x) as u32 as f64
+}
+
+/// Whether to run the AVX2 builds of the hot loops (see [`with_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn has_avx2() -> bool {
+    #[cfg(test)]
+    if tests::BASELINE_ONLY.load(std::sync::atomic::Ordering::Relaxed) {
+        return false;
+    }
+    std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("bmi1")
+        && std::arch::is_x86_feature_detected!("bmi2")
+        && std::arch::is_x86_feature_detected!("lzcnt")
+        && std::arch::is_x86_feature_detected!("popcnt")
+}
+
+/// `fn name(args) -> ret` that calls `body(args)` (an `#[inline(always)]` function) compiled
+/// for AVX2 when the CPU has it, else as built for the x86-64 baseline. Both builds run the same
+/// IEEE operations in the same order — Rust never contracts a multiply and an add into an FMA on
+/// its own, and FMA is not enabled — so their results are bit-identical; the AVX2 build is faster
+/// because these loops are bound by the number of instructions retired, and VEX three-operand
+/// instructions spare most of the register copies of two-operand SSE2 code (the 64×64 incus
+/// crop: ~20 % less CPU time).
+macro_rules! avx2_dispatch {
+    ($(#[$m:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? => $body:ident) => {
+        $(#[$m])*
+        fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx,avx2,bmi1,bmi2,lzcnt,popcnt")]
+                fn avx2($($arg: $ty),*) $(-> $ret)? {
+                    $body($($arg),*)
+                }
+                if has_avx2() {
+                    // SAFETY: the CPU has these features (checked just above).
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $body($($arg),*)
+        }
+    };
 }
 
 /// Rows per parallel band. Triangles of the ossicles at 400 mm are ~12 px tall, so a band of 32
 /// rows re-visits few triangles, and 1080 rows still give 34 bands to balance over the cores.
 const BAND_ROWS: u32 = 32;
 
-/// Windows smaller than this many pixels render on the calling thread: a 64×64 crop costs less
-/// than rayon's scheduling, and callers that render many crops parallelise over crops instead.
+/// Windows smaller than this many pixels render on the calling thread, in the fused one-band path:
+/// a 64×64 crop costs less than rayon's scheduling, and callers that render many crops
+/// parallelise over crops instead.
 const PARALLEL_MIN_PIXELS: usize = 160 * 160;
 
 /// Largest supported image side (pixel indices stay exact in i32 and f64).
@@ -409,6 +472,110 @@ pub fn render_into(
     roi: Option<Roi>,
     options: RenderOptions,
 ) -> Result<(), RenderError> {
+    check_camera(camera)?;
+    let roi = roi.unwrap_or(Roi::full(camera.width, camera.height));
+    roi.check_inside(camera.width, camera.height)?;
+    let parallel = roi.len() >= PARALLEL_MIN_PIXELS && rayon::current_num_threads() > 1;
+    // One window per pose: no per-triangle bounds (a single pass over the triangles culls as
+    // cheaply as building them would).
+    let posed = PosedScene::build(meshes, camera, options.attributes, parallel, false)?;
+    rasterize_window(target, &posed, roi, options);
+    Ok(())
+}
+
+/// Meshes posed and projected once for a camera, to render many windows (crops) of the same view
+/// with [`render_posed`] / [`render_posed_into`]: the vertex transform, the input checks and the
+/// per-triangle screen bounds are paid once per pose instead of once per window, and each window
+/// sets up only the triangles whose bounds reach it. The result of each window is bit-identical
+/// to [`render`] with the same meshes, camera and window.
+#[derive(Debug, Clone)]
+pub struct PosedScene<'a> {
+    camera: Intrinsics,
+    meshes: Vec<Posed<'a>>,
+    /// First global triangle index of each mesh, plus the total.
+    offsets: Vec<u32>,
+    /// Attribute channels (0 when no mesh has attributes or they were not kept).
+    channels: usize,
+}
+
+impl<'a> PosedScene<'a> {
+    /// Pose and project `meshes` for `camera` (whose `width × height` is the full image). Errors as
+    /// [`render`] does on the camera and the meshes.
+    pub fn new(meshes: &[SceneMesh<'a>], camera: &Intrinsics) -> Result<Self, RenderError> {
+        check_camera(camera)?;
+        let parallel = rayon::current_num_threads() > 1
+            && meshes.iter().map(|m| m.vertices.len()).sum::<usize>() >= PARALLEL_MIN_VERTICES;
+        PosedScene::build(meshes, camera, true, parallel, true)
+    }
+
+    /// The camera the scene was projected with.
+    pub fn camera(&self) -> &Intrinsics {
+        &self.camera
+    }
+
+    fn build(
+        meshes: &[SceneMesh<'a>],
+        camera: &Intrinsics,
+        attributes: bool,
+        parallel: bool,
+        bounds: bool,
+    ) -> Result<Self, RenderError> {
+        let channels = check_meshes(meshes)?;
+        let total: u64 = meshes.iter().map(|m| m.triangles.len() as u64).sum();
+        if total >= u32::MAX as u64 {
+            return Err(RenderError::InvalidInput(format!(
+                "the scene has {total} triangles; at most {} are supported",
+                u32::MAX - 1
+            )));
+        }
+        let mut offsets = Vec::with_capacity(meshes.len() + 1);
+        let mut acc = 0u32;
+        for m in meshes {
+            offsets.push(acc);
+            acc += m.triangles.len() as u32;
+        }
+        offsets.push(acc);
+        let channels = if attributes { channels } else { 0 };
+        Ok(PosedScene {
+            camera: *camera,
+            meshes: meshes
+                .iter()
+                .map(|m| Posed::new(m, camera, channels, parallel, bounds))
+                .collect(),
+            offsets,
+            channels,
+        })
+    }
+}
+
+/// Render the window `roi` (the full image when `None`) of a [`PosedScene`]. Errors on an empty
+/// window or one not inside the image.
+pub fn render_posed(
+    scene: &PosedScene<'_>,
+    roi: Option<Roi>,
+    options: RenderOptions,
+) -> Result<Render, RenderError> {
+    let mut target = Render::empty(Roi::new(0, 0, 0, 0), 0, false);
+    render_posed_into(&mut target, scene, roi, options)?;
+    Ok(target)
+}
+
+/// [`render_posed`] into an existing result, reusing its buffers as [`render_into`] does (for a
+/// batch of crops: no allocation per crop). On error `target` is left unchanged.
+pub fn render_posed_into(
+    target: &mut Render,
+    scene: &PosedScene<'_>,
+    roi: Option<Roi>,
+    options: RenderOptions,
+) -> Result<(), RenderError> {
+    let camera = &scene.camera;
+    let roi = roi.unwrap_or(Roi::full(camera.width, camera.height));
+    roi.check_inside(camera.width, camera.height)?;
+    rasterize_window(target, scene, roi, options);
+    Ok(())
+}
+
+fn check_camera(camera: &Intrinsics) -> Result<(), RenderError> {
     if camera.width == 0 || camera.height == 0 {
         return Err(RenderError::EmptyImage {
             width: camera.width,
@@ -423,61 +590,24 @@ pub fn render_into(
     }
     camera
         .validate()
-        .map_err(|e| RenderError::Camera(e.to_string()))?;
-    let roi = roi.unwrap_or(Roi::full(camera.width, camera.height));
-    roi.check_inside(camera.width, camera.height)?;
+        .map_err(|e| RenderError::Camera(e.to_string()))
+}
 
-    let channels = check_meshes(meshes)?;
-    let channels = if options.attributes { channels } else { 0 };
-    let total: u64 = meshes.iter().map(|m| m.triangles.len() as u64).sum();
-    if total >= u32::MAX as u64 {
-        return Err(RenderError::InvalidInput(format!(
-            "the scene has {total} triangles; at most {} are supported",
-            u32::MAX - 1
-        )));
-    }
-    let mut offsets = Vec::with_capacity(meshes.len() + 1);
-    let mut acc = 0u32;
-    for m in meshes {
-        offsets.push(acc);
-        acc += m.triangles.len() as u32;
-    }
-    offsets.push(acc);
+/// Scenes with at least this many vertices are posed in parallel by [`PosedScene::new`].
+const PARALLEL_MIN_VERTICES: usize = 32 * 1024;
 
-    let parallel = roi.len() >= PARALLEL_MIN_PIXELS && rayon::current_num_threads() > 1;
-    let prepared: Vec<Prepared> = meshes
-        .iter()
-        .map(|m| Prepared::new(m, camera, roi, channels, parallel))
-        .collect();
-
-    // The per-triangle setups live in a per-thread scratch vector: callers rendering many crops
-    // would otherwise pay an allocation, its page faults and its regrowth copies every time.
-    let mut setups: Vec<Setup> = SCRATCH.with(|s| std::mem::take(&mut *s.borrow_mut()));
-    setups.clear();
-    for (mi, (m, p)) in meshes.iter().zip(&prepared).enumerate() {
-        let base = offsets[mi];
-        if parallel {
-            let chunks: Vec<Vec<Setup>> = m
-                .triangles
-                .par_chunks(1024)
-                .enumerate()
-                .map(|(ci, chunk)| {
-                    let mut out = Vec::new();
-                    for (k, tri) in chunk.iter().enumerate() {
-                        let id = base + (ci * 1024 + k) as u32;
-                        setup_triangle(p, tri, (id, mi as u32), roi, &mut out);
-                    }
-                    out
-                })
-                .collect();
-            setups.extend(chunks.into_iter().flatten());
-        } else {
-            for (k, tri) in m.triangles.iter().enumerate() {
-                setup_triangle(p, tri, (base + k as u32, mi as u32), roi, &mut setups);
-            }
-        }
-    }
-
+/// Rasterize and resolve the (valid) window `roi` of `scene` into `target`.
+fn rasterize_window(target: &mut Render, scene: &PosedScene<'_>, roi: Roi, options: RenderOptions) {
+    let camera = &scene.camera;
+    let channels = if options.attributes {
+        scene.channels
+    } else {
+        0
+    };
+    // Small windows take the fused one-band path on this thread; larger ones are banded, the
+    // bands run in parallel when the pool has threads (else one band, on this thread).
+    let small = roi.len() < PARALLEL_MIN_PIXELS;
+    let parallel = !small && rayon::current_num_threads() > 1;
     let w = roi.width as usize;
     let n = roi.len();
     let reuse = target.hit.len() == n
@@ -488,9 +618,65 @@ pub fn render_into(
         *target = Render::empty(roi, channels, options.barycentric);
     }
     target.roi = roi;
-    target.offsets = offsets;
+    target.offsets.clear();
+    target.offsets.extend_from_slice(&scene.offsets);
     // Pixels outside last time's dirty rectangle are still background; only it needs clearing.
     let stale = target.dirty.take();
+    let (ox, oy) = (camera.cx - roi.x as f64, camera.cy - roi.y as f64);
+
+    // The per-triangle setups live in a per-thread scratch vector: callers rendering many crops
+    // would otherwise pay an allocation, its page faults and its regrowth copies every time.
+    let mut setups: Vec<Setup> = SCRATCH.with(|s| std::mem::take(&mut *s.borrow_mut()));
+    setups.clear();
+
+    if small {
+        // One band: set up each triangle and rasterize it at once, in scene order (the order the
+        // banded path keeps too), keeping only the setups that won a pixel for the resolve pass.
+        let mut band = Band {
+            y0: 0,
+            triangles: &[],
+            hit: &mut target.hit,
+            depth: &mut target.depth,
+            barycentric: &mut target.barycentric,
+            attributes: &mut target.attributes,
+        };
+        band.clear(stale, w, channels);
+        let mut cand = CANDIDATES.with(|c| std::mem::take(&mut *c.borrow_mut()));
+        let dirty = rasterize_fused(scene, roi, &mut band, &mut setups, &mut cand);
+        let ctx = Resolve {
+            camera,
+            roi,
+            dirty,
+            offsets: &scene.offsets,
+            meshes: &scene.meshes,
+            channels,
+        };
+        resolve_band(&mut band, &setups, &ctx, w);
+        target.dirty = dirty;
+        SCRATCH.with(|s| *s.borrow_mut() = setups);
+        CANDIDATES.with(|c| *c.borrow_mut() = cand);
+        return;
+    }
+
+    for (mi, p) in scene.meshes.iter().enumerate() {
+        let base = scene.offsets[mi];
+        let view = View { p, ox, oy, roi };
+        if parallel {
+            let chunks: Vec<Vec<Setup>> = p
+                .triangles
+                .par_chunks(1024)
+                .enumerate()
+                .map(|(ci, chunk)| {
+                    let mut out = Vec::new();
+                    setup_chunk(&view, chunk, base + (ci * 1024) as u32, mi as u32, &mut out);
+                    out
+                })
+                .collect();
+            setups.extend(chunks.into_iter().flatten());
+        } else {
+            setup_chunk(&view, p.triangles, base, mi as u32, &mut setups);
+        }
+    }
     target.dirty = setups.iter().fold(None, |acc: Option<[i32; 4]>, s| {
         Some(match acc {
             None => [s.x0, s.y0, s.x1, s.y1],
@@ -503,7 +689,6 @@ pub fn render_into(
         })
     });
     let Render {
-        offsets,
         hit,
         depth,
         barycentric,
@@ -537,10 +722,9 @@ pub fn render_into(
     let ctx = Resolve {
         camera,
         roi,
-        stale,
         dirty: *dirty,
-        offsets: &*offsets,
-        prepared: &prepared,
+        offsets: &scene.offsets,
+        meshes: &scene.meshes,
         channels,
     };
     let rows = band_rows as usize * w;
@@ -565,9 +749,7 @@ pub fn render_into(
     }
     let work = |band: Band<'_>| {
         let mut band = band;
-        band.clear(ctx.stale, w, channels);
-        band.rasterize(&setups, w);
-        band.resolve(&setups, &ctx, w);
+        band_work(&mut band, stale, &setups, &ctx, w);
     };
     if parallel {
         bands.into_par_iter().for_each(work);
@@ -576,7 +758,6 @@ pub fn render_into(
     }
 
     SCRATCH.with(|s| *s.borrow_mut() = setups);
-    Ok(())
 }
 
 /// Validate every mesh; returns the common attribute channel count (0 when none has attributes).
@@ -637,60 +818,147 @@ fn check_meshes(meshes: &[SceneMesh<'_>]) -> Result<usize, RenderError> {
     Ok(channels.map_or(0, |(_, c)| c))
 }
 
-/// A mesh's vertices in the camera frame and on the screen.
-struct Prepared<'a> {
+/// A mesh's vertices in the camera frame and projected (before the window offset).
+#[derive(Debug, Clone)]
+struct Posed<'a> {
     triangles: &'a [[u32; 3]],
     /// Camera-frame positions (mm).
     cam: Vec<[f64; 3]>,
-    /// Window-relative continuous pixel coordinates and `1/z`; meaningful only when
-    /// `cam[i][2] >= Z_NEAR`.
-    screen: Vec<[f64; 3]>,
+    /// `fx·x/z`, `fy·y/z` and `1/z`: a window's continuous pixel coordinates are the first two plus
+    /// `(cx − roi.x, cy − roi.y)`, added per window in the same order of operations as
+    /// `fx·x/z + (cx − roi.x)`, so every window sees bit-identical corners. Zeros (`1/z = 0`)
+    /// when `cam[i][2] < Z_NEAR`.
+    proj: Vec<[f64; 3]>,
     /// Attribute values, vertex-major, when the mesh has them and they were requested.
     attributes: Option<Vec<f64>>,
-    /// The projection `u = fx·x/z + ox` into window coordinates (for near-plane clip points).
+    /// Per triangle `[min u, min v, max u, max v]` of `proj` (unbounded for triangles crossing
+    /// the near plane, empty for triangles entirely behind it), for culling windows; empty when
+    /// not built.
+    bounds: Vec<[f64; 4]>,
+    /// The focal lengths, for near-plane clip points (`u = fx·x/z + (cx − roi.x)`).
     fx: f64,
     fy: f64,
-    ox: f64,
-    oy: f64,
 }
 
-impl<'a> Prepared<'a> {
-    fn new(m: &SceneMesh<'a>, k: &Intrinsics, roi: Roi, channels: usize, parallel: bool) -> Self {
-        let r = m.pose.rotation.matrix();
-        let t = m.pose.translation;
-        let (ox, oy) = (k.cx - roi.x as f64, k.cy - roi.y as f64);
-        let project = |v: &[f64; 3]| -> ([f64; 3], [f64; 3]) {
-            let c = [
-                r[(0, 0)] * v[0] + r[(0, 1)] * v[1] + r[(0, 2)] * v[2] + t[0],
-                r[(1, 0)] * v[0] + r[(1, 1)] * v[1] + r[(1, 2)] * v[2] + t[1],
-                r[(2, 0)] * v[0] + r[(2, 1)] * v[1] + r[(2, 2)] * v[2] + t[2],
-            ];
-            let s = if c[2] >= Z_NEAR {
-                let q = 1.0 / c[2];
-                [k.fx * c[0] * q + ox, k.fy * c[1] * q + oy, q]
-            } else {
-                [0.0; 3]
-            };
-            (c, s)
-        };
-        let (cam, screen): (Vec<_>, Vec<_>) = if parallel {
-            m.vertices.par_iter().map(project).unzip()
+impl<'a> Posed<'a> {
+    fn new(
+        m: &SceneMesh<'a>,
+        k: &Intrinsics,
+        channels: usize,
+        parallel: bool,
+        bounds: bool,
+    ) -> Self {
+        let (cam, proj) = if parallel {
+            m.vertices
+                .par_iter()
+                .map(|v| project_vertex(v, &m.pose, k))
+                .unzip()
         } else {
-            m.vertices.iter().map(project).unzip()
+            project_vertices(m.vertices, &m.pose, k)
         };
-        Prepared {
+        let bounds = if bounds {
+            m.triangles
+                .iter()
+                .map(|tri| {
+                    let s = tri.map(|v| proj[v as usize]);
+                    match s.iter().filter(|s| s[2] > 0.0).count() {
+                        3 => [
+                            lo(lo(s[0][0], s[1][0]), s[2][0]),
+                            lo(lo(s[0][1], s[1][1]), s[2][1]),
+                            hi(hi(s[0][0], s[1][0]), s[2][0]),
+                            hi(hi(s[0][1], s[1][1]), s[2][1]),
+                        ],
+                        0 => [
+                            f64::INFINITY,
+                            f64::INFINITY,
+                            f64::NEG_INFINITY,
+                            f64::NEG_INFINITY,
+                        ],
+                        _ => [
+                            f64::NEG_INFINITY,
+                            f64::NEG_INFINITY,
+                            f64::INFINITY,
+                            f64::INFINITY,
+                        ],
+                    }
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        Posed {
             triangles: m.triangles,
             cam,
-            screen,
+            proj,
             attributes: if channels > 0 {
                 m.attributes.map(|a| a.to_f64())
             } else {
                 None
             },
+            bounds,
             fx: k.fx,
             fy: k.fy,
-            ox,
-            oy,
+        }
+    }
+}
+
+/// Camera-frame position and projection (before the window offset, see [`Posed::proj`]) of
+/// object-frame vertex `v`.
+#[inline(always)]
+fn project_vertex(v: &[f64; 3], pose: &Pose, k: &Intrinsics) -> ([f64; 3], [f64; 3]) {
+    let r = pose.rotation.matrix();
+    let t = pose.translation;
+    let c = [
+        r[(0, 0)] * v[0] + r[(0, 1)] * v[1] + r[(0, 2)] * v[2] + t[0],
+        r[(1, 0)] * v[0] + r[(1, 1)] * v[1] + r[(1, 2)] * v[2] + t[1],
+        r[(2, 0)] * v[0] + r[(2, 1)] * v[1] + r[(2, 2)] * v[2] + t[2],
+    ];
+    let s = if c[2] >= Z_NEAR {
+        let q = 1.0 / c[2];
+        [k.fx * c[0] * q, k.fy * c[1] * q, q]
+    } else {
+        [0.0; 3]
+    };
+    (c, s)
+}
+
+type Projected = (Vec<[f64; 3]>, Vec<[f64; 3]>);
+
+avx2_dispatch!(
+    /// [`project_vertex`] of every vertex, on this thread.
+    fn project_vertices(vertices: &[[f64; 3]], pose: &Pose, k: &Intrinsics) -> Projected =>
+        project_vertices_body
+);
+
+#[inline(always)]
+fn project_vertices_body(vertices: &[[f64; 3]], pose: &Pose, k: &Intrinsics) -> Projected {
+    vertices.iter().map(|v| project_vertex(v, pose, k)).unzip()
+}
+
+/// A posed mesh seen through one window: window coordinates are `proj + (ox, oy)`.
+struct View<'a, 'b> {
+    p: &'b Posed<'a>,
+    ox: f64,
+    oy: f64,
+    roi: Roi,
+}
+
+impl View<'_, '_> {
+    /// Window-relative continuous pixel coordinates and `1/z` of vertex `v`.
+    #[inline(always)]
+    fn screen(&self, v: u32) -> [f64; 3] {
+        let s = self.p.proj[v as usize];
+        [s[0] + self.ox, s[1] + self.oy, s[2]]
+    }
+
+    #[inline(always)]
+    fn corner(&self, v: u32) -> Corner {
+        let s = self.screen(v);
+        Corner {
+            x: s[0],
+            y: s[1],
+            q: s[2],
+            key: v as u64,
         }
     }
 }
@@ -718,10 +986,19 @@ impl Edge {
         let e = self.a * x + row;
         e > 0.0 || (e == 0.0 && self.owns_ties)
     }
+
+    /// [`Edge::inside`] without short-circuit branches.
+    #[cfg(not(target_arch = "x86_64"))]
+    #[inline(always)]
+    fn inside_nb(&self, x: f64, row: f64) -> bool {
+        let e = self.a * x + row;
+        (e > 0.0) | ((e == 0.0) & self.owns_ties)
+    }
 }
 
 thread_local! {
     static SCRATCH: std::cell::RefCell<Vec<Setup>> = const { std::cell::RefCell::new(Vec::new()) };
+    static CANDIDATES: std::cell::RefCell<Vec<u32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// A projected triangle (or a near-clipped piece of one) ready to rasterize.
@@ -756,60 +1033,100 @@ struct Corner {
     key: u64,
 }
 
+/// Whether no pixel centre of the `w × h` window can lie in the window-coordinate bounding box
+/// `[min_x, max_x] × [min_y, max_y]` (pixel i is a candidate when min ≤ i + 0.5 ≤ max).
+/// Evaluated without branches: the outcome is random from one triangle to the next.
 #[inline(always)]
-fn setup_triangle(
-    p: &Prepared<'_>,
-    tri: &[u32; 3],
-    (id, mesh): (u32, u32),
-    roi: Roi,
-    out: &mut Vec<Setup>,
-) {
-    let sc = [
-        p.screen[tri[0] as usize],
-        p.screen[tri[1] as usize],
-        p.screen[tri[2] as usize],
-    ];
-    // q = 1/z > 0 marks a vertex in front of the near plane (see `Prepared::new`).
-    let in_front = sc.map(|s| s[2] > 0.0);
-    if in_front.iter().all(|&f| f) {
-        // Cheap rejection of the many triangles that contain no pixel centre of the window (most
-        // of them in a crop, or far away): pixel i is a candidate when min ≤ i + 0.5 ≤ max.
-        let lo = |a: f64, b: f64| if a < b { a } else { b };
-        let hi = |a: f64, b: f64| if a > b { a } else { b };
-        let (min_x, max_x) = (
-            lo(lo(sc[0][0], sc[1][0]), sc[2][0]),
-            hi(hi(sc[0][0], sc[1][0]), sc[2][0]),
-        );
-        let (min_y, max_y) = (
-            lo(lo(sc[0][1], sc[1][1]), sc[2][1]),
-            hi(hi(sc[0][1], sc[1][1]), sc[2][1]),
-        );
-        let (w, h) = (roi.width as f64, roi.height as f64);
-        if !(max_x > 0.5 && max_y > 0.5 && min_x < w - 0.5 && min_y < h - 0.5)
-            || floor((max_x - 0.5).min(w)) < min_x - 0.5
-            || floor((max_y - 0.5).min(h)) < min_y - 0.5
-        {
-            return;
+fn no_pixel_centre(min_x: f64, max_x: f64, min_y: f64, max_y: f64, w: f64, h: f64) -> bool {
+    !((max_x > 0.5) & (max_y > 0.5) & (min_x < w - 0.5) & (min_y < h - 0.5))
+        | (floor((max_x - 0.5).min(w)) < min_x - 0.5)
+        | (floor((max_y - 0.5).min(h)) < min_y - 0.5)
+}
+
+#[inline(always)]
+fn lo(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
+#[inline(always)]
+fn hi(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
+/// The triangles of `view`'s mesh that may cover a pixel centre of its window, in scene order,
+/// into `out`: those in front of the near plane whose bounding box holds a pixel centre (the
+/// cheap rejection of the many that do not, most of them in a crop), and those crossing it.
+/// A first pass of its own, written without branches, so that the exact setup only sees
+/// triangles that mostly do cover something.
+#[inline(always)]
+fn candidates(view: &View<'_, '_>, out: &mut Vec<u32>) {
+    let p = view.p;
+    let (w, h) = (view.roi.width as f64, view.roi.height as f64);
+    out.clear();
+    out.resize(p.triangles.len(), 0);
+    let mut k = 0;
+    if p.bounds.is_empty() {
+        for (i, tri) in p.triangles.iter().enumerate() {
+            out[k] = i as u32;
+            k += is_candidate(view, tri) as usize;
+        }
+    } else {
+        // The bounds are the same min / max of the corners before the window offset; adding it
+        // is monotone, so `bound + offset` is exactly the min / max of the offset corners.
+        let (ox, oy) = (view.ox, view.oy);
+        for (i, b) in p.bounds.iter().enumerate() {
+            let reject = no_pixel_centre(b[0] + ox, b[2] + ox, b[1] + oy, b[3] + oy, w, h);
+            out[k] = i as u32;
+            k += !reject as usize;
         }
     }
-    let corner = |v: u32| {
-        let s = p.screen[v as usize];
-        Corner {
-            x: s[0],
-            y: s[1],
-            q: s[2],
-            key: v as u64,
-        }
-    };
+    out.truncate(k);
+}
+
+/// Whether triangle `tri` is a candidate of [`candidates`], from the vertices.
+#[inline(always)]
+fn is_candidate(view: &View<'_, '_>, tri: &[u32; 3]) -> bool {
+    let (w, h) = (view.roi.width as f64, view.roi.height as f64);
+    let sc = [
+        view.screen(tri[0]),
+        view.screen(tri[1]),
+        view.screen(tri[2]),
+    ];
+    // q = 1/z > 0 marks a vertex in front of the near plane (see `Posed::new`).
+    let front = (sc[0][2] > 0.0) & (sc[1][2] > 0.0) & (sc[2][2] > 0.0);
+    let any = (sc[0][2] > 0.0) | (sc[1][2] > 0.0) | (sc[2][2] > 0.0);
+    let reject = no_pixel_centre(
+        lo(lo(sc[0][0], sc[1][0]), sc[2][0]),
+        hi(hi(sc[0][0], sc[1][0]), sc[2][0]),
+        lo(lo(sc[0][1], sc[1][1]), sc[2][1]),
+        hi(hi(sc[0][1], sc[1][1]), sc[2][1]),
+        w,
+        h,
+    );
+    (front & !reject) | (!front & any)
+}
+
+/// Set up candidate triangle `tri` for the window: `emit` receives its setup (or, for a triangle
+/// crossing the near plane, those of its clipped pieces), unless it covers no pixel centre.
+#[inline(always)]
+fn setup_triangle(
+    view: &View<'_, '_>,
+    tri: &[u32; 3],
+    (id, mesh): (u32, u32),
+    emit: &mut impl FnMut(Setup),
+) {
+    let in_front = [tri[0], tri[1], tri[2]].map(|v| view.p.proj[v as usize][2] > 0.0);
     if in_front.iter().all(|&f| f) {
-        setup_piece(
-            [corner(tri[0]), corner(tri[1]), corner(tri[2])],
-            (id, mesh, false),
-            roi,
-            out,
-        );
+        let c = [
+            view.corner(tri[0]),
+            view.corner(tri[1]),
+            view.corner(tri[2]),
+        ];
+        if let Some(s) = setup_piece(c, (id, mesh, false), view.roi) {
+            emit(s);
+        }
     } else if in_front.iter().any(|&f| f) {
-        setup_clipped(p, tri, in_front, (id, mesh), roi, out);
+        setup_clipped(view, tri, in_front, (id, mesh), emit);
     }
 }
 
@@ -817,22 +1134,13 @@ fn setup_triangle(
 #[cold]
 #[inline(never)]
 fn setup_clipped(
-    p: &Prepared<'_>,
+    view: &View<'_, '_>,
     tri: &[u32; 3],
     in_front: [bool; 3],
     (id, mesh): (u32, u32),
-    roi: Roi,
-    out: &mut Vec<Setup>,
+    emit: &mut impl FnMut(Setup),
 ) {
-    let corner = |v: u32| {
-        let s = p.screen[v as usize];
-        Corner {
-            x: s[0],
-            y: s[1],
-            q: s[2],
-            key: v as u64,
-        }
-    };
+    let p = view.p;
     // Sutherland–Hodgman against z = Z_NEAR in camera space; the clip point of an edge is computed
     // from its lower-numbered vertex so that neighbours sharing the edge get the same point.
     let mut poly: Vec<Corner> = Vec::with_capacity(4);
@@ -840,7 +1148,7 @@ fn setup_clipped(
         let (a, b) = (tri[i], tri[(i + 1) % 3]);
         let (fa, fb) = (in_front[i], in_front[(i + 1) % 3]);
         if fa {
-            poly.push(corner(a));
+            poly.push(view.corner(a));
         }
         if fa != fb {
             let (lo, hi) = if a < b { (a, b) } else { (b, a) };
@@ -853,15 +1161,17 @@ fn setup_clipped(
             ];
             let q = 1.0 / Z_NEAR;
             poly.push(Corner {
-                x: p.fx * c[0] * q + p.ox,
-                y: p.fy * c[1] * q + p.oy,
+                x: p.fx * c[0] * q + view.ox,
+                y: p.fy * c[1] * q + view.oy,
                 q,
                 key: (1u64 << 63) | (((lo as u64) << 31) ^ hi as u64),
             });
         }
     }
     for k in 1..poly.len().saturating_sub(1) {
-        setup_piece([poly[0], poly[k], poly[k + 1]], (id, mesh, true), roi, out);
+        if let Some(s) = setup_piece([poly[0], poly[k], poly[k + 1]], (id, mesh, true), view.roi) {
+            emit(s);
+        }
     }
 }
 
@@ -869,12 +1179,7 @@ fn setup_clipped(
 /// oriented by the projected signed area, and the `1/z` plane. Triangles covering no pixel centre
 /// of the window, and triangles seen exactly edge-on, are dropped.
 #[inline(always)]
-fn setup_piece(
-    c: [Corner; 3],
-    (id, mesh, clipped): (u32, u32, bool),
-    roi: Roi,
-    out: &mut Vec<Setup>,
-) {
+fn setup_piece(c: [Corner; 3], (id, mesh, clipped): (u32, u32, bool), roi: Roi) -> Option<Setup> {
     let (w, h) = (roi.width as f64, roi.height as f64);
     let min_x = c[0].x.min(c[1].x).min(c[2].x);
     let max_x = c[0].x.max(c[1].x).max(c[2].x);
@@ -888,11 +1193,11 @@ fn setup_piece(
     let (x0, x1, y0, y1) = (x0.max(0.0), x1.min(w - 1.0), y0.max(0.0), y1.min(h - 1.0));
     // Written so that NaN also rejects.
     if !(x0 <= x1 && y0 <= y1) {
-        return;
+        return None;
     }
     let area = (c[1].x - c[0].x) * (c[2].y - c[0].y) - (c[1].y - c[0].y) * (c[2].x - c[0].x);
     if area == 0.0 || !area.is_finite() {
-        return;
+        return None;
     }
     let sign = area.signum();
     let mut edges = [Edge {
@@ -906,14 +1211,19 @@ fn setup_piece(
         // Edge i is opposite corner i, running from corner i+1 to corner i+2; its function is
         // positive towards corner i once multiplied by the area's sign.
         let (p, q) = (c[(i + 1) % 3], c[(i + 2) % 3]);
-        let (lo, hi, s) = if q.key < p.key {
-            (q, p, -sign)
-        } else {
-            (p, q, sign)
-        };
-        let a = -(hi.y - lo.y);
-        let b = hi.x - lo.x;
-        let cc = -(a * lo.x) - b * lo.y;
+        // Which vertex number is lower is random: select the coordinates, do not branch.
+        let swap = q.key < p.key;
+        let pick = |x: f64, y: f64| std::hint::select_unpredictable(swap, x, y);
+        let (lo_x, lo_y, hi_x, hi_y) = (
+            pick(q.x, p.x),
+            pick(q.y, p.y),
+            pick(p.x, q.x),
+            pick(p.y, q.y),
+        );
+        let s = pick(-sign, sign);
+        let a = -(hi_y - lo_y);
+        let b = hi_x - lo_x;
+        let cc = -(a * lo_x) - b * lo_y;
         let (a, b, cc) = (s * a, s * b, s * cc);
         *edge = Edge {
             a,
@@ -921,13 +1231,13 @@ fn setup_piece(
             inv_a: if x1 - x0 > NARROW { 1.0 / a } else { 0.0 },
             b,
             c: cc,
-            owns_ties: a > 0.0 || (a == 0.0 && b > 0.0),
+            owns_ties: (a > 0.0) | ((a == 0.0) & (b > 0.0)),
         };
     }
     let inv = 1.0 / area.abs();
     let qx = (edges[1].a * (c[1].q - c[0].q) + edges[2].a * (c[2].q - c[0].q)) * inv;
     let qy = (edges[1].b * (c[1].q - c[0].q) + edges[2].b * (c[2].q - c[0].q)) * inv;
-    out.push(Setup {
+    Some(Setup {
         id,
         mesh,
         clipped,
@@ -941,7 +1251,7 @@ fn setup_piece(
         qy,
         q: [c[0].q, c[1].q, c[2].q],
         area: area.abs(),
-    });
+    })
 }
 
 /// One band of rows and its slices of the output arrays.
@@ -957,10 +1267,9 @@ struct Band<'a> {
 struct Resolve<'a> {
     camera: &'a Intrinsics,
     roi: Roi,
-    stale: Option<[i32; 4]>,
     dirty: Option<[i32; 4]>,
     offsets: &'a [u32],
-    prepared: &'a [Prepared<'a>],
+    meshes: &'a [Posed<'a>],
     channels: usize,
 }
 
@@ -987,33 +1296,17 @@ impl Band<'_> {
     }
 
     /// Coverage and z-buffer; leaves `1 + setup index` in `hit` and `1/z` in `depth`.
+    #[inline(always)]
     fn rasterize(&mut self, setups: &[Setup], w: usize) {
         let rows = (self.hit.len() / w) as i32;
         let (b0, b1) = (self.y0 as i32, self.y0 as i32 + rows - 1);
         for &si in self.triangles {
-            let s = &setups[si as usize];
-            for y in s.y0.max(b0)..=s.y1.min(b1) {
-                let py = y as f64 + 0.5;
-                let Some((lo, hi)) = s.span(py) else { continue };
-                let qrow = s.q0 + s.qy * py;
-                let base = (y - b0) as usize * w;
-                let depth = &mut self.depth[base + lo as usize..=base + hi as usize];
-                let hit = &mut self.hit[base + lo as usize..=base + hi as usize];
-                let mut px = lo as f64 + 0.5;
-                // Branch-free z-test: which layer wins is data-dependent, so a branch would be
-                // mispredicted at every change of surface.
-                for (d, h) in depth.iter_mut().zip(hit.iter_mut()) {
-                    let q = (qrow + s.qx * px) as f32;
-                    let closer = q > *d;
-                    *d = if closer { q } else { *d };
-                    *h = if closer { si + 1 } else { *h };
-                    px += 1.0;
-                }
-            }
+            rasterize_setup::<false>(&setups[si as usize], si, b0, b1, w, self.hit, self.depth);
         }
     }
 
     /// Replace setup indices by triangle ids and compute depth, barycentrics and attributes.
+    #[inline(always)]
     fn resolve(&mut self, setups: &[Setup], ctx: &Resolve<'_>, w: usize) {
         let k = ctx.camera;
         let nc = ctx.channels;
@@ -1032,7 +1325,7 @@ impl Band<'_> {
             }
             let s = &setups[*h as usize - 1];
             *h = s.id + 1;
-            let p = &ctx.prepared[s.mesh as usize];
+            let p = &ctx.meshes[s.mesh as usize];
             let tri = p.triangles[(s.id - ctx.offsets[s.mesh as usize]) as usize];
             let (x, y) = (
                 (i % w) as f64 + 0.5,
@@ -1076,13 +1369,435 @@ impl Band<'_> {
     }
 }
 
+/// The one-band path of [`rasterize_window`]: each candidate triangle is set up and rasterized at
+/// once, in scene order (the order the banded path keeps too), and only the setups that won a
+/// pixel are kept in `setups` for the resolve pass. Returns the rectangle they cover. As
+/// [`avx2_dispatch`], with 256-bit rows of four columns in the AVX2 build.
+fn rasterize_fused(
+    scene: &PosedScene<'_>,
+    roi: Roi,
+    band: &mut Band<'_>,
+    setups: &mut Vec<Setup>,
+    cand: &mut Vec<u32>,
+) -> Option<[i32; 4]> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx,avx2,bmi1,bmi2,lzcnt,popcnt")]
+        fn avx2(
+            scene: &PosedScene<'_>,
+            roi: Roi,
+            band: &mut Band<'_>,
+            setups: &mut Vec<Setup>,
+            cand: &mut Vec<u32>,
+        ) -> Option<[i32; 4]> {
+            rasterize_fused_body::<true>(scene, roi, band, setups, cand)
+        }
+        if has_avx2() {
+            // SAFETY: the CPU has these features (checked just above).
+            return unsafe { avx2(scene, roi, band, setups, cand) };
+        }
+    }
+    rasterize_fused_body::<false>(scene, roi, band, setups, cand)
+}
+
+/// `AVX`: built for AVX2, and called only where the CPU has it.
+#[inline(always)]
+fn rasterize_fused_body<const AVX: bool>(
+    scene: &PosedScene<'_>,
+    roi: Roi,
+    band: &mut Band<'_>,
+    setups: &mut Vec<Setup>,
+    cand: &mut Vec<u32>,
+) -> Option<[i32; 4]> {
+    let (w, rows) = (roi.width as usize, roi.height as i32);
+    let (ox, oy) = (
+        scene.camera.cx - roi.x as f64,
+        scene.camera.cy - roi.y as f64,
+    );
+    let mut dirty = [i32::MAX, i32::MAX, i32::MIN, i32::MIN];
+    let mut pieces = Vec::new();
+    // Inlined into the loop below, so that the setup's fields stay in registers.
+    #[inline(always)]
+    fn keep<const AVX: bool>(
+        s: &Setup,
+        band: &mut Band<'_>,
+        (w, rows): (usize, i32),
+        setups: &mut Vec<Setup>,
+        dirty: &mut [i32; 4],
+    ) {
+        let si = setups.len() as u32;
+        if rasterize_setup::<AVX>(s, si, 0, rows - 1, w, band.hit, band.depth) {
+            *dirty = [
+                dirty[0].min(s.x0),
+                dirty[1].min(s.y0),
+                dirty[2].max(s.x1),
+                dirty[3].max(s.y1),
+            ];
+            setups.push(*s);
+        }
+    }
+    for (mi, p) in scene.meshes.iter().enumerate() {
+        let base = scene.offsets[mi];
+        let view = View { p, ox, oy, roi };
+        candidates(&view, cand);
+        for &k in cand.iter() {
+            let tri = &p.triangles[k as usize];
+            let ids = (base + k, mi as u32);
+            let in_front = tri.map(|v| p.proj[v as usize][2] > 0.0);
+            if in_front[0] & in_front[1] & in_front[2] {
+                let c = tri.map(|v| view.corner(v));
+                if let Some(s) = setup_piece(c, (ids.0, ids.1, false), roi) {
+                    keep::<AVX>(&s, band, (w, rows), setups, &mut dirty);
+                }
+            } else {
+                setup_clipped(&view, tri, in_front, ids, &mut |s| pieces.push(s));
+                for s in pieces.drain(..) {
+                    keep::<AVX>(&s, band, (w, rows), setups, &mut dirty);
+                }
+            }
+        }
+    }
+    (dirty[0] <= dirty[2]).then_some(dirty)
+}
+
+avx2_dispatch!(
+    /// The resolve pass of one band.
+    fn resolve_band(band: &mut Band<'_>, setups: &[Setup], ctx: &Resolve<'_>, w: usize) =>
+        resolve_band_body
+);
+
+#[inline(always)]
+fn resolve_band_body(band: &mut Band<'_>, setups: &[Setup], ctx: &Resolve<'_>, w: usize) {
+    band.resolve(setups, ctx, w);
+}
+
+avx2_dispatch!(
+    /// All the work of one band of the banded (parallel) path.
+    fn band_work(
+        band: &mut Band<'_>,
+        stale: Option<[i32; 4]>,
+        setups: &[Setup],
+        ctx: &Resolve<'_>,
+        w: usize,
+    ) => band_work_body
+);
+
+#[inline(always)]
+fn band_work_body(
+    band: &mut Band<'_>,
+    stale: Option<[i32; 4]>,
+    setups: &[Setup],
+    ctx: &Resolve<'_>,
+    w: usize,
+) {
+    band.clear(stale, w, ctx.channels);
+    band.rasterize(setups, w);
+    band.resolve(setups, ctx, w);
+}
+
+avx2_dispatch!(
+    /// Set up the triangles `chunk` (global ids from `first`) of the banded path into `out`.
+    fn setup_chunk(
+        view: &View<'_, '_>,
+        chunk: &[[u32; 3]],
+        first: u32,
+        mesh: u32,
+        out: &mut Vec<Setup>,
+    ) => setup_chunk_body
+);
+
+#[inline(always)]
+fn setup_chunk_body(
+    view: &View<'_, '_>,
+    chunk: &[[u32; 3]],
+    first: u32,
+    mesh: u32,
+    out: &mut Vec<Setup>,
+) {
+    for (k, tri) in chunk.iter().enumerate() {
+        if is_candidate(view, tri) {
+            setup_triangle(view, tri, (first + k as u32, mesh), &mut |s| out.push(s));
+        }
+    }
+}
+
+/// Rasterize setup `si` into the z-buffer of the rows `b0 ..= b1` (`hit` and `depth` hold those
+/// rows, `w` pixels each): `hit` gets `1 + si` and `depth` the `1/z` where it is nearer. Returns
+/// whether it won any pixel.
+#[inline(always)]
+fn rasterize_setup<const AVX: bool>(
+    s: &Setup,
+    si: u32,
+    b0: i32,
+    b1: i32,
+    w: usize,
+    hit: &mut [u32],
+    depth: &mut [f32],
+) -> bool {
+    // Four-column rows need a window at least four wide; narrower ones take the span path.
+    if ((s.x1 - s.x0) as f64) <= NARROW && w >= 4 {
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: `AVX` is only set in the AVX2 build, run where the CPU has AVX2.
+            return unsafe { rasterize_narrow_avx(s, si, b0, b1, w, hit, depth) };
+        }
+        return rasterize_narrow(s, si, b0, b1, w, hit, depth);
+    }
+    let mut won = false;
+    for y in s.y0.max(b0)..=s.y1.min(b1) {
+        let py = y as f64 + 0.5;
+        let qrow = s.q0 + s.qy * py;
+        let base = (y - b0) as usize * w;
+        let Some((lo, hi)) = s.span(py) else { continue };
+        let depth = &mut depth[base + lo as usize..=base + hi as usize];
+        let hit = &mut hit[base + lo as usize..=base + hi as usize];
+        let mut px = lo as f64 + 0.5;
+        // Branch-free z-test: which layer wins is data-dependent, so a branch would be
+        // mispredicted at every change of surface.
+        for (d, h) in depth.iter_mut().zip(hit.iter_mut()) {
+            let q = (qrow + s.qx * px) as f32;
+            let closer = q > *d;
+            *d = if closer { q } else { *d };
+            *h = if closer { si + 1 } else { *h };
+            px += 1.0;
+        }
+        // Whether this row won anything, for the fused path (dead code in the banded one).
+        won |= hit.contains(&(si + 1));
+    }
+    won
+}
+
+/// [`rasterize_setup`] for a setup at most four columns wide: every row tests the four columns
+/// `xs .. xs + 4` (starting at most four before the row's end, so that they lie in the row),
+/// masked to the setup's columns, each centre exactly, and z-tests them, all without branches
+/// (the trip counts and which pixels win are random from one tiny triangle to the next). The
+/// covered columns are exactly those [`Setup::span`] would return (see there). The products
+/// `a·x` and `qx·x` do not depend on the row and are formed once: `a·x + row` rounds the same
+/// product as the scalar path does. SSE2 (part of the x86-64 baseline) evaluates two columns per
+/// instruction with the same IEEE operations in the same order as the scalar version, so both
+/// give bit-identical results.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn rasterize_narrow(
+    s: &Setup,
+    si: u32,
+    b0: i32,
+    b1: i32,
+    w: usize,
+    hit: &mut [u32],
+    depth: &mut [f32],
+) -> bool {
+    use std::arch::x86_64::*;
+    let xs = s.x0.min(w as i32 - 4);
+    let (y0, y1) = (s.y0.max(b0), s.y1.min(b1));
+    if y0 > y1 {
+        return false;
+    }
+    // Every row's four pixels lie in the buffers (checked once here, for the unchecked accesses
+    // below): rows y0 ..= y1 of the band, columns xs .. xs + 4 ≤ w.
+    let last = (y1 - b0) as usize * w + xs as usize + 4;
+    assert!(xs >= 0 && xs as usize + 4 <= w && last <= hit.len() && last <= depth.len());
+    // SAFETY: SSE2 is always available on x86-64; the loads and stores are of four elements
+    // inside `hit` / `depth` (asserted above), unaligned.
+    unsafe {
+        let x = xs as f64 + 0.5;
+        let px = [_mm_set_pd(x + 1.0, x), _mm_set_pd(x + 3.0, x + 2.0)];
+        let zero = _mm_setzero_pd();
+        let ax = s.edges.map(|e| {
+            let a = _mm_set1_pd(e.a);
+            [_mm_mul_pd(a, px[0]), _mm_mul_pd(a, px[1])]
+        });
+        let ties = s
+            .edges
+            .map(|e| _mm_castsi128_pd(_mm_set1_epi32(-(e.owns_ties as i32))));
+        let qx = _mm_set1_pd(s.qx);
+        let qxpx = [_mm_mul_pd(qx, px[0]), _mm_mul_pd(qx, px[1])];
+        let cols = _mm_add_epi32(_mm_set1_epi32(xs), _mm_set_epi32(3, 2, 1, 0));
+        let in_cols = _mm_castsi128_ps(_mm_andnot_si128(
+            _mm_or_si128(
+                _mm_cmplt_epi32(cols, _mm_set1_epi32(s.x0)),
+                _mm_cmpgt_epi32(cols, _mm_set1_epi32(s.x1)),
+            ),
+            _mm_set1_epi32(-1),
+        ));
+        let id = _mm_set1_epi32((si + 1) as i32);
+        let mut won = _mm_setzero_ps();
+        for y in y0..=y1 {
+            let py = y as f64 + 0.5;
+            let mut inside = [_mm_castsi128_pd(_mm_set1_epi32(-1)); 2];
+            for e in 0..3 {
+                let r = _mm_set1_pd(s.edges[e].row(py));
+                for half in 0..2 {
+                    let v = _mm_add_pd(ax[e][half], r);
+                    let ok = _mm_or_pd(
+                        _mm_cmpgt_pd(v, zero),
+                        _mm_and_pd(_mm_cmpeq_pd(v, zero), ties[e]),
+                    );
+                    inside[half] = _mm_and_pd(inside[half], ok);
+                }
+            }
+            let qrow = _mm_set1_pd(s.q0 + s.qy * py);
+            // `cvtpd2ps` rounds to nearest like `as f32`; the low halves hold the two values.
+            let q = _mm_movelh_ps(
+                _mm_cvtpd_ps(_mm_add_pd(qrow, qxpx[0])),
+                _mm_cvtpd_ps(_mm_add_pd(qrow, qxpx[1])),
+            );
+            // 64-bit lane masks to 32-bit ones (both halves of each are equal: take the low
+            // ones), cleared outside the setup's columns.
+            let inside = _mm_and_ps(
+                in_cols,
+                _mm_shuffle_ps::<0b10_00_10_00>(_mm_castpd_ps(inside[0]), _mm_castpd_ps(inside[1])),
+            );
+            let at = (y - b0) as usize * w + xs as usize;
+            let dp = depth.as_mut_ptr().add(at);
+            let hp = hit.as_mut_ptr().add(at) as *mut __m128i;
+            let d = _mm_loadu_ps(dp);
+            let closer = _mm_and_ps(inside, _mm_cmpgt_ps(q, d));
+            _mm_storeu_ps(
+                dp,
+                _mm_or_ps(_mm_and_ps(closer, q), _mm_andnot_ps(closer, d)),
+            );
+            let c = _mm_castps_si128(closer);
+            let h = _mm_loadu_si128(hp);
+            _mm_storeu_si128(
+                hp,
+                _mm_or_si128(_mm_and_si128(c, id), _mm_andnot_si128(c, h)),
+            );
+            won = _mm_or_ps(won, closer);
+        }
+        _mm_movemask_ps(won) != 0
+    }
+}
+
+/// [`rasterize_narrow`] with AVX: the four columns in one 256-bit register, the same IEEE
+/// operations in the same order (the ordered, quiet `>` and `==` compares decide as SSE2's), so
+/// bit-identical results.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+fn rasterize_narrow_avx(
+    s: &Setup,
+    si: u32,
+    b0: i32,
+    b1: i32,
+    w: usize,
+    hit: &mut [u32],
+    depth: &mut [f32],
+) -> bool {
+    use std::arch::x86_64::*;
+    let xs = s.x0.min(w as i32 - 4);
+    let (y0, y1) = (s.y0.max(b0), s.y1.min(b1));
+    if y0 > y1 {
+        return false;
+    }
+    // As in `rasterize_narrow`: every row's four pixels lie in the buffers.
+    let last = (y1 - b0) as usize * w + xs as usize + 4;
+    assert!(xs >= 0 && xs as usize + 4 <= w && last <= hit.len() && last <= depth.len());
+    let x = xs as f64 + 0.5;
+    let px = _mm256_set_pd(x + 3.0, x + 2.0, x + 1.0, x);
+    let zero = _mm256_setzero_pd();
+    let ax = s.edges.map(|e| _mm256_mul_pd(_mm256_set1_pd(e.a), px));
+    let ties = s
+        .edges
+        .map(|e| _mm256_castsi256_pd(_mm256_set1_epi64x(-(e.owns_ties as i64))));
+    let qxpx = _mm256_mul_pd(_mm256_set1_pd(s.qx), px);
+    let cols = _mm_add_epi32(_mm_set1_epi32(xs), _mm_set_epi32(3, 2, 1, 0));
+    let in_cols = _mm_castsi128_ps(_mm_andnot_si128(
+        _mm_or_si128(
+            _mm_cmplt_epi32(cols, _mm_set1_epi32(s.x0)),
+            _mm_cmpgt_epi32(cols, _mm_set1_epi32(s.x1)),
+        ),
+        _mm_set1_epi32(-1),
+    ));
+    let id = _mm_set1_epi32((si + 1) as i32);
+    let mut won = _mm_setzero_ps();
+    for y in y0..=y1 {
+        let py = y as f64 + 0.5;
+        let mut inside = _mm256_castsi256_pd(_mm256_set1_epi32(-1));
+        for e in 0..3 {
+            let v = _mm256_add_pd(ax[e], _mm256_set1_pd(s.edges[e].row(py)));
+            let ok = _mm256_or_pd(
+                _mm256_cmp_pd::<_CMP_GT_OQ>(v, zero),
+                _mm256_and_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(v, zero), ties[e]),
+            );
+            inside = _mm256_and_pd(inside, ok);
+        }
+        // Rounds to nearest like `as f32`.
+        let q = _mm256_cvtpd_ps(_mm256_add_pd(_mm256_set1_pd(s.q0 + s.qy * py), qxpx));
+        let inside = _mm_and_ps(
+            in_cols,
+            _mm_shuffle_ps::<0b10_00_10_00>(
+                _mm_castpd_ps(_mm256_castpd256_pd128(inside)),
+                _mm_castpd_ps(_mm256_extractf128_pd::<1>(inside)),
+            ),
+        );
+        let at = (y - b0) as usize * w + xs as usize;
+        // SAFETY: four elements inside `hit` / `depth` (asserted above), unaligned.
+        unsafe {
+            let dp = depth.as_mut_ptr().add(at);
+            let hp = hit.as_mut_ptr().add(at) as *mut __m128i;
+            let d = _mm_loadu_ps(dp);
+            let closer = _mm_and_ps(inside, _mm_cmpgt_ps(q, d));
+            _mm_storeu_ps(
+                dp,
+                _mm_or_ps(_mm_and_ps(closer, q), _mm_andnot_ps(closer, d)),
+            );
+            let c = _mm_castps_si128(closer);
+            let h = _mm_loadu_si128(hp);
+            _mm_storeu_si128(
+                hp,
+                _mm_or_si128(_mm_and_si128(c, id), _mm_andnot_si128(c, h)),
+            );
+            won = _mm_or_ps(won, closer);
+        }
+    }
+    _mm_movemask_ps(won) != 0
+}
+
+/// [`rasterize_narrow`] on other targets.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn rasterize_narrow(
+    s: &Setup,
+    si: u32,
+    b0: i32,
+    b1: i32,
+    w: usize,
+    hit: &mut [u32],
+    depth: &mut [f32],
+) -> bool {
+    let xs = s.x0.min(w as i32 - 4);
+    let mut won = false;
+    for y in s.y0.max(b0)..=s.y1.min(b1) {
+        let py = y as f64 + 0.5;
+        let r = [s.edges[0].row(py), s.edges[1].row(py), s.edges[2].row(py)];
+        let qrow = s.q0 + s.qy * py;
+        let base = (y - b0) as usize * w;
+        for x in xs..xs + 4 {
+            let px = x as f64 + 0.5;
+            let inside = (x >= s.x0)
+                & (x <= s.x1)
+                & s.edges[0].inside_nb(px, r[0])
+                & s.edges[1].inside_nb(px, r[1])
+                & s.edges[2].inside_nb(px, r[2]);
+            let q = (qrow + s.qx * px) as f32;
+            let i = base + x as usize;
+            let closer = inside & (q > depth[i]);
+            depth[i] = std::hint::select_unpredictable(closer, q, depth[i]);
+            hit[i] = std::hint::select_unpredictable(closer, si + 1, hit[i]);
+            won |= closer;
+        }
+    }
+    won
+}
+
 impl Setup {
     /// The inclusive column range of this row (centre ordinate `py`) whose pixel centres pass all
     /// three edge tests, or `None`. Each edge test is monotone along the row (the rounded
     /// `a·x + row` is monotone in x), so the covered pixels form an interval; it is bracketed
     /// analytically and its ends confirmed with the exact per-pixel test, which therefore alone
     /// decides coverage.
-    #[inline]
+    #[inline(always)]
     fn span(&self, py: f64) -> Option<(i32, i32)> {
         let rows = [
             self.edges[0].row(py),
@@ -1166,4 +1881,82 @@ fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
         a[2] * b[0] - a[0] * b[2],
         a[0] * b[1] - a[1] * b[0],
     ]
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, Vector3};
+
+    /// Set to run the x86-64 baseline builds of the hot loops on an AVX2 machine (the results
+    /// are bit-identical either way; `baseline_and_avx2_builds_agree` checks it).
+    pub(crate) static BASELINE_ONLY: std::sync::atomic::AtomicBool =
+        std::sync::atomic::AtomicBool::new(false);
+
+    fn bits(r: &Render) -> (Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>) {
+        (
+            r.hit.clone(),
+            r.depth.iter().map(|x| x.to_bits()).collect(),
+            r.barycentric
+                .iter()
+                .flatten()
+                .map(|x| x.to_bits())
+                .collect(),
+            r.attributes.iter().map(|x| x.to_bits()).collect(),
+        )
+    }
+
+    #[test]
+    fn baseline_and_avx2_builds_agree() {
+        // Tiny and large triangles at random (a fixed LCG), some crossing the near plane, in
+        // random windings, with attributes; a crop (the fused one-band path) and the full image
+        // (banded, in parallel when the pool has threads).
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut rand = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut vertices = Vec::new();
+        for i in 0..6000 {
+            let size = if i % 50 == 0 { 3.0 } else { 0.05 };
+            let c = [rand() * 8.0 - 4.0, rand() * 6.0 - 3.0, 6.0 + rand() * 4.0];
+            vertices.push([
+                c[0] + size * (rand() - 0.5),
+                c[1] + size * (rand() - 0.5),
+                if i % 997 == 0 { -1.0 } else { c[2] },
+            ]);
+        }
+        let triangles: Vec<[u32; 3]> = (0..vertices.len() as u32 / 3)
+            .map(|t| [3 * t, 3 * t + 1 + (t & 1), 3 * t + 2 - (t & 1)])
+            .collect();
+        let attrs: Vec<f64> = (0..vertices.len() * 2).map(|_| rand()).collect();
+        let pose = Pose::new(
+            Rotation3::from_euler_angles(0.1, -0.2, 0.3),
+            Vector3::new(0.0, 0.0, 0.5),
+        );
+        let mesh = SceneMesh {
+            vertices: &vertices,
+            triangles: &triangles,
+            pose,
+            attributes: Some(Attributes::f64(&attrs, 2)),
+        };
+        let camera = Intrinsics::new(400.0, 400.0, 200.0, 150.0, 400, 300).unwrap();
+        for roi in [
+            Some(Roi::new(150, 100, 64, 64)),
+            Some(Roi::new(7, 9, 3, 40)),
+            None,
+        ] {
+            let run = |baseline: bool| {
+                BASELINE_ONLY.store(baseline, std::sync::atomic::Ordering::Relaxed);
+                let r = render(&[mesh], &camera, roi, RenderOptions::default()).unwrap();
+                BASELINE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
+                r
+            };
+            let (fast, base) = (run(false), run(true));
+            assert!(fast.covered() > 100, "{roi:?}: the scene is seen");
+            assert!(bits(&fast) == bits(&base), "{roi:?}: the builds differ");
+        }
+    }
 }
