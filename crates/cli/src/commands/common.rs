@@ -22,8 +22,13 @@ pub enum RefineArg {
 }
 
 impl RefineArg {
-    /// The selection settings, with the prior's weight when given (else the default).
-    pub fn select_options(self, prior_weight: Option<f64>) -> Option<SelectOptions> {
+    /// The selection settings, with the prior's weight and the number of hypotheses refined in
+    /// the fast mode when given (else the defaults).
+    pub fn select_options(
+        self,
+        prior_weight: Option<f64>,
+        refine_top: Option<usize>,
+    ) -> Option<SelectOptions> {
         let mode = match self {
             RefineArg::Off => return None,
             RefineArg::Fast => Mode::Fast,
@@ -35,6 +40,9 @@ impl RefineArg {
         };
         if let Some(w) = prior_weight {
             o.score.prior_weight = w;
+        }
+        if let Some(n) = refine_top {
+            o.refine_top = n;
         }
         Some(o)
     }
@@ -85,10 +93,21 @@ pub struct NetworkArgs {
     /// from the mean axis pays as much as a 2.5 % worse silhouette IoU).
     #[arg(long, value_parser = parse_weight)]
     pub prior_weight: Option<f64>,
+    /// With --refine fast: refine the best N hypotheses instead of the best one (each ≈ one LM
+    /// refinement more; thorough refines all).
+    #[arg(long, value_parser = parse_count)]
+    pub refine_top: Option<usize>,
     /// Test-time augmentation: average the coordinate-map network over the 8 rotations and
     /// flips of the crop (8 network runs per frame).
     #[arg(long)]
     pub tta: bool,
+}
+
+fn parse_count(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("{s:?} is not a count ≥ 1")),
+    }
 }
 
 pub fn parse_weight(s: &str) -> Result<f64, String> {
@@ -105,6 +124,7 @@ pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
         "refine": o.refine.as_ref().map(|r| format!("{:?}", r.mode).to_lowercase()).unwrap_or_else(|| "off".into()),
         "tta": o.tta,
         "prior_weight": o.refine.as_ref().map(|r| r.score.prior_weight),
+        "refine_top": o.refine.as_ref().map(|r| r.refine_top),
         "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| json!({
             "source": match o.prior {
                 PriorSource::Model => "model",
@@ -135,7 +155,9 @@ pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), Cl
             intra_threads: args.threads,
             python_prefixes: Vec::new(),
         },
-        refine: args.refine.select_options(args.prior_weight),
+        refine: args
+            .refine
+            .select_options(args.prior_weight, args.refine_top),
         prior: match args.prior {
             PriorArg::Model => PriorSource::Model,
             PriorArg::Off => PriorSource::Off,
