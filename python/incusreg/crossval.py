@@ -1,7 +1,7 @@
 """Leave-one-case-out cross-validation: train without each case, evaluate on it with `incusreg eval`.
 
     python -m incusreg.crossval --cases DIR DIR DIR --out runs/crossval [--budget-min 6] [--views 30]
-        [--hint hand-mask|locate] [--refine off|fast] [--results docs/results.md] [-- TRAIN OPTIONS...]
+        [--hint hand-mask|locate] [--refine off|fast|thorough] [--tta] [--results docs/results.md] [-- TRAIN OPTIONS...]
 
 For each case C: `python -m incusreg.train --cases <the others> --out OUT/holdout_C` (synthesis from the
 other cases only), then the Rust pipeline `incusreg eval C --model ... --map ... --views N` on C's real
@@ -61,6 +61,8 @@ def fold(case: Path, others: list[Path], out: Path, args, train_extra: list[str]
                "-o", fold_dir / "report.json", "--plot", fold_dir / "errors.png"]
         if args.hint == "locate":
             cmd += ["--locator", fold_dir / "locator.onnx"]
+        if args.tta:
+            cmd += ["--tta"]
         run(cmd, log)
     return json.loads((fold_dir / "report.json").read_text())
 
@@ -97,6 +99,7 @@ def main(argv=None) -> int:
     ap.add_argument("--views", type=int, default=30)
     ap.add_argument("--hint", choices=["hand-mask", "locate"], default="hand-mask")
     ap.add_argument("--refine", choices=["off", "fast", "thorough"], default="off")
+    ap.add_argument("--tta", action="store_true", help="test-time augmentation in `incusreg eval`")
     ap.add_argument("--retrain", action="store_true", help="train again even where a fold's model exists")
     ap.add_argument("--results", type=Path, default=None, help="write the Markdown table here")
     args = ap.parse_args(argv)
