@@ -147,3 +147,22 @@ def test_map_to_points_inverts_a_planar_map_and_flags_points_outside():
     np.testing.assert_allclose(P[:2], [[0.25, 0.5, 0], [0.8, 0.15, 0]], atol=1e-12)
     with pytest.raises(ValueError, match="one value per vertex"):
         incusreg.map_to_points(V, F, lat[:3], lon, 25, 26, mu, nu)
+
+
+def test_refinement_and_tta_from_python(phantom, tmp_path):
+    from test_cli_pose import TRUE_R, with_prior
+
+    model = with_prior(phantom.model, tmp_path / "prior.onnx", TRUE_R, "15")
+    est = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1, tta=True, refine="fast")
+    r = est.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375))
+    assert_close_to_truth(r)
+    h = r["hypothesis"]
+    assert h["winner"] and h["hypotheses"] > 1 and h["prior_deg"] < 1.0
+    assert "refine" in r["timings_ms"]
+    plain = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1, prior="off", refine="thorough")
+    r = plain.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375))
+    assert_close_to_truth(r)
+    assert r["hypothesis"]["prior_deg"] is None
+    for bad in ({"refine": "slow"}, {"prior": "shared"}):
+        with pytest.raises(ValueError, match="expected"):
+            incusreg.Estimator(model=str(model), map=str(phantom.map), **bad)

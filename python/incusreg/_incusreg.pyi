@@ -181,6 +181,8 @@ class Estimator:
         mask_threshold: float = 0.5,
         uv_tolerance: float = 0.01,
         tta: bool = False,
+        refine: str = "off",
+        prior: str = "model",
     ) -> None: ...
     def estimate(
         self,

@@ -2,7 +2,9 @@
 
 use std::path::PathBuf;
 
+use incusreg_infer::PriorSource;
 use incusreg_infer::prior::{Side, ViewingPrior};
+use incusreg_infer::refine::{Mode, SelectOptions};
 use incusreg_infer::{
     AtlasMap, BBox, Estimator as CoreEstimator, EstimatorOptions, Hint, InferError, Mask,
     ModelSource, Patient, RgbImage, SessionOptions,
@@ -45,9 +47,11 @@ struct Estimator {
 impl Estimator {
     /// `model` / `locator` / `map`: paths overriding the built-in coordinate-map network, locator
     /// network and atlas map; `threads`: ONNX Runtime threads per operator; `tta`: average the
-    /// coordinate-map network over the 8 rotations and flips of the crop.
+    /// coordinate-map network over the 8 rotations and flips of the crop; `refine`: "off", "fast"
+    /// or "thorough" render-and-compare selection among pose hypotheses (the result then has a
+    /// `hypothesis` entry); `prior`: "model" (the viewing prior in the model's metadata) or "off".
     #[new]
-    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false))]
+    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -58,7 +62,31 @@ impl Estimator {
         mask_threshold: f32,
         uv_tolerance: f64,
         tta: bool,
+        refine: &str,
+        prior: &str,
     ) -> PyResult<Self> {
+        let refine = match refine {
+            "off" => None,
+            "fast" => Some(SelectOptions::default()),
+            "thorough" => Some(SelectOptions {
+                mode: Mode::Thorough,
+                ..SelectOptions::default()
+            }),
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "refine is {other:?}, expected \"off\", \"fast\" or \"thorough\""
+                )));
+            }
+        };
+        let prior = match prior {
+            "model" => PriorSource::Model,
+            "off" => PriorSource::Off,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "prior is {other:?}, expected \"model\" or \"off\""
+                )));
+            }
+        };
         if !(0.0..1.0).contains(&mask_threshold) {
             return Err(PyValueError::new_err(format!(
                 "mask_threshold {mask_threshold} must lie in [0, 1)"
@@ -87,6 +115,8 @@ impl Estimator {
             mask_threshold,
             uv_tolerance,
             tta,
+            refine,
+            prior,
             ..EstimatorOptions::default()
         };
         let core = py
