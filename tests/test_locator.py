@@ -1,0 +1,130 @@
+"""The stage-1 locator: its networks, its training-sample synthesis and its scores (no shared data
+needed: a synthetic frame stands in for a case)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("cv2")
+
+from incusreg import trainer  # noqa: E402
+from incusreg.locator import LocatorConfig, generate_locator, largest_component, locator_net_config, score_locator  # noqa: E402
+from incusreg.losses import mask_loss  # noqa: E402
+from incusreg.nets import build_net  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny tensors: one thread avoids OpenMP spin-waiting against other jobs on a busy CPU."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _fake_case(name="fake", cx=700, cy=300, r=60):
+    """A 1920×1080 frame of dim noise with a bright disc, the disc being the visible incus."""
+    rng = np.random.default_rng(1)
+    H, W = 1080, 1920
+    frame = rng.integers(40, 90, (H, W, 3)).astype(np.uint8)
+    jj, ii = np.mgrid[0:H, 0:W]
+    disc = (ii - cx) ** 2 + (jj - cy) ** 2 < r * r
+    frame[disc] = (230, 220, 200)
+    hand = (ii - cx) ** 2 + (jj - cy) ** 2 < (r + 8) ** 2
+    return SimpleNamespace(case=SimpleNamespace(name=name, frame=frame, hand_mask=hand), gt_visible=disc)
+
+
+@pytest.mark.parametrize("arch", ["unet", "effnet"])
+def test_locator_networks_output_one_probability_per_pixel(arch):
+    net = build_net(locator_net_config(arch), pretrained=False).eval()
+    with torch.no_grad():
+        y = net(torch.randn(2, 3, 144, 256))  # 144 is not a multiple of the encoder's stride 32
+    assert y.shape == (2, 1, 144, 256)
+    assert float(y.min()) >= 0 and float(y.max()) <= 1
+
+
+def test_effnet_locator_keeps_its_encoder_frozen():
+    net = build_net(locator_net_config("effnet"), pretrained=False)
+    net.train()
+    assert not any(p.requires_grad for p in net.encoder.parameters())
+    assert not net.encoder.training  # ImageNet batch-norm statistics stay fixed
+    assert any(p.requires_grad for p in net.head.parameters())
+
+
+def test_two_training_steps_lower_the_locator_loss(tmp_path):
+    rng = np.random.default_rng(0)
+    n, H, W = 4, 36, 64
+    imgs = rng.integers(0, 60, (n, H, W, 3)).astype(np.uint8)
+    tgts = np.zeros((n, 1, H, W), np.float16)
+    jj, ii = np.mgrid[0:H, 0:W]
+    for k in range(n):
+        m = (ii - rng.uniform(15, 50)) ** 2 + (jj - rng.uniform(10, 26)) ** 2 < 36
+        imgs[k][m] = 220
+        tgts[k, 0] = m
+    torch.manual_seed(0)
+    net = build_net(locator_net_config("effnet"), pretrained=False)
+    mean, std = (0.5,) * 3, (0.5,) * 3
+    x = (torch.from_numpy(imgs).permute(0, 3, 1, 2).float() / 255 - 0.5) / 0.5
+    y = torch.from_numpy(tgts).float()
+    net.train()
+    with torch.no_grad():
+        before = float(mask_loss(net(x), y)["loss"])
+    res = trainer.fit(net, imgs, tgts, mask_loss, mean, std, budget_s=60, out_dir=tmp_path, name="loc",
+                      batch=n, lr=5e-3, max_steps=2, precision="fp32")
+    net.train()
+    with torch.no_grad():
+        after = float(mask_loss(net(x), y)["loss"])
+    assert res.steps == 2
+    assert after < before
+
+
+@pytest.mark.parametrize("p_paste", [0.0, 1.0])
+def test_locator_samples_are_deterministic_and_aligned(p_paste):
+    pcs = [_fake_case("a"), _fake_case("b", cx=1500, cy=800, r=90)]
+    cfg = LocatorConfig(width=128, height=72, seed=3, p_paste=p_paste)
+    i1, t1 = generate_locator(pcs, cfg, 6)
+    i2, t2 = generate_locator(pcs, cfg, 6)
+    assert np.array_equal(i1, i2) and np.array_equal(t1, t2)
+    for img, t in zip(i1, t1):
+        m = t[0] > 0.5
+        assert m.any()
+        # the label lies on the bright disc wherever the warp (and a paste) put it
+        lum = img.astype(np.float32).mean(axis=-1)
+        assert lum[m].mean() > lum[~m].mean() + 40
+    if p_paste:
+        import cv2
+
+        # every sample holds a pasted incus: usually a second blob besides the host's own
+        ncomp = [cv2.connectedComponents((t[0] > 0.5).astype(np.uint8))[0] - 1 for t in t1]
+        assert max(ncomp) >= 2
+
+
+def test_score_of_a_perfect_and_an_empty_locator():
+    import cv2
+
+    pc = _fake_case()
+    W, H = 256, 144
+    gt = cv2.resize(pc.gt_visible.astype(np.float32), (W, H), interpolation=cv2.INTER_AREA)
+    prob = (gt > 0.35).astype(np.float32)
+    prob[5:8, 200:203] = 1  # a stray blob elsewhere must not move the box (largest component rule)
+    s = score_locator(prob, pc)
+    assert s["found"] and s["centre_in_hand_box"]
+    assert s["centre_err_px"] < 8  # one W×H pixel is 7.5 frame pixels
+    assert s["iou"] > 0.9
+    e = score_locator(np.zeros((H, W), np.float32), pc)
+    assert not e["found"] and e["iou"] == 0.0
+    far = np.zeros((H, W), np.float32)
+    far[100:110, 200:210] = 1
+    f = score_locator(far, pc)
+    assert f["found"] and not f["centre_in_hand_box"] and f["centre_err_px"] > 500
+
+
+def test_largest_component_uses_8_connectivity():
+    m = np.zeros((10, 10), bool)
+    m[1, 1] = m[2, 2] = m[3, 3] = True  # diagonal chain: one 8-connected component of 3
+    m[7, 7:9] = True
+    assert largest_component(m).sum() == 3
