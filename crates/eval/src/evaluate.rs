@@ -390,15 +390,7 @@ pub fn frame_json(r: &FrameReport) -> Value {
         })),
         "targets": {"facial_nerve": target(r.facial_nerve), "chorda": target(r.chorda)},
         "total_ms": num(r.total_ms),
-        "hypothesis": r.refinement.as_ref().map(|f| json!({
-            "winner": f.source,
-            "score": num(f.score),
-            "runner_up_score": f.runner_up_score.map(num),
-            "margin": num(f.margin),
-            "flagged": f.flagged,
-            "prior_deg": f.prior_deg.map(num),
-            "recess": f.recess.map(num),
-        })),
+        "hypothesis": r.refinement.as_ref().map(|f| f.to_json()),
     })
 }
 

@@ -295,10 +295,7 @@ impl ModelMeta {
             "coordmap_id": self.coordmap_id,
             "training_cases": self.training_cases,
             "version": self.version,
-            "viewing_prior": self.viewing_prior.map(|p| serde_json::json!({
-                "rotation": p.mean.matrix().transpose().iter().copied().collect::<Vec<f64>>(),
-                "spread_deg": p.spread_deg,
-            })),
+            "viewing_prior": self.viewing_prior.map(|p| p.to_json()),
         })
     }
 }

@@ -186,6 +186,29 @@ pub struct Refinement {
     pub recess: Option<f64>,
 }
 
+impl Refinement {
+    /// The `hypothesis` entry of the pose JSON (non-finite numbers as null).
+    pub fn to_json(&self) -> serde_json::Value {
+        let num = |x: f64| {
+            if x.is_finite() {
+                json!(x)
+            } else {
+                serde_json::Value::Null
+            }
+        };
+        json!({
+            "winner": self.source,
+            "score": num(self.score),
+            "runner_up_score": self.runner_up_score.map(num),
+            "margin": num(self.margin),
+            "flagged": self.flagged,
+            "hypotheses": self.hypotheses,
+            "prior_deg": self.prior_deg.map(num),
+            "recess": self.recess.map(num),
+        })
+    }
+}
+
 /// Why a frame has no pose.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NotFound {
@@ -669,23 +692,7 @@ impl FrameEstimate {
             e["timings_ms"]["refine"] = json!(t.refine);
         }
         if let Some(f) = &self.refinement {
-            let num = |x: f64| {
-                if x.is_finite() {
-                    json!(x)
-                } else {
-                    serde_json::Value::Null
-                }
-            };
-            e["hypothesis"] = json!({
-                "winner": f.source,
-                "score": num(f.score),
-                "runner_up_score": f.runner_up_score.map(num),
-                "margin": num(f.margin),
-                "flagged": f.flagged,
-                "hypotheses": f.hypotheses,
-                "prior_deg": f.prior_deg.map(num),
-                "recess": f.recess.map(num),
-            });
+            e["hypothesis"] = f.to_json();
         }
         e
     }

@@ -143,6 +143,14 @@ impl ViewingPrior {
         })
     }
 
+    /// `{"rotation": mean row-major, "spread_deg": σ_d}`, as reports state the prior.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "rotation": self.mean.matrix().transpose().iter().copied().collect::<Vec<f64>>(),
+            "spread_deg": self.spread_deg,
+        })
+    }
+
     /// The mean rotation for a patient of `side`.
     pub fn mean_for(&self, side: Side) -> Rotation3<f64> {
         match side {

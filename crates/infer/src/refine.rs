@@ -494,14 +494,14 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
             None => Ok((0.0, None)),
         }
     };
-    let initial_recess: Vec<f64> = scored
+    let initial_recess: Vec<(f64, Option<f64>)> = scored
         .iter()
-        .map(|h| recess_cost(&h.initial_pose).map(|r| r.0))
+        .map(|h| recess_cost(&h.initial_pose))
         .collect::<Result<_, _>>()?;
     let mut order: Vec<usize> = (0..scored.len()).collect();
     order.sort_by(|&a, &b| {
-        (scored[a].initial.cost + initial_recess[a])
-            .total_cmp(&(scored[b].initial.cost + initial_recess[b]))
+        (scored[a].initial.cost + initial_recess[a].0)
+            .total_cmp(&(scored[b].initial.cost + initial_recess[b].0))
     });
     let refine_count = match opts.mode {
         Mode::Fast => opts.refine_top.min(order.len()),
@@ -512,9 +512,15 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
         scored[i].refined = Some(refine_pose(&mut sc, &init, &opts.refine)?);
     }
     let best: Vec<(Pose, Score)> = scored.iter().map(|h| h.best()).collect();
-    let recess: Vec<(f64, Option<f64>)> = best
+    // Only the refined hypotheses moved: the others keep their initial recess cost.
+    let recess: Vec<(f64, Option<f64>)> = scored
         .iter()
-        .map(|b| recess_cost(&b.0))
+        .zip(&best)
+        .zip(&initial_recess)
+        .map(|((h, b), &initial)| match h.refined {
+            Some(_) => recess_cost(&b.0),
+            None => Ok(initial),
+        })
         .collect::<Result<_, _>>()?;
     let total: Vec<f64> = best
         .iter()

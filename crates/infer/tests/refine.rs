@@ -3,14 +3,13 @@
 
 mod refine_common;
 
-use incusreg_infer::UvInverter;
 use incusreg_infer::hypotheses::{CorrespondenceView, HypothesisSource, mirror_pose};
 use incusreg_infer::refine::{
     Mode, RefineInputs, RefineOptions, SelectOptions, refine_pose, select_and_refine,
 };
 use incusreg_infer::score::{Observation, ScoreOptions, Scorer};
-use nalgebra::{Point2, Point3, Vector3};
-use refine_common::{errors, fixture, perturb};
+use nalgebra::Vector3;
+use refine_common::{correspondences, errors, fixture, perturb, scorer};
 
 #[test]
 fn the_truth_scores_perfectly_and_worse_poses_score_worse() {
@@ -22,15 +21,7 @@ fn the_truth_scores_perfectly_and_worse_poses_score_worse() {
         fx.name,
         obs.count
     );
-    let mut sc = Scorer::new(
-        &fx.scene,
-        &obs,
-        &fx.camera,
-        &fx.crop,
-        None,
-        ScoreOptions::default(),
-    )
-    .unwrap();
+    let mut sc = scorer(&fx, &fx.scene, &obs);
     let s = sc.score(&fx.truth).unwrap();
     assert!(
         s.mask_iou > 0.999 && s.uv_rms < 1e-5 && s.cost < 1e-3,
@@ -57,15 +48,7 @@ fn the_truth_scores_perfectly_and_worse_poses_score_worse() {
 fn refinement_returns_from_a_15_degree_2_mm_start() {
     let fx = fixture();
     let obs = Observation::from_network_output(&fx.output, 64, 0.5, None).unwrap();
-    let mut sc = Scorer::new(
-        &fx.scene,
-        &obs,
-        &fx.camera,
-        &fx.crop,
-        None,
-        ScoreOptions::default(),
-    )
-    .unwrap();
+    let mut sc = scorer(&fx, &fx.scene, &obs);
     let c = fx.scene.region_centroid();
     let starts = [
         (Vector3::new(1.0, 0.0, 0.0), Vector3::new(2.0, 0.0, 0.0)),
@@ -101,15 +84,7 @@ fn refinement_returns_from_a_15_degree_2_mm_start() {
 fn the_mirror_ambiguous_hypothesis_is_rejected_by_its_contour() {
     let fx = fixture();
     let obs = Observation::from_network_output(&fx.output, 64, 0.5, None).unwrap();
-    let mut sc = Scorer::new(
-        &fx.scene,
-        &obs,
-        &fx.camera,
-        &fx.crop,
-        None,
-        ScoreOptions::default(),
-    )
-    .unwrap();
+    let mut sc = scorer(&fx, &fx.scene, &obs);
     let points: Vec<Vector3<f64>> = fx
         .mesh
         .vertices
@@ -189,28 +164,6 @@ fn the_mirror_ambiguous_hypothesis_is_rejected_by_its_contour() {
             );
         }
     }
-}
-
-/// Correspondences of a perfect network output through the pipeline's own inverter.
-fn correspondences(fx: &refine_common::Fixture) -> (Vec<Point2<f64>>, Vec<Point3<f64>>, Vec<u32>) {
-    let inv = UvInverter::new(&fx.map, &fx.mesh.triangles, 0.01).unwrap();
-    let plane = 64 * 64;
-    let (mut img, mut obj, mut pix) = (Vec::new(), Vec::new(), Vec::new());
-    for p in 0..plane {
-        if fx.output[p] <= 0.5 {
-            continue;
-        }
-        let Some(h) = inv.locate(fx.output[plane + p] as f64, fx.output[2 * plane + p] as f64)
-        else {
-            continue;
-        };
-        let q = h.point(&fx.mesh.vertices);
-        let (x, y) = fx.crop.pixel_to_frame((p % 64) as f64, (p / 64) as f64);
-        img.push(Point2::new(x, y));
-        obj.push(Point3::new(q[0], q[1], q[2]));
-        pix.push(p as u32);
-    }
-    (img, obj, pix)
 }
 
 #[test]

@@ -125,15 +125,15 @@ pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
         "tta": o.tta,
         "prior_weight": o.refine.as_ref().map(|r| r.score.prior_weight),
         "refine_top": o.refine.as_ref().map(|r| r.refine_top),
-        "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| json!({
-            "source": match o.prior {
+        "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| {
+            let mut j = p.to_json();
+            j["source"] = json!(match o.prior {
                 PriorSource::Model => "model",
                 PriorSource::Given(_) => "given",
                 PriorSource::Off => "off",
-            },
-            "rotation": p.mean.matrix().transpose().iter().copied().collect::<Vec<f64>>(),
-            "spread_deg": p.spread_deg,
-        })),
+            });
+            j
+        }),
     })
 }
 

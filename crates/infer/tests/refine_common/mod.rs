@@ -12,13 +12,13 @@ use std::path::{Path, PathBuf};
 
 use incusreg_geodesic::{Region, coordinate_map};
 use incusreg_infer::prior::{Side, ViewingPrior};
-use incusreg_infer::score::{MappedScene, crop_camera};
-use incusreg_infer::{AtlasMap, BBox, Crop};
+use incusreg_infer::score::{MappedScene, Observation, ScoreOptions, Scorer, crop_camera};
+use incusreg_infer::{AtlasMap, BBox, Crop, UvInverter};
 use incusreg_mesh::{Mesh, read_mesh};
 use incusreg_pnp::{Intrinsics, Pose};
 use incusreg_render::SceneMesh;
 use incusreg_render::coordmap::render_coordinate_map;
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::{Point2, Point3, Rotation3, Vector3};
 
 pub struct Fixture {
     pub name: &'static str,
@@ -180,6 +180,42 @@ fn nearest_vertex(mesh: &Mesh, p: [f64; 3]) -> u32 {
     (0..mesh.vertices.len())
         .min_by(|&a, &b| d(&mesh.vertices[a]).total_cmp(&d(&mesh.vertices[b])))
         .unwrap() as u32
+}
+
+/// The scorer of the fixture's camera and crop for `scene` and `obs`, no prior, default weights.
+pub fn scorer<'a>(fx: &Fixture, scene: &'a MappedScene, obs: &'a Observation) -> Scorer<'a> {
+    Scorer::new(
+        scene,
+        obs,
+        &fx.camera,
+        &fx.crop,
+        None,
+        ScoreOptions::default(),
+    )
+    .unwrap()
+}
+
+/// Correspondences of the fixture's perfect network output through the pipeline's own inverter,
+/// as the pipeline hands them over: frame points, mesh points, crop pixel indices.
+pub fn correspondences(fx: &Fixture) -> (Vec<Point2<f64>>, Vec<Point3<f64>>, Vec<u32>) {
+    let inv = UvInverter::new(&fx.map, &fx.mesh.triangles, 0.01).unwrap();
+    let plane = 64 * 64;
+    let (mut img, mut obj, mut pix) = (Vec::new(), Vec::new(), Vec::new());
+    for p in 0..plane {
+        if fx.output[p] <= 0.5 {
+            continue;
+        }
+        let Some(h) = inv.locate(fx.output[plane + p] as f64, fx.output[2 * plane + p] as f64)
+        else {
+            continue;
+        };
+        let q = h.point(&fx.mesh.vertices);
+        let (x, y) = fx.crop.pixel_to_frame((p % 64) as f64, (p / 64) as f64);
+        img.push(Point2::new(x, y));
+        obj.push(Point3::new(q[0], q[1], q[2]));
+        pix.push(p as u32);
+    }
+    (img, obj, pix)
 }
 
 /// A prior whose mean is the truth tilted by 20° about the camera's x axis: near, not at, the
