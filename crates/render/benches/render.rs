@@ -4,44 +4,26 @@
 //! crops per second on 2 cores), with `render` and from a `PosedScene` posed once. Skipped, saying
 //! so, when the shared data is absent.
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 use std::hint::black_box;
-use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use incusreg_mesh::read_mesh;
-use incusreg_pnp::{Intrinsics, Pose};
+use incusreg_pnp::Intrinsics;
 use incusreg_render::coordmap::render_coordinate_map;
 use incusreg_render::{
-    Attributes, PosedScene, RenderOptions, Roi, SceneMesh, render, render_into, render_posed_into,
+    Attributes, PosedScene, RenderOptions, SceneMesh, render, render_into, render_posed_into,
 };
 use rayon::prelude::*;
 
-fn read_pose(path: &Path) -> Pose {
-    let text = std::fs::read_to_string(path).unwrap();
-    let v: Vec<f64> = text
-        .lines()
-        .filter(|l| !l.trim_start().starts_with('#'))
-        .flat_map(|l| l.split_whitespace().map(|x| x.parse::<f64>().unwrap()))
-        .collect();
-    Pose::from_homogeneous(&nalgebra::Matrix4::from_row_slice(&v)).unwrap()
-}
-
 fn benches(c: &mut Criterion) {
-    // INCUSREG_DATA overrides the location of the shared data (e.g. on a benchmark machine).
-    let data = std::env::var_os("INCUSREG_DATA").map_or_else(
-        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles"),
-        std::path::PathBuf::from,
-    );
-    if !data.is_dir() {
-        eprintln!(
-            "SKIPPED: the shared ossicles data is not present at {}",
-            data.display()
-        );
+    let Some(data) = common::data_dir() else {
         return;
-    }
-    let dir = data.join("cases/5997");
-    let mesh = read_mesh(dir.join("ossicles.obj")).unwrap();
-    let pose = read_pose(&dir.join("gt_cam_T_obj.txt"));
+    };
+    let mesh = read_mesh(data.join("cases/5997/ossicles.obj")).unwrap();
+    let pose = common::gt_pose(&data, "5997");
     let full = Intrinsics::new(50_000.0, 50_000.0, 960.0, 540.0, 1920, 1080).unwrap();
     let scene = [SceneMesh::new(&mesh, pose)];
 
@@ -81,59 +63,11 @@ fn benches(c: &mut Criterion) {
     });
     g.finish();
 
-    // The incus patch of the authors' map (721 vertices, −1 outside → NaN).
-    let map: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(data.join("coordmap/ossiclesCoordinateMapping_v2.json")).unwrap(),
-    )
-    .unwrap();
-    let values = |key: &str| -> Vec<f64> {
-        map[key]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .map(|v| if v < 0.0 { f64::NAN } else { v })
-            .collect()
-    };
-    let (lat, lon) = (values("latitude"), values("longitude"));
-    let attrs: Vec<f64> = lat.iter().zip(&lon).flat_map(|(&a, &b)| [a, b]).collect();
-
-    // Zoom so that the incus patch spans ~56 px, as the 64×64 training crops see it.
-    let patch: Vec<[f64; 2]> = (0..mesh.vertices.len())
-        .filter(|&i| lat[i].is_finite())
-        .map(|i| {
-            let v = mesh.vertices[i];
-            let p = pose.transform(&nalgebra::Point3::new(v[0], v[1], v[2]));
-            full.project(&p.coords).map(|q| [q.x, q.y]).unwrap()
-        })
-        .collect();
-    let (lo, hi) = patch.iter().fold(
-        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
-        |(lo, hi), p| {
-            (
-                [lo[0].min(p[0]), lo[1].min(p[1])],
-                [hi[0].max(p[0]), hi[1].max(p[1])],
-            )
-        },
-    );
-    let scale = 56.0 / (hi[0] - lo[0]).max(hi[1] - lo[1]);
-    let (w, h) = ((1920.0 * scale) as u32, (1080.0 * scale) as u32);
-    let zoomed = Intrinsics::new(
-        50_000.0 * scale,
-        50_000.0 * scale,
-        960.0 * scale,
-        540.0 * scale,
-        w,
-        h,
-    )
-    .unwrap();
-    let centre = [(lo[0] + hi[0]) / 2.0 * scale, (lo[1] + hi[1]) / 2.0 * scale];
-    let roi = Roi::new(
-        (centre[0] - 32.0).round().clamp(0.0, (w - 64) as f64) as u32,
-        (centre[1] - 32.0).round().clamp(0.0, (h - 64) as f64) as u32,
-        64,
-        64,
-    );
+    // The incus patch of the authors' map (721 vertices), zoomed to ~56 px as the 64×64 training
+    // crops see it.
+    let (zoomed, roi, attrs) = common::incus_crop(&data, &mesh, &pose);
+    let (w, h) = (zoomed.width, zoomed.height);
+    let (lat, lon): (Vec<f64>, Vec<f64>) = attrs.chunks(2).map(|c| (c[0], c[1])).unzip();
     let mapped = [SceneMesh::new(&mesh, pose).with_attributes(Attributes::f64(&attrs, 2))];
     let covered = render(&mapped, &zoomed, Some(roi), RenderOptions::default())
         .unwrap()

@@ -13,92 +13,30 @@
 //!   ≥ 10,000 crops / s target of issue 3), printing crops per second;
 //! - `roi_posed_batch2`: the same from the [`PosedScene`], a reused result per thread.
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 use std::cell::RefCell;
-use std::path::Path;
 use std::time::Instant;
 
-use incusreg_mesh::{Mesh, read_mesh};
-use incusreg_pnp::{Intrinsics, Pose};
+use incusreg_mesh::read_mesh;
+use incusreg_pnp::Intrinsics;
 use incusreg_render::{
-    Attributes, PosedScene, RenderOptions, Roi, SceneMesh, render, render_into, render_posed_into,
+    Attributes, PosedScene, RenderOptions, SceneMesh, render, render_into, render_posed_into,
 };
 use rayon::prelude::*;
-
-/// The incus crop of the criterion bench: the zoomed camera, the 64×64 window and the (μ, ν)
-/// attributes (NaN off the incus patch).
-fn incus_crop(data: &Path, mesh: &Mesh, pose: &Pose) -> (Intrinsics, Roi, Vec<f64>) {
-    let text =
-        std::fs::read_to_string(data.join("coordmap/ossiclesCoordinateMapping_v2.json")).unwrap();
-    let map: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let values = |key: &str| -> Vec<f64> {
-        map[key]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .map(|v| if v < 0.0 { f64::NAN } else { v })
-            .collect()
-    };
-    let (lat, lon) = (values("latitude"), values("longitude"));
-    let attrs: Vec<f64> = lat.iter().zip(&lon).flat_map(|(&a, &b)| [a, b]).collect();
-    let full = Intrinsics::new(50_000.0, 50_000.0, 960.0, 540.0, 1920, 1080).unwrap();
-    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-    for (i, v) in mesh.vertices.iter().enumerate() {
-        if lat[i].is_finite() {
-            let p = pose.transform(&nalgebra::Point3::new(v[0], v[1], v[2]));
-            let q = full.project(&p.coords).unwrap();
-            lo = [lo[0].min(q.x), lo[1].min(q.y)];
-            hi = [hi[0].max(q.x), hi[1].max(q.y)];
-        }
-    }
-    let scale = 56.0 / (hi[0] - lo[0]).max(hi[1] - lo[1]);
-    let (w, h) = ((1920.0 * scale) as u32, (1080.0 * scale) as u32);
-    let zoomed = Intrinsics::new(
-        50_000.0 * scale,
-        50_000.0 * scale,
-        960.0 * scale,
-        540.0 * scale,
-        w,
-        h,
-    )
-    .unwrap();
-    let centre = [(lo[0] + hi[0]) / 2.0 * scale, (lo[1] + hi[1]) / 2.0 * scale];
-    let roi = Roi::new(
-        (centre[0] - 32.0).round().clamp(0.0, (w - 64) as f64) as u32,
-        (centre[1] - 32.0).round().clamp(0.0, (h - 64) as f64) as u32,
-        64,
-        64,
-    );
-    (zoomed, roi, attrs)
-}
 
 fn main() {
     let n: usize = std::env::args().nth(1).map_or(50, |s| s.parse().unwrap());
     let only = std::env::args().nth(2);
-    // INCUSREG_DATA overrides the location of the shared data (e.g. on a benchmark machine).
-    let data = std::env::var_os("INCUSREG_DATA").map_or_else(
-        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles"),
-        std::path::PathBuf::from,
-    );
-    if !data.is_dir() {
-        eprintln!(
-            "SKIPPED: the shared ossicles data is not present at {}",
-            data.display()
-        );
+    let Some(data) = common::data_dir() else {
         return;
-    }
-    let dir = data.join("cases/5997");
-    let mesh = read_mesh(dir.join("ossicles.obj")).unwrap();
-    let text = std::fs::read_to_string(dir.join("gt_cam_T_obj.txt")).unwrap();
-    let v: Vec<f64> = text
-        .lines()
-        .filter(|l| !l.starts_with('#'))
-        .flat_map(|l| l.split_whitespace().map(|x| x.parse::<f64>().unwrap()))
-        .collect();
-    let pose = Pose::from_homogeneous(&nalgebra::Matrix4::from_row_slice(&v)).unwrap();
+    };
+    let mesh = read_mesh(data.join("cases/5997/ossicles.obj")).unwrap();
+    let pose = common::gt_pose(&data, "5997");
     let scene = [SceneMesh::new(&mesh, pose)];
     let full = Intrinsics::new(50_000.0, 50_000.0, 960.0, 540.0, 1920, 1080).unwrap();
-    let (zoomed, roi, attrs) = incus_crop(&data, &mesh, &pose);
+    let (zoomed, roi, attrs) = common::incus_crop(&data, &mesh, &pose);
     let mapped = [SceneMesh::new(&mesh, pose).with_attributes(Attributes::f64(&attrs, 2))];
     let crop = || render(&mapped, &zoomed, Some(roi), RenderOptions::default()).unwrap();
     let posed = PosedScene::new(&mapped, &zoomed).unwrap();

@@ -6,10 +6,9 @@
 //! cases (slivers, shared edges, exact ties between coplanar duplicates, near-plane clipping,
 //! windows narrower than four columns, reused buffers).
 
+mod common;
 #[path = "reference/raster.rs"]
 mod reference;
-
-use std::path::{Path, PathBuf};
 
 use incusreg_mesh::read_mesh;
 use incusreg_mesh::shapes::icosphere;
@@ -146,50 +145,14 @@ fn check_window(
     new.covered()
 }
 
-fn data_dir() -> Option<PathBuf> {
-    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!(
-            "SKIPPED: the shared ossicles data is not present at {}",
-            d.display()
-        );
-        None
-    }
-}
-
-fn read_pose(path: &Path) -> Pose {
-    let text = std::fs::read_to_string(path).unwrap();
-    let v: Vec<f64> = text
-        .lines()
-        .filter(|l| !l.trim_start().starts_with('#'))
-        .flat_map(|l| l.split_whitespace().map(|x| x.parse::<f64>().unwrap()))
-        .collect();
-    Pose::from_homogeneous(&nalgebra::Matrix4::from_row_slice(&v)).unwrap()
-}
-
 #[test]
 fn real_incus_crops_are_bit_identical_to_the_reference() {
-    let Some(data) = data_dir() else { return };
-    let dir = data.join("cases/5997");
-    let mesh = read_mesh(dir.join("ossicles.obj")).unwrap();
-    let pose = read_pose(&dir.join("gt_cam_T_obj.txt"));
-    let map: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(data.join("coordmap/ossiclesCoordinateMapping_v2.json")).unwrap(),
-    )
-    .unwrap();
-    let values = |key: &str| -> Vec<f64> {
-        map[key]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .map(|v| if v < 0.0 { f64::NAN } else { v })
-            .collect()
+    let Some(data) = common::data_dir() else {
+        return;
     };
-    let (lat, lon) = (values("latitude"), values("longitude"));
-    let attrs: Vec<f64> = lat.iter().zip(&lon).flat_map(|(&a, &b)| [a, b]).collect();
+    let mesh = read_mesh(data.join("cases/5997/ossicles.obj")).unwrap();
+    let pose = common::gt_pose(&data, "5997");
+    let attrs = common::authors_uv(&data);
     let ossicles = [Owned {
         vertices: mesh.vertices.clone(),
         triangles: mesh.triangles.clone(),

@@ -2,7 +2,9 @@
 //! data is absent): the ossicles rendered at the ground-truth pose contain the hand-drawn incus
 //! mask, and their silhouette agrees with the convex hull of the projected vertices.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 
 use incusreg_mesh::{Mesh, read_mesh};
 use incusreg_pnp::{Intrinsics, Pose};
@@ -10,44 +12,23 @@ use incusreg_render::{RenderOptions, SceneMesh, render};
 
 const CASES: [&str; 3] = ["5997", "6088", "6742"];
 
-fn data_dir() -> Option<PathBuf> {
-    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!(
-            "SKIPPED: the shared ossicles data is not present at {}",
-            d.display()
-        );
-        None
-    }
-}
-
 fn camera() -> Intrinsics {
     Intrinsics::new(50_000.0, 50_000.0, 960.0, 540.0, 1920, 1080).unwrap()
-}
-
-fn read_pose(path: &Path) -> Pose {
-    let text = std::fs::read_to_string(path).unwrap();
-    let v: Vec<f64> = text
-        .lines()
-        .filter(|l| !l.trim_start().starts_with('#'))
-        .flat_map(|l| l.split_whitespace().map(|x| x.parse::<f64>().unwrap()))
-        .collect();
-    Pose::from_homogeneous(&nalgebra::Matrix4::from_row_slice(&v)).unwrap()
 }
 
 fn load(case: &str, data: &Path) -> (Mesh, Pose) {
     let dir = data.join("cases").join(case);
     (
         read_mesh(dir.join("ossicles.obj")).unwrap(),
-        read_pose(&dir.join("gt_cam_T_obj.txt")),
+        common::gt_pose(data, case),
     )
 }
 
 #[test]
 fn ossicles_at_gt_pose_contain_the_hand_drawn_incus_mask() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     for case in CASES {
         let (mesh, pose) = load(case, &data);
         let r = render(
@@ -132,7 +113,9 @@ fn outside_distance(h: &[[f64; 2]], q: [f64; 2]) -> f64 {
 
 #[test]
 fn silhouette_agrees_with_the_projected_vertex_hull() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     let k = camera();
     for case in CASES {
         let (mesh, pose) = load(case, &data);
@@ -207,13 +190,15 @@ fn silhouette_agrees_with_the_projected_vertex_hull() {
 /// simply filled region around every interior pixel).
 #[test]
 fn closed_meshes_render_without_cracks() {
-    let Some(data) = data_dir() else { return };
+    let Some(data) = common::data_dir() else {
+        return;
+    };
     let k = camera();
     for case in CASES {
         for name in ["ossicles", "facial_nerve", "chorda"] {
             let dir = data.join("cases").join(case);
             let mesh = read_mesh(dir.join(format!("{name}.obj"))).unwrap();
-            let pose = read_pose(&dir.join("gt_cam_T_obj.txt"));
+            let pose = common::gt_pose(&data, case);
             let r = render(
                 &[SceneMesh::new(&mesh, pose)],
                 &k,
