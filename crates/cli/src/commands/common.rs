@@ -57,6 +57,18 @@ pub enum PriorArg {
     Off,
 }
 
+/// Write a mesh: a failure to write is a run-time error (exit 1), an unwritable mesh or format
+/// bad input (exit 2).
+pub fn write_mesh(path: &std::path::Path, mesh: &incusreg_mesh::Mesh) -> Result<(), CliError> {
+    incusreg_mesh::write_mesh(path, mesh).map_err(|e| {
+        if e.is_io() {
+            CliError::runtime(e)
+        } else {
+            CliError::input(e)
+        }
+    })
+}
+
 /// Bad input (exit 2) or a failure at run time (exit 1), as the inference crate classifies it.
 pub fn infer_err(e: InferError) -> CliError {
     if e.is_input() {

@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use super::common::write_mesh;
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -14,13 +15,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<(), CliError> {
     let mesh = incusreg_mesh::read_mesh(&args.input).map_err(CliError::input)?;
-    incusreg_mesh::write_mesh(&args.output, &mesh).map_err(|e| {
-        if e.is_io() {
-            CliError::runtime(e)
-        } else {
-            CliError::input(e)
-        }
-    })?;
+    write_mesh(&args.output, &mesh)?;
     println!(
         "wrote {} ({} vertices, {} triangles)",
         args.output.display(),

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use incusreg_mesh::shapes;
 
+use super::common::write_mesh;
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -15,13 +16,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<(), CliError> {
     let mesh = shapes::ossicles_phantom();
-    incusreg_mesh::write_mesh(&args.output, &mesh).map_err(|e| {
-        if e.is_io() {
-            CliError::runtime(e)
-        } else {
-            CliError::input(e)
-        }
-    })?;
+    write_mesh(&args.output, &mesh)?;
     println!(
         "wrote {} (ossicles phantom: {} vertices, {} triangles, mm)",
         args.output.display(),
