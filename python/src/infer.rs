@@ -49,9 +49,11 @@ impl Estimator {
     /// network and atlas map; `threads`: ONNX Runtime threads per operator; `tta`: average the
     /// coordinate-map network over the 8 rotations and flips of the crop; `refine`: "off", "fast"
     /// or "thorough" render-and-compare selection among pose hypotheses (the result then has a
-    /// `hypothesis` entry); `prior`: "model" (the viewing prior in the model's metadata) or "off".
+    /// `hypothesis` entry); `prior`: "model" (the viewing prior in the model's metadata) or "off";
+    /// `locate_candidates`: without a mask or bbox, how many of the locator's largest blobs are
+    /// cropped (the coordinate-map network's most confident one is kept).
     #[new]
-    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model"))]
+    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -64,7 +66,13 @@ impl Estimator {
         tta: bool,
         refine: &str,
         prior: &str,
+        locate_candidates: usize,
     ) -> PyResult<Self> {
+        if locate_candidates == 0 {
+            return Err(PyValueError::new_err(
+                "locate_candidates is 0, expected at least 1",
+            ));
+        }
         let refine = match refine {
             "off" => None,
             "fast" => Some(SelectOptions::default()),
@@ -117,6 +125,7 @@ impl Estimator {
             tta,
             refine,
             prior,
+            locate_candidates,
             ..EstimatorOptions::default()
         };
         let core = py

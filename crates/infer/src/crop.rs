@@ -297,9 +297,14 @@ impl Mask {
 
     /// The largest 8-connected component (ties: the first in raster order), `None` when empty.
     pub fn largest_component(&self) -> Option<Component> {
+        self.components().into_iter().next()
+    }
+
+    /// All 8-connected components, largest first (ties: the first in raster order).
+    pub fn components(&self) -> Vec<Component> {
         let (w, h) = (self.width, self.height);
         let mut seen = vec![false; w * h];
-        let mut best: Option<Component> = None;
+        let mut found: Vec<Component> = Vec::new();
         let mut stack = Vec::new();
         for start in 0..w * h {
             if !self.data[start] || seen[start] {
@@ -335,26 +340,31 @@ impl Mask {
                     }
                 }
             }
-            if best.is_none_or(|b| comp.pixels > b.pixels) {
-                best = Some(comp);
-            }
+            found.push(comp);
         }
-        best
+        // A stable sort keeps raster order among equals.
+        found.sort_by_key(|c| std::cmp::Reverse(c.pixels));
+        found
+    }
+
+    /// A component's tight bbox (pixel squares) in the coordinates of a frame of
+    /// `frame_w × frame_h` that this mask's grid covers uniformly.
+    pub fn component_bbox(&self, comp: &Component, frame_w: u32, frame_h: u32) -> BBox {
+        let sx = frame_w as f64 / self.width as f64;
+        let sy = frame_h as f64 / self.height as f64;
+        BBox {
+            x: comp.col_min as f64 * sx,
+            y: comp.row_min as f64 * sy,
+            w: (comp.col_max + 1 - comp.col_min) as f64 * sx,
+            h: (comp.row_max + 1 - comp.row_min) as f64 * sy,
+        }
     }
 
     /// The tight bbox (pixel squares) of the largest component, in the coordinates of a frame of
     /// `frame_w × frame_h` that this mask's grid covers uniformly.
     pub fn bbox_in_frame(&self, frame_w: u32, frame_h: u32) -> Option<(BBox, Component)> {
         let comp = self.largest_component()?;
-        let sx = frame_w as f64 / self.width as f64;
-        let sy = frame_h as f64 / self.height as f64;
-        let bbox = BBox {
-            x: comp.col_min as f64 * sx,
-            y: comp.row_min as f64 * sy,
-            w: (comp.col_max + 1 - comp.col_min) as f64 * sx,
-            h: (comp.row_max + 1 - comp.row_min) as f64 * sy,
-        };
-        Some((bbox, comp))
+        Some((self.component_bbox(&comp, frame_w, frame_h), comp))
     }
 }
 

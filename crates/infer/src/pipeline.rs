@@ -45,6 +45,9 @@ pub struct EstimatorOptions {
     /// crop and average its outputs, each mapped back onto the crop's pixels (8 network runs in
     /// one batch).
     pub tta: bool,
+    /// With the locator: how many of its largest blobs are cropped and run through the
+    /// coordinate-map network, which keeps the one it is most sure of (1: the largest blob only).
+    pub locate_candidates: usize,
 }
 
 /// Where the pipeline's viewing prior comes from.
@@ -69,6 +72,7 @@ impl Default for EstimatorOptions {
             refine: None,
             prior: PriorSource::Model,
             tta: false,
+            locate_candidates: 3,
         }
     }
 }
@@ -302,6 +306,27 @@ impl Estimator {
         Ok(())
     }
 
+    /// The zoomed crop around `bbox` and the coordinate-map network's output on it (averaged over
+    /// the dihedral transforms with TTA).
+    fn run_crop(&mut self, frame: &RgbImage, bbox: &BBox) -> Result<(Crop, Vec<f32>), InferError> {
+        let meta = &self.coordmap.meta;
+        let s = meta.input_width;
+        let crop = Crop::from_bbox(
+            bbox,
+            meta.crop_scale.expect("coordmap metadata has crop_scale"),
+            s,
+        );
+        let mut input = vec![0f32; 3 * s * s];
+        crop.sample(frame, meta.mean, meta.std, &mut input);
+        let out = if self.options.tta {
+            let batch = dihedral_batch(&input, s);
+            dihedral_mean(&self.coordmap.run(&batch, 8)?, s, 3)
+        } else {
+            self.coordmap.run(&input, 1)?
+        };
+        Ok((crop, out))
+    }
+
     /// Run the coordinate-map network on `n` normalised crops `[n, 3, S, S]`.
     pub fn run_coordmap(&mut self, input: &[f32], n: usize) -> Result<Vec<f32>, InferError> {
         self.coordmap.run(input, n)
@@ -432,6 +457,7 @@ impl Estimator {
 
         // 1. Where is the incus?
         let t = Instant::now();
+        let mut located: Vec<BBox> = Vec::new();
         let bbox = match hint {
             Hint::BBox(b) => Some(b),
             Hint::Mask(m) => m.bbox_in_frame(fw, fh).map(|(b, _)| b),
@@ -442,9 +468,14 @@ impl Estimator {
                 let (w, h) = (loc.meta.input_width, loc.meta.input_height);
                 let input = downscale_area(frame, w, h, loc.meta.mean, loc.meta.std);
                 let p = loc.run(&input, 1)?;
-                Mask::from_probabilities(w, h, &p, self.options.mask_threshold)
-                    .bbox_in_frame(fw, fh)
-                    .map(|(b, _)| b)
+                let mask = Mask::from_probabilities(w, h, &p, self.options.mask_threshold);
+                located = mask
+                    .components()
+                    .iter()
+                    .take(self.options.locate_candidates.max(1))
+                    .map(|c| mask.component_bbox(c, fw, fh))
+                    .collect();
+                located.first().copied()
             }
         };
         est.timings.locate = if matches!(hint, Hint::Locate) {
@@ -462,22 +493,26 @@ impl Estimator {
         };
         est.bbox = Some(bbox);
 
-        // 2. Zoomed crop of the full-resolution frame → UNet.
+        // 2. Zoomed crop of the full-resolution frame → UNet. The locator's largest blob is not
+        // always the incus (on unseen patients a bright bone edge can win): its largest few are
+        // each cropped and the one the coordinate-map network is most sure of is kept.
         let t = Instant::now();
-        let meta = &self.coordmap.meta;
-        let s = meta.input_width;
-        let crop = Crop::from_bbox(
-            &bbox,
-            meta.crop_scale.expect("coordmap metadata has crop_scale"),
-            s,
-        );
-        let mut input = vec![0f32; 3 * s * s];
-        crop.sample(frame, meta.mean, meta.std, &mut input);
-        let out = if self.options.tta {
-            let batch = dihedral_batch(&input, s);
-            dihedral_mean(&self.coordmap.run(&batch, 8)?, s, 3)
+        let s = self.coordmap.meta.input_width;
+        let thr = self.options.mask_threshold;
+        let (crop, out) = if located.is_empty() {
+            self.run_crop(frame, &bbox)?
         } else {
-            self.coordmap.run(&input, 1)?
+            let mut best: Option<(f64, BBox, Crop, Vec<f32>)> = None;
+            for b in &located {
+                let (crop, out) = self.run_crop(frame, b)?;
+                let conf = crop_confidence(&out, s, thr);
+                if best.as_ref().is_none_or(|(c, ..)| conf > *c) {
+                    best = Some((conf, *b, crop, out));
+                }
+            }
+            let (_, b, crop, out) = best.expect("at least one candidate");
+            est.bbox = Some(b);
+            (crop, out)
         };
         est.crop = Some(crop);
         est.timings.unet = ms(t);
@@ -485,7 +520,6 @@ impl Estimator {
         // 3. Per pixel: visible → (μ, ν) → 3D point; the pixel's centre → frame coordinates.
         let t = Instant::now();
         let plane = s * s;
-        let thr = self.options.mask_threshold;
         let user_mask = match hint {
             Hint::Mask(m) | Hint::MaskWithBBox(m, _) => Some(m),
             _ => None,
@@ -631,6 +665,25 @@ impl Estimator {
         }
         Ok(est)
     }
+}
+
+/// How sure the network is that a crop holds the incus: the summed visibility probability of its
+/// largest blob.
+fn crop_confidence(out: &[f32], s: usize, threshold: f32) -> f64 {
+    let mask = Mask::from_probabilities(s, s, &out[..s * s], threshold);
+    let Some(c) = mask.largest_component() else {
+        return 0.0;
+    };
+    let mut sum = 0.0;
+    for r in c.row_min..=c.row_max {
+        for col in c.col_min..=c.col_max {
+            let p = out[r * s + col];
+            if p > threshold {
+                sum += p as f64;
+            }
+        }
+    }
+    sum
 }
 
 /// `cam_R_m2c` (9, row-major), `cam_t_m2c` (3, mm) and `cam_T_obj` (4×4 rows) of a pose.
@@ -943,6 +996,39 @@ mod tests {
         assert_eq!(j["cam_R_m2c"].as_array().unwrap().len(), 9);
         assert_eq!(j["cam_T_obj"][3], json!([0.0, 0.0, 0.0, 1.0]));
         assert!(j["std_rot_deg"].as_f64().unwrap() > 0.0);
+    }
+
+    /// The locator's largest blob is a bright patch the coordinate-map network sees nothing in
+    /// (blue: no visibility channel); the smaller blob is the incus, and it is the one kept.
+    #[test]
+    fn a_larger_false_blob_of_the_locator_loses_to_the_incus() {
+        let Some(mut fx) = fixture() else { return };
+        let gt = Pose::new(
+            Rotation3::from_euler_angles(0.6, -0.3, 0.4),
+            Vector3::new(-1.0, 0.0, 600.0),
+        );
+        let mut frame = coded_frame(&fx.k, &gt);
+        // The sphere is a disc of radius ≈ 125 px around (236.7, 240): the patch is larger.
+        for row in 60..420 {
+            for col in 400..630 {
+                frame.put_pixel(col, row, image::Rgb([0, 0, 255]));
+            }
+        }
+        let est = fx
+            .estimator
+            .estimate(&frame, &fx.patient, &fx.k, Hint::Locate)
+            .unwrap();
+        let b = est.bbox.unwrap();
+        assert!((b.x + b.w / 2.0 - 236.7).abs() < 15.0, "{b:?}");
+        check_pose(&est, &gt);
+        // With the largest blob only, the crop is the patch's.
+        fx.estimator.options.locate_candidates = 1;
+        let est = fx
+            .estimator
+            .estimate(&frame, &fx.patient, &fx.k, Hint::Locate)
+            .unwrap();
+        let b = est.bbox.unwrap();
+        assert!((b.x + b.w / 2.0 - 515.0).abs() < 15.0, "{b:?}");
     }
 
     #[test]

@@ -113,6 +113,10 @@ pub struct NetworkArgs {
     /// flips of the crop (8 network runs per frame).
     #[arg(long)]
     pub tta: bool,
+    /// Without --mask / --bbox: crop the locator's N largest blobs and keep the one the
+    /// coordinate-map network is most sure of (1: the largest blob only).
+    #[arg(long, value_parser = parse_count, default_value_t = 3)]
+    pub locate_candidates: usize,
 }
 
 fn parse_count(s: &str) -> Result<usize, String> {
@@ -135,6 +139,7 @@ pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
     json!({
         "refine": o.refine.as_ref().map(|r| format!("{:?}", r.mode).to_lowercase()).unwrap_or_else(|| "off".into()),
         "tta": o.tta,
+        "locate_candidates": o.locate_candidates,
         "prior_weight": o.refine.as_ref().map(|r| r.score.prior_weight),
         "refine_top": o.refine.as_ref().map(|r| r.refine_top),
         "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| {
@@ -175,6 +180,7 @@ pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), Cl
             PriorArg::Off => PriorSource::Off,
         },
         tta: args.tta,
+        locate_candidates: args.locate_candidates,
         ..EstimatorOptions::default()
     };
     let estimator = Estimator::new(
