@@ -58,6 +58,11 @@ pub struct MapErrors {
     /// Mean |Δμ| and |Δν| over pixels visible in both.
     pub mean_abs_dmu: f64,
     pub mean_abs_dnu: f64,
+    /// Least-squares slope of the predicted μ (ν) on the true one over the same pixels: 1 when
+    /// the network keeps the map's spread, below 1 when it flattens it towards its mean (which
+    /// PnP explains by a patch nearer the camera).
+    pub mu_slope: f64,
+    pub nu_slope: f64,
     pub true_pixels: usize,
     pub predicted_pixels: usize,
 }
@@ -293,6 +298,8 @@ fn coordinate_map_errors(
     let attributes = rendered.attributes();
     let (mut inter, mut union, mut truth, mut predicted) = (0usize, 0usize, 0usize, 0usize);
     let (mut dmu, mut dnu) = (0.0, 0.0);
+    let mut mu_fit = SlopeFit::default();
+    let mut nu_fit = SlopeFit::default();
     for j in 0..s {
         for i in 0..s {
             let p = j * s + i;
@@ -312,6 +319,8 @@ fn coordinate_map_errors(
                 inter += 1;
                 dmu += (output[plane + p] as f64 - mu).abs();
                 dnu += (output[2 * plane + p] as f64 - nu).abs();
+                mu_fit.add(mu, output[plane + p] as f64);
+                nu_fit.add(nu, output[2 * plane + p] as f64);
             }
             union += (true_uv.is_some() || pred) as usize;
         }
@@ -332,9 +341,42 @@ fn coordinate_map_errors(
         } else {
             f64::NAN
         },
+        mu_slope: mu_fit.slope(),
+        nu_slope: nu_fit.slope(),
         true_pixels: truth,
         predicted_pixels: predicted,
     })
+}
+
+/// Running sums for the least-squares slope of y on x.
+#[derive(Default)]
+struct SlopeFit {
+    n: f64,
+    sx: f64,
+    sy: f64,
+    sxx: f64,
+    sxy: f64,
+}
+
+impl SlopeFit {
+    fn add(&mut self, x: f64, y: f64) {
+        self.n += 1.0;
+        self.sx += x;
+        self.sy += y;
+        self.sxx += x * x;
+        self.sxy += x * y;
+    }
+
+    /// NaN with fewer than two distinct x.
+    fn slope(&self) -> f64 {
+        let var = self.sxx - self.sx * self.sx / self.n;
+        let cov = self.sxy - self.sx * self.sy / self.n;
+        if self.n >= 2.0 && var > 1e-12 * self.n {
+            cov / var
+        } else {
+            f64::NAN
+        }
+    }
 }
 
 fn mask_centroid(mask: &GrayImage) -> Option<nalgebra::Point2<f64>> {
@@ -385,6 +427,8 @@ pub fn frame_json(r: &FrameReport) -> Value {
             "mask_iou": num(m.iou),
             "mean_abs_dmu": num(m.mean_abs_dmu),
             "mean_abs_dnu": num(m.mean_abs_dnu),
+            "mu_slope": num(m.mu_slope),
+            "nu_slope": num(m.nu_slope),
             "true_pixels": m.true_pixels,
             "predicted_pixels": m.predicted_pixels,
         })),
@@ -401,8 +445,8 @@ fn rows(p: &Pose) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// The quantities summarised over a set of frames, in the order of the Markdown table.
-pub const SUMMARY_COLUMNS: [&str; 9] = [
+/// The quantities summarised over a set of frames.
+pub const SUMMARY_COLUMNS: [&str; 11] = [
     "rotation_deg",
     "x_mm",
     "y_mm",
@@ -411,6 +455,8 @@ pub const SUMMARY_COLUMNS: [&str; 9] = [
     "mask_iou",
     "mean_abs_dmu",
     "mean_abs_dnu",
+    "mu_slope",
+    "nu_slope",
     "facial_nerve_mean_mm",
 ];
 
@@ -426,6 +472,8 @@ pub fn column(r: &FrameReport, name: &str) -> Option<f64> {
         "mask_iou" => r.map.map(|m| m.iou),
         "mean_abs_dmu" => r.map.map(|m| m.mean_abs_dmu),
         "mean_abs_dnu" => r.map.map(|m| m.mean_abs_dnu),
+        "mu_slope" => r.map.map(|m| m.mu_slope),
+        "nu_slope" => r.map.map(|m| m.nu_slope),
         "facial_nerve_mean_mm" => r.facial_nerve.map(|t| t.mean_mm),
         _ => None,
     }
@@ -450,4 +498,25 @@ pub fn summarise(frames: &[&FrameReport]) -> Value {
         );
     }
     Value::Object(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SlopeFit;
+
+    #[test]
+    fn slope_of_a_flattened_map_is_its_factor() {
+        let mut f = SlopeFit::default();
+        for i in 0..50 {
+            let x = 0.2 + 0.01 * i as f64;
+            // Flattened by 0.6 towards 0.45, with noise that averages out.
+            let noise = if i % 2 == 0 { 0.003 } else { -0.003 };
+            f.add(x, 0.45 + 0.6 * (x - 0.45) + noise);
+        }
+        assert!((f.slope() - 0.6).abs() < 0.01, "{}", f.slope());
+        let mut g = SlopeFit::default();
+        g.add(0.3, 0.1);
+        g.add(0.3, 0.5);
+        assert!(g.slope().is_nan());
+    }
 }
