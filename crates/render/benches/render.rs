@@ -89,6 +89,8 @@ fn benches(c: &mut Criterion) {
     });
     // The same crop from a scene posed once (the synthesis case: many crops of one pose), into a
     // reused result: no vertex transform, input check or allocation per crop.
+    // Posed after the renders above: a mesh's back faces are culled from the second time a
+    // thread sees it (`src/facing.rs`).
     let posed = PosedScene::new(&mapped, &zoomed).unwrap();
     let mut reused = render(&mapped, &zoomed, Some(roi), RenderOptions::default()).unwrap();
     g.bench_function("posed_render_into", |b| {
@@ -127,14 +129,20 @@ fn benches(c: &mut Criterion) {
     g.bench_function("batch_256_on_2_threads_posed", |b| {
         b.iter(|| {
             pool.install(|| {
-                (0..BATCH).into_par_iter().for_each_init(
-                    || render(&mapped, &zoomed, Some(roi), RenderOptions::default()).unwrap(),
-                    |target, _| {
-                        render_posed_into(target, &posed, Some(roi), RenderOptions::default())
-                            .unwrap();
-                        black_box(&*target);
-                    },
-                )
+                // `for_each_init` makes a result (one render) per rayon job, and without a
+                // minimum length rayon splits the batch into up to one job per crop when the
+                // threads steal work: runs of at least 32 crops keep that to a few renders.
+                (0..BATCH as usize)
+                    .into_par_iter()
+                    .with_min_len(32)
+                    .for_each_init(
+                        || render(&mapped, &zoomed, Some(roi), RenderOptions::default()).unwrap(),
+                        |target, _| {
+                            render_posed_into(target, &posed, Some(roi), RenderOptions::default())
+                                .unwrap();
+                            black_box(&*target);
+                        },
+                    )
             })
         })
     });

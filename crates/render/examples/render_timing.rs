@@ -39,6 +39,9 @@ fn main() {
     let (zoomed, roi, attrs) = common::incus_crop(&data, &mesh, &pose);
     let mapped = [SceneMesh::new(&mesh, pose).with_attributes(Attributes::f64(&attrs, 2))];
     let crop = || render(&mapped, &zoomed, Some(roi), RenderOptions::default()).unwrap();
+    // A mesh's back faces are culled from the second time a thread sees it (`src/facing.rs`):
+    // render once first, as any program rendering more than one view does.
+    crop();
     let posed = PosedScene::new(&mapped, &zoomed).unwrap();
 
     let median = |f: &dyn Fn()| {
@@ -74,10 +77,15 @@ fn main() {
                     .build()
                     .unwrap();
                 pool.install(|| {
-                    (0..n).into_par_iter().for_each_init(crop, |target, _| {
-                        render_posed_into(target, &posed, Some(roi), RenderOptions::default())
-                            .unwrap()
-                    })
+                    // At least 32 crops per rayon job: `for_each_init` renders a result for
+                    // each job (see the criterion bench).
+                    (0..n)
+                        .into_par_iter()
+                        .with_min_len(32)
+                        .for_each_init(crop, |target, _| {
+                            render_posed_into(target, &posed, Some(roi), RenderOptions::default())
+                                .unwrap()
+                        })
                 });
                 let s = t0.elapsed().as_secs_f64();
                 println!("{n} posed crops on 2 threads: {:.0} crops/s", n as f64 / s);

@@ -14,6 +14,7 @@
 
 pub mod coordmap;
 mod error;
+mod facing;
 mod npy;
 pub mod overlay;
 mod raster;

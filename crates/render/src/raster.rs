@@ -25,14 +25,22 @@
 //! Triangles crossing the near plane `z = Z_NEAR` are clipped in camera space before projection;
 //! a mesh entirely behind the camera simply covers nothing.
 //!
+//! Triangles of a closed, manifold mesh lying entirely in front of the camera that face away
+//! from it are skipped before setup (back-face culling with the orientation taken from the
+//! topology, never from the file: see [`crate::facing`], which also shows that this leaves the
+//! coverage unchanged); in a crop of the ossicles that is ~45 % of the candidate triangles.
+//!
 //! Windows below `PARALLEL_MIN_PIXELS` (the 64×64 training crops) take a one-band path on the
 //! calling thread (callers parallelise over crops): a branch-free pass picks the triangles whose
-//! bounding box holds a pixel centre of the window, then each is set up and rasterized at once, in
+//! bounding box holds a pixel centre of the window and that are not culled (four at a time in
+//! AVX2), then they are set up four at a time (one per AVX2 lane) and rasterized at once, in
 //! scene order, tiny ones four columns at a time in SIMD, and only those that won a pixel are
 //! kept for the resolve. [`PosedScene`] poses and projects the meshes once for many windows. The
 //! hot loops are also built for AVX2 and chosen at run time (see `avx2_dispatch`). Every path
 //! gives bit-identical outputs: the same IEEE operations on the same operands in the same order
-//! (`tests/fast_path_identity.rs` checks them against the renderer before these paths).
+//! (`tests/fast_path_identity.rs` checks them against the renderer before these paths, which
+//! did not cull; culling can only change which side of a closed surface wins a pixel where the
+//! two sides' `1/z` round to a tie, at the silhouette).
 
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose};
@@ -71,7 +79,7 @@ fn ceil(x: f64) -> f64 {
     r + (r < x) as u32 as f64
 }
 
-/// Whether to run the AVX2 builds of the hot loops (see [`with_avx2`]).
+/// Whether to run the AVX2 builds of the hot loops (see `avx2_dispatch`).
 #[cfg(target_arch = "x86_64")]
 #[inline]
 fn has_avx2() -> bool {
@@ -487,7 +495,9 @@ pub fn render_into(
 /// with [`render_posed`] / [`render_posed_into`]: the vertex transform, the input checks and the
 /// per-triangle screen bounds are paid once per pose instead of once per window, and each window
 /// sets up only the triangles whose bounds reach it. The result of each window is bit-identical
-/// to [`render`] with the same meshes, camera and window.
+/// to [`render`] with the same meshes, camera and window (both cull the back faces of closed
+/// meshes once this thread has seen the mesh before; a render that did not cull can differ only
+/// at depth ties of the near and far side of a closed surface, see `crate::facing`).
 #[derive(Debug, Clone)]
 pub struct PosedScene<'a> {
     camera: Intrinsics,
@@ -660,7 +670,13 @@ fn rasterize_window(target: &mut Render, scene: &PosedScene<'_>, roi: Roi, optio
 
     for (mi, p) in scene.meshes.iter().enumerate() {
         let base = scene.offsets[mi];
-        let view = View { p, ox, oy, roi };
+        let view = View {
+            p,
+            ox,
+            oy,
+            roi,
+            base,
+        };
         if parallel {
             let chunks: Vec<Vec<Setup>> = p
                 .triangles
@@ -838,6 +854,10 @@ struct Posed<'a> {
     /// The focal lengths, for near-plane clip points (`u = fx·x/z + (cx − roi.x)`).
     fx: f64,
     fy: f64,
+    /// Per triangle, the sign of its projected area that marks it as facing away from the
+    /// camera, or 0 (see [`crate::facing`]); `None` when nothing of this mesh may be culled in
+    /// this pose.
+    cull: Option<(crate::facing::Windings, f64)>,
 }
 
 impl<'a> Posed<'a> {
@@ -856,24 +876,53 @@ impl<'a> Posed<'a> {
         } else {
             project_vertices(m.vertices, &m.pose, k)
         };
+        // Outward windings are back-facing where the projected area has the sign of
+        // fx·fy·det R (see `crate::facing`); a vertex behind the near plane disables culling.
+        let det = m.pose.rotation.matrix().determinant();
+        let sign = (k.fx * k.fy).signum() * det.signum();
+        let cull = (proj.iter().all(|s| s[2] > 0.0) && det != 0.0)
+            .then(|| crate::facing::windings(m.vertices, m.triangles))
+            .flatten()
+            .map(|w| (w, sign));
+        const EMPTY: [f64; 4] = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        // Any window's offset is at most this large (|cx − roi.x| ≤ |cx| + width).
+        let offset = k.cx.abs() + k.cy.abs() + k.width as f64 + k.height as f64;
         let bounds = if bounds {
             m.triangles
                 .iter()
-                .map(|tri| {
+                .enumerate()
+                .map(|(t, tri)| {
                     let s = tri.map(|v| proj[v as usize]);
                     match s.iter().filter(|s| s[2] > 0.0).count() {
-                        3 => [
-                            lo(lo(s[0][0], s[1][0]), s[2][0]),
-                            lo(lo(s[0][1], s[1][1]), s[2][1]),
-                            hi(hi(s[0][0], s[1][0]), s[2][0]),
-                            hi(hi(s[0][1], s[1][1]), s[2][1]),
-                        ],
-                        0 => [
-                            f64::INFINITY,
-                            f64::INFINITY,
-                            f64::NEG_INFINITY,
-                            f64::NEG_INFINITY,
-                        ],
+                        3 => {
+                            let b = [
+                                lo(lo(s[0][0], s[1][0]), s[2][0]),
+                                lo(lo(s[0][1], s[1][1]), s[2][1]),
+                                hi(hi(s[0][0], s[1][0]), s[2][0]),
+                                hi(hi(s[0][1], s[1][1]), s[2][1]),
+                            ];
+                            // Back-facing triangles get an empty box. `setup_piece` decides on
+                            // the area in window coordinates (`proj` + the window offset),
+                            // whose rounding differs: both are within 20·2⁻⁵³·M·S of the exact
+                            // area (M bounds the window coordinates, S the extent), so a
+                            // margin of 2⁻⁴⁶·M·S (> 40·2⁻⁵³·M·S) leaves only the triangles
+                            // that `setup_piece` culls too; the few near edge-on ones it
+                            // decides itself.
+                            let c = cull.as_ref().map_or(0.0, |(w, sign)| w[t] as f64 * sign);
+                            let area = (s[1][0] - s[0][0]) * (s[2][1] - s[0][1])
+                                - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
+                            let big = b.iter().fold(0.0f64, |a, x| a.max(x.abs())) + offset;
+                            let extent = (b[2] - b[0]) + (b[3] - b[1]);
+                            // 2⁻⁴⁶ = 64 · 2⁻⁵².
+                            let margin = big * extent * (64.0 * f64::EPSILON);
+                            if area * c > margin { EMPTY } else { b }
+                        }
+                        0 => EMPTY,
                         _ => [
                             f64::NEG_INFINITY,
                             f64::NEG_INFINITY,
@@ -888,6 +937,7 @@ impl<'a> Posed<'a> {
         };
         Posed {
             triangles: m.triangles,
+            cull,
             cam,
             proj,
             attributes: if channels > 0 {
@@ -941,9 +991,26 @@ struct View<'a, 'b> {
     ox: f64,
     oy: f64,
     roi: Roi,
+    /// Global index of the mesh's first triangle.
+    base: u32,
 }
 
 impl View<'_, '_> {
+    /// The projected-area sign at which global triangle `id` is culled, 0 for never.
+    #[inline(always)]
+    fn cull(&self, id: u32) -> f64 {
+        self.cull_local((id - self.base) as usize)
+    }
+
+    /// [`View::cull`] of the mesh's triangle `t`.
+    #[inline(always)]
+    fn cull_local(&self, t: usize) -> f64 {
+        match &self.p.cull {
+            Some((w, sign)) => w[t] as f64 * sign,
+            None => 0.0,
+        }
+    }
+
     /// Window-relative continuous pixel coordinates and `1/z` of vertex `v`.
     #[inline(always)]
     fn screen(&self, v: u32) -> [f64; 3] {
@@ -1058,23 +1125,36 @@ fn hi(a: f64, b: f64) -> f64 {
 /// cheap rejection of the many that do not, most of them in a crop), and those crossing it.
 /// A first pass of its own, written without branches, so that the exact setup only sees
 /// triangles that mostly do cover something.
+///
+/// `AVX`: built for AVX2, and called only where the CPU has it (four triangles at a time, the
+/// same tests with the same IEEE operations, so the same triangles).
 #[inline(always)]
-fn candidates(view: &View<'_, '_>, out: &mut Vec<u32>) {
+fn candidates<const AVX: bool>(view: &View<'_, '_>, out: &mut Vec<u32>) {
     let p = view.p;
     let (w, h) = (view.roi.width as f64, view.roi.height as f64);
     out.clear();
+    // Each triangle's index is written at the next free slot (at most its own) and kept by
+    // advancing the slot when it passes.
     out.resize(p.triangles.len(), 0);
-    let mut k = 0;
+    #[cfg(target_arch = "x86_64")]
+    let (start, mut k) = if AVX {
+        // SAFETY: `AVX` is only set in the AVX2 build, run where the CPU has AVX2.
+        unsafe { candidates_avx2(view, out) }
+    } else {
+        (0, 0)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let (start, mut k) = (0, 0);
     if p.bounds.is_empty() {
-        for (i, tri) in p.triangles.iter().enumerate() {
+        for (i, tri) in p.triangles.iter().enumerate().skip(start) {
             out[k] = i as u32;
-            k += is_candidate(view, tri) as usize;
+            k += is_candidate(view, tri, view.cull_local(i)) as usize;
         }
     } else {
         // The bounds are the same min / max of the corners before the window offset; adding it
         // is monotone, so `bound + offset` is exactly the min / max of the offset corners.
         let (ox, oy) = (view.ox, view.oy);
-        for (i, b) in p.bounds.iter().enumerate() {
+        for (i, b) in p.bounds.iter().enumerate().skip(start) {
             let reject = no_pixel_centre(b[0] + ox, b[2] + ox, b[1] + oy, b[3] + oy, w, h);
             out[k] = i as u32;
             k += !reject as usize;
@@ -1083,9 +1163,164 @@ fn candidates(view: &View<'_, '_>, out: &mut Vec<u32>) {
     out.truncate(k);
 }
 
+/// [`candidates`] of the first multiple of four triangles, four per 256-bit register: writes
+/// them to `out` (as long as the triangles) and returns how many triangles it
+/// did and how many candidates it found. Every test is the scalar one, lane by lane, with the
+/// same IEEE operations in the same order: `min_pd(a, b)` / `max_pd(a, b)` select as [`lo`] /
+/// [`hi`] do (the second operand when unordered), `min_pd(x, w)` as `x.min(w)` for a non-NaN
+/// `w`, the compares are the ordered (false on NaN) ones, and `floor_pd` equals [`floor`] on
+/// every value that decides anything (below 2⁵¹; larger ones are clamped to the window first).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2")]
+fn candidates_avx2(view: &View<'_, '_>, out: &mut [u32]) -> (usize, usize) {
+    use std::arch::x86_64::*;
+    let p = view.p;
+    let n = p.triangles.len() / 4 * 4;
+    assert!(out.len() >= n);
+    let (w, h) = (view.roi.width as f64, view.roi.height as f64);
+    let half = _mm256_set1_pd(0.5);
+    let (vw, vh) = (_mm256_set1_pd(w), _mm256_set1_pd(h));
+    let (wl, hl) = (_mm256_set1_pd(w - 0.5), _mm256_set1_pd(h - 0.5));
+    let (ox, oy) = (_mm256_set1_pd(view.ox), _mm256_set1_pd(view.oy));
+    let zero = _mm256_setzero_pd();
+    // Whether no pixel centre lies in the boxes: `no_pixel_centre`, lane by lane.
+    let outside = |min_x: __m256d, max_x: __m256d, min_y: __m256d, max_y: __m256d| {
+        let inside = _mm256_and_pd(
+            _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_GT_OQ>(max_x, half),
+                _mm256_cmp_pd::<_CMP_GT_OQ>(max_y, half),
+            ),
+            _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_LT_OQ>(min_x, wl),
+                _mm256_cmp_pd::<_CMP_LT_OQ>(min_y, hl),
+            ),
+        );
+        let gap_x = _mm256_cmp_pd::<_CMP_LT_OQ>(
+            _mm256_floor_pd(_mm256_min_pd(_mm256_sub_pd(max_x, half), vw)),
+            _mm256_sub_pd(min_x, half),
+        );
+        let gap_y = _mm256_cmp_pd::<_CMP_LT_OQ>(
+            _mm256_floor_pd(_mm256_min_pd(_mm256_sub_pd(max_y, half), vh)),
+            _mm256_sub_pd(min_y, half),
+        );
+        _mm256_or_pd(
+            _mm256_andnot_pd(inside, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))),
+            _mm256_or_pd(gap_x, gap_y),
+        )
+    };
+    let mut k = 0;
+    let mut emit = |t: usize, keep: __m256d| {
+        let m = _mm256_movemask_pd(keep) as usize;
+        for lane in 0..4 {
+            out[k] = (t + lane) as u32;
+            k += (m >> lane) & 1;
+        }
+    };
+    if p.bounds.is_empty() {
+        let proj = p.proj.as_ptr() as *const f64;
+        let tris = p.triangles.as_ptr() as *const i32;
+        let (cull, sign) = match &p.cull {
+            Some((w, sign)) => (Some(w), *sign),
+            None => (None, 0.0),
+        };
+        let sign = _mm256_set1_pd(sign);
+        for t in (0..n).step_by(4) {
+            // SAFETY: triangles t .. t + 4 exist (t + 4 ≤ n) and their vertex indices were
+            // checked against the vertex count, so every gathered `proj` element exists.
+            let corner = |c: i32| unsafe {
+                let v = _mm_i32gather_epi32::<4>(
+                    tris.add(3 * t),
+                    _mm_setr_epi32(c, 3 + c, 6 + c, 9 + c),
+                );
+                let v = _mm256_cvtepu32_epi64(v);
+                let i = _mm256_add_epi64(_mm256_add_epi64(v, v), v);
+                [
+                    _mm256_add_pd(_mm256_i64gather_pd::<8>(proj, i), ox),
+                    _mm256_add_pd(_mm256_i64gather_pd::<8>(proj.add(1), i), oy),
+                    _mm256_i64gather_pd::<8>(proj.add(2), i),
+                ]
+            };
+            let sc = [corner(0), corner(1), corner(2)];
+            let pos = |c: usize| _mm256_cmp_pd::<_CMP_GT_OQ>(sc[c][2], zero);
+            let front = _mm256_and_pd(_mm256_and_pd(pos(0), pos(1)), pos(2));
+            let any = _mm256_or_pd(_mm256_or_pd(pos(0), pos(1)), pos(2));
+            let reject = outside(
+                _mm256_min_pd(_mm256_min_pd(sc[0][0], sc[1][0]), sc[2][0]),
+                _mm256_max_pd(_mm256_max_pd(sc[0][0], sc[1][0]), sc[2][0]),
+                _mm256_min_pd(_mm256_min_pd(sc[0][1], sc[1][1]), sc[2][1]),
+                _mm256_max_pd(_mm256_max_pd(sc[0][1], sc[1][1]), sc[2][1]),
+            );
+            let area = _mm256_sub_pd(
+                _mm256_mul_pd(
+                    _mm256_sub_pd(sc[1][0], sc[0][0]),
+                    _mm256_sub_pd(sc[2][1], sc[0][1]),
+                ),
+                _mm256_mul_pd(
+                    _mm256_sub_pd(sc[1][1], sc[0][1]),
+                    _mm256_sub_pd(sc[2][0], sc[0][0]),
+                ),
+            );
+            let c = match cull {
+                Some(w) => {
+                    let b = i32::from_le_bytes([
+                        w[t] as u8,
+                        w[t + 1] as u8,
+                        w[t + 2] as u8,
+                        w[t + 3] as u8,
+                    ]);
+                    _mm256_mul_pd(
+                        _mm256_cvtepi32_pd(_mm_cvtepi8_epi32(_mm_cvtsi32_si128(b))),
+                        sign,
+                    )
+                }
+                None => zero,
+            };
+            let back = _mm256_cmp_pd::<_CMP_GT_OQ>(_mm256_mul_pd(area, c), zero);
+            let keep = _mm256_or_pd(
+                _mm256_andnot_pd(_mm256_or_pd(reject, back), front),
+                _mm256_andnot_pd(front, any),
+            );
+            emit(t, keep);
+        }
+    } else {
+        let b = p.bounds.as_ptr() as *const f64;
+        for t in (0..n).step_by(4) {
+            // SAFETY: the bounds of triangles t .. t + 4 exist (t + 4 ≤ n).
+            let r = unsafe {
+                [
+                    _mm256_loadu_pd(b.add(4 * t)),
+                    _mm256_loadu_pd(b.add(4 * t + 4)),
+                    _mm256_loadu_pd(b.add(4 * t + 8)),
+                    _mm256_loadu_pd(b.add(4 * t + 12)),
+                ]
+            };
+            // Transpose the four [min u, min v, max u, max v] rows.
+            let (t0, t1) = (
+                _mm256_unpacklo_pd(r[0], r[1]),
+                _mm256_unpackhi_pd(r[0], r[1]),
+            );
+            let (t2, t3) = (
+                _mm256_unpacklo_pd(r[2], r[3]),
+                _mm256_unpackhi_pd(r[2], r[3]),
+            );
+            let reject = outside(
+                _mm256_add_pd(_mm256_permute2f128_pd::<0x20>(t0, t2), ox),
+                _mm256_add_pd(_mm256_permute2f128_pd::<0x31>(t0, t2), ox),
+                _mm256_add_pd(_mm256_permute2f128_pd::<0x20>(t1, t3), oy),
+                _mm256_add_pd(_mm256_permute2f128_pd::<0x31>(t1, t3), oy),
+            );
+            emit(
+                t,
+                _mm256_andnot_pd(reject, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))),
+            );
+        }
+    }
+    (n, k)
+}
+
 /// Whether triangle `tri` is a candidate of [`candidates`], from the vertices.
 #[inline(always)]
-fn is_candidate(view: &View<'_, '_>, tri: &[u32; 3]) -> bool {
+fn is_candidate(view: &View<'_, '_>, tri: &[u32; 3], cull: f64) -> bool {
     let (w, h) = (view.roi.width as f64, view.roi.height as f64);
     let sc = [
         view.screen(tri[0]),
@@ -1103,7 +1338,12 @@ fn is_candidate(view: &View<'_, '_>, tri: &[u32; 3]) -> bool {
         w,
         h,
     );
-    (front & !reject) | (!front & any)
+    // The back-face test of `setup_piece`, on the same window coordinates in the same order of
+    // operations, so that both decide alike.
+    let area = (sc[1][0] - sc[0][0]) * (sc[2][1] - sc[0][1])
+        - (sc[1][1] - sc[0][1]) * (sc[2][0] - sc[0][0]);
+    let back = area * cull > 0.0;
+    (front & !reject & !back) | (!front & any)
 }
 
 /// Set up candidate triangle `tri` for the window: `emit` receives its setup (or, for a triangle
@@ -1122,7 +1362,7 @@ fn setup_triangle(
             view.corner(tri[1]),
             view.corner(tri[2]),
         ];
-        if let Some(s) = setup_piece(c, (id, mesh, false), view.roi) {
+        if let Some(s) = setup_piece(c, (id, mesh, false), view.roi, view.cull(id)) {
             emit(s);
         }
     } else if in_front.iter().any(|&f| f) {
@@ -1169,7 +1409,12 @@ fn setup_clipped(
         }
     }
     for k in 1..poly.len().saturating_sub(1) {
-        if let Some(s) = setup_piece([poly[0], poly[k], poly[k + 1]], (id, mesh, true), view.roi) {
+        if let Some(s) = setup_piece(
+            [poly[0], poly[k], poly[k + 1]],
+            (id, mesh, true),
+            view.roi,
+            0.0,
+        ) {
             emit(s);
         }
     }
@@ -1179,7 +1424,12 @@ fn setup_clipped(
 /// oriented by the projected signed area, and the `1/z` plane. Triangles covering no pixel centre
 /// of the window, and triangles seen exactly edge-on, are dropped.
 #[inline(always)]
-fn setup_piece(c: [Corner; 3], (id, mesh, clipped): (u32, u32, bool), roi: Roi) -> Option<Setup> {
+fn setup_piece(
+    c: [Corner; 3],
+    (id, mesh, clipped): (u32, u32, bool),
+    roi: Roi,
+    cull: f64,
+) -> Option<Setup> {
     let (w, h) = (roi.width as f64, roi.height as f64);
     let min_x = c[0].x.min(c[1].x).min(c[2].x);
     let max_x = c[0].x.max(c[1].x).max(c[2].x);
@@ -1196,7 +1446,8 @@ fn setup_piece(c: [Corner; 3], (id, mesh, clipped): (u32, u32, bool), roi: Roi) 
         return None;
     }
     let area = (c[1].x - c[0].x) * (c[2].y - c[0].y) - (c[1].y - c[0].y) * (c[2].x - c[0].x);
-    if area == 0.0 || !area.is_finite() {
+    // Facing away from the camera on a closed surface: never the nearest (`crate::facing`).
+    if area == 0.0 || !area.is_finite() || area * cull > 0.0 {
         return None;
     }
     let sign = area.signum();
@@ -1254,6 +1505,251 @@ fn setup_piece(c: [Corner; 3], (id, mesh, clipped): (u32, u32, bool), roi: Roi) 
     })
 }
 
+/// [`setup_piece`] of four candidate triangles (mesh triangles `ks` of `view`), one per lane of
+/// 256-bit registers, with the same IEEE operations in the same order lane by lane (no FMA;
+/// `min_pd` / `max_pd` of the corner coordinates as `f64::min` / `max` on the finite values
+/// they are, `ceil_pd` / `floor_pd` as [`ceil`] / [`floor`] wherever the result decides
+/// anything, `blendv` for the selections, copysign for `signum` of a non-zero area), so the
+/// setups are bit-identical to the scalar ones.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx,avx2")]
+fn setup4_avx2(view: &View<'_, '_>, ks: [u32; 4], mesh: u32) -> Setup4 {
+    use std::arch::x86_64::*;
+    let p = view.p;
+    let tri = [
+        p.triangles[ks[0] as usize],
+        p.triangles[ks[1] as usize],
+        p.triangles[ks[2] as usize],
+        p.triangles[ks[3] as usize],
+    ];
+    let proj = p.proj.as_ptr() as *const f64;
+    let (w, h) = (view.roi.width as f64, view.roi.height as f64);
+    let corner = |c: usize| {
+        let v = _mm256_setr_epi64x(
+            tri[0][c] as i64,
+            tri[1][c] as i64,
+            tri[2][c] as i64,
+            tri[3][c] as i64,
+        );
+        let i = _mm256_add_epi64(_mm256_add_epi64(v, v), v);
+        // SAFETY: the vertex indices were checked against the vertex count (`check_meshes`).
+        unsafe {
+            (
+                _mm256_add_pd(_mm256_i64gather_pd::<8>(proj, i), _mm256_set1_pd(view.ox)),
+                _mm256_add_pd(
+                    _mm256_i64gather_pd::<8>(proj.add(1), i),
+                    _mm256_set1_pd(view.oy),
+                ),
+                _mm256_i64gather_pd::<8>(proj.add(2), i),
+                v,
+            )
+        }
+    };
+    let c = [corner(0), corner(1), corner(2)];
+    let zero = _mm256_setzero_pd();
+    let front = _mm256_movemask_pd(_mm256_and_pd(
+        _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_GT_OQ>(c[0].2, zero),
+            _mm256_cmp_pd::<_CMP_GT_OQ>(c[1].2, zero),
+        ),
+        _mm256_cmp_pd::<_CMP_GT_OQ>(c[2].2, zero),
+    )) as u32;
+    let min3 = |a: __m256d, b: __m256d, c: __m256d| _mm256_min_pd(_mm256_min_pd(a, b), c);
+    let max3 = |a: __m256d, b: __m256d, c: __m256d| _mm256_max_pd(_mm256_max_pd(a, b), c);
+    let half = _mm256_set1_pd(0.5);
+    let minus_one = _mm256_set1_pd(-1.0);
+    let x0 = _mm256_ceil_pd(_mm256_max_pd(
+        _mm256_sub_pd(min3(c[0].0, c[1].0, c[2].0), half),
+        minus_one,
+    ));
+    let x1 = _mm256_floor_pd(_mm256_min_pd(
+        _mm256_sub_pd(max3(c[0].0, c[1].0, c[2].0), half),
+        _mm256_set1_pd(w),
+    ));
+    let y0 = _mm256_ceil_pd(_mm256_max_pd(
+        _mm256_sub_pd(min3(c[0].1, c[1].1, c[2].1), half),
+        minus_one,
+    ));
+    let y1 = _mm256_floor_pd(_mm256_min_pd(
+        _mm256_sub_pd(max3(c[0].1, c[1].1, c[2].1), half),
+        _mm256_set1_pd(h),
+    ));
+    let (x0, x1) = (
+        _mm256_max_pd(x0, zero),
+        _mm256_min_pd(x1, _mm256_set1_pd(w - 1.0)),
+    );
+    let (y0, y1) = (
+        _mm256_max_pd(y0, zero),
+        _mm256_min_pd(y1, _mm256_set1_pd(h - 1.0)),
+    );
+    let boxed = _mm256_and_pd(
+        _mm256_cmp_pd::<_CMP_LE_OQ>(x0, x1),
+        _mm256_cmp_pd::<_CMP_LE_OQ>(y0, y1),
+    );
+    let area = _mm256_sub_pd(
+        _mm256_mul_pd(_mm256_sub_pd(c[1].0, c[0].0), _mm256_sub_pd(c[2].1, c[0].1)),
+        _mm256_mul_pd(_mm256_sub_pd(c[1].1, c[0].1), _mm256_sub_pd(c[2].0, c[0].0)),
+    );
+    let cull = _mm256_setr_pd(
+        view.cull_local(ks[0] as usize),
+        view.cull_local(ks[1] as usize),
+        view.cull_local(ks[2] as usize),
+        view.cull_local(ks[3] as usize),
+    );
+    let signbit = _mm256_set1_pd(-0.0);
+    let abs_area = _mm256_andnot_pd(signbit, area);
+    let fine = _mm256_and_pd(
+        _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_NEQ_UQ>(area, zero),
+            _mm256_cmp_pd::<_CMP_LT_OQ>(abs_area, _mm256_set1_pd(f64::INFINITY)),
+        ),
+        _mm256_cmp_pd::<_CMP_NGT_UQ>(_mm256_mul_pd(area, cull), zero),
+    );
+    let ok = _mm256_movemask_pd(_mm256_and_pd(boxed, fine)) as u32;
+    let sign = _mm256_or_pd(_mm256_and_pd(area, signbit), _mm256_set1_pd(1.0));
+    let wide = _mm256_cmp_pd::<_CMP_GT_OQ>(_mm256_sub_pd(x1, x0), _mm256_set1_pd(NARROW));
+    let mut out = Setup4 {
+        ok,
+        front,
+        mesh,
+        base: view.base,
+        ks,
+        ..Setup4::default()
+    };
+    // SAFETY: unaligned stores of four lanes into arrays of four.
+    let st = |v: __m256d, to: &mut [f64; 4]| unsafe { _mm256_storeu_pd(to.as_mut_ptr(), v) };
+    let mut ea = [zero; 3];
+    let mut eb = [zero; 3];
+    for i in 0..3 {
+        let (pp, qq) = (&c[(i + 1) % 3], &c[(i + 2) % 3]);
+        // swap = q.key < p.key
+        let swap = _mm256_castsi256_pd(_mm256_cmpgt_epi64(pp.3, qq.3));
+        let lo_x = _mm256_blendv_pd(pp.0, qq.0, swap);
+        let lo_y = _mm256_blendv_pd(pp.1, qq.1, swap);
+        let hi_x = _mm256_blendv_pd(qq.0, pp.0, swap);
+        let hi_y = _mm256_blendv_pd(qq.1, pp.1, swap);
+        let s = _mm256_xor_pd(sign, _mm256_and_pd(swap, signbit));
+        let a = _mm256_xor_pd(_mm256_sub_pd(hi_y, lo_y), signbit);
+        let b = _mm256_sub_pd(hi_x, lo_x);
+        let cc = _mm256_sub_pd(
+            _mm256_xor_pd(_mm256_mul_pd(a, lo_x), signbit),
+            _mm256_mul_pd(b, lo_y),
+        );
+        let (a, b, cc) = (
+            _mm256_mul_pd(s, a),
+            _mm256_mul_pd(s, b),
+            _mm256_mul_pd(s, cc),
+        );
+        let inv_a = _mm256_and_pd(wide, _mm256_div_pd(_mm256_set1_pd(1.0), a));
+        let owns = _mm256_or_pd(
+            _mm256_cmp_pd::<_CMP_GT_OQ>(a, zero),
+            _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_EQ_OQ>(a, zero),
+                _mm256_cmp_pd::<_CMP_GT_OQ>(b, zero),
+            ),
+        );
+        out.owns[i] = _mm256_movemask_pd(owns) as u32;
+        st(a, &mut out.a[i]);
+        st(b, &mut out.b[i]);
+        st(cc, &mut out.c[i]);
+        st(inv_a, &mut out.inv_a[i]);
+        (ea[i], eb[i]) = (a, b);
+    }
+    let inv = _mm256_div_pd(_mm256_set1_pd(1.0), abs_area);
+    let (d1, d2) = (_mm256_sub_pd(c[1].2, c[0].2), _mm256_sub_pd(c[2].2, c[0].2));
+    let qx = _mm256_mul_pd(
+        _mm256_add_pd(_mm256_mul_pd(ea[1], d1), _mm256_mul_pd(ea[2], d2)),
+        inv,
+    );
+    let qy = _mm256_mul_pd(
+        _mm256_add_pd(_mm256_mul_pd(eb[1], d1), _mm256_mul_pd(eb[2], d2)),
+        inv,
+    );
+    let q0 = _mm256_sub_pd(
+        _mm256_sub_pd(c[0].2, _mm256_mul_pd(qx, c[0].0)),
+        _mm256_mul_pd(qy, c[0].1),
+    );
+    // The kept lanes' box is of integers in [0, 2²⁰): exact in i32.
+    // SAFETY: unaligned stores of four lanes into arrays of four.
+    let sti = |v: __m256d, to: &mut [i32; 4]| unsafe {
+        _mm_storeu_si128(to.as_mut_ptr() as *mut __m128i, _mm256_cvttpd_epi32(v))
+    };
+    sti(x0, &mut out.x0);
+    sti(x1, &mut out.x1);
+    sti(y0, &mut out.y0);
+    sti(y1, &mut out.y1);
+    st(q0, &mut out.q0);
+    st(qx, &mut out.qx);
+    st(qy, &mut out.qy);
+    for (corner, q) in c.iter().zip(&mut out.q) {
+        st(corner.2, q);
+    }
+    st(abs_area, &mut out.area);
+    out
+}
+
+/// Four setups of [`setup4_avx2`], lane-major, and which lanes hold one.
+#[cfg(target_arch = "x86_64")]
+#[derive(Default)]
+struct Setup4 {
+    /// Lanes whose setup covers a pixel centre and is kept (bit per lane).
+    ok: u32,
+    /// Lanes whose triangle lies in front of the near plane (the others need clipping).
+    front: u32,
+    mesh: u32,
+    base: u32,
+    ks: [u32; 4],
+    /// The pixel box, valid in the kept lanes.
+    x0: [i32; 4],
+    x1: [i32; 4],
+    y0: [i32; 4],
+    y1: [i32; 4],
+    a: [[f64; 4]; 3],
+    b: [[f64; 4]; 3],
+    c: [[f64; 4]; 3],
+    inv_a: [[f64; 4]; 3],
+    owns: [u32; 3],
+    q0: [f64; 4],
+    qx: [f64; 4],
+    qy: [f64; 4],
+    q: [[f64; 4]; 3],
+    area: [f64; 4],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Setup4 {
+    #[inline(always)]
+    fn get(&self, l: usize) -> Setup {
+        Setup {
+            id: self.base + self.ks[l],
+            mesh: self.mesh,
+            clipped: false,
+            x0: self.x0[l],
+            x1: self.x1[l],
+            y0: self.y0[l],
+            y1: self.y1[l],
+            // Written out: `[0, 1, 2].map` is not inlined and stalls on store forwarding.
+            edges: [self.edge(0, l), self.edge(1, l), self.edge(2, l)],
+            q0: self.q0[l],
+            qx: self.qx[l],
+            qy: self.qy[l],
+            q: [self.q[0][l], self.q[1][l], self.q[2][l]],
+            area: self.area[l],
+        }
+    }
+
+    #[inline(always)]
+    fn edge(&self, i: usize, l: usize) -> Edge {
+        Edge {
+            a: self.a[i][l],
+            inv_a: self.inv_a[i][l],
+            b: self.b[i][l],
+            c: self.c[i][l],
+            owns_ties: self.owns[i] >> l & 1 == 1,
+        }
+    }
+}
+
 /// One band of rows and its slices of the output arrays.
 struct Band<'a> {
     y0: u32,
@@ -1308,29 +1804,42 @@ impl Band<'_> {
     /// Replace setup indices by triangle ids and compute depth, barycentrics and attributes.
     #[inline(always)]
     fn resolve(&mut self, setups: &[Setup], ctx: &Resolve<'_>, w: usize) {
-        let k = ctx.camera;
-        let nc = ctx.channels;
         // Only the rectangle the triangles touched can hold anything.
         let Some([x0, y0, x1, y1]) = ctx.dirty else {
             return;
         };
         let rows = (self.hit.len() / w) as i32;
         let (b0, b1) = (self.y0 as i32, self.y0 as i32 + rows - 1);
-        let pixels = (y0.max(b0)..=y1.min(b1))
-            .flat_map(|y| (x0..=x1).map(move |x| (y - b0) as usize * w + x as usize));
-        for i in pixels {
+        // Nested loops: the pixel's column and row without a division by the width.
+        for (row, i0) in (y0.max(b0)..=y1.min(b1)).map(|y| (y, (y - b0) as usize * w)) {
+            for col in x0..=x1 {
+                let i = i0 + col as usize;
+                self.resolve_pixel(setups, ctx, i, (col, row));
+            }
+        }
+    }
+
+    /// [`Band::resolve`] of window pixel `i`, at column `col`, row `row` of the window.
+    #[inline(always)]
+    fn resolve_pixel(
+        &mut self,
+        setups: &[Setup],
+        ctx: &Resolve<'_>,
+        i: usize,
+        (col, row): (i32, i32),
+    ) {
+        let k = ctx.camera;
+        let nc = ctx.channels;
+        {
             let h = &mut self.hit[i];
             if *h == 0 {
-                continue;
+                return;
             }
             let s = &setups[*h as usize - 1];
             *h = s.id + 1;
             let p = &ctx.meshes[s.mesh as usize];
             let tri = p.triangles[(s.id - ctx.offsets[s.mesh as usize]) as usize];
-            let (x, y) = (
-                (i % w) as f64 + 0.5,
-                (self.y0 as usize + i / w) as f64 + 0.5,
-            );
+            let (x, y) = (col as f64 + 0.5, row as f64 + 0.5);
             let (l, z) = if s.clipped {
                 // The piece's corners are not the triangle's: intersect the pixel's ray with the
                 // triangle in camera space instead.
@@ -1438,15 +1947,52 @@ fn rasterize_fused_body<const AVX: bool>(
     }
     for (mi, p) in scene.meshes.iter().enumerate() {
         let base = scene.offsets[mi];
-        let view = View { p, ox, oy, roi };
-        candidates(&view, cand);
-        for &k in cand.iter() {
+        let view = View {
+            p,
+            ox,
+            oy,
+            roi,
+            base,
+        };
+        candidates::<AVX>(&view, cand);
+        #[cfg(not(target_arch = "x86_64"))]
+        let rest: &[u32] = cand;
+        #[cfg(target_arch = "x86_64")]
+        let rest: &[u32] = if !AVX {
+            cand
+        } else {
+            // Four candidates set up at a time, then rasterized one by one in scene order.
+            let mut chunks = cand.chunks_exact(4);
+            for chunk in &mut chunks {
+                let ks = [chunk[0], chunk[1], chunk[2], chunk[3]];
+                // SAFETY: `AVX` is only set in the AVX2 build, run where the CPU has AVX2.
+                let four = unsafe { setup4_avx2(&view, ks, mi as u32) };
+                for (lane, &k) in ks.iter().enumerate() {
+                    if four.front >> lane & 1 == 1 {
+                        if four.ok >> lane & 1 == 1 {
+                            keep::<AVX>(&four.get(lane), band, (w, rows), setups, &mut dirty);
+                        }
+                    } else {
+                        let tri = &p.triangles[k as usize];
+                        let in_front = tri.map(|v| p.proj[v as usize][2] > 0.0);
+                        setup_clipped(&view, tri, in_front, (base + k, mi as u32), &mut |s| {
+                            pieces.push(s)
+                        });
+                        for s in pieces.drain(..) {
+                            keep::<AVX>(&s, band, (w, rows), setups, &mut dirty);
+                        }
+                    }
+                }
+            }
+            chunks.remainder()
+        };
+        for &k in rest {
             let tri = &p.triangles[k as usize];
             let ids = (base + k, mi as u32);
             let in_front = tri.map(|v| p.proj[v as usize][2] > 0.0);
             if in_front[0] & in_front[1] & in_front[2] {
                 let c = tri.map(|v| view.corner(v));
-                if let Some(s) = setup_piece(c, (ids.0, ids.1, false), roi) {
+                if let Some(s) = setup_piece(c, (ids.0, ids.1, false), roi, view.cull(ids.0)) {
                     keep::<AVX>(&s, band, (w, rows), setups, &mut dirty);
                 }
             } else {
@@ -1515,7 +2061,7 @@ fn setup_chunk_body(
     out: &mut Vec<Setup>,
 ) {
     for (k, tri) in chunk.iter().enumerate() {
-        if is_candidate(view, tri) {
+        if is_candidate(view, tri, view.cull(first + k as u32)) {
             setup_triangle(view, tri, (first + k as u32, mesh), &mut |s| out.push(s));
         }
     }
@@ -1942,21 +2488,95 @@ pub(crate) mod tests {
             pose,
             attributes: Some(Attributes::f64(&attrs, 2)),
         };
+        // A closed sphere with inconsistent file winding, in front of the camera: the culled
+        // path (rendered once before, so that its windings are known).
+        let sphere = incusreg_mesh::shapes::icosphere(3);
+        let tilted: Vec<[u32; 3]> = sphere
+            .triangles
+            .iter()
+            .enumerate()
+            .map(|(i, t)| if i % 3 == 0 { [t[0], t[2], t[1]] } else { *t })
+            .collect();
+        let ball = SceneMesh {
+            vertices: &sphere.vertices,
+            triangles: &tilted,
+            pose: Pose::new(
+                Rotation3::from_euler_angles(0.4, 0.2, -0.3),
+                Vector3::new(0.3, 0.1, 7.0),
+            ),
+            attributes: Some(Attributes::f64(&attrs[..sphere.vertices.len() * 2], 2)),
+        };
         let camera = Intrinsics::new(400.0, 400.0, 200.0, 150.0, 400, 300).unwrap();
         for roi in [
             Some(Roi::new(150, 100, 64, 64)),
             Some(Roi::new(7, 9, 3, 40)),
+            Some(Roi::new(180, 140, 64, 64)),
             None,
         ] {
             let run = |baseline: bool| {
                 BASELINE_ONLY.store(baseline, std::sync::atomic::Ordering::Relaxed);
-                let r = render(&[mesh], &camera, roi, RenderOptions::default()).unwrap();
+                render(&[mesh, ball], &camera, roi, RenderOptions::visibility()).unwrap();
+                let r = render(&[mesh, ball], &camera, roi, RenderOptions::default()).unwrap();
                 BASELINE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
                 r
             };
             let (fast, base) = (run(false), run(true));
             assert!(fast.covered() > 100, "{roi:?}: the scene is seen");
             assert!(bits(&fast) == bits(&base), "{roi:?}: the builds differ");
+        }
+    }
+
+    /// The number of setups the last render on this thread kept for its resolve.
+    fn kept() -> usize {
+        SCRATCH.with(|s| s.borrow().len())
+    }
+
+    #[test]
+    fn back_faces_of_a_closed_mesh_are_culled_from_the_second_render_on() {
+        // A sphere of 1280 faces, every fourth reversed in the file, filling most of a crop.
+        let sphere = incusreg_mesh::shapes::icosphere(3);
+        let triangles: Vec<[u32; 3]> = sphere
+            .triangles
+            .iter()
+            .enumerate()
+            .map(|(i, t)| if i % 4 == 0 { [t[0], t[2], t[1]] } else { *t })
+            .collect();
+        let camera = Intrinsics::new(150.0, 150.0, 32.0, 32.0, 64, 64).unwrap();
+        let mirror = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+            -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0,
+        ));
+        for (rotation, z, culls) in [
+            (Rotation3::from_euler_angles(0.1, 0.3, 0.0), 6.0, true),
+            (Rotation3::from_euler_angles(1.2, -0.4, 2.0), 4.0, true),
+            // A mirrored pose (det R = −1) turns the outward winding inward on screen.
+            (mirror, 5.0, true),
+            // The camera inside the sphere (vertices behind it): the inside is what is seen.
+            (Rotation3::identity(), 0.0, false),
+        ] {
+            let mesh = SceneMesh {
+                vertices: &sphere.vertices,
+                triangles: &triangles,
+                pose: Pose::new(rotation, Vector3::new(0.02, -0.01, z)),
+                attributes: None,
+            };
+            crate::facing::tests::clear_cache();
+            let plain = render(&[mesh], &camera, None, RenderOptions::default()).unwrap();
+            let all = kept();
+            let culled = render(&[mesh], &camera, None, RenderOptions::default()).unwrap();
+            let front = kept();
+            if culls {
+                // Without culling the far side also wins pixels before the near side
+                // overwrites them (scene order is not depth order); with it, only the near
+                // side is set up.
+                assert!(front * 10 < all * 7, "z {z}: {front} of {all} setups kept");
+            } else {
+                assert_eq!(front, all, "z {z}: nothing culled");
+                assert_eq!(culled.covered(), 64 * 64);
+            }
+            assert!(culled.covered() > 1000);
+            assert_eq!(plain.face_ids(), culled.face_ids(), "z {z}");
+            assert_eq!(plain.depth(), culled.depth(), "z {z}");
+            assert_eq!(plain.barycentric(), culled.barycentric(), "z {z}");
         }
     }
 }

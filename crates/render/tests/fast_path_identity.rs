@@ -1,10 +1,18 @@
-//! The crop fast path (single-band fused setup and rasterization, four-column SSE2 rows, the
-//! pose-once [`PosedScene`]) and every other path of the library give bit-identical outputs to
-//! the renderer before it (a frozen copy in `tests/reference/raster.rs`): coverage, mesh and
-//! triangle ids, and the bits of depth, barycentrics and attributes — on the real incus crops of
-//! shared case 5997 (when the data is present) and on synthetic scenes built to hit the edge
-//! cases (slivers, shared edges, exact ties between coplanar duplicates, near-plane clipping,
-//! windows narrower than four columns, reused buffers).
+//! The fast paths of the library (single-band fused setup and rasterization, four triangles
+//! set up per AVX2 register, four-column SIMD rows, the pose-once [`PosedScene`], back-face
+//! culling of closed meshes) and every other path give the outputs of the renderer before them
+//! (a frozen copy in `tests/reference/raster.rs`): coverage, mesh and triangle ids, and the bits
+//! of depth, barycentrics and attributes — on the real incus crops of the shared cases (when the
+//! data is present) and on synthetic scenes built to hit the edge cases (slivers, shared edges,
+//! exact ties between coplanar duplicates, near-plane clipping, windows narrower than four
+//! columns, reused buffers).
+//!
+//! Bit for bit, with one allowance: culling the back faces of a closed mesh (`src/facing.rs`)
+//! provably leaves the coverage unchanged, but where the near and the far side of the surface
+//! meet (at the silhouette) their `1/z` can round to a tie that the reference gave to the far
+//! side in scene order. There, and only there, the triangle may differ; the depths must agree
+//! to 10⁻⁶ relative, and such pixels must be rare. Everything else, coverage everywhere
+//! included, is compared bit for bit.
 
 mod common;
 #[path = "reference/raster.rs"]
@@ -80,31 +88,62 @@ fn ref_options(o: RenderOptions) -> reference::RenderOptions {
     }
 }
 
-/// Assert that `new` and `old` are the same render, bit for bit.
-fn assert_identical(new: &Render, old: &reference::Render, what: &str) {
+/// Assert that `new` and `old` are the same render: bit for bit, except for the triangle at
+/// depth ties of the two sides of a closed surface (see the module notes). Returns the number of
+/// such pixels.
+fn assert_identical(new: &Render, old: &reference::Render, what: &str) -> usize {
     assert_eq!(new.width(), old.width(), "{what}: width");
     assert_eq!(new.height(), old.height(), "{what}: height");
     assert_eq!(new.channels(), old.channels(), "{what}: channels");
-    assert_eq!(new.mesh_ids(), old.mesh_ids(), "{what}: mesh ids");
-    assert_eq!(new.face_ids(), old.face_ids(), "{what}: face ids");
-    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    assert_eq!(bits(new.depth()), bits(old.depth()), "{what}: depth");
-    let bary = |v: &[[f32; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
-    assert_eq!(
-        bary(new.barycentric()),
-        bary(old.barycentric()),
-        "{what}: barycentrics"
+    assert_eq!(new.mask(), old.mask(), "{what}: coverage");
+    let (mesh, face) = (new.mesh_ids(), new.face_ids());
+    let (old_mesh, old_face) = (old.mesh_ids(), old.face_ids());
+    let nc = new.channels();
+    let mut ties = 0;
+    for i in 0..mesh.len() {
+        let (d, od) = (new.depth()[i], old.depth()[i]);
+        if (mesh[i], face[i]) != (old_mesh[i], old_face[i]) {
+            assert_eq!(mesh[i], old_mesh[i], "{what}: mesh id at pixel {i}");
+            assert!(
+                (d - od).abs() <= 1e-6 * od,
+                "{what}: pixel {i} shows triangle {} at depth {d}, the reference {} at {od}",
+                face[i],
+                old_face[i]
+            );
+            ties += 1;
+            continue;
+        }
+        assert_eq!(d.to_bits(), od.to_bits(), "{what}: depth at pixel {i}");
+        if !old.barycentric().is_empty() {
+            let bits = |b: [f32; 3]| b.map(f32::to_bits);
+            assert_eq!(
+                new.barycentric().get(i).copied().map(bits),
+                Some(bits(old.barycentric()[i])),
+                "{what}: barycentrics at pixel {i}"
+            );
+        } else {
+            assert!(new.barycentric().is_empty(), "{what}: barycentrics");
+        }
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(
+            bits(&new.attributes()[i * nc..(i + 1) * nc]),
+            bits(&old.attributes()[i * nc..(i + 1) * nc]),
+            "{what}: attributes at pixel {i}"
+        );
+    }
+    assert_eq!(new.attributes().len(), old.attributes().len(), "{what}");
+    let covered = new.covered();
+    assert!(
+        ties <= 2 + covered / 1000,
+        "{what}: {ties} of {covered} pixels show another triangle than the reference"
     );
-    assert_eq!(
-        bits(new.attributes()),
-        bits(old.attributes()),
-        "{what}: attributes"
-    );
+    ties
 }
 
 /// Every way of rendering `roi` of `meshes` — `render`, `render_into` a buffer last used for
 /// `previous` (another window of the same size), `render_posed` and `render_posed_into` — against
-/// the reference. Returns the number of covered pixels.
+/// the reference. Returns the number of covered pixels and of pixels showing another triangle
+/// at a depth tie.
 fn check_window(
     meshes: &[Owned],
     camera: &Intrinsics,
@@ -112,13 +151,16 @@ fn check_window(
     previous: Option<Roi>,
     options: RenderOptions,
     what: &str,
-) -> usize {
+) -> (usize, usize) {
     let scene: Vec<SceneMesh<'_>> = meshes.iter().map(Owned::scene).collect();
     let old_scene: Vec<reference::SceneMesh<'_>> = meshes.iter().map(Owned::reference).collect();
     let old_roi = roi.map(|r| reference::Roi::new(r.x, r.y, r.width, r.height));
     let old = reference::render(&old_scene, camera, old_roi, ref_options(options)).unwrap();
+    // Rendered once before, so that closed meshes take the culled path (their windings are
+    // computed the second time a thread sees them).
+    render(&scene, camera, roi, options).unwrap();
     let new = render(&scene, camera, roi, options).unwrap();
-    assert_identical(&new, &old, &format!("{what}: render"));
+    let ties = assert_identical(&new, &old, &format!("{what}: render"));
 
     let posed = PosedScene::new(&scene, camera).unwrap();
     assert_identical(
@@ -142,11 +184,11 @@ fn check_window(
             &format!("{what}: render_posed_into after {prev:?}"),
         );
     }
-    new.covered()
+    (new.covered(), ties)
 }
 
 #[test]
-fn real_incus_crops_are_bit_identical_to_the_reference() {
+fn real_incus_crops_match_the_reference() {
     let Some(data) = common::data_dir() else {
         return;
     };
@@ -176,7 +218,8 @@ fn real_incus_crops_are_bit_identical_to_the_reference() {
                 previous,
                 RenderOptions::default(),
                 &format!("5997 zoomed crop {roi:?}"),
-            );
+            )
+            .0;
             previous = Some(roi);
         }
     }
@@ -193,7 +236,8 @@ fn real_incus_crops_are_bit_identical_to_the_reference() {
             Some(Roi::full(1920, 1080)),
             options,
             "5997 full image",
-        );
+        )
+        .0;
         assert!(n > 100_000);
     }
     // Windows of the full image: a crop, one large enough for the banded parallel path, and
@@ -213,6 +257,86 @@ fn real_incus_crops_are_bit_identical_to_the_reference() {
             &format!("5997 full-image window {roi:?}"),
         );
     }
+}
+
+#[test]
+fn real_crops_of_every_case_and_perturbed_poses_match_the_reference() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let mut rng = Rng(0x0551_C1E5);
+    let mut ties = 0;
+    let mut covered = 0;
+    for case in ["5997", "6088", "6742"] {
+        let mesh = read_mesh(data.join("cases").join(case).join("ossicles.obj")).unwrap();
+        let gt = common::gt_pose(&data, case);
+        let (zoomed, roi, attrs) = common::incus_crop(&data, &mesh, &gt);
+        // Poses turned by up to ±20° about each axis through the ossicles' centroid (camera
+        // frame), so that other sides of the closed surface face the camera.
+        let n = mesh.vertices.len() as f64;
+        let centroid = mesh.vertices.iter().fold(Vector3::zeros(), |a, v| {
+            a + Vector3::new(v[0], v[1], v[2]) / n
+        });
+        let c = gt.rotation * centroid + gt.translation;
+        let mut previous = None;
+        for trial in 0..6 {
+            let pose = if trial == 0 {
+                gt
+            } else {
+                let d = Rotation3::from_euler_angles(
+                    rng.uniform(-0.35, 0.35),
+                    rng.uniform(-0.35, 0.35),
+                    rng.uniform(-0.35, 0.35),
+                );
+                Pose::new(d * gt.rotation, d * (gt.translation - c) + c)
+            };
+            let ossicles = [Owned {
+                vertices: mesh.vertices.clone(),
+                triangles: mesh.triangles.clone(),
+                pose,
+                attributes: Some((attrs.clone(), 2)),
+            }];
+            for (options, shift) in [
+                (RenderOptions::default(), 0),
+                (RenderOptions::visibility(), 8),
+            ] {
+                let r = Roi::new(
+                    (roi.x + shift).min(zoomed.width - 64),
+                    (roi.y + shift).min(zoomed.height - 64),
+                    64,
+                    64,
+                );
+                let (n, t) = check_window(
+                    &ossicles,
+                    &zoomed,
+                    Some(r),
+                    previous,
+                    options,
+                    &format!("{case} pose {trial} crop {r:?}"),
+                );
+                covered += n;
+                ties += t;
+                previous = Some(r);
+            }
+            let (n, t) = check_window(
+                &ossicles,
+                &zoomed,
+                None,
+                None,
+                RenderOptions::default(),
+                &format!("{case} pose {trial} whole zoomed image"),
+            );
+            covered += n;
+            ties += t;
+        }
+    }
+    eprintln!("{covered} covered pixels, {ties} showing another triangle at a depth tie");
+    assert!(
+        covered > 50_000,
+        "the crops see the ossicles ({covered} px)"
+    );
+    // The allowance is for rare ties, not a habit.
+    assert!(ties * 2000 < covered, "{ties} tied pixels of {covered}");
 }
 
 /// A soup of random triangles of 0.2–8 px around the image centre at ~400 mm, some sharing
@@ -266,7 +390,7 @@ fn soup(rng: &mut Rng, n: usize, z: f64, pixel_mm: f64) -> Owned {
 }
 
 #[test]
-fn synthetic_scenes_are_bit_identical_to_the_reference() {
+fn synthetic_scenes_match_the_reference() {
     let mut rng = Rng(0x5EED_2026);
     // A small camera (crops render on one thread) and the microscope (banded, in parallel).
     let small = Intrinsics::new(4000.0, 4000.0, 80.0, 60.0, 160, 120).unwrap();
@@ -334,7 +458,7 @@ fn synthetic_scenes_are_bit_identical_to_the_reference() {
 }
 
 #[test]
-fn spheres_through_the_near_plane_are_bit_identical_to_the_reference() {
+fn spheres_through_the_near_plane_match_the_reference() {
     // Spheres with every other winding flipped, one crossing the near plane (clipped pieces),
     // one around the camera, one in front; poses that tilt them.
     let m = icosphere(3);
