@@ -163,6 +163,6 @@ def test_refinement_and_tta_from_python(phantom, tmp_path):
     r = plain.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375))
     assert_close_to_truth(r)
     assert r["hypothesis"]["prior_deg"] is None
-    for bad in ({"refine": "slow"}, {"prior": "shared"}):
+    for bad in ({"refine": "slow"}, {"prior": "shared"}, {"locate_candidates": 0}):
         with pytest.raises(ValueError, match="expected"):
             incusreg.Estimator(model=str(model), map=str(phantom.map), **bad)

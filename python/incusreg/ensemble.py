@@ -1,0 +1,149 @@
+"""An ensemble of networks trained alike (same contract: kind, input, normalisation, map, training
+cases, prior) as one ONNX model whose output is the mean of theirs, so that the Rust pipeline runs it
+like any other model.
+
+    python -m incusreg.ensemble OUT.onnx MODEL.onnx MODEL.onnx [MODEL.onnx...]
+
+Why: on a patient the networks never saw, two runs of the same recipe that differ only in their seed
+can give a held-out pose 16° or 150° off (docs/results.md); the mean of a few such runs does not
+depend on one run's luck. The members' frozen encoder weights are bit-identical, so identical
+initializers are stored once (the file grows by one decoder per member, not one network) and ONNX
+Runtime's common-subexpression elimination computes the shared encoder once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import sys
+from pathlib import Path
+
+import numpy as np
+
+# Metadata every member must share: a mean of networks with different contracts is meaningless.
+SHARED_KEYS = (
+    "incusreg.kind",
+    "incusreg.input_size",
+    "incusreg.normalize_mean",
+    "incusreg.normalize_std",
+    "incusreg.output_layout",
+    "incusreg.crop_scale",
+    "incusreg.coordmap_id",
+    "incusreg.training_cases",
+    "incusreg.prior_rotation",
+    "incusreg.prior_spread_deg",
+)
+
+
+class EnsembleError(ValueError):
+    pass
+
+
+def _tensor_key(t) -> str:
+    from onnx import numpy_helper
+
+    a = numpy_helper.to_array(t)
+    h = hashlib.sha256(a.tobytes())
+    h.update(str((a.dtype.str, a.shape)).encode())
+    return h.hexdigest()
+
+
+def ensemble_model(paths: list[Path]):
+    """The merged ``onnx.ModelProto`` of ``paths`` (at least two)."""
+    import onnx
+    from onnx import compose, helper
+
+    if len(paths) < 2:
+        raise EnsembleError("an ensemble needs at least two models")
+    models = []
+    for p in paths:
+        if not Path(p).is_file():
+            raise EnsembleError(f"{p}: no such model")
+        try:
+            m = onnx.load(str(p))
+        except Exception as e:  # noqa: BLE001 - protobuf raises several types
+            raise EnsembleError(f"{p}: not an ONNX model ({e})") from None
+        names = ([i.name for i in m.graph.input], [o.name for o in m.graph.output])
+        if names != (["image"], ["output"]):
+            raise EnsembleError(f"{p}: inputs {names[0]} / outputs {names[1]}, expected ['image'] / ['output']")
+        models.append(m)
+    meta = [{q.key: q.value for q in m.metadata_props} for m in models]
+    for p, md in zip(paths[1:], meta[1:]):
+        for k in SHARED_KEYS:
+            if md.get(k) != meta[0].get(k):
+                raise EnsembleError(f"{p}: {k} is {md.get(k)!r} but {paths[0]} has {meta[0].get(k)!r}")
+    opsets = {(o.domain, o.version) for m in models for o in m.opset_import}
+    if len({d for d, _ in opsets}) != len(opsets):
+        raise EnsembleError(f"{paths[0]}: the members use different opset versions {sorted(opsets)}")
+
+    nodes, outputs = [], []
+    initializers: dict[str, object] = {}  # content hash → the stored tensor
+    for k, m in enumerate(models):
+        m = compose.add_prefix(m, f"m{k}_")
+        rename = {f"m{k}_image": "image"}
+        for t in m.graph.initializer:
+            key = _tensor_key(t)
+            old_name = t.name
+            if key not in initializers:
+                t.name = f"w{len(initializers)}"
+                initializers[key] = t
+            rename[old_name] = initializers[key].name
+        for n in m.graph.node:
+            n.input[:] = [rename.get(x, x) for x in n.input]
+            nodes.append(n)
+        outputs.append(f"m{k}_output")
+    nodes.append(helper.make_node("Mean", outputs, ["output"], name="ensemble_mean"))
+    g = helper.make_graph(nodes, "incusreg_ensemble", [models[0].graph.input[0]], [models[0].graph.output[0]],
+                          list(initializers.values()))
+    out = helper.make_model(g, opset_imports=list(models[0].opset_import), ir_version=models[0].ir_version)
+    out.producer_name = "incusreg"
+    for key, value in meta[0].items():
+        q = out.metadata_props.add()
+        q.key, q.value = key, value
+    q = out.metadata_props.add()
+    q.key, q.value = "incusreg.ensemble_members", str(len(models))
+    onnx.checker.check_model(out)
+    return out
+
+
+def parity(paths: list[Path], out: Path, n: int = 2, seed: int = 0) -> float:
+    """Max |ensemble − mean of the members| on a random batch, through onnxruntime."""
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    dims = sess.get_inputs()[0].shape
+    x = np.random.default_rng(seed).standard_normal([n] + [int(d) for d in dims[1:]]).astype(np.float32)
+    ref = np.mean([ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(["output"], {"image": x})[0]
+                   for p in paths], axis=0)
+    got = sess.run(["output"], {"image": x})[0]
+    return float(np.abs(ref - got).max())
+
+
+def write_ensemble(paths: list[Path], out: Path) -> float:
+    """Write the ensemble of ``paths`` to ``out``; returns its parity with the members' mean."""
+    import onnx
+
+    model = ensemble_model([Path(p) for p in paths])
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    onnx.save_model(model, str(out), save_as_external_data=False)
+    return parity([Path(p) for p in paths], out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m incusreg.ensemble", description=__doc__.splitlines()[0])
+    ap.add_argument("out", type=Path)
+    ap.add_argument("models", nargs="+", type=Path)
+    a = ap.parse_args(argv)
+    try:
+        diff = write_ensemble(a.models, a.out)
+    except EnsembleError as e:
+        print(f"incusreg.ensemble: error: {e}", file=sys.stderr)
+        return 2
+    size = a.out.stat().st_size / 2**20
+    print(f"{a.out}: {len(a.models)} members, {size:.1f} MiB, max |ensemble - mean of members| = {diff:.1e}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,109 @@
+"""`python -m incusreg.ensemble`: the mean of several networks of one contract as one ONNX model."""
+
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+ort = pytest.importorskip("onnxruntime")
+
+from incusreg.ensemble import EnsembleError, ensemble_model, write_ensemble  # noqa: E402
+from incusreg.export import contract_metadata, export_onnx, read_metadata  # noqa: E402
+from incusreg.nets import NetConfig, build_net  # noqa: E402
+
+CFG = NetConfig(kind="coordmap", arch="unet", base=8, levels=2, out_channels=3)
+
+
+def _members(tmp_path, cases=("5997", "6088")):
+    """Three exported coordmap nets that share every weight but their last layer's (as members with
+    one frozen encoder do)."""
+    torch.manual_seed(0)
+    base = build_net(CFG).eval()
+    last = [n for n, _ in base.named_parameters()][-2:]
+    paths, nets = [], []
+    for k in range(3):
+        net = copy.deepcopy(base)
+        with torch.no_grad():
+            for name, p in net.named_parameters():
+                if name in last:
+                    p.add_(0.3 * k * torch.randn(p.shape, generator=torch.Generator().manual_seed(k)))
+        md = contract_metadata("coordmap", (64, 64), (0.5, 0.5, 0.5), (0.5, 0.5, 0.5), list(cases),
+                               crop_scale=1.5, coordmap_id="0123456789abcdef")
+        path = tmp_path / f"m{k}.onnx"
+        export_onnx(net, path, (64, 64), md)
+        paths.append(path)
+        nets.append(net)
+    return paths, nets
+
+
+def test_the_ensemble_is_the_mean_of_its_members_and_stores_shared_weights_once(tmp_path):
+    paths, nets = _members(tmp_path)
+    out = tmp_path / "ens.onnx"
+    diff = write_ensemble(paths, out)
+    assert diff <= 1e-5
+    x = np.random.default_rng(1).normal(size=(2, 3, 64, 64)).astype(np.float32)
+    got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).run(["output"], {"image": x})[0]
+    with torch.no_grad():
+        ref = np.mean([n(torch.from_numpy(x)).numpy() for n in nets], axis=0)
+    assert np.abs(got - ref).max() <= 1e-4
+    # The members differ (else the test would not tell a mean from a copy).
+    with torch.no_grad():
+        assert np.abs(nets[0](torch.from_numpy(x)).numpy() - ref).max() > 1e-3
+    # Shared weights once: far smaller than three members.
+    one = paths[0].stat().st_size
+    assert out.stat().st_size < 1.5 * one
+    md = read_metadata(out)
+    assert md["incusreg.ensemble_members"] == "3"
+    assert md["incusreg.coordmap_id"] == "0123456789abcdef" and md["incusreg.training_cases"] == "5997,6088"
+
+
+def test_members_of_different_contracts_are_refused_naming_the_file(tmp_path):
+    paths, _ = _members(tmp_path)
+    other_dir = tmp_path / "other"
+    other_dir.mkdir()
+    other, _ = _members(other_dir, cases=("5997", "6742"))
+    with pytest.raises(EnsembleError, match=r"other/m0\.onnx: incusreg\.training_cases"):
+        ensemble_model([paths[0], other[0]])
+    with pytest.raises(EnsembleError, match="at least two"):
+        ensemble_model([paths[0]])
+    r = subprocess.run([sys.executable, "-m", "incusreg.ensemble", str(tmp_path / "e.onnx"), str(paths[0]),
+                        str(tmp_path / "missing.onnx")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [f"incusreg.ensemble: error: {tmp_path / 'missing.onnx'}: no such model"]
+
+
+def test_train_members_ships_their_mean_as_one_model(shared_data, tmp_path):
+    cases = [str(shared_data / "cases" / c) for c in ("5997", "6742")]
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "incusreg.train", "--cases", *cases, "--out", str(out), "--members", "2",
+                        "--max-steps", "2", "--samples", "8", "--arch", "unet", "--base", "4", "--levels", "2",
+                        "--locator", "skip", "--threads", "1", "--budget-min", "2"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    import json
+
+    summary = json.loads((out / "train_summary.json").read_text())
+    members = summary["coordmap"]["members"]
+    assert [m["seed"] for m in members] == [0, 1]
+    assert all(m["steps"] == 2 for m in members)
+    assert summary["coordmap"]["ensemble_parity_max_abs"] <= 1e-5
+    paths = [out / "members" / f"coordmap_{k}.onnx" for k in range(2)]
+    assert [m["onnx"] for m in members] == [str(p) for p in paths]
+    md = read_metadata(out / "coordmap.onnx")
+    assert md["incusreg.ensemble_members"] == "2"
+    assert md["incusreg.training_cases"] == "5997,6742" and "incusreg.prior_rotation" in md
+    # Different seeds: different members.
+    x = np.random.default_rng(2).normal(size=(1, 3, 64, 64)).astype(np.float32)
+    a, b = (ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(["output"], {"image": x})[0] for p in paths)
+    assert np.abs(a - b).max() > 1e-4
+
+
+def test_train_refuses_zero_members(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "incusreg.train", "--cases", str(tmp_path), "--out", str(tmp_path / "o"),
+                        "--members", "0"], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "--members 0: need at least 1" in r.stderr
