@@ -50,8 +50,8 @@ impl Estimator {
     /// coordinate-map network over the 8 rotations and flips of the crop; `refine`: "off", "fast"
     /// or "thorough" render-and-compare selection among pose hypotheses (the result then has a
     /// `hypothesis` entry); `prior`: "model" (the viewing prior in the model's metadata) or "off";
-    /// `locate_candidates`: without a mask or bbox, how many of the locator's largest blobs are
-    /// cropped (the coordinate-map network's most confident one is kept).
+    /// `locate_candidates`: without a mask or bbox, how many of the locator's blobs may be tried,
+    /// largest first, until the coordinate-map network sees an incus in the crop.
     #[new]
     #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3))]
     #[allow(clippy::too_many_arguments)]

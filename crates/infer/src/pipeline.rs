@@ -45,8 +45,8 @@ pub struct EstimatorOptions {
     /// crop and average its outputs, each mapped back onto the crop's pixels (8 network runs in
     /// one batch).
     pub tta: bool,
-    /// With the locator: how many of its largest blobs are cropped and run through the
-    /// coordinate-map network, which keeps the one it is most sure of (1: the largest blob only).
+    /// With the locator: how many of its largest blobs may be tried, largest first, until the
+    /// coordinate-map network sees an incus in the crop (1: the largest blob only).
     pub locate_candidates: usize,
 }
 
@@ -494,23 +494,25 @@ impl Estimator {
         est.bbox = Some(bbox);
 
         // 2. Zoomed crop of the full-resolution frame → UNet. The locator's largest blob is not
-        // always the incus (on unseen patients a bright bone edge can win): its largest few are
-        // each cropped and the one the coordinate-map network is most sure of is kept.
+        // always the incus (on unseen patients a bright bone edge can win): when the coordinate-map
+        // network sees no incus in its crop, the next largest blobs are tried in turn.
         let t = Instant::now();
         let s = self.coordmap.meta.input_width;
         let thr = self.options.mask_threshold;
         let (crop, out) = if located.is_empty() {
             self.run_crop(frame, &bbox)?
         } else {
-            let mut best: Option<(f64, BBox, Crop, Vec<f32>)> = None;
+            let mut first: Option<(BBox, Crop, Vec<f32>)> = None;
+            let mut chosen = None;
             for b in &located {
                 let (crop, out) = self.run_crop(frame, b)?;
-                let conf = crop_confidence(&out, s, thr);
-                if best.as_ref().is_none_or(|(c, ..)| conf > *c) {
-                    best = Some((conf, *b, crop, out));
+                if network_sees_incus(&out, s, thr) {
+                    chosen = Some((*b, crop, out));
+                    break;
                 }
+                first.get_or_insert((*b, crop, out));
             }
-            let (_, b, crop, out) = best.expect("at least one candidate");
+            let (b, crop, out) = chosen.or(first).expect("at least one candidate");
             est.bbox = Some(b);
             (crop, out)
         };
@@ -667,23 +669,12 @@ impl Estimator {
     }
 }
 
-/// How sure the network is that a crop holds the incus: the summed visibility probability of its
-/// largest blob.
-fn crop_confidence(out: &[f32], s: usize, threshold: f32) -> f64 {
-    let mask = Mask::from_probabilities(s, s, &out[..s * s], threshold);
-    let Some(c) = mask.largest_component() else {
-        return 0.0;
-    };
-    let mut sum = 0.0;
-    for r in c.row_min..=c.row_max {
-        for col in c.col_min..=c.col_max {
-            let p = out[r * s + col];
-            if p > threshold {
-                sum += p as f64;
-            }
-        }
-    }
-    sum
+/// Whether the coordinate-map network sees an incus in a crop: at least 1 % of its pixels
+/// visible (the visible part of a training crop is at least 4 %, and on an unseen patient the
+/// network under-segments).
+fn network_sees_incus(out: &[f32], s: usize, threshold: f32) -> bool {
+    let visible = out[..s * s].iter().filter(|&&p| p > threshold).count();
+    100 * visible >= s * s
 }
 
 /// `cam_R_m2c` (9, row-major), `cam_t_m2c` (3, mm) and `cam_T_obj` (4×4 rows) of a pose.
@@ -999,36 +990,40 @@ mod tests {
     }
 
     /// The locator's largest blob is a bright patch the coordinate-map network sees nothing in
-    /// (blue: no visibility channel); the smaller blob is the incus, and it is the one kept.
+    /// (blue: no visibility channel); the next blob is the incus, and it is the one kept.
     #[test]
-    fn a_larger_false_blob_of_the_locator_loses_to_the_incus() {
+    fn a_larger_false_blob_of_the_locator_gives_way_to_the_incus() {
         let Some(mut fx) = fixture() else { return };
+        // A wider frame, so that the patch's crop does not reach the sphere.
+        let k = Intrinsics::new(50_000.0, 50_000.0, 640.0, 240.0, 1280, 480).unwrap();
         let gt = Pose::new(
             Rotation3::from_euler_angles(0.6, -0.3, 0.4),
             Vector3::new(-1.0, 0.0, 600.0),
         );
-        let mut frame = coded_frame(&fx.k, &gt);
-        // The sphere is a disc of radius ≈ 125 px around (236.7, 240): the patch is larger.
-        for row in 60..420 {
-            for col in 400..630 {
+        let mut frame = coded_frame(&k, &gt);
+        // The sphere is a disc of radius ≈ 125 px around (556.7, 240); the patch is larger, and
+        // its crop (1.3 × 300 px around x = 1050) stays right of x = 855.
+        for row in 90..390 {
+            for col in 900..1200 {
                 frame.put_pixel(col, row, image::Rgb([0, 0, 255]));
             }
         }
         let est = fx
             .estimator
-            .estimate(&frame, &fx.patient, &fx.k, Hint::Locate)
+            .estimate(&frame, &fx.patient, &k, Hint::Locate)
             .unwrap();
         let b = est.bbox.unwrap();
-        assert!((b.x + b.w / 2.0 - 236.7).abs() < 15.0, "{b:?}");
+        assert!((b.x + b.w / 2.0 - 556.7).abs() < 15.0, "{b:?}");
         check_pose(&est, &gt);
-        // With the largest blob only, the crop is the patch's.
+        // With the largest blob only: the patch, where nothing is seen.
         fx.estimator.options.locate_candidates = 1;
         let est = fx
             .estimator
-            .estimate(&frame, &fx.patient, &fx.k, Hint::Locate)
+            .estimate(&frame, &fx.patient, &k, Hint::Locate)
             .unwrap();
         let b = est.bbox.unwrap();
-        assert!((b.x + b.w / 2.0 - 515.0).abs() < 15.0, "{b:?}");
+        assert!((b.x + b.w / 2.0 - 1050.0).abs() < 25.0, "{b:?}");
+        assert!(est.outcome.unwrap_err().reason.contains("sees no incus"));
     }
 
     #[test]

@@ -113,8 +113,8 @@ pub struct NetworkArgs {
     /// flips of the crop (8 network runs per frame).
     #[arg(long)]
     pub tta: bool,
-    /// Without --mask / --bbox: crop the locator's N largest blobs and keep the one the
-    /// coordinate-map network is most sure of (1: the largest blob only).
+    /// Without --mask / --bbox: try up to N of the locator's blobs, largest first, until the
+    /// coordinate-map network sees an incus in the crop (1: the largest blob only).
     #[arg(long, value_parser = parse_count, default_value_t = 3)]
     pub locate_candidates: usize,
 }
