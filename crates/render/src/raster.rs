@@ -2134,17 +2134,11 @@ fn rasterize_narrow(
     depth: &mut [f32],
 ) -> bool {
     use std::arch::x86_64::*;
-    let xs = s.x0.min(w as i32 - 4);
-    let (y0, y1) = (s.y0.max(b0), s.y1.min(b1));
-    if y0 > y1 {
+    let Some((xs, y0, y1)) = narrow_rows(s, b0, b1, w, hit, depth) else {
         return false;
-    }
-    // Every row's four pixels lie in the buffers (checked once here, for the unchecked accesses
-    // below): rows y0 ..= y1 of the band, columns xs .. xs + 4 ≤ w.
-    let last = (y1 - b0) as usize * w + xs as usize + 4;
-    assert!(xs >= 0 && xs as usize + 4 <= w && last <= hit.len() && last <= depth.len());
+    };
     // SAFETY: SSE2 is always available on x86-64; the loads and stores are of four elements
-    // inside `hit` / `depth` (asserted above), unaligned.
+    // inside `hit` / `depth` (checked by `narrow_rows`), unaligned.
     unsafe {
         let x = xs as f64 + 0.5;
         let px = [_mm_set_pd(x + 1.0, x), _mm_set_pd(x + 3.0, x + 2.0)];
@@ -2158,14 +2152,7 @@ fn rasterize_narrow(
             .map(|e| _mm_castsi128_pd(_mm_set1_epi32(-(e.owns_ties as i32))));
         let qx = _mm_set1_pd(s.qx);
         let qxpx = [_mm_mul_pd(qx, px[0]), _mm_mul_pd(qx, px[1])];
-        let cols = _mm_add_epi32(_mm_set1_epi32(xs), _mm_set_epi32(3, 2, 1, 0));
-        let in_cols = _mm_castsi128_ps(_mm_andnot_si128(
-            _mm_or_si128(
-                _mm_cmplt_epi32(cols, _mm_set1_epi32(s.x0)),
-                _mm_cmpgt_epi32(cols, _mm_set1_epi32(s.x1)),
-            ),
-            _mm_set1_epi32(-1),
-        ));
+        let in_cols = narrow_columns(s, xs);
         let id = _mm_set1_epi32((si + 1) as i32);
         let mut won = _mm_setzero_ps();
         for y in y0..=y1 {
@@ -2195,23 +2182,87 @@ fn rasterize_narrow(
                 _mm_shuffle_ps::<0b10_00_10_00>(_mm_castpd_ps(inside[0]), _mm_castpd_ps(inside[1])),
             );
             let at = (y - b0) as usize * w + xs as usize;
-            let dp = depth.as_mut_ptr().add(at);
-            let hp = hit.as_mut_ptr().add(at) as *mut __m128i;
-            let d = _mm_loadu_ps(dp);
-            let closer = _mm_and_ps(inside, _mm_cmpgt_ps(q, d));
-            _mm_storeu_ps(
-                dp,
-                _mm_or_ps(_mm_and_ps(closer, q), _mm_andnot_ps(closer, d)),
-            );
-            let c = _mm_castps_si128(closer);
-            let h = _mm_loadu_si128(hp);
-            _mm_storeu_si128(
-                hp,
-                _mm_or_si128(_mm_and_si128(c, id), _mm_andnot_si128(c, h)),
-            );
-            won = _mm_or_ps(won, closer);
+            won = _mm_or_ps(won, z_test_four(depth, hit, at, inside, q, id));
         }
         _mm_movemask_ps(won) != 0
+    }
+}
+
+/// The first column and the rows of a narrow setup in band `b0 ..= b1` (`None` when it has no
+/// row there), with the bounds the unchecked four-pixel accesses rely on checked once: every row's
+/// four pixels, columns `xs .. xs + 4 ≤ w`, lie in `hit` and `depth`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn narrow_rows(
+    s: &Setup,
+    b0: i32,
+    b1: i32,
+    w: usize,
+    hit: &[u32],
+    depth: &[f32],
+) -> Option<(i32, i32, i32)> {
+    let xs = s.x0.min(w as i32 - 4);
+    let (y0, y1) = (s.y0.max(b0), s.y1.min(b1));
+    if y0 > y1 {
+        return None;
+    }
+    let last = (y1 - b0) as usize * w + xs as usize + 4;
+    assert!(xs >= 0 && xs as usize + 4 <= w && last <= hit.len() && last <= depth.len());
+    Some((xs, y0, y1))
+}
+
+/// The 32-bit lane mask of the columns `xs .. xs + 4` that lie in the setup's `x0 ..= x1`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn narrow_columns(s: &Setup, xs: i32) -> std::arch::x86_64::__m128 {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is always available on x86-64.
+    unsafe {
+        let cols = _mm_add_epi32(_mm_set1_epi32(xs), _mm_set_epi32(3, 2, 1, 0));
+        _mm_castsi128_ps(_mm_andnot_si128(
+            _mm_or_si128(
+                _mm_cmplt_epi32(cols, _mm_set1_epi32(s.x0)),
+                _mm_cmpgt_epi32(cols, _mm_set1_epi32(s.x1)),
+            ),
+            _mm_set1_epi32(-1),
+        ))
+    }
+}
+
+/// The branch-free z-test of four pixels at `at`: where `inside` and `q` is nearer than the
+/// stored depth, store `q` and the triangle's `id`; returns the lanes that won.
+///
+/// # Safety
+/// `at + 4` must not exceed `depth.len()` nor `hit.len()` (see [`narrow_rows`]).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn z_test_four(
+    depth: &mut [f32],
+    hit: &mut [u32],
+    at: usize,
+    inside: std::arch::x86_64::__m128,
+    q: std::arch::x86_64::__m128,
+    id: std::arch::x86_64::__m128i,
+) -> std::arch::x86_64::__m128 {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is always available on x86-64; four elements inside `hit` / `depth` (the
+    // caller's contract), unaligned.
+    unsafe {
+        let dp = depth.as_mut_ptr().add(at);
+        let hp = hit.as_mut_ptr().add(at) as *mut __m128i;
+        let d = _mm_loadu_ps(dp);
+        let closer = _mm_and_ps(inside, _mm_cmpgt_ps(q, d));
+        _mm_storeu_ps(
+            dp,
+            _mm_or_ps(_mm_and_ps(closer, q), _mm_andnot_ps(closer, d)),
+        );
+        let c = _mm_castps_si128(closer);
+        let h = _mm_loadu_si128(hp);
+        _mm_storeu_si128(
+            hp,
+            _mm_or_si128(_mm_and_si128(c, id), _mm_andnot_si128(c, h)),
+        );
+        closer
     }
 }
 
@@ -2231,14 +2282,9 @@ fn rasterize_narrow_avx(
     depth: &mut [f32],
 ) -> bool {
     use std::arch::x86_64::*;
-    let xs = s.x0.min(w as i32 - 4);
-    let (y0, y1) = (s.y0.max(b0), s.y1.min(b1));
-    if y0 > y1 {
+    let Some((xs, y0, y1)) = narrow_rows(s, b0, b1, w, hit, depth) else {
         return false;
-    }
-    // As in `rasterize_narrow`: every row's four pixels lie in the buffers.
-    let last = (y1 - b0) as usize * w + xs as usize + 4;
-    assert!(xs >= 0 && xs as usize + 4 <= w && last <= hit.len() && last <= depth.len());
+    };
     let x = xs as f64 + 0.5;
     let px = _mm256_set_pd(x + 3.0, x + 2.0, x + 1.0, x);
     let zero = _mm256_setzero_pd();
@@ -2247,14 +2293,7 @@ fn rasterize_narrow_avx(
         .edges
         .map(|e| _mm256_castsi256_pd(_mm256_set1_epi64x(-(e.owns_ties as i64))));
     let qxpx = _mm256_mul_pd(_mm256_set1_pd(s.qx), px);
-    let cols = _mm_add_epi32(_mm_set1_epi32(xs), _mm_set_epi32(3, 2, 1, 0));
-    let in_cols = _mm_castsi128_ps(_mm_andnot_si128(
-        _mm_or_si128(
-            _mm_cmplt_epi32(cols, _mm_set1_epi32(s.x0)),
-            _mm_cmpgt_epi32(cols, _mm_set1_epi32(s.x1)),
-        ),
-        _mm_set1_epi32(-1),
-    ));
+    let in_cols = narrow_columns(s, xs);
     let id = _mm_set1_epi32((si + 1) as i32);
     let mut won = _mm_setzero_ps();
     for y in y0..=y1 {
@@ -2278,24 +2317,8 @@ fn rasterize_narrow_avx(
             ),
         );
         let at = (y - b0) as usize * w + xs as usize;
-        // SAFETY: four elements inside `hit` / `depth` (asserted above), unaligned.
-        unsafe {
-            let dp = depth.as_mut_ptr().add(at);
-            let hp = hit.as_mut_ptr().add(at) as *mut __m128i;
-            let d = _mm_loadu_ps(dp);
-            let closer = _mm_and_ps(inside, _mm_cmpgt_ps(q, d));
-            _mm_storeu_ps(
-                dp,
-                _mm_or_ps(_mm_and_ps(closer, q), _mm_andnot_ps(closer, d)),
-            );
-            let c = _mm_castps_si128(closer);
-            let h = _mm_loadu_si128(hp);
-            _mm_storeu_si128(
-                hp,
-                _mm_or_si128(_mm_and_si128(c, id), _mm_andnot_si128(c, h)),
-            );
-            won = _mm_or_ps(won, closer);
-        }
+        // SAFETY: the four pixels at `at` lie in `hit` / `depth` (checked by `narrow_rows`).
+        won = _mm_or_ps(won, unsafe { z_test_four(depth, hit, at, inside, q, id) });
     }
     _mm_movemask_ps(won) != 0
 }
