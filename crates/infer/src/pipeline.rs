@@ -491,7 +491,6 @@ impl Estimator {
             };
             return not_found(est, reason.into(), start);
         };
-        est.bbox = Some(bbox);
 
         // 2. Zoomed crop of the full-resolution frame → UNet. The locator's largest blob is not
         // always the incus (on unseen patients a bright bone edge can win): when the coordinate-map
@@ -499,23 +498,23 @@ impl Estimator {
         let t = Instant::now();
         let s = self.coordmap.meta.input_width;
         let thr = self.options.mask_threshold;
-        let (crop, out) = if located.is_empty() {
-            self.run_crop(frame, &bbox)?
-        } else {
-            let mut first: Option<(BBox, Crop, Vec<f32>)> = None;
-            let mut chosen = None;
-            for b in &located {
-                let (crop, out) = self.run_crop(frame, b)?;
-                if network_sees_incus(&out, s, thr) {
-                    chosen = Some((*b, crop, out));
-                    break;
-                }
-                first.get_or_insert((*b, crop, out));
+        if located.is_empty() {
+            located.push(bbox);
+        }
+        // The first candidate where the network sees an incus, else the first (the largest).
+        let mut kept: Option<(BBox, Crop, Vec<f32>)> = None;
+        for b in located {
+            let (crop, out) = self.run_crop(frame, &b)?;
+            let sees = network_sees_incus(&out, s, thr);
+            if sees || kept.is_none() {
+                kept = Some((b, crop, out));
             }
-            let (b, crop, out) = chosen.or(first).expect("at least one candidate");
-            est.bbox = Some(b);
-            (crop, out)
-        };
+            if sees {
+                break;
+            }
+        }
+        let (bbox, crop, out) = kept.expect("at least one candidate");
+        est.bbox = Some(bbox);
         est.crop = Some(crop);
         est.timings.unet = ms(t);
 
