@@ -116,12 +116,13 @@ def generate_timed(prepared, cmap, cfg: SynthConfig, n: int | None, budget_s: fl
     return np.concatenate(imgs), np.concatenate(tgts)
 
 
-def train_coordmap(a, cases, cmap, names, seed: int, end: float, out: Path, name: str, onnx_path: Path, dist) -> dict:
+def train_coordmap(a, cases, cmap, seed: int, end: float, out: Path, name: str, onnx_path: Path, dist) -> dict:
     """Synthesise, train (until the monotonic time ``end`` or ``--max-steps``) and export one
     coordinate-map network with ``seed``; its summary entry."""
     from incusreg.export import contract_metadata, export_onnx, prior_metadata
 
     t0 = time.monotonic()
+    names = [c.name for c in cases]
     prepared = [prepare_case(c, cmap, seed) for c in cases]
     cfg = SynthConfig(size=a.size, crop_scale=a.crop_scale, crop_mode=a.crop_mode, p_real=a.p_real,
                       p_transfer=a.p_transfer, max_tilt_deg=a.max_tilt_deg, appearance=a.appearance, seed=seed)
@@ -170,21 +171,21 @@ def run(a) -> dict:
     # Each member of an ensemble is the run `--seed SEED+k` would make (its own synthesis and
     # weights) in its share of the coordinate-map budget.
     coord_end = t_start + budget * (1 - loc_frac)
+    single = a.members == 1
     members = []
     for k in range(a.members):
         seed = a.seed + k
         share_end = t_start + (coord_end - t_start) * (k + 1) / a.members
-        single = a.members == 1
         name = f"{a.prefix}coordmap" if single else f"{a.prefix}coordmap_{k}"
         path = out / f"{name}.onnx" if single else out / "members" / f"{name}.onnx"
         if not single:
             log(f"member {k + 1}/{a.members} (seed {seed})", dist)
-        members.append(train_coordmap(a, cases, cmap, names, seed, share_end, out, name, path, dist))
-    summary = {"training_cases": names, "coordmap": members[0] if a.members == 1 else {
+        members.append(train_coordmap(a, cases, cmap, seed, share_end, out, name, path, dist))
+    summary = {"training_cases": names, "coordmap": members[0] if single else {
         "members": members, "steps": sum(m["steps"] for m in members), "seconds": round(sum(m["seconds"] for m in members), 1),
         "config": members[0]["config"]}}
     if dist.main:
-        if a.members > 1:
+        if not single:
             from incusreg.ensemble import write_ensemble
 
             onnx_path = out / f"{a.prefix}coordmap.onnx"
