@@ -7,6 +7,7 @@
 
 mod atlas_map;
 mod crop;
+mod distance;
 mod error;
 pub mod hypotheses;
 mod invert;
@@ -21,6 +22,7 @@ pub mod recess;
 pub mod refine;
 mod runtime;
 pub mod score;
+mod silhouette;
 mod smooth;
 pub mod synthetic;
 

@@ -48,6 +48,10 @@ pub struct EstimatorOptions {
     /// With the locator: how many of its largest blobs may be tried, largest first, until the
     /// coordinate-map network sees an incus in the crop (1: the largest blob only).
     pub locate_candidates: usize,
+    /// With a mask hint: take the mask as the visible incus (the network's visibility is replaced
+    /// by it, inside the crop) instead of intersecting it with the network's. For masks that
+    /// outline exactly the visible mapped incus (a hand-drawn mask, another segmenter's output).
+    pub mask_is_silhouette: bool,
 }
 
 /// Where the pipeline's viewing prior comes from.
@@ -73,6 +77,7 @@ impl Default for EstimatorOptions {
             prior: PriorSource::Model,
             tta: false,
             locate_candidates: 3,
+            mask_is_silhouette: false,
         }
     }
 }
@@ -513,7 +518,7 @@ impl Estimator {
                 break;
             }
         }
-        let (bbox, crop, out) = kept.expect("at least one candidate");
+        let (bbox, crop, mut out) = kept.expect("at least one candidate");
         est.bbox = Some(bbox);
         est.crop = Some(crop);
         est.timings.unet = ms(t);
@@ -525,6 +530,12 @@ impl Estimator {
             Hint::Mask(m) | Hint::MaskWithBBox(m, _) => Some(m),
             _ => None,
         };
+        if let (true, Some(m)) = (self.options.mask_is_silhouette, user_mask) {
+            for (p, v) in out[..plane].iter_mut().enumerate() {
+                let (x, y) = crop.pixel_to_frame((p % s) as f64, (p / s) as f64);
+                *v = if m.contains(x, y) { 1.0 } else { 0.0 };
+            }
+        }
         let c = &mut est.correspondences;
         let (mut i_lo, mut i_hi, mut j_lo, mut j_hi) = (usize::MAX, 0, usize::MAX, 0);
         for j in 0..s {
@@ -1047,6 +1058,46 @@ mod tests {
             .estimate(&frame, &fx.patient, &fx.k, Hint::Mask(&mask))
             .unwrap();
         check_pose(&est, &gt);
+    }
+
+    /// The network misses the right half of the incus (no visibility there); a mask of all of it
+    /// only restricts the network's pixels, unless it is declared the silhouette.
+    #[test]
+    fn a_mask_declared_the_silhouette_replaces_the_networks_visibility() {
+        let Some(mut fx) = fixture() else { return };
+        let gt = truth();
+        let mut frame = coded_frame(&fx.k, &gt);
+        let mask = Mask {
+            width: 640,
+            height: 480,
+            data: frame.pixels().map(|p| p[0] > 0).collect(),
+        };
+        for (col, _, p) in frame.enumerate_pixels_mut() {
+            if col > 357 {
+                p[0] = 0;
+            }
+        }
+        let restricted = fx
+            .estimator
+            .estimate(&frame, &fx.patient, &fx.k, Hint::Mask(&mask))
+            .unwrap();
+        fx.estimator.options.mask_is_silhouette = true;
+        let silhouette = fx
+            .estimator
+            .estimate(&frame, &fx.patient, &fx.k, Hint::Mask(&mask))
+            .unwrap();
+        let (a, b) = (restricted.mask_pixels, silhouette.mask_pixels);
+        assert!(
+            (a as f64) < 0.6 * b as f64 && (a as f64) > 0.4 * b as f64,
+            "{a} vs {b}"
+        );
+        let plane = 64 * 64;
+        let crop = silhouette.crop.unwrap();
+        for (p, &v) in silhouette.network_output[..plane].iter().enumerate() {
+            let (x, y) = crop.pixel_to_frame((p % 64) as f64, (p / 64) as f64);
+            assert_eq!(v, if mask.contains(x, y) { 1.0 } else { 0.0 });
+        }
+        check_pose(&silhouette, &gt);
     }
 
     #[test]

@@ -3,7 +3,9 @@
 //! ## Refinement
 //! Levenberg–Marquardt over the 6 pose parameters on the robust (μ, ν) residuals of the score
 //! (`crate::score`), `r_p = (μ, ν)_pred(p) − (μ, ν)_render(p; pose)` at every crop pixel p both
-//! predicted visible and rendered in the mapped region, plus the prior's rotation residual.
+//! predicted visible and rendered in the mapped region, plus the contour residuals of the rendered
+//! outline against the predicted silhouette (`crate::silhouette`, from the second level on) and the
+//! prior's rotation residual.
 //! Derivatives are analytic, through the rendered triangle: with the triangle f at p held fixed,
 //! the pixel's ray `s·d` (crop camera, d_z = 1) meets f's plane `n·Y = g + n·t` (camera frame,
 //! n = R m) at `s = (g + n·t)/(n·d)`, the object point is `X = Rᵀ(s d − t)` and
@@ -47,6 +49,16 @@ pub struct RefineOptions {
     /// determine (docs/pose_refinement.md: on an exact synthetic render it moved the pose by
     /// 0.26° / 0.5 mm in depth).
     pub use_prior: bool,
+    /// Weight of the contour term (`crate::silhouette`: rendered contour pixels onto the
+    /// predicted silhouette's boundary) against the (μ, ν) term, each a mean over its pixels;
+    /// 0 leaves it out.
+    pub silhouette_weight: f64,
+    /// The contour term's Geman–McClure scale (crop pixels) per level, paired with `uv_scales`
+    /// (the last one serves any further level); 0 leaves the term out of that level. Off at the
+    /// coarsest level: a patch far off the predicted mask has a contour that only touches it on
+    /// one side, and pulling that side onto the boundary is a poor local optimum, while the wide
+    /// (μ, ν) loss brings the patch over the mask.
+    pub silhouette_scales: Vec<f64>,
 }
 
 impl Default for RefineOptions {
@@ -57,6 +69,8 @@ impl Default for RefineOptions {
             step_tolerance: 1e-6,
             coarse_step_tolerance: 1e-4,
             use_prior: false,
+            silhouette_weight: 1.0,
+            silhouette_scales: vec![0.0, 4.0, 2.0],
         }
     }
 }
@@ -76,7 +90,25 @@ struct Normal {
     g: Vector6<f64>,
 }
 
-fn linearise(sc: &Scorer<'_>, pose: &Pose, uv_scale: f64, use_prior: bool) -> Option<Normal> {
+/// A contour pixel's centre lies half a pixel inside the rendered region's outline, so at the
+/// right pose it lies half a pixel inside the predicted one: its residual is `D + ½`.
+const CONTOUR_INSET: f64 = 0.5;
+
+/// The contour term of one linearisation: the object points seen at the rendered contour pixels
+/// (held fixed on the object), its weight and its robust scale (crop pixels).
+struct ContourTerm<'c> {
+    points: &'c [Vector3<f64>],
+    weight: f64,
+    scale: f64,
+}
+
+fn linearise(
+    sc: &Scorer<'_>,
+    pose: &Pose,
+    uv_scale: f64,
+    use_prior: bool,
+    contour: Option<&ContourTerm<'_>>,
+) -> Option<Normal> {
     let s = sc.scene;
     let o = sc.obs;
     let k = &sc.camera;
@@ -136,6 +168,24 @@ fn linearise(sc: &Scorer<'_>, pose: &Pose, uv_scale: f64, use_prior: bool) -> Op
     if used < 6 {
         return None;
     }
+    if let (Some(ct), Some(sdf)) = (contour, sc.silhouette.as_ref()) {
+        let inv_c2 = 1.0 / (ct.scale * ct.scale);
+        let norm_c = ct.weight / ct.points.len().max(1) as f64;
+        for x in ct.points {
+            let y = r * x + t;
+            if y.z <= 0.0 {
+                continue;
+            }
+            let (u, v) = (k.fx * y.x / y.z + k.cx, k.fy * y.y / y.z + k.cy);
+            let (d, grad) = sdf.sample(u, v);
+            let d = d + CONTOUR_INSET;
+            let xr = d * d * inv_c2;
+            let w = norm_c * 2.0 * inv_c2 / ((1.0 + xr) * (1.0 + xr));
+            let row6 = contour_row(k, &y, &c, grad);
+            h += w * row6 * row6.transpose();
+            g += w * row6 * d;
+        }
+    }
     if let Some(p) = sc.prior.filter(|_| use_prior) {
         // ½ w |e|² with e the whitened swing–twist residual (crate::prior), J ≈ diag(j).
         let (e, j) = p.whitened_residual(&pose.rotation, s.side());
@@ -146,6 +196,19 @@ fn linearise(sc: &Scorer<'_>, pose: &Pose, uv_scale: f64, use_prior: bool) -> Op
         }
     }
     Some(Normal { h, g })
+}
+
+/// ∂r/∂(ω, δt) of a contour residual `r = D(π(Y))` at the camera-frame point Y, with ∇D = `grad`
+/// at its projection: ∂(u, v)/∂Y of the pinhole `k`, then `Y' = exp([ω]×)(Y − c) + c + δt`
+/// (c the region centroid in the camera frame), so ∂Y'/∂ω = −[Y − c]× and ∂Y'/∂δt = I.
+fn contour_row(k: &Intrinsics, y: &Vector3<f64>, c: &Vector3<f64>, grad: [f64; 2]) -> Vector6<f64> {
+    let dd_dy = Vector3::new(
+        grad[0] * k.fx / y.z,
+        grad[1] * k.fy / y.z,
+        -(grad[0] * k.fx * y.x + grad[1] * k.fy * y.y) / (y.z * y.z),
+    );
+    let jw = skew(&(y - c)) * dd_dy;
+    Vector6::new(jw.x, jw.y, jw.z, dd_dy.x, dd_dy.y, dd_dy.z)
 }
 
 pub(crate) fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
@@ -184,7 +247,21 @@ pub fn refine_pose(
         } else {
             opts.coarse_step_tolerance
         };
-        if let Err(e) = level(sc, &mut pose, scale, tol, opts, &mut iterations) {
+        let contour_scale = opts
+            .silhouette_scales
+            .get(l)
+            .or(opts.silhouette_scales.last())
+            .copied()
+            .unwrap_or(2.0);
+        if let Err(e) = level(
+            sc,
+            &mut pose,
+            scale,
+            contour_scale,
+            tol,
+            opts,
+            &mut iterations,
+        ) {
             result = Err(e);
             break;
         }
@@ -220,7 +297,14 @@ struct Residual {
 /// extended beyond its edges), plus the prior term when used: smooth in the pose, unlike the
 /// rendered score, whose pixel sets change in steps of one pixel (1/N of the IoU each, more than
 /// the (μ, ν) gain of a last sub-pixel step).
-fn model_cost(sc: &Scorer<'_>, res: &[Residual], pose: &Pose, scale: f64, use_prior: bool) -> f64 {
+fn model_cost(
+    sc: &Scorer<'_>,
+    res: &[Residual],
+    pose: &Pose,
+    scale: f64,
+    use_prior: bool,
+    contour: Option<&ContourTerm<'_>>,
+) -> f64 {
     let s = sc.scene;
     let k = &sc.camera;
     let size = sc.obs.size;
@@ -253,6 +337,22 @@ fn model_cost(sc: &Scorer<'_>, res: &[Residual], pose: &Pose, scale: f64, use_pr
         sum += x / (1.0 + x);
     }
     let mut cost = sc.options.uv_weight * sum / sc.obs.count.max(1) as f64;
+    if let (Some(ct), Some(sdf)) = (contour, sc.silhouette.as_ref()) {
+        let inv_c2 = 1.0 / (ct.scale * ct.scale);
+        let mut csum = 0.0;
+        for x in ct.points {
+            let y = pose.rotation * x + pose.translation;
+            if y.z <= 0.0 {
+                csum += 1.0;
+                continue;
+            }
+            let (d, _) = sdf.sample(k.fx * y.x / y.z + k.cx, k.fy * y.y / y.z + k.cy);
+            let d = d + CONTOUR_INSET;
+            let xr = d * d * inv_c2;
+            csum += xr / (1.0 + xr);
+        }
+        cost += ct.weight * csum / ct.points.len().max(1) as f64;
+    }
     if use_prior && let Some(p) = sc.prior {
         cost += sc.options.prior_weight * p.cost(&pose.rotation, s.side());
     }
@@ -263,6 +363,7 @@ fn level(
     sc: &mut Scorer<'_>,
     pose: &mut Pose,
     scale: f64,
+    contour_scale: f64,
     tolerance: f64,
     opts: &RefineOptions,
     iterations: &mut usize,
@@ -284,10 +385,22 @@ fn level(
                 }
             })
             .collect();
-        let Some(lin) = linearise(sc, pose, scale, opts.use_prior) else {
+        let points =
+            if opts.silhouette_weight > 0.0 && contour_scale > 0.0 && sc.silhouette.is_some() {
+                contour_points(sc, pose)
+            } else {
+                Vec::new()
+            };
+        let contour = (!points.is_empty()).then_some(ContourTerm {
+            points: &points,
+            weight: opts.silhouette_weight,
+            scale: contour_scale,
+        });
+        let contour = contour.as_ref();
+        let Some(lin) = linearise(sc, pose, scale, opts.use_prior, contour) else {
             return Ok(());
         };
-        let current = model_cost(sc, &res, pose, scale, opts.use_prior);
+        let current = model_cost(sc, &res, pose, scale, opts.use_prior, contour);
         let mut accepted = false;
         while lambda < 1e8 {
             let mut a = lin.h;
@@ -300,7 +413,7 @@ fn level(
             };
             let delta = -ch.solve(&lin.g);
             let trial = apply(pose, &centroid, &delta);
-            if model_cost(sc, &res, &trial, scale, opts.use_prior) < current {
+            if model_cost(sc, &res, &trial, scale, opts.use_prior, contour) < current {
                 *pose = trial;
                 lambda = (lambda / 10.0).max(1e-9);
                 accepted = true;
@@ -319,6 +432,39 @@ fn level(
         }
     }
     Ok(())
+}
+
+/// The object points seen at the contour pixels of the last render (`crate::silhouette`): each
+/// pixel's ray meets its triangle's plane, `X = Rᵀ(s d − t)` as in [`linearise`].
+fn contour_points(sc: &Scorer<'_>, pose: &Pose) -> Vec<Vector3<f64>> {
+    let s = sc.scene;
+    let k = &sc.camera;
+    let size = sc.obs.size;
+    let mut region = vec![false; size * size];
+    let mut face = vec![0u32; size * size];
+    for px in &sc.mapped {
+        region[px.index as usize] = true;
+        face[px.index as usize] = px.face;
+    }
+    let r = pose.rotation.matrix();
+    let t = pose.translation;
+    crate::silhouette::contour_pixels(&region, size)
+        .into_iter()
+        .filter_map(|i| {
+            let tri = s.triangles[face[i] as usize];
+            let xo = tri.map(|v| Vector3::from(s.vertices[v as usize]));
+            let m = (xo[1] - xo[0]).cross(&(xo[2] - xo[0]));
+            let n = r * m;
+            let (col, row) = ((i % size) as f64 + 0.5, (i / size) as f64 + 0.5);
+            let d = Vector3::new((col - k.cx) / k.fx, (row - k.cy) / k.fy, 1.0);
+            let nd = n.dot(&d);
+            if nd.abs() < 1e-12 * n.norm() {
+                return None;
+            }
+            let sd = (m.dot(&xo[0]) + n.dot(&t)) / nd;
+            Some(r.transpose() * (d * sd - t))
+        })
+        .collect()
 }
 
 /// Speed / thoroughness of [`select_and_refine`].
@@ -627,6 +773,45 @@ mod tests {
                     "param {k} channel {q}: fd {fd} analytic {an}"
                 );
             }
+        }
+    }
+
+    /// The contour residual's analytic row against central differences, with a linear D.
+    #[test]
+    fn analytic_contour_jacobian_matches_finite_differences() {
+        let k = Intrinsics {
+            fx: 900.0,
+            fy: 880.0,
+            cx: 31.0,
+            cy: 33.5,
+            width: 64,
+            height: 64,
+        };
+        let pose = Pose::new(
+            Rotation3::from_euler_angles(0.2, 0.4, -0.7),
+            Vector3::new(0.6, -0.2, 45.0),
+        );
+        let centroid = Vector3::new(0.9, 0.3, -0.4);
+        let x = Vector3::new(1.3, -0.8, 0.5);
+        let grad = [0.6, -0.8];
+        let r_at = |p: &Pose| {
+            let y = p.rotation * x + p.translation;
+            grad[0] * (k.fx * y.x / y.z + k.cx) + grad[1] * (k.fy * y.y / y.z + k.cy)
+        };
+        let y = pose.rotation * x + pose.translation;
+        let c = pose.rotation * centroid + pose.translation;
+        let row = contour_row(&k, &y, &c, grad);
+        for q in 0..6 {
+            let h = if q < 3 { 1e-6 } else { 1e-5 };
+            let mut dp = Vector6::zeros();
+            dp[q] = h;
+            let fd = (r_at(&apply(&pose, &centroid, &dp)) - r_at(&apply(&pose, &centroid, &(-dp))))
+                / (2.0 * h);
+            assert!(
+                (fd - row[q]).abs() < 1e-5 * (1.0 + row[q].abs()),
+                "param {q}: fd {fd} analytic {}",
+                row[q]
+            );
         }
     }
 }

@@ -24,6 +24,7 @@ use incusreg_render::{Render, RenderOptions, SceneMesh, render, render_into};
 use nalgebra::{Matrix2, Matrix2x3, Matrix3x2, Vector3};
 
 use crate::prior::{Side, ViewingPrior};
+use crate::silhouette::SignedDistance;
 use crate::{AtlasMap, Crop, InferError};
 
 /// The pinhole camera of an S × S crop: the frame camera `k` seen through the crop's window and
@@ -332,6 +333,8 @@ pub struct Scorer<'a> {
     rendered_uv: Vec<Option<[f64; 2]>>,
     /// Number of renders done (for reporting).
     pub renders: usize,
+    /// Signed distance to the predicted silhouette (the refinement's contour term).
+    pub(crate) silhouette: Option<SignedDistance>,
 }
 
 impl<'a> Scorer<'a> {
@@ -363,6 +366,7 @@ impl<'a> Scorer<'a> {
             mapped: Vec::new(),
             rendered_uv: vec![None; obs.size * obs.size],
             renders: 0,
+            silhouette: SignedDistance::new(&obs.visible, obs.size),
         })
     }
 

@@ -28,6 +28,7 @@ impl RefineArg {
         self,
         prior_weight: Option<f64>,
         refine_top: Option<usize>,
+        silhouette_weight: Option<f64>,
     ) -> Option<SelectOptions> {
         let mode = match self {
             RefineArg::Off => return None,
@@ -43,6 +44,9 @@ impl RefineArg {
         }
         if let Some(n) = refine_top {
             o.refine_top = n;
+        }
+        if let Some(w) = silhouette_weight {
+            o.refine.silhouette_weight = w;
         }
         Some(o)
     }
@@ -109,6 +113,10 @@ pub struct NetworkArgs {
     /// refinement more; thorough refines all).
     #[arg(long, value_parser = parse_count)]
     pub refine_top: Option<usize>,
+    /// Weight of the refinement's contour term (rendered outline onto the predicted silhouette)
+    /// against its (μ, ν) term (default 1; 0 refines on (μ, ν) alone).
+    #[arg(long, value_parser = parse_weight)]
+    pub silhouette_weight: Option<f64>,
     /// Test-time augmentation: average the coordinate-map network over the 8 rotations and
     /// flips of the crop (8 network runs per frame).
     #[arg(long)]
@@ -117,6 +125,10 @@ pub struct NetworkArgs {
     /// coordinate-map network sees an incus in the crop (1: the largest blob only).
     #[arg(long, value_parser = parse_count, default_value_t = 3)]
     pub locate_candidates: usize,
+    /// With --mask: the mask is the visible incus itself (it replaces the network's visibility
+    /// instead of only restricting it).
+    #[arg(long)]
+    pub mask_is_silhouette: bool,
 }
 
 fn parse_count(s: &str) -> Result<usize, String> {
@@ -140,8 +152,10 @@ pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
         "refine": o.refine.as_ref().map(|r| format!("{:?}", r.mode).to_lowercase()).unwrap_or_else(|| "off".into()),
         "tta": o.tta,
         "locate_candidates": o.locate_candidates,
+        "mask_is_silhouette": o.mask_is_silhouette,
         "prior_weight": o.refine.as_ref().map(|r| r.score.prior_weight),
         "refine_top": o.refine.as_ref().map(|r| r.refine_top),
+        "silhouette_weight": o.refine.as_ref().map(|r| r.refine.silhouette_weight),
         "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| {
             let mut j = p.to_json();
             j["source"] = json!(match o.prior {
@@ -172,15 +186,18 @@ pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), Cl
             intra_threads: args.threads,
             python_prefixes: Vec::new(),
         },
-        refine: args
-            .refine
-            .select_options(args.prior_weight, args.refine_top),
+        refine: args.refine.select_options(
+            args.prior_weight,
+            args.refine_top,
+            args.silhouette_weight,
+        ),
         prior: match args.prior {
             PriorArg::Model => PriorSource::Model,
             PriorArg::Off => PriorSource::Off,
         },
         tta: args.tta,
         locate_candidates: args.locate_candidates,
+        mask_is_silhouette: args.mask_is_silhouette,
         ..EstimatorOptions::default()
     };
     let estimator = Estimator::new(
