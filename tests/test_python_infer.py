@@ -166,3 +166,17 @@ def test_refinement_and_tta_from_python(phantom, tmp_path):
     for bad in ({"refine": "slow"}, {"prior": "shared"}, {"locate_candidates": 0}):
         with pytest.raises(ValueError, match="expected"):
             incusreg.Estimator(model=str(model), map=str(phantom.map), **bad)
+    with pytest.raises(ValueError, match="silhouette_weight"):
+        incusreg.Estimator(model=str(model), map=str(phantom.map), silhouette_weight=-1.0)
+
+
+def test_the_contour_term_and_a_mask_as_silhouette_from_python(phantom, tmp_path):
+    from test_cli_pose import TRUE_R, with_prior
+
+    model = with_prior(phantom.model, tmp_path / "prior.onnx", TRUE_R, "15")
+    mask = (phantom.image[..., 0] > 0).astype(np.uint8) * 255
+    for kw in ({"silhouette_weight": 0.0}, {"silhouette_weight": 2.0, "mask_is_silhouette": True}):
+        est = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1, refine="fast", **kw)
+        r = est.estimate(phantom.image, phantom.V, phantom.F, K, mask=mask)
+        assert_close_to_truth(r)
+        assert r["hypothesis"]["winner"]

@@ -183,6 +183,9 @@ class Estimator:
         tta: bool = False,
         refine: str = "off",
         prior: str = "model",
+        locate_candidates: int = 3,
+        silhouette_weight: float = 1.0,
+        mask_is_silhouette: bool = False,
     ) -> None: ...
     def estimate(
         self,

@@ -51,9 +51,12 @@ impl Estimator {
     /// or "thorough" render-and-compare selection among pose hypotheses (the result then has a
     /// `hypothesis` entry); `prior`: "model" (the viewing prior in the model's metadata) or "off";
     /// `locate_candidates`: without a mask or bbox, how many of the locator's blobs may be tried,
-    /// largest first, until the coordinate-map network sees an incus in the crop.
+    /// largest first, until the coordinate-map network sees an incus in the crop;
+    /// `silhouette_weight`: weight of the refinement's contour term (rendered outline onto the
+    /// predicted silhouette; 0 refines on (μ, ν) alone); `mask_is_silhouette`: with a `mask`, take
+    /// it as the visible incus instead of only restricting the network's pixels to it.
     #[new]
-    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3))]
+    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -67,13 +70,20 @@ impl Estimator {
         refine: &str,
         prior: &str,
         locate_candidates: usize,
+        silhouette_weight: f64,
+        mask_is_silhouette: bool,
     ) -> PyResult<Self> {
         if locate_candidates == 0 {
             return Err(PyValueError::new_err(
                 "locate_candidates is 0, expected at least 1",
             ));
         }
-        let refine = match refine {
+        if !(silhouette_weight.is_finite() && silhouette_weight >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "silhouette_weight {silhouette_weight} must be finite and ≥ 0"
+            )));
+        }
+        let mut refine = match refine {
             "off" => None,
             "fast" => Some(SelectOptions::default()),
             "thorough" => Some(SelectOptions {
@@ -86,6 +96,9 @@ impl Estimator {
                 )));
             }
         };
+        if let Some(r) = refine.as_mut() {
+            r.refine.silhouette_weight = silhouette_weight;
+        }
         let prior = match prior {
             "model" => PriorSource::Model,
             "off" => PriorSource::Off,
@@ -126,6 +139,7 @@ impl Estimator {
             refine,
             prior,
             locate_candidates,
+            mask_is_silhouette,
             ..EstimatorOptions::default()
         };
         let core = py
