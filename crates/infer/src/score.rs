@@ -266,6 +266,11 @@ pub(crate) fn centroid_and_radius(mask: &[bool], size: usize) -> Option<([f64; 2
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScoreOptions {
     pub mask_weight: f64,
+    /// β of the silhouette's Tversky index `Σpr / (Σpr + Σp(1−r) + β Σ(1−p)r)`: the weight of
+    /// rendered mapped pixels the network did not see. 1 is the soft IoU. Below 1 the render may
+    /// extend beyond the predicted silhouette at a smaller cost: tissue hides part of the mapped
+    /// region in the image but not in the render.
+    pub rendered_beyond_weight: f64,
     pub uv_weight: f64,
     /// σ_uv of the (μ, ν) term's robust loss.
     pub uv_scale: f64,
@@ -279,6 +284,7 @@ impl Default for ScoreOptions {
     fn default() -> Self {
         ScoreOptions {
             mask_weight: 1.0,
+            rendered_beyond_weight: 1.0,
             uv_weight: 1.0,
             uv_scale: 0.05,
             // A hypothesis one prior-σ (≈ 20°) from the mean pays 0.025: less than a 3 % worse
@@ -297,7 +303,8 @@ pub struct Score {
     pub cost: f64,
     /// The image terms only, `w_mask (1 − IoU) + w_uv · uv_cost`.
     pub data_cost: f64,
-    /// Soft IoU of predicted visibility and rendered mapped region.
+    /// Soft IoU of predicted visibility and rendered mapped region (the Tversky index when
+    /// `ScoreOptions::rendered_beyond_weight` ≠ 1).
     pub mask_iou: f64,
     /// Mean robust (μ, ν) cost over the predicted-visible pixels, in [0, 1].
     pub uv_cost: f64,
@@ -447,14 +454,15 @@ impl<'a> Scorer<'a> {
     pub(crate) fn score_current(&self, pose: &Pose) -> Score {
         let o = self.obs;
         let opt = &self.options;
-        let (mut inter, mut union) = (0.0f64, 0.0f64);
+        let (mut inter, mut missed, mut beyond) = (0.0f64, 0.0f64, 0.0f64);
         let (mut uv_sum, mut sq_sum, mut overlap) = (0.0f64, 0.0f64, 0usize);
         let inv_s2 = 1.0 / (opt.uv_scale * opt.uv_scale);
         for (i, uv) in self.rendered_uv.iter().enumerate() {
             let p = o.prob[i] as f64;
             let r = if uv.is_some() { 1.0 } else { 0.0 };
             inter += p * r;
-            union += p + r - p * r;
+            missed += p * (1.0 - r);
+            beyond += (1.0 - p) * r;
             if !o.visible[i] {
                 continue;
             }
@@ -471,6 +479,7 @@ impl<'a> Scorer<'a> {
                 None => uv_sum += 1.0,
             }
         }
+        let union = inter + missed + opt.rendered_beyond_weight * beyond;
         let mask_iou = if union > 0.0 { inter / union } else { 0.0 };
         let uv_cost = if o.count > 0 {
             uv_sum / o.count as f64

@@ -44,6 +44,61 @@ fn the_truth_scores_perfectly_and_worse_poses_score_worse() {
     }
 }
 
+/// Tissue hides the right half of the patch (the network sees only the left): at the true pose the
+/// render extends beyond the silhouette, which the IoU (β = 1) charges in full and the Tversky index
+/// with a lower β less, while a render that misses seen pixels costs the same under every β.
+#[test]
+fn a_lower_rendered_beyond_weight_forgives_a_render_beyond_the_silhouette() {
+    let fx = fixture();
+    let mut hidden = fx.output.clone();
+    let plane = 64 * 64;
+    let cols: Vec<usize> = (0..plane)
+        .filter(|&p| fx.output[p] > 0.5)
+        .map(|p| p % 64)
+        .collect();
+    let mid = (cols.iter().min().unwrap() + cols.iter().max().unwrap()) / 2;
+    for p in 0..plane {
+        if p % 64 > mid {
+            hidden[p] = 0.0;
+        }
+    }
+    let obs = Observation::from_network_output(&hidden, 64, 0.5, None).unwrap();
+    let iou_at = |beta: f64, pose: &incusreg_pnp::Pose| {
+        let mut sc = Scorer::new(
+            &fx.scene,
+            &obs,
+            &fx.camera,
+            &fx.crop,
+            None,
+            ScoreOptions {
+                rendered_beyond_weight: beta,
+                ..ScoreOptions::default()
+            },
+        )
+        .unwrap();
+        sc.score(pose).unwrap().mask_iou
+    };
+    let (one, quarter, zero) = (
+        iou_at(1.0, &fx.truth),
+        iou_at(0.25, &fx.truth),
+        iou_at(0.0, &fx.truth),
+    );
+    assert!(
+        one < 0.8 && quarter > one && zero > 0.999,
+        "{one} {quarter} {zero}"
+    );
+    // Shifted 1 mm to the right, the render leaves seen pixels uncovered: β cannot forgive that.
+    let c = fx.scene.region_centroid();
+    let off = perturb(
+        &fx.truth,
+        &c,
+        Vector3::x(),
+        0.0,
+        Vector3::new(1.0, 0.0, 0.0),
+    );
+    assert!(iou_at(0.0, &off) < 0.9, "{}", iou_at(0.0, &off));
+}
+
 #[test]
 fn refinement_returns_from_a_15_degree_2_mm_start() {
     let fx = fixture();

@@ -29,6 +29,7 @@ impl RefineArg {
         prior_weight: Option<f64>,
         refine_top: Option<usize>,
         silhouette_weight: Option<f64>,
+        rendered_beyond_weight: Option<f64>,
     ) -> Option<SelectOptions> {
         let mode = match self {
             RefineArg::Off => return None,
@@ -47,6 +48,9 @@ impl RefineArg {
         }
         if let Some(w) = silhouette_weight {
             o.refine.silhouette_weight = w;
+        }
+        if let Some(w) = rendered_beyond_weight {
+            o.score.rendered_beyond_weight = w;
         }
         Some(o)
     }
@@ -117,6 +121,10 @@ pub struct NetworkArgs {
     /// against its (μ, ν) term (default 1; 0 refines on (μ, ν) alone).
     #[arg(long, value_parser = parse_weight)]
     pub silhouette_weight: Option<f64>,
+    /// Weight, in the silhouette score, of rendered incus pixels the network did not see (1: the
+    /// IoU; below 1 the render may extend beyond the silhouette, where tissue can hide the incus).
+    #[arg(long, value_parser = parse_weight)]
+    pub rendered_beyond_weight: Option<f64>,
     /// Test-time augmentation: average the coordinate-map network over the 8 rotations and
     /// flips of the crop (8 network runs per frame).
     #[arg(long)]
@@ -156,6 +164,7 @@ pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
         "prior_weight": o.refine.as_ref().map(|r| r.score.prior_weight),
         "refine_top": o.refine.as_ref().map(|r| r.refine_top),
         "silhouette_weight": o.refine.as_ref().map(|r| r.refine.silhouette_weight),
+        "rendered_beyond_weight": o.refine.as_ref().map(|r| r.score.rendered_beyond_weight),
         "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| {
             let mut j = p.to_json();
             j["source"] = json!(match o.prior {
@@ -190,6 +199,7 @@ pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), Cl
             args.prior_weight,
             args.refine_top,
             args.silhouette_weight,
+            args.rendered_beyond_weight,
         ),
         prior: match args.prior {
             PriorArg::Model => PriorSource::Model,
