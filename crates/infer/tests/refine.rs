@@ -57,9 +57,9 @@ fn a_lower_rendered_beyond_weight_forgives_a_render_beyond_the_silhouette() {
         .map(|p| p % 64)
         .collect();
     let mid = (cols.iter().min().unwrap() + cols.iter().max().unwrap()) / 2;
-    for p in 0..plane {
+    for (p, v) in hidden[..plane].iter_mut().enumerate() {
         if p % 64 > mid {
-            hidden[p] = 0.0;
+            *v = 0.0;
         }
     }
     let obs = Observation::from_network_output(&hidden, 64, 0.5, None).unwrap();
