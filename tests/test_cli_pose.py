@@ -303,6 +303,8 @@ def _bad_inputs(phantom: Phantom, root: Path):
         ("empty mask", [*base, "--model", phantom.model, "--mask", empty_mask], "mask is empty"),
         ("bad bbox", [*base, "--model", phantom.model, "--bbox", "1,2,3"], "--bbox"),
         ("bad trajectory", [*base, "--model", phantom.model, "--trajectory", "1,2,3"], "--trajectory"),
+        ("silhouette without a mask", [*base, "--model", phantom.model, "--mask-is-silhouette"], "needs --mask"),
+        ("negative contour weight", [*base, "--model", phantom.model, "--silhouette-weight=-1"], "--silhouette-weight"),
         ("missing mesh", [phantom.frame, "--mesh", root / "nope.obj", *base[2:], "--model", phantom.model], "nope.obj"),
     ]
 

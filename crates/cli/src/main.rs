@@ -49,7 +49,10 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return argument_error(e),
+    };
     let result = match cli.command {
         Command::MeshInfo(args) => commands::mesh_info::run(args),
         Command::Convert(args) => commands::convert::run(args),
@@ -68,4 +71,31 @@ fn main() -> ExitCode {
             ExitCode::from(e.code)
         }
     }
+}
+
+/// Help and version go out as clap writes them; an argument error becomes one line (exit 2), like
+/// every other bad input.
+fn argument_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(
+        e.kind(),
+        ErrorKind::DisplayHelp
+            | ErrorKind::DisplayVersion
+            | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    ) {
+        e.exit();
+    }
+    // clap's first paragraph is the problem (a list of missing arguments included); the rest is
+    // usage and tips.
+    let text = e.render().to_string();
+    let problem: Vec<&str> = text
+        .lines()
+        .skip_while(|l| l.trim().is_empty())
+        .take_while(|l| !l.trim().is_empty())
+        .map(str::trim)
+        .collect();
+    let line = problem.join(" ");
+    let line = line.trim_start_matches("error: ");
+    eprintln!("incusreg: error: {line} (see --help)");
+    ExitCode::from(2)
 }

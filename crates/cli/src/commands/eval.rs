@@ -12,7 +12,7 @@ use serde_json::json;
 use super::common::{NetworkArgs, infer_err, load_estimator};
 use crate::CliError;
 
-#[derive(Clone, Copy, clap::ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum HintArg {
     /// The locator network finds the incus (the fully automatic pipeline).
     Locate,
@@ -54,6 +54,11 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
+    if args.network.mask_is_silhouette && args.hint != HintArg::HandMask {
+        return Err(CliError::input(
+            "--mask-is-silhouette needs --hint hand-mask (the mask it declares the silhouette)",
+        ));
+    }
     let cases = args
         .cases
         .iter()

@@ -190,6 +190,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
         .as_ref()
         .map(|p| Intrinsics::read_json(p).map_err(CliError::input))
         .transpose()?;
+    if args.network.mask_is_silhouette && args.mask.is_none() {
+        return Err(CliError::input(
+            "--mask-is-silhouette needs --mask (the mask it declares the silhouette)",
+        ));
+    }
     if !(args.smooth_alpha > 0.0 && args.smooth_alpha <= 1.0) {
         return Err(CliError::input(format!(
             "--smooth-alpha {} must lie in (0, 1]",
