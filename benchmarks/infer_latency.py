@@ -71,6 +71,7 @@ def main() -> int:
     ap.add_argument("--untrained", action="store_true", help="time untrained networks of the default architectures")
     ap.add_argument("--refine", choices=("off", "fast", "thorough"), default="off")
     ap.add_argument("--tta", action="store_true")
+    ap.add_argument("--silhouette-weight", type=float, help="the refinement's contour term (0: off)")
     a = ap.parse_args()
     case = DATA / "cases" / a.case
     if not case.is_dir():
@@ -86,9 +87,9 @@ def main() -> int:
             Image.fromarray(np.roll(frame, (i % 5, i % 7), axis=(0, 1))).save(p)
             paths.append(p)
         cmd = [a.bin, "pose", *map(str, paths), "--mesh", str(case / "ossicles.obj"), "--camera", str(DATA / "camera.json")]
-        for flag in ("model", "locator", "map", "threads"):
+        for flag in ("model", "locator", "map", "threads", "silhouette_weight"):
             if getattr(a, flag) is not None:
-                cmd += [f"--{flag}", str(getattr(a, flag))]
+                cmd += [f"--{flag.replace('_', '-')}", str(getattr(a, flag))]
         if a.mask:
             cmd += ["--mask", str(case / "hand_mask.png")]
         cmd += ["--refine", a.refine] + (["--tta"] if a.tta else [])
