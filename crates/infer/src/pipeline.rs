@@ -187,6 +187,10 @@ pub struct Refinement {
     /// Runner-up cost − winner cost (∞ without a distinct runner-up).
     pub margin: f64,
     /// The margin is small: the pose is ambiguous.
+    pub ambiguous: bool,
+    /// The direction of view is far (> 2 σ_d by default) from the viewing prior's mean.
+    pub unusual_view: bool,
+    /// Either of the two: look before trusting the pose.
     pub flagged: bool,
     pub hypotheses: usize,
     /// Angle (degrees) of the winner's rotation to the viewing prior's mean, when a prior is used.
@@ -196,6 +200,17 @@ pub struct Refinement {
 }
 
 impl Refinement {
+    /// Why the pose is flagged: "ambiguous" (small margin), "unusual view" (far from the prior).
+    pub fn flags(&self) -> Vec<&'static str> {
+        [
+            self.ambiguous.then_some("ambiguous"),
+            self.unusual_view.then_some("unusual view"),
+        ]
+        .into_iter()
+        .flatten()
+        .collect()
+    }
+
     /// The `hypothesis` entry of the pose JSON (non-finite numbers as null).
     pub fn to_json(&self) -> serde_json::Value {
         let num = |x: f64| {
@@ -211,6 +226,7 @@ impl Refinement {
             "runner_up_score": self.runner_up_score.map(num),
             "margin": num(self.margin),
             "flagged": self.flagged,
+            "flags": self.flags(),
             "hypotheses": self.hypotheses,
             "prior_deg": self.prior_deg.map(num),
             "recess": self.recess.map(num),
@@ -664,6 +680,8 @@ impl Estimator {
                     score: res.cost,
                     runner_up_score: res.runner_up_score,
                     margin: res.margin,
+                    ambiguous: res.ambiguous,
+                    unusual_view: res.unusual_view,
                     flagged: res.flagged,
                     hypotheses: res.hypotheses.len(),
                     prior_deg: res.score.prior_deg,

@@ -488,6 +488,10 @@ pub struct SelectOptions {
     pub same_deg: f64,
     /// Flag a pose whose margin over the runner-up is below this (score units).
     pub flag_margin: f64,
+    /// Flag a pose whose direction of view lies more than this many σ_d from the viewing prior's
+    /// mean axis (with a prior): on the held-out re-views, poses that far off were the gross
+    /// errors (docs/results.md, "Flags").
+    pub flag_prior_sigmas: f64,
     pub hypotheses: hypotheses::HypothesisOptions,
     /// Weight of the facial-recess cue (`crate::recess`) added to each hypothesis' cost when the
     /// inputs carry one.
@@ -503,6 +507,7 @@ impl Default for SelectOptions {
             refine_top: 1,
             same_deg: 5.0,
             flag_margin: 0.05,
+            flag_prior_sigmas: 2.0,
             hypotheses: hypotheses::HypothesisOptions::default(),
             recess_weight: 0.2,
         }
@@ -564,6 +569,10 @@ pub struct RefineResult {
     /// Runner-up cost − winner cost (∞ without a distinct runner-up).
     pub margin: f64,
     /// The margin is below `flag_margin`: the frame's pose is ambiguous.
+    pub ambiguous: bool,
+    /// The direction of view lies more than `flag_prior_sigmas` σ_d from the prior's mean axis.
+    pub unusual_view: bool,
+    /// `ambiguous` or `unusual_view`: the pose should not be trusted without a look.
     pub flagged: bool,
     pub hypotheses: Vec<HypothesisScore>,
     /// Renders done (each ≈ one 64 × 64 rasterisation of the scene).
@@ -683,6 +692,11 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
         .min_by(|&a, &b| total[a].total_cmp(&total[b]));
     let runner_up_score = runner_up.map(|i| total[i]);
     let margin = runner_up_score.map_or(f64::INFINITY, |c| c - total[winner]);
+    let ambiguous = margin < opts.flag_margin;
+    let unusual_view = match (inputs.prior, score.prior_deg) {
+        (Some(p), Some(deg)) => deg > opts.flag_prior_sigmas * p.spread_deg,
+        _ => false,
+    };
     Ok(Some(RefineResult {
         pose,
         winner,
@@ -691,7 +705,9 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
         runner_up,
         runner_up_score,
         margin,
-        flagged: margin < opts.flag_margin,
+        ambiguous,
+        unusual_view,
+        flagged: ambiguous || unusual_view,
         hypotheses: scored,
         renders: sc.renders,
         recess: recess[winner].1,

@@ -279,7 +279,49 @@ fn selection_from_generated_hypotheses_finds_the_truth_and_reports_its_margin() 
         assert_ne!(res.source, HypothesisSource::Candidate(0));
         // Every hypothesis that converged elsewhere is a runner-up; when all agree there is none.
         assert!(!res.flagged, "margin {}", res.margin);
+        // 20° from a prior of σ_d ≈ 16°: a usual view.
+        assert!(!res.unusual_view && !res.ambiguous);
     }
+}
+
+/// A prior whose mean axis lies 50° (≈ 3 σ_d) from the truth: the images still decide the pose,
+/// and the report flags it as an unusual view.
+#[test]
+fn a_pose_far_from_the_prior_is_flagged_as_an_unusual_view() {
+    use incusreg_infer::prior::{Side, ViewingPrior};
+    use nalgebra::Rotation3;
+    let fx = fixture();
+    let (img, obj, pix) = correspondences(&fx);
+    let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), 50f64.to_radians());
+    let side = Side::of_atlas_mesh(&fx.mesh.vertices, &fx.mesh.triangles).unwrap_or(Side::Right);
+    let prior = ViewingPrior::from_rotations(&[(tilt * fx.truth.rotation, side)]).unwrap();
+    assert!(50.0 > 2.0 * prior.spread_deg, "σ_d {}", prior.spread_deg);
+    let opts = SelectOptions::default();
+    let res = select_and_refine(&RefineInputs {
+        scene: &fx.scene,
+        crop: &fx.crop,
+        network_output: &fx.output,
+        allowed: None,
+        camera: &fx.camera,
+        correspondences: Some(CorrespondenceView {
+            image: &img,
+            object: &obj,
+            pixel: &pix,
+        }),
+        candidates: &[fx.truth],
+        prior: Some(&prior),
+        recess: None,
+        options: &opts,
+    })
+    .unwrap()
+    .unwrap();
+    let (rot, _) = errors(&res.pose, &fx.truth, &fx.scene.region_centroid());
+    assert!(rot < 1.0, "{rot}°");
+    assert!(
+        res.unusual_view && res.flagged,
+        "prior_deg {:?}",
+        res.score.prior_deg
+    );
 }
 
 #[test]
