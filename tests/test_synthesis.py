@@ -61,11 +61,11 @@ def test_ground_truth_lies_inside_the_hand_mask(prepared):
     assert not (vis & ~hand).any()
 
 
-def _sample(prepared, atlas, source, seed, index):
+def _sample(prepared, atlas, source, seed, index, shape_jitter=0.0):
     from incusreg.synthesis import SynthConfig, make_sample
 
     p = {"real": (1.0, 0.0), "transfer": (0.0, 1.0), "procedural": (0.0, 0.0)}[source]
-    cfg = SynthConfig(seed=seed, p_real=p[0], p_transfer=p[1])
+    cfg = SynthConfig(seed=seed, p_real=p[0], p_transfer=p[1], shape_jitter=shape_jitter)
     return make_sample([prepared], atlas, cfg, index)
 
 
@@ -78,17 +78,19 @@ def test_synthesis_is_deterministic_for_a_seed(prepared, atlas):
         assert not np.array_equal(a.image, c.image)
 
 
-@pytest.mark.parametrize("source", ["real", "transfer", "procedural"])
-def test_map_decodes_to_points_that_project_onto_their_pixel(prepared, atlas, source):
+@pytest.mark.parametrize("source,shape_jitter", [("real", 0.0), ("transfer", 0.0), ("procedural", 0.0),
+                                                 ("procedural", 0.2)])
+def test_map_decodes_to_points_that_project_onto_their_pixel(prepared, atlas, source, shape_jitter):
     """(μ, ν) → 3D (piecewise-linear inverse of the map) → projection lands on the pixel it came
-    from, for augmented samples (rotation, flip/mirror, zoom, occluders)."""
+    from, for augmented samples (rotation, flip/mirror, zoom, occluders, stretched anatomy)."""
     dec = MapDecoder(atlas.lat, atlas.lon, atlas.F, atlas.north, atlas.south)
     case = prepared.case
     errs = []
     mirrors = set()
     for index in range(6):
-        s = _sample(prepared, atlas, source, 11, index)
+        s = _sample(prepared, atlas, source, 11, index, shape_jitter)
         mirrors.add(s.mirror)
+        assert (s.stretch is not None) == (shape_jitter > 0 and source != "real")
         S = s.mask.shape[0]
         j, i = np.nonzero(s.mask)
         assert len(i) > 0
@@ -99,7 +101,11 @@ def test_map_decodes_to_points_that_project_onto_their_pixel(prepared, atlas, so
             pix = np.stack([i + 0.5, j + 0.5, np.ones_like(i, dtype=float)], 1) @ s.A.T
             scale = np.sqrt(abs(np.linalg.det(s.A[:2, :2])))  # frame px per crop px
             errs.append(np.linalg.norm(uv - pix[:, :2], axis=1) / scale)
-        else:  # a re-rendered view: through the sample's (mirrored) camera into the crop
+        else:  # a re-rendered view: through the sample's (stretched, mirrored) camera into the crop
+            if s.stretch is not None:
+                B, c0 = s.stretch
+                assert not np.allclose(B, np.eye(3), atol=0.02)
+                P = (P - c0) @ B.T + c0
             X = P @ MIRROR if s.mirror else P
             uv, _ = project(s.K, s.R, s.t, X)
             errs.append(np.linalg.norm(uv - np.stack([i + 0.5, j + 0.5], 1), axis=1))

@@ -50,6 +50,9 @@ class SynthConfig:
     p_blob: float = 0.6
     p_mirror: float = 0.5
     appearance: str = "strong"  # strong | paper (jitter, blur, noise only) | none
+    # re-rendered views: the patient's anatomy stretched along random axes by exp(U(−j, j)) (the
+    # training cases are two or three incus shapes; an unseen patient's is a different one)
+    shape_jitter: float = 0.0
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -87,6 +90,8 @@ class Sample:
     t: np.ndarray
     mirror: bool
     A: np.ndarray | None  # real crops: 3×3, crop pixel coords → original frame pixel coords
+    # re-rendered views with shape jitter: (B, c), the mesh was X → B (X − c) + c before mirroring
+    stretch: tuple[np.ndarray, np.ndarray] | None = None
 
 
 # --- ground truth ------------------------------------------------------------------------------
@@ -381,10 +386,11 @@ def _apply_blobs(img, mask, bb, pc, rng, S):
     return mask & (f[..., 0] < 0.5), img
 
 
-def _finish(img, mask, mu, nu, source, name, K, R, t, mirror, A):
+def _finish(img, mask, mu, nu, source, name, K, R, t, mirror, A, stretch=None):
     mu = np.where(mask, mu, 0).astype(np.float32)
     nu = np.where(mask, nu, 0).astype(np.float32)
-    return Sample((np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8), mask, mu, nu, source, name, K, R, t, mirror, A)
+    return Sample((np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8), mask, mu, nu, source, name, K, R, t, mirror, A,
+                  stretch)
 
 
 def random_pose(case: Case, cfg: SynthConfig, rng):
@@ -401,6 +407,15 @@ def random_pose(case: Case, cfg: SynthConfig, rng):
     return Rs, tc - Rs @ c
 
 
+def random_stretch(rng, jitter: float) -> np.ndarray:
+    """A 3×3 map ``Q diag(s) Qᵀ``: stretches by ``s_k = exp(U(−jitter, jitter))`` along random
+    orthogonal axes Q (identity when jitter is 0)."""
+    if jitter <= 0:
+        return np.eye(3)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q @ np.diag(np.exp(rng.uniform(-jitter, jitter, 3))) @ q.T
+
+
 def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, transfer: bool) -> Sample | None:
     case = pc.case
     S = cfg.size
@@ -408,13 +423,19 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
     D = geometry.MIRROR if mirror else np.eye(3)
     R0, t0 = random_pose(case, cfg, rng)
     Rv, tv = D @ R0 @ D, D @ t0
-    V = case.V @ D
+    # the anatomy stretched about the ossicles' centroid, the same for nerve and chorda (one CT);
+    # (μ, ν) stay per vertex, so the labels follow the new shape
+    A = random_stretch(rng, cfg.shape_jitter)
+    c0 = case.V.mean(axis=0)
+    stretch = (lambda X: (X - c0) @ A.T + c0) if cfg.shape_jitter > 0 else (lambda X: X)
+    V = stretch(case.V) @ D
+    normals = geometry.vertex_normals(stretch(case.V), case.F) if cfg.shape_jitter > 0 else pc.normals
     region_v = cmap.region
     uv, _ = geometry.project(case.K, Rv, tv, V[region_v])
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     side = 1.3 * max(hi - lo)
     win0 = CropWindow((lo[0] + hi[0]) / 2 - side / 2, (lo[1] + hi[1]) / 2 - side / 2, side)
-    occ = [(Vo @ D, Fo) for Vo, Fo in case.occluders]
+    occ = [(stretch(Vo) @ D, Fo) for Vo, Fo in case.occluders]
     region, _, _, _ = render_map(V, case.F, win0.camera(case.K, S), Rv, tv, cmap, S, extra=occ)
     blobs = []
     if rng.random() < cfg.p_blob:
@@ -435,8 +456,11 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
     win = crop_window_for(bb_f, cfg, rng)
     Kc = win.camera(case.K, S)
     albedo = pc.colours if transfer else procedural_albedo(case.V, rng)
-    meshes = [(V, case.F, Rv, tv, np.concatenate([np.stack([np.nan_to_num(cmap.lat, nan=-1.0), np.nan_to_num(cmap.lon, nan=-1.0)], 1), pc.normals @ D, albedo], 1))]
+    meshes = [(V, case.F, Rv, tv, np.concatenate([np.stack([np.nan_to_num(cmap.lat, nan=-1.0), np.nan_to_num(cmap.lon, nan=-1.0)], 1), normals @ D, albedo], 1))]
     for Vo, Fo, No in pc.occluders:
+        if cfg.shape_jitter > 0:
+            Vo = stretch(Vo)
+            No = geometry.vertex_normals(Vo, Fo)
         col = np.clip(random_bone_colour(rng) * rng.uniform(0.6, 1.1) + rng.normal(0, 0.05, 3), 0, 1)
         alb = np.clip(col[None] * (1 + 0.2 * band_noise(Vo - Vo.mean(0), rng)[:, None]), 0, 1)
         meshes.append((Vo @ D, Fo, Rv, tv, np.concatenate([np.full((len(Vo), 2), -1.0), No @ D, alb], 1)))
@@ -462,7 +486,7 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
         return None  # a sliver: too few pixels for dense correspondences
     img = randomise_appearance(img, rng, mask, cfg.appearance)
     return _finish(img, mask, attrs[..., 0], attrs[..., 1], "transfer" if transfer else "procedural",
-                   case.name, Kc, Rv, tv, mirror, None)
+                   case.name, Kc, Rv, tv, mirror, None, (A, c0) if cfg.shape_jitter > 0 else None)
 
 
 def make_sample(prepared: list[PreparedCase], cmap: CoordMap, cfg: SynthConfig, index: int, max_tries: int = 20) -> Sample:

@@ -46,6 +46,8 @@ def parse_args(argv=None):
     ap.add_argument("--p-transfer", type=float, default=0.3)
     ap.add_argument("--max-tilt-deg", type=float, default=40.0)
     ap.add_argument("--appearance", choices=["strong", "paper", "none"], default="strong")
+    ap.add_argument("--shape-jitter", type=float, default=0.0,
+                    help="re-rendered views stretch the anatomy along random axes by exp(U(-j, j))")
     ap.add_argument("--members", type=int, default=1,
                     help="train this many coordinate-map networks (seeds SEED, SEED+1, …; the budget shared) and ship "
                          "their mean as one model (incusreg.ensemble)")
@@ -64,6 +66,8 @@ def parse_args(argv=None):
     a = ap.parse_args(argv)
     if a.members < 1:
         ap.error(f"--members {a.members}: need at least 1")
+    if not 0 <= a.shape_jitter <= 0.5:
+        ap.error(f"--shape-jitter {a.shape_jitter}: expected a value in [0, 0.5]")
     return a
 
 
@@ -125,7 +129,8 @@ def train_coordmap(a, cases, cmap, seed: int, end: float, out: Path, name: str, 
     names = [c.name for c in cases]
     prepared = [prepare_case(c, cmap, seed) for c in cases]
     cfg = SynthConfig(size=a.size, crop_scale=a.crop_scale, crop_mode=a.crop_mode, p_real=a.p_real,
-                      p_transfer=a.p_transfer, max_tilt_deg=a.max_tilt_deg, appearance=a.appearance, seed=seed)
+                      p_transfer=a.p_transfer, max_tilt_deg=a.max_tilt_deg, appearance=a.appearance,
+                      shape_jitter=a.shape_jitter, seed=seed)
     n = a.samples if a.samples > 0 else None
     if n is not None:
         n = max(1, n // dist.world)
