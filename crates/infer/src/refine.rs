@@ -29,6 +29,7 @@ use crate::hypotheses::{self, CorrespondenceView, HypothesisSource};
 use crate::prior::{ViewingPrior, rotation_angle};
 use crate::recess::RecessCue;
 use crate::score::{MappedScene, Observation, Score, ScoreOptions, Scorer, wrap};
+use crate::silhouette::SignedDistance;
 use crate::{Crop, InferError};
 
 /// Settings of [`refine_pose`].
@@ -102,6 +103,20 @@ struct ContourTerm<'c> {
     scale: f64,
 }
 
+/// The contour residual `D + ½` of the camera-frame point `y` and ∇D at its projection through
+/// the crop camera `k`; `None` behind the camera.
+fn contour_residual(
+    sdf: &SignedDistance,
+    k: &Intrinsics,
+    y: &Vector3<f64>,
+) -> Option<(f64, [f64; 2])> {
+    if y.z <= 0.0 {
+        return None;
+    }
+    let (d, grad) = sdf.sample(k.fx * y.x / y.z + k.cx, k.fy * y.y / y.z + k.cy);
+    Some((d + CONTOUR_INSET, grad))
+}
+
 fn linearise(
     sc: &Scorer<'_>,
     pose: &Pose,
@@ -173,12 +188,9 @@ fn linearise(
         let norm_c = ct.weight / ct.points.len().max(1) as f64;
         for x in ct.points {
             let y = r * x + t;
-            if y.z <= 0.0 {
+            let Some((d, grad)) = contour_residual(sdf, k, &y) else {
                 continue;
-            }
-            let (u, v) = (k.fx * y.x / y.z + k.cx, k.fy * y.y / y.z + k.cy);
-            let (d, grad) = sdf.sample(u, v);
-            let d = d + CONTOUR_INSET;
+            };
             let xr = d * d * inv_c2;
             let w = norm_c * 2.0 * inv_c2 / ((1.0 + xr) * (1.0 + xr));
             let row6 = contour_row(k, &y, &c, grad);
@@ -342,14 +354,10 @@ fn model_cost(
         let mut csum = 0.0;
         for x in ct.points {
             let y = pose.rotation * x + pose.translation;
-            if y.z <= 0.0 {
-                csum += 1.0;
-                continue;
-            }
-            let (d, _) = sdf.sample(k.fx * y.x / y.z + k.cx, k.fy * y.y / y.z + k.cy);
-            let d = d + CONTOUR_INSET;
-            let xr = d * d * inv_c2;
-            csum += xr / (1.0 + xr);
+            csum += contour_residual(sdf, k, &y).map_or(1.0, |(d, _)| {
+                let xr = d * d * inv_c2;
+                xr / (1.0 + xr)
+            });
         }
         cost += ct.weight * csum / ct.points.len().max(1) as f64;
     }
