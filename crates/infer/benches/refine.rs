@@ -9,10 +9,7 @@ mod refine_common;
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use incusreg_infer::hypotheses::CorrespondenceView;
-use incusreg_infer::refine::{
-    Mode, RefineInputs, RefineOptions, SelectOptions, refine_pose, select_and_refine,
-};
+use incusreg_infer::refine::{Mode, RefineOptions, SelectOptions, refine_pose};
 use incusreg_infer::score::Observation;
 use nalgebra::Vector3;
 
@@ -46,7 +43,7 @@ fn bench(c: &mut Criterion) {
             black_box(refine_pose(&mut sc, black_box(&start), &RefineOptions::default()).unwrap())
         })
     });
-    let (img, obj, pix) = refine_common::correspondences(&fx);
+    let corr = refine_common::correspondences(&fx);
     let prior = refine_common::test_prior(&fx);
     for mode in [Mode::Fast, Mode::Thorough] {
         let opts = SelectOptions {
@@ -55,25 +52,13 @@ fn bench(c: &mut Criterion) {
         };
         g.bench_function(format!("select_and_refine {mode:?}"), |b| {
             b.iter(|| {
-                black_box(
-                    select_and_refine(&RefineInputs {
-                        scene: &fx.scene,
-                        crop: &fx.crop,
-                        network_output: &fx.output,
-                        allowed: None,
-                        camera: &fx.camera,
-                        correspondences: Some(CorrespondenceView {
-                            image: &img,
-                            object: &obj,
-                            pixel: &pix,
-                        }),
-                        candidates: &[start],
-                        prior: Some(&prior),
-                        recess: None,
-                        options: &opts,
-                    })
-                    .unwrap(),
-                )
+                black_box(refine_common::select_on_fixture(
+                    &fx,
+                    &corr,
+                    &[start],
+                    Some(&prior),
+                    &opts,
+                ))
             })
         });
     }

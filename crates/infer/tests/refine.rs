@@ -3,13 +3,13 @@
 
 mod refine_common;
 
-use incusreg_infer::hypotheses::{CorrespondenceView, HypothesisSource, mirror_pose};
+use incusreg_infer::hypotheses::{HypothesisSource, mirror_pose};
 use incusreg_infer::refine::{
     Mode, RefineInputs, RefineOptions, SelectOptions, refine_pose, select_and_refine,
 };
 use incusreg_infer::score::{Observation, ScoreOptions, Scorer};
 use nalgebra::Vector3;
-use refine_common::{correspondences, errors, fixture, perturb, scorer};
+use refine_common::{correspondences, errors, fixture, perturb, scorer, select_on_fixture};
 
 #[test]
 fn the_truth_scores_perfectly_and_worse_poses_score_worse() {
@@ -224,35 +224,21 @@ fn the_mirror_ambiguous_hypothesis_is_rejected_by_its_contour() {
 #[test]
 fn selection_from_generated_hypotheses_finds_the_truth_and_reports_its_margin() {
     let fx = fixture();
-    let (img, obj, pix) = correspondences(&fx);
-    assert!(img.len() > 200);
+    let corr = correspondences(&fx);
+    assert!(corr.0.len() > 200);
     let prior = refine_common::test_prior(&fx);
     let c = fx.scene.region_centroid();
     // The pipeline's PnP answer, here its mirror partner: the other hypotheses must win.
-    let bad = mirror_pose(&fx.truth, &obj.iter().map(|p| p.coords).collect::<Vec<_>>());
+    let bad = mirror_pose(
+        &fx.truth,
+        &corr.1.iter().map(|p| p.coords).collect::<Vec<_>>(),
+    );
     for mode in [Mode::Fast, Mode::Thorough] {
         let opts = SelectOptions {
             mode,
             ..Default::default()
         };
-        let res = select_and_refine(&RefineInputs {
-            scene: &fx.scene,
-            crop: &fx.crop,
-            network_output: &fx.output,
-            allowed: None,
-            camera: &fx.camera,
-            correspondences: Some(CorrespondenceView {
-                image: &img,
-                object: &obj,
-                pixel: &pix,
-            }),
-            candidates: &[bad],
-            prior: Some(&prior),
-            recess: None,
-            options: &opts,
-        })
-        .unwrap()
-        .unwrap();
+        let res = select_on_fixture(&fx, &corr, &[bad], Some(&prior), &opts).unwrap();
         let (rot, d) = errors(&res.pose, &fx.truth, &c);
         eprintln!(
             "{} {mode:?}: winner {} ({} hypotheses, {} renders), {rot:.4}°, {:.4} mm, cost {:.4}, runner-up {:?}, margin {:.3}",
@@ -288,32 +274,17 @@ fn selection_from_generated_hypotheses_finds_the_truth_and_reports_its_margin() 
 /// and the report flags it as an unusual view.
 #[test]
 fn a_pose_far_from_the_prior_is_flagged_as_an_unusual_view() {
-    use incusreg_infer::prior::{Side, ViewingPrior};
-    use nalgebra::Rotation3;
     let fx = fixture();
-    let (img, obj, pix) = correspondences(&fx);
-    let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), 50f64.to_radians());
-    let side = Side::of_atlas_mesh(&fx.mesh.vertices, &fx.mesh.triangles).unwrap_or(Side::Right);
-    let prior = ViewingPrior::from_rotations(&[(tilt * fx.truth.rotation, side)]).unwrap();
+    let prior = refine_common::tilted_prior(&fx, 50.0);
     assert!(50.0 > 2.0 * prior.spread_deg, "σ_d {}", prior.spread_deg);
-    let opts = SelectOptions::default();
-    let res = select_and_refine(&RefineInputs {
-        scene: &fx.scene,
-        crop: &fx.crop,
-        network_output: &fx.output,
-        allowed: None,
-        camera: &fx.camera,
-        correspondences: Some(CorrespondenceView {
-            image: &img,
-            object: &obj,
-            pixel: &pix,
-        }),
-        candidates: &[fx.truth],
-        prior: Some(&prior),
-        recess: None,
-        options: &opts,
-    })
-    .unwrap()
+    let corr = correspondences(&fx);
+    let res = select_on_fixture(
+        &fx,
+        &corr,
+        &[fx.truth],
+        Some(&prior),
+        &SelectOptions::default(),
+    )
     .unwrap();
     let (rot, _) = errors(&res.pose, &fx.truth, &fx.scene.region_centroid());
     assert!(rot < 1.0, "{rot}°");

@@ -11,7 +11,9 @@
 use std::path::{Path, PathBuf};
 
 use incusreg_geodesic::{Region, coordinate_map};
+use incusreg_infer::hypotheses::CorrespondenceView;
 use incusreg_infer::prior::{Side, ViewingPrior};
+use incusreg_infer::refine::{RefineInputs, RefineResult, SelectOptions, select_and_refine};
 use incusreg_infer::score::{MappedScene, Observation, ScoreOptions, Scorer, crop_camera};
 use incusreg_infer::{AtlasMap, BBox, Crop, UvInverter};
 use incusreg_mesh::{Mesh, read_mesh};
@@ -221,9 +223,43 @@ pub fn correspondences(fx: &Fixture) -> (Vec<Point2<f64>>, Vec<Point3<f64>>, Vec
 /// A prior whose mean is the truth tilted by 20° about the camera's x axis: near, not at, the
 /// answer (as a prior from other patients is), with the pooled spread of one case.
 pub fn test_prior(fx: &Fixture) -> ViewingPrior {
-    let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), 20f64.to_radians());
+    tilted_prior(fx, 20.0)
+}
+
+/// A prior whose mean is the truth tilted by `deg` about the camera's x axis, with the pooled
+/// spread of one case.
+pub fn tilted_prior(fx: &Fixture, deg: f64) -> ViewingPrior {
+    let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), deg.to_radians());
     let side = Side::of_atlas_mesh(&fx.mesh.vertices, &fx.mesh.triangles).unwrap_or(Side::Right);
     ViewingPrior::from_rotations(&[(tilt * fx.truth.rotation, side)]).unwrap()
+}
+
+/// [`select_and_refine`] on the fixture's perfect output, with its correspondences (from
+/// [`correspondences`]), the given candidates and prior.
+pub fn select_on_fixture(
+    fx: &Fixture,
+    corr: &(Vec<Point2<f64>>, Vec<Point3<f64>>, Vec<u32>),
+    candidates: &[Pose],
+    prior: Option<&ViewingPrior>,
+    options: &SelectOptions,
+) -> Option<RefineResult> {
+    select_and_refine(&RefineInputs {
+        scene: &fx.scene,
+        crop: &fx.crop,
+        network_output: &fx.output,
+        allowed: None,
+        camera: &fx.camera,
+        correspondences: Some(CorrespondenceView {
+            image: &corr.0,
+            object: &corr.1,
+            pixel: &corr.2,
+        }),
+        candidates,
+        prior,
+        recess: None,
+        options,
+    })
+    .unwrap()
 }
 
 /// `pose` rotated by `deg` about `axis` through the mapped region's centroid and shifted by `shift` mm
