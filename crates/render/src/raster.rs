@@ -1558,30 +1558,21 @@ fn setup4_avx2(view: &View<'_, '_>, ks: [u32; 4], mesh: u32) -> Setup4 {
     let max3 = |a: __m256d, b: __m256d, c: __m256d| _mm256_max_pd(_mm256_max_pd(a, b), c);
     let half = _mm256_set1_pd(0.5);
     let minus_one = _mm256_set1_pd(-1.0);
-    let x0 = _mm256_ceil_pd(_mm256_max_pd(
-        _mm256_sub_pd(min3(c[0].0, c[1].0, c[2].0), half),
-        minus_one,
-    ));
-    let x1 = _mm256_floor_pd(_mm256_min_pd(
-        _mm256_sub_pd(max3(c[0].0, c[1].0, c[2].0), half),
-        _mm256_set1_pd(w),
-    ));
-    let y0 = _mm256_ceil_pd(_mm256_max_pd(
-        _mm256_sub_pd(min3(c[0].1, c[1].1, c[2].1), half),
-        minus_one,
-    ));
-    let y1 = _mm256_floor_pd(_mm256_min_pd(
-        _mm256_sub_pd(max3(c[0].1, c[1].1, c[2].1), half),
-        _mm256_set1_pd(h),
-    ));
-    let (x0, x1) = (
-        _mm256_max_pd(x0, zero),
-        _mm256_min_pd(x1, _mm256_set1_pd(w - 1.0)),
-    );
-    let (y0, y1) = (
-        _mm256_max_pd(y0, zero),
-        _mm256_min_pd(y1, _mm256_set1_pd(h - 1.0)),
-    );
+    // Per lane, the first and last pixel index along one axis whose centre (+½) the triangle's
+    // extent along that axis (coordinates a, b, c) can cover, clamped to 0..=limit − 1.
+    let span = |a: __m256d, b: __m256d, c: __m256d, limit: f64| {
+        let lo = _mm256_ceil_pd(_mm256_max_pd(_mm256_sub_pd(min3(a, b, c), half), minus_one));
+        let hi = _mm256_floor_pd(_mm256_min_pd(
+            _mm256_sub_pd(max3(a, b, c), half),
+            _mm256_set1_pd(limit),
+        ));
+        (
+            _mm256_max_pd(lo, zero),
+            _mm256_min_pd(hi, _mm256_set1_pd(limit - 1.0)),
+        )
+    };
+    let (x0, x1) = span(c[0].0, c[1].0, c[2].0, w);
+    let (y0, y1) = span(c[0].1, c[1].1, c[2].1, h);
     let boxed = _mm256_and_pd(
         _mm256_cmp_pd::<_CMP_LE_OQ>(x0, x1),
         _mm256_cmp_pd::<_CMP_LE_OQ>(y0, y1),
