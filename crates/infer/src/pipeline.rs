@@ -546,10 +546,19 @@ impl Estimator {
             Hint::Mask(m) | Hint::MaskWithBBox(m, _) => Some(m),
             _ => None,
         };
-        if let (true, Some(m)) = (self.options.mask_is_silhouette, user_mask) {
-            for (p, v) in out[..plane].iter_mut().enumerate() {
-                let (x, y) = crop.pixel_to_frame((p % s) as f64, (p / s) as f64);
-                *v = if m.contains(x, y) { 1.0 } else { 0.0 };
+        // The crop pixels inside the user's mask, once: they restrict the correspondences and the
+        // refinement, or (as the silhouette) replace the network's visibility.
+        let allowed: Option<Vec<bool>> = user_mask.map(|m| {
+            (0..plane)
+                .map(|p| {
+                    let (x, y) = crop.pixel_to_frame((p % s) as f64, (p / s) as f64);
+                    m.contains(x, y)
+                })
+                .collect()
+        });
+        if let (true, Some(a)) = (self.options.mask_is_silhouette, &allowed) {
+            for (v, &inside) in out[..plane].iter_mut().zip(a) {
+                *v = if inside { 1.0 } else { 0.0 };
             }
         }
         let c = &mut est.correspondences;
@@ -560,10 +569,10 @@ impl Estimator {
                 if out[p] <= thr {
                     continue;
                 }
-                let (x, y) = crop.pixel_to_frame(i as f64, j as f64);
-                if user_mask.is_some_and(|m| !m.contains(x, y)) {
+                if allowed.as_ref().is_some_and(|a| !a[p]) {
                     continue;
                 }
+                let (x, y) = crop.pixel_to_frame(i as f64, j as f64);
                 est.mask_pixels += 1;
                 (i_lo, i_hi, j_lo, j_hi) = (i_lo.min(i), i_hi.max(i), j_lo.min(j), j_hi.max(j));
                 let Some(hit) = patient
@@ -643,14 +652,6 @@ impl Estimator {
             (&self.options.refine, &patient.scene, &mut est.outcome)
         {
             let t = Instant::now();
-            let allowed: Option<Vec<bool>> = user_mask.map(|m| {
-                (0..s * s)
-                    .map(|p| {
-                        let (x, y) = crop.pixel_to_frame((p % s) as f64, (p / s) as f64);
-                        m.contains(x, y)
-                    })
-                    .collect()
-            });
             let c = &est.correspondences;
             let prior = self.prior();
             let cue = match &patient.recess {
