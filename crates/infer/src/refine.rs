@@ -146,19 +146,9 @@ fn linearise(
         let x = (res[0] * res[0] + res[1] * res[1]) * inv_s2;
         // d/dr of ρ(|r|²/σ²) with ρ(x) = x/(1+x) is 2ρ'(x) r/σ², ρ' = 1/(1+x)²: the IRLS weight.
         let w = norm * 2.0 * inv_s2 / ((1.0 + x) * (1.0 + x));
-        let tri = s.triangles[px.face as usize];
-        let xo = tri.map(|v| Vector3::from(s.vertices[v as usize]));
-        let m = (xo[1] - xo[0]).cross(&(xo[2] - xo[0]));
-        let n = r * m;
-        let gp = m.dot(&xo[0]);
-        let (col, row) = ((i % o.size) as f64 + 0.5, (i / o.size) as f64 + 0.5);
-        let d = Vector3::new((col - k.cx) / k.fx, (row - k.cy) / k.fy, 1.0);
-        let nd = n.dot(&d);
-        if nd.abs() < 1e-12 * n.norm() {
+        let Some(RayHit { d, n, nd, wv }) = ray_hit(s, k, pose, px.face, i, o.size) else {
             continue;
-        }
-        let sd = (gp + n.dot(&t)) / nd;
-        let wv = d * sd - t;
+        };
         let a = wv.cross(&n) / nd;
         let dx_dt = rt * (d * n.transpose() / nd - Matrix3::identity());
         let dx_dw = rt * (d * a.transpose() + skew(&wv)) + dx_dt * c_t;
@@ -454,25 +444,48 @@ fn contour_points(sc: &Scorer<'_>, pose: &Pose) -> Vec<Vector3<f64>> {
         region[px.index as usize] = true;
         face[px.index as usize] = px.face;
     }
-    let r = pose.rotation.matrix();
-    let t = pose.translation;
+    let rt = pose.rotation.matrix().transpose();
     crate::silhouette::contour_pixels(&region, size)
         .into_iter()
-        .filter_map(|i| {
-            let tri = s.triangles[face[i] as usize];
-            let xo = tri.map(|v| Vector3::from(s.vertices[v as usize]));
-            let m = (xo[1] - xo[0]).cross(&(xo[2] - xo[0]));
-            let n = r * m;
-            let (col, row) = ((i % size) as f64 + 0.5, (i / size) as f64 + 0.5);
-            let d = Vector3::new((col - k.cx) / k.fx, (row - k.cy) / k.fy, 1.0);
-            let nd = n.dot(&d);
-            if nd.abs() < 1e-12 * n.norm() {
-                return None;
-            }
-            let sd = (m.dot(&xo[0]) + n.dot(&t)) / nd;
-            Some(r.transpose() * (d * sd - t))
-        })
+        .filter_map(|i| ray_hit(s, k, pose, face[i], i, size).map(|h| rt * h.wv))
         .collect()
+}
+
+/// Where crop pixel `i`'s ray `s·d` (d_z = 1) meets the plane of triangle `face` at `pose`
+/// (camera frame, `n = R m` its unscaled normal): `s = (m·X₀ + n·t)/(n·d)`, `W = s d − t`, so the
+/// object point is `Rᵀ W`. `None` when the ray grazes the plane.
+struct RayHit {
+    d: Vector3<f64>,
+    n: Vector3<f64>,
+    nd: f64,
+    wv: Vector3<f64>,
+}
+
+fn ray_hit(
+    s: &MappedScene,
+    k: &Intrinsics,
+    pose: &Pose,
+    face: u32,
+    i: usize,
+    size: usize,
+) -> Option<RayHit> {
+    let tri = s.triangles[face as usize];
+    let xo = tri.map(|v| Vector3::from(s.vertices[v as usize]));
+    let m = (xo[1] - xo[0]).cross(&(xo[2] - xo[0]));
+    let n = pose.rotation * m;
+    let (col, row) = ((i % size) as f64 + 0.5, (i / size) as f64 + 0.5);
+    let d = Vector3::new((col - k.cx) / k.fx, (row - k.cy) / k.fy, 1.0);
+    let nd = n.dot(&d);
+    if nd.abs() < 1e-12 * n.norm() {
+        return None;
+    }
+    let sd = (m.dot(&xo[0]) + n.dot(&pose.translation)) / nd;
+    Some(RayHit {
+        d,
+        n,
+        nd,
+        wv: d * sd - pose.translation,
+    })
 }
 
 /// Speed / thoroughness of [`select_and_refine`].
