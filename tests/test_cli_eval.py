@@ -86,3 +86,21 @@ def test_the_recess_cue_needs_the_nerve_and_chorda(run_cli, shared_data, tmp_pat
         shutil.copy(shared_data / "cases" / "5997" / f, case / f)
     p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--refine", "fast", "--recess")
     assert_one_line_error(p, 2, mention="facial_nerve.obj and chorda.obj")
+
+
+def test_a_simulated_measured_depth_is_followed_and_reported(run_cli, shared_data, tmp_path):
+    report = tmp_path / "report.json"
+    case = shared_data / "cases" / "6088"
+    p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--refine", "fast",
+                "--measured-depth", "0.02,0.05", "-o", report)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(report.read_text())
+    assert r["meta"]["measured_depth"] == {"sigma": 0.02, "bias": 0.05}
+    assert r["meta"]["pipeline"]["depth"] is None
+    (f,) = r["frames"]
+    # The measurement is 5 % too far and known to ±2 %: the pose follows it.
+    assert 3.0 < f["pose_errors"]["z_percent"] < 7.0, f["pose_errors"]
+    p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--measured-depth", "0.1")
+    assert_one_line_error(p, 2, mention="--measured-depth needs --refine")
+    p = run_cli("eval", case, *_model_args(), "--refine", "fast", "--measured-depth", "0")
+    assert_one_line_error(p, 2, mention="--measured-depth")

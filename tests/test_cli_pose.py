@@ -305,6 +305,9 @@ def _bad_inputs(phantom: Phantom, root: Path):
         ("bad trajectory", [*base, "--model", phantom.model, "--trajectory", "1,2,3"], "--trajectory"),
         ("silhouette without a mask", [*base, "--model", phantom.model, "--mask-is-silhouette"], "needs --mask"),
         ("negative contour weight", [*base, "--model", phantom.model, "--silhouette-weight=-1"], "--silhouette-weight"),
+        ("depth without refinement", [*base, "--model", phantom.model, "--depth", "450"], "--depth needs --refine"),
+        ("negative depth", [*base, "--model", phantom.model, "--refine", "fast", "--depth=-450"], "--depth"),
+        ("depth not a number", [*base, "--model", phantom.model, "--refine", "fast", "--depth", "far,0.1"], "--depth"),
         ("missing mesh", [phantom.frame, "--mesh", root / "nope.obj", *base[2:], "--model", phantom.model], "nope.obj"),
     ]
 
@@ -411,3 +414,23 @@ def test_a_bad_prior_in_the_model_is_a_one_line_error(run_cli, phantom, tmp_path
     proc = run_cli("pose", *args, "--bbox", "170,27.5,375,375")
     assert_one_line_error(proc, 2, "incusreg.prior_rotation")
     assert "bad.onnx" in proc.stderr
+
+
+def test_a_measured_depth_moves_the_pose_to_it(run_cli, phantom, tmp_path):
+    """--depth MM,SIGMA places the patch at the measured distance: two measurements 20 mm apart
+    give poses 20 mm apart in depth. The true one (400 mm) keeps the pose exact; the one 5 % off
+    disagrees with the patch's size in the image and costs under 1.5° of rotation."""
+    model = with_prior(phantom.model, tmp_path / "prior.onnx", TRUE_R, "15")
+    args = [a if a != phantom.model else model for a in phantom.args(locator=False)]
+    args += ["--bbox", "170,27.5,375,375", "--refine", "fast"]
+    near, far = (run_pose(run_cli, *args, "--depth", f"{d},0.01") for d in (400, 420))
+    assert near["pipeline"]["depth"] == {"mm": 400.0, "sigma": 0.01}
+    tz = []
+    for doc, max_deg in ((near, 0.5), (far, 1.5)):
+        (entry,) = doc["frames"]
+        assert entry["found"] and entry["hypothesis"]["winner"], entry
+        R = np.array(entry["cam_R_m2c"]).reshape(3, 3)
+        assert rotation_error_deg(R, TRUE_R) < max_deg
+        assert np.hypot(entry["cam_t_m2c"][0] - TRUE_T[0], entry["cam_t_m2c"][1] - TRUE_T[1]) < 0.1
+        tz.append(entry["cam_t_m2c"][2])
+    assert abs(tz[1] - tz[0] - 20.0) < 1.0, tz

@@ -180,3 +180,21 @@ def test_the_contour_term_and_a_mask_as_silhouette_from_python(phantom, tmp_path
         r = est.estimate(phantom.image, phantom.V, phantom.F, K, mask=mask)
         assert_close_to_truth(r)
         assert r["hypothesis"]["winner"]
+
+
+def test_a_measured_depth_from_python(phantom, tmp_path):
+    from test_cli_pose import TRUE_R, with_prior
+
+    model = with_prior(phantom.model, tmp_path / "prior.onnx", TRUE_R, "15")
+    est = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1, refine="fast")
+    tz = []
+    for d in (400.0, 420.0):
+        r = est.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375), depth_mm=d, depth_sigma=0.01)
+        assert r["found"] and r["hypothesis"]["winner"], r
+        tz.append(r["cam_t_m2c"][2])
+    assert abs(tz[1] - tz[0] - 20.0) < 1.0, tz
+    with pytest.raises(ValueError, match="depth"):
+        est.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375), depth_mm=-1.0)
+    plain = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1)
+    with pytest.raises(ValueError, match="needs refine"):
+        plain.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375), depth_mm=400.0)

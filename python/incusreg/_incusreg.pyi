@@ -195,11 +195,15 @@ class Estimator:
         K: npt.NDArray[np.float64],
         mask: npt.NDArray[np.uint8] | None = None,
         bbox: tuple[float, float, float, float] | None = None,
+        depth_mm: float | None = None,
+        depth_sigma: float = 0.1,
     ) -> dict:
         """The fields of ``incusreg pose``'s JSON entry (``found``, ``cam_R_m2c``, ``cam_t_m2c``,
         ``cam_T_obj``, ``inliers``, ``correspondences``, ``reprojection_rmse_px``, ``std_rot_deg``,
         ``std_t_mm``, ``timings_ms``, or ``reason``), plus ``image_points`` (n, 2),
-        ``object_points`` (n, 3) and ``inlier_mask`` (n,)."""
+        ``object_points`` (n, 3) and ``inlier_mask`` (n,). ``depth_mm`` (with refinement): the
+        measured distance of the ossicles from the camera (e.g. the microscope's focus distance),
+        known to ±``depth_sigma`` (a fraction); ValueError without refinement."""
         ...
     def run_coordmap(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
         """The coordinate-map network on a normalised (N, 3, S, S) batch → (N, 3, S, S)."""

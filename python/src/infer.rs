@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use incusreg_infer::PriorSource;
 use incusreg_infer::prior::{Side, ViewingPrior};
 use incusreg_infer::refine::{Mode, SelectOptions};
+use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{
     AtlasMap, BBox, Estimator as CoreEstimator, EstimatorOptions, Hint, InferError, Mask,
     ModelSource, Patient, RgbImage, SessionOptions,
@@ -154,8 +155,10 @@ impl Estimator {
     /// Estimate the incus pose in `frame` ((H, W, 3) uint8 RGB) for the patient mesh (V, F) and
     /// camera matrix K. `mask` ((H, W), nonzero = incus) or `bbox` (x, y, w, h) replace the locator.
     /// Returns the fields of `incusreg pose`'s JSON entry, plus `image_points` / `object_points`
-    /// (the 2D–3D correspondences, (n, 2) and (n, 3)) and `inlier_mask`.
-    #[pyo3(signature = (frame, V, F, K, mask=None, bbox=None))]
+    /// (the 2D–3D correspondences, (n, 2) and (n, 3)) and `inlier_mask`. `depth_mm`: with
+    /// refinement, the measured distance of the ossicles from the camera (e.g. the microscope's
+    /// focus distance), known to ±`depth_sigma` (a fraction).
+    #[pyo3(signature = (frame, V, F, K, mask=None, bbox=None, depth_mm=None, depth_sigma=0.1))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -166,7 +169,22 @@ impl Estimator {
         K: PyReadonlyArray2<'py, f64>,
         mask: Option<PyReadonlyArrayDyn<'py, u8>>,
         bbox: Option<(f64, f64, f64, f64)>,
+        depth_mm: Option<f64>,
+        depth_sigma: f64,
     ) -> PyResult<Py<PyAny>> {
+        let depth = depth_mm
+            .map(|mm| DepthPrior::new(mm, depth_sigma, 1.0))
+            .transpose()
+            .map_err(to_py)?;
+        match (self.core.refine_options_mut(), depth) {
+            (Some(r), depth) => r.score.depth = depth,
+            (None, Some(_)) => {
+                return Err(PyValueError::new_err(
+                    "depth_mm needs refine=\"fast\" or \"thorough\" (the depth is a term of the refinement's score)",
+                ));
+            }
+            (None, None) => {}
+        }
         let f = frame.as_array();
         let (h, w, c) = f.dim();
         if c != 3 {

@@ -7,7 +7,7 @@
 //! them (mean and max over their vertices) — the error a surgeon would see in the overlay.
 
 use image::{GrayImage, RgbImage};
-use incusreg_infer::score::crop_camera;
+use incusreg_infer::score::{DepthPrior, crop_camera};
 use incusreg_infer::{AtlasMap, Crop, Estimator, Hint, Mask, Patient, fnv1a64};
 use incusreg_pnp::{Pose, PoseErrors, metrics, pose_errors};
 use incusreg_render::{Attributes, RenderOptions, SceneMesh, render};
@@ -36,6 +36,18 @@ pub struct EvalOptions {
     pub max_roll_deg: f64,
     /// Give the refinement the case's facial nerve and chorda for the facial-recess cue.
     pub recess: bool,
+    /// Simulate a measured depth (a microscope's focus distance) in every frame: the true depth of
+    /// the mapped region's centroid times `1 + bias`, with this σ (`incusreg_infer::score::DepthPrior`).
+    pub measured_depth: Option<MeasuredDepth>,
+}
+
+/// How [`EvalOptions::measured_depth`] simulates the measurement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredDepth {
+    pub sigma: f64,
+    /// Relative error of the measurement (0.1: 10 % too far).
+    pub bias: f64,
+    pub weight: f64,
 }
 
 impl Default for EvalOptions {
@@ -46,6 +58,7 @@ impl Default for EvalOptions {
             hint: HintKind::Locate,
             max_roll_deg: 180.0,
             recess: false,
+            measured_depth: None,
         }
     }
 }
@@ -202,6 +215,17 @@ fn evaluate_frame(
         Some(m) => Hint::Mask(m),
         None => Hint::Locate,
     };
+    if let (Some(m), Some(scene), Some(select)) = (
+        options.measured_depth,
+        patient.scene.as_ref(),
+        estimator.refine_options_mut(),
+    ) {
+        let z = (gt.rotation * scene.region_centroid() + gt.translation).z;
+        select.score.depth = Some(
+            DepthPrior::new(z * (1.0 + m.bias), m.sigma, m.weight)
+                .map_err(|e| err(e.to_string()))?,
+        );
+    }
     let est = estimator
         .estimate(frame, patient, &case.camera, hint)
         .map_err(|e| err(e.to_string()))?;

@@ -188,6 +188,15 @@ fn linearise(
             g += w * row6 * d;
         }
     }
+    if let Some(dp) = sc.options.depth {
+        // ½ w e², e = ln(z/z₀)/σ with z the region centroid's depth: the step moves that centroid
+        // by δt exactly (rotation is about it), so ∂e/∂δt_z = 1/(zσ) and nothing else.
+        if let Some(e) = dp.residual(c.z) {
+            let j = 1.0 / (c.z * dp.sigma);
+            h[(5, 5)] += dp.weight * j * j;
+            g[5] += dp.weight * j * e;
+        }
+    }
     if let Some(p) = sc.prior.filter(|_| use_prior) {
         // ½ w |e|² with e the whitened swing–twist residual (crate::prior), J ≈ diag(j).
         let (e, j) = p.whitened_residual(&pose.rotation, s.side());
@@ -350,6 +359,9 @@ fn model_cost(
             });
         }
         cost += ct.weight * csum / ct.points.len().max(1) as f64;
+    }
+    if let Some(dp) = sc.options.depth {
+        cost += dp.cost((pose.rotation * s.region_centroid + pose.translation).z);
     }
     if use_prior && let Some(p) = sc.prior {
         cost += sc.options.prior_weight * p.cost(&pose.rotation, s.side());
@@ -632,6 +644,13 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
     if hyps.is_empty() {
         return Ok(None);
     }
+    if let Some(d) = opts.score.depth {
+        // A measured depth places every hypothesis: slid along the ray through its region
+        // centroid to the measured depth, it keeps its image position and rotation.
+        for h in &mut hyps {
+            h.pose = at_depth(&h.pose, &inputs.scene.region_centroid, d.depth_mm);
+        }
+    }
     let mut scored: Vec<HypothesisScore> = Vec::with_capacity(hyps.len());
     for h in hyps.drain(..) {
         let s = sc.score(&h.pose)?;
@@ -736,6 +755,16 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
     }))
 }
 
+/// `pose` slid along the camera ray through the object point `centroid` until that point lies at
+/// depth `z` (unchanged when it lies behind the camera).
+fn at_depth(pose: &Pose, centroid: &Vector3<f64>, z: f64) -> Pose {
+    let c = pose.rotation * centroid + pose.translation;
+    if c.z <= 0.0 {
+        return *pose;
+    }
+    Pose::new(pose.rotation, pose.translation + c * (z / c.z - 1.0))
+}
+
 fn argmin(costs: impl Iterator<Item = f64>) -> usize {
     costs
         .enumerate()
@@ -811,6 +840,24 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn at_depth_slides_the_pose_along_the_centroids_ray() {
+        let pose = Pose::new(
+            Rotation3::from_euler_angles(0.3, -0.2, 1.1),
+            Vector3::new(2.0, -1.0, 500.0),
+        );
+        let c = Vector3::new(0.5, 1.5, -0.7);
+        let moved = at_depth(&pose, &c, 650.0);
+        let (a, b) = (
+            pose.rotation * c + pose.translation,
+            moved.rotation * c + moved.translation,
+        );
+        assert!((b.z - 650.0).abs() < 1e-9);
+        // Same projection of the centroid, same rotation.
+        assert!((a.x / a.z - b.x / b.z).abs() < 1e-12 && (a.y / a.z - b.y / b.z).abs() < 1e-12);
+        assert_eq!(moved.rotation, pose.rotation);
     }
 
     /// The contour residual's analytic row against central differences, with a linear D.

@@ -262,6 +262,60 @@ pub(crate) fn centroid_and_radius(mask: &[bool], size: usize) -> Option<([f64; 2
     Some((c, (sxx / n - c[0] * c[0] - c[1] * c[1]).max(0.0).sqrt()))
 }
 
+/// A measured distance of the ossicles from the camera, e.g. the microscope's focus distance (a
+/// microscope focused on the incus reports it): the term `w · ½ (ln(z/z₀)/σ)²` on the camera-frame
+/// depth z of the mapped region's centroid.
+///
+/// On a nearly orthographic view the image fixes depth only through the patch's apparent size, and
+/// tissue that hides part of the incus makes the visible patch look smaller (docs/results.md, "A
+/// measured depth").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthPrior {
+    /// z₀ (mm).
+    pub depth_mm: f64,
+    /// σ of ln z (≈ the relative uncertainty: 0.1 for ±10 %).
+    pub sigma: f64,
+    /// w.
+    pub weight: f64,
+}
+
+impl DepthPrior {
+    /// Errors unless the depth and σ are positive and finite and the weight finite and ≥ 0.
+    pub fn new(depth_mm: f64, sigma: f64, weight: f64) -> Result<DepthPrior, InferError> {
+        if !(depth_mm.is_finite() && depth_mm > 0.0) {
+            return Err(InferError::InvalidInput(format!(
+                "the measured depth is {depth_mm} mm, expected a positive distance"
+            )));
+        }
+        if !(sigma.is_finite() && sigma > 0.0) {
+            return Err(InferError::InvalidInput(format!(
+                "the depth's uncertainty is {sigma}, expected a positive fraction"
+            )));
+        }
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(InferError::InvalidInput(format!(
+                "the depth weight is {weight}, expected ≥ 0"
+            )));
+        }
+        Ok(DepthPrior {
+            depth_mm,
+            sigma,
+            weight,
+        })
+    }
+
+    /// The whitened residual `ln(z/z₀)/σ` of a depth z (mm; `None` behind the camera).
+    pub(crate) fn residual(&self, z: f64) -> Option<f64> {
+        (z > 0.0).then(|| (z / self.depth_mm).ln() / self.sigma)
+    }
+
+    /// `w · ½ e²`; a pose behind the camera pays as much as one 10 σ off.
+    pub(crate) fn cost(&self, z: f64) -> f64 {
+        let e = self.residual(z).unwrap_or(10.0);
+        self.weight * 0.5 * e * e
+    }
+}
+
 /// Weights of the score's terms (see the module documentation and docs/pose_refinement.md).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScoreOptions {
@@ -278,6 +332,8 @@ pub struct ScoreOptions {
     pub prior_weight: f64,
     /// Predicted visibility threshold (the pipeline's).
     pub threshold: f32,
+    /// A measured depth of the ossicles, when known; part of the data cost.
+    pub depth: Option<DepthPrior>,
 }
 
 impl Default for ScoreOptions {
@@ -292,6 +348,7 @@ impl Default for ScoreOptions {
             // apart (docs/pose_refinement.md).
             prior_weight: 0.05,
             threshold: 0.5,
+            depth: None,
         }
     }
 }
@@ -301,7 +358,8 @@ impl Default for ScoreOptions {
 pub struct Score {
     /// The full score (data + prior).
     pub cost: f64,
-    /// The image terms only, `w_mask (1 − IoU) + w_uv · uv_cost`.
+    /// The image terms only, `w_mask (1 − IoU) + w_uv · uv_cost`, plus the measured depth's term
+    /// when given.
     pub data_cost: f64,
     /// Soft IoU of predicted visibility and rendered mapped region (the Tversky index when
     /// `ScoreOptions::rendered_beyond_weight` ≠ 1).
@@ -492,7 +550,10 @@ impl<'a> Scorer<'a> {
         let prior_term = self.prior.map_or(0.0, |p| {
             opt.prior_weight * p.cost(&pose.rotation, self.scene.side)
         });
-        let data_cost = opt.mask_weight * (1.0 - mask_iou) + opt.uv_weight * uv_cost;
+        let depth_term = opt.depth.map_or(0.0, |d| {
+            d.cost((pose.rotation * self.scene.region_centroid + pose.translation).z)
+        });
+        let data_cost = opt.mask_weight * (1.0 - mask_iou) + opt.uv_weight * uv_cost + depth_term;
         Score {
             cost: data_cost + prior_term,
             data_cost,

@@ -7,7 +7,7 @@ use incusreg_infer::hypotheses::{HypothesisSource, mirror_pose};
 use incusreg_infer::refine::{
     Mode, RefineInputs, RefineOptions, SelectOptions, refine_pose, select_and_refine,
 };
-use incusreg_infer::score::{Observation, ScoreOptions, Scorer};
+use incusreg_infer::score::{DepthPrior, Observation, ScoreOptions, Scorer};
 use nalgebra::Vector3;
 use refine_common::{correspondences, errors, fixture, perturb, scorer, select_on_fixture};
 
@@ -50,18 +50,7 @@ fn the_truth_scores_perfectly_and_worse_poses_score_worse() {
 #[test]
 fn a_lower_rendered_beyond_weight_forgives_a_render_beyond_the_silhouette() {
     let fx = fixture();
-    let mut hidden = fx.output.clone();
-    let plane = 64 * 64;
-    let cols: Vec<usize> = (0..plane)
-        .filter(|&p| fx.output[p] > 0.5)
-        .map(|p| p % 64)
-        .collect();
-    let mid = (cols.iter().min().unwrap() + cols.iter().max().unwrap()) / 2;
-    for (p, v) in hidden[..plane].iter_mut().enumerate() {
-        if p % 64 > mid {
-            *v = 0.0;
-        }
-    }
+    let hidden = hide_right_half(&fx.output);
     let obs = Observation::from_network_output(&hidden, 64, 0.5, None).unwrap();
     let iou_at = |beta: f64, pose: &incusreg_pnp::Pose| {
         let mut sc = Scorer::new(
@@ -97,6 +86,66 @@ fn a_lower_rendered_beyond_weight_forgives_a_render_beyond_the_silhouette() {
         Vector3::new(1.0, 0.0, 0.0),
     );
     assert!(iou_at(0.0, &off) < 0.9, "{}", iou_at(0.0, &off));
+}
+
+/// Tissue hides the right half of the patch: the silhouette terms then favour a patch pushed
+/// away from the camera (smaller in the image). A measured depth holds it at its distance.
+#[test]
+fn a_measured_depth_holds_a_partly_hidden_patch_at_its_distance() {
+    let fx = fixture();
+    let hidden = hide_right_half(&fx.output);
+    let obs = Observation::from_network_output(&hidden, 64, 0.5, None).unwrap();
+    let c = fx.scene.region_centroid();
+    let z = (fx.truth.rotation * c + fx.truth.translation).z;
+    let start = perturb(
+        &fx.truth,
+        &c,
+        Vector3::new(0.0, 1.0, 0.3),
+        5.0,
+        Vector3::new(0.2, -0.2, 0.1 * z),
+    );
+    let refine = |depth: Option<DepthPrior>| {
+        let mut sc = Scorer::new(
+            &fx.scene,
+            &obs,
+            &fx.camera,
+            &fx.crop,
+            None,
+            ScoreOptions {
+                depth,
+                ..ScoreOptions::default()
+            },
+        )
+        .unwrap();
+        let out = refine_pose(&mut sc, &start, &RefineOptions::default()).unwrap();
+        errors(&out.pose, &fx.truth, &c)
+    };
+    let (rot_free, d_free) = refine(None);
+    let (rot_measured, d_measured) = refine(Some(DepthPrior::new(z, 0.05, 1.0).unwrap()));
+    eprintln!(
+        "{}: without the depth {rot_free:.2}°, Δz {:.2} mm; with it {rot_measured:.2}°, Δz {:.3} mm (z {z:.0})",
+        fx.name, d_free.z, d_measured.z
+    );
+    assert!(d_measured.z.abs() < 0.001 * z, "Δz {} mm", d_measured.z);
+    assert!(d_measured.z.abs() < 0.25 * d_free.z.abs());
+    assert!(rot_measured < 2.0, "{rot_measured}°");
+}
+
+/// The fixture's output with the visible pixels right of the patch's middle column cleared.
+fn hide_right_half(output: &[f32]) -> Vec<f32> {
+    let mut hidden = output.to_vec();
+    let plane = 64 * 64;
+    let cols: Vec<usize> = (0..plane)
+        .filter(|&p| output[p] > 0.5)
+        .map(|p| p % 64)
+        .collect();
+    let mid = (cols.iter().min().unwrap() + cols.iter().max().unwrap()) / 2;
+    for (p, v) in hidden[..plane].iter_mut().enumerate() {
+        if p % 64 > mid {
+            *v = 0.0;
+        }
+    }
+    hidden
 }
 
 #[test]

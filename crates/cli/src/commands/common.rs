@@ -165,6 +165,7 @@ pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
         "refine_top": o.refine.as_ref().map(|r| r.refine_top),
         "silhouette_weight": o.refine.as_ref().map(|r| r.refine.silhouette_weight),
         "rendered_beyond_weight": o.refine.as_ref().map(|r| r.score.rendered_beyond_weight),
+        "depth": o.refine.as_ref().and_then(|r| r.score.depth).map(|d| json!({"mm": d.depth_mm, "sigma": d.sigma})),
         "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| {
             let mut j = p.to_json();
             j["source"] = json!(match o.prior {

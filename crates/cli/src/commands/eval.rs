@@ -4,7 +4,7 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
-use incusreg_eval::evaluate::{EvalOptions, HintKind, evaluate_case};
+use incusreg_eval::evaluate::{EvalOptions, HintKind, MeasuredDepth, evaluate_case};
 use incusreg_eval::report::{error_groups, markdown_table, report_json};
 use incusreg_eval::{Case, box_plot};
 use serde_json::json;
@@ -51,9 +51,36 @@ pub struct Args {
     /// Weight of the recess cue against the image score (with --recess).
     #[arg(long, default_value_t = 0.2, value_parser = super::common::parse_weight)]
     pub recess_weight: f64,
+    /// With --refine: simulate a measured depth of the ossicles (a microscope's focus distance) in
+    /// every frame, SIGMA[,BIAS]: the truth's depth times 1 + BIAS (default 0), known to ±SIGMA
+    /// (a fraction, e.g. 0.1).
+    #[arg(long, value_name = "SIGMA[,BIAS]", value_parser = parse_measured_depth)]
+    pub measured_depth: Option<(f64, f64)>,
+}
+
+fn parse_measured_depth(s: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("{s:?} is not SIGMA[,BIAS] (e.g. 0.1 or 0.1,0.05)");
+    let mut parts = s.split(',').map(|p| p.trim().parse::<f64>());
+    let sigma = parts.next().and_then(Result::ok).ok_or_else(bad)?;
+    let bias = match parts.next() {
+        Some(b) => b.map_err(|_| bad())?,
+        None => 0.0,
+    };
+    if parts.next().is_some()
+        || !(sigma.is_finite() && sigma > 0.0)
+        || !(bias.is_finite() && bias > -1.0)
+    {
+        return Err(bad());
+    }
+    Ok((sigma, bias))
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
+    if args.measured_depth.is_some() && args.network.refine == super::common::RefineArg::Off {
+        return Err(CliError::input(
+            "--measured-depth needs --refine (the depth is a term of the refinement's score)",
+        ));
+    }
     if args.network.mask_is_silhouette && args.hint != HintArg::HandMask {
         return Err(CliError::input(
             "--mask-is-silhouette needs --hint hand-mask (the mask it declares the silhouette)",
@@ -80,6 +107,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
         seed: args.seed,
         hint,
         recess: args.recess,
+        measured_depth: args.measured_depth.map(|(sigma, bias)| MeasuredDepth {
+            sigma,
+            bias,
+            weight: 1.0,
+        }),
         ..EvalOptions::default()
     };
     let progress = (std::io::stderr().is_terminal()).then(|| {
@@ -103,6 +135,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
     if let Some(bar) = progress {
         bar.finish_and_clear();
     }
+    // The simulated measurement changed per frame; the report states it as `measured_depth`.
+    if let Some(r) = estimator.refine_options_mut() {
+        r.score.depth = None;
+    }
     let meta = estimator.coordmap_meta();
     let report = report_json(
         &frames,
@@ -114,6 +150,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "views_per_case": args.views,
             "pipeline": super::common::pipeline_json(&estimator),
             "recess": args.recess.then_some(args.recess_weight),
+            "measured_depth": args.measured_depth.map(|(sigma, bias)| json!({"sigma": sigma, "bias": bias})),
             "seed": args.seed,
             "version": env!("CARGO_PKG_VERSION"),
         }),

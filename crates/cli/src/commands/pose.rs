@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use image::RgbImage;
+use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{BBox, Hint, Mask, Patient, PoseSmoother, pose_json};
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose};
@@ -13,7 +14,7 @@ use incusreg_render::SceneMesh;
 use incusreg_render::overlay::{MeshStyle, Polyline, default_color, draw_overlay};
 use serde_json::{Value, json};
 
-use super::common::{NetworkArgs, infer_err, load_estimator};
+use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -59,9 +60,29 @@ pub struct Args {
     /// previous frame (the locator then runs only after a miss and every 10th frame).
     #[arg(long)]
     pub no_track: bool,
+    /// With --refine: the measured distance (mm) of the ossicles from the camera, MM[,SIGMA] —
+    /// e.g. the microscope's focus distance — known to ±SIGMA (a fraction, default 0.1). On a
+    /// nearly orthographic view the image alone fixes depth poorly.
+    #[arg(long, value_name = "MM[,SIGMA]")]
+    pub depth: Option<String>,
     /// Write the JSON here instead of standard output.
     #[arg(short = 'o', long)]
     pub output: Option<PathBuf>,
+}
+
+fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
+    let bad = |why: &str| CliError::input(format!("--depth {s:?}: {why}"));
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)"))?;
+    let (mm, sigma) = match v[..] {
+        [mm] => (mm, 0.1),
+        [mm, sigma] => (mm, sigma),
+        _ => return Err(bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)")),
+    };
+    DepthPrior::new(mm, sigma, 1.0).map_err(|e| bad(&e.to_string()))
 }
 
 /// Frames tracked from the previous one before the locator runs again regardless.
@@ -195,6 +216,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "--mask-is-silhouette needs --mask (the mask it declares the silhouette)",
         ));
     }
+    let depth = args.depth.as_deref().map(parse_depth).transpose()?;
+    if depth.is_some() && args.network.refine == RefineArg::Off {
+        return Err(CliError::input(
+            "--depth needs --refine (the depth is a term of the refinement's score)",
+        ));
+    }
     if !(args.smooth_alpha > 0.0 && args.smooth_alpha <= 1.0) {
         return Err(CliError::input(format!(
             "--smooth-alpha {} must lie in (0, 1]",
@@ -218,6 +245,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
         None => None,
     };
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
+    if let Some(r) = estimator.refine_options_mut() {
+        r.score.depth = depth;
+    }
     let patient: Patient = estimator
         .prepare(&ossicles, &args.mesh.display().to_string())
         .map_err(infer_err)?;
