@@ -72,6 +72,7 @@ def main() -> int:
     ap.add_argument("--refine", choices=("off", "fast", "thorough"), default="off")
     ap.add_argument("--tta", action="store_true")
     ap.add_argument("--silhouette-weight", type=float, help="the refinement's contour term (0: off)")
+    ap.add_argument("--depth", help="MM[,SIGMA]: a measured depth for the refinement (pose --depth)")
     a = ap.parse_args()
     case = DATA / "cases" / a.case
     if not case.is_dir():
@@ -87,7 +88,7 @@ def main() -> int:
             Image.fromarray(np.roll(frame, (i % 5, i % 7), axis=(0, 1))).save(p)
             paths.append(p)
         cmd = [a.bin, "pose", *map(str, paths), "--mesh", str(case / "ossicles.obj"), "--camera", str(DATA / "camera.json")]
-        for flag in ("model", "locator", "map", "threads", "silhouette_weight"):
+        for flag in ("model", "locator", "map", "threads", "silhouette_weight", "depth"):
             if getattr(a, flag) is not None:
                 cmd += [f"--{flag.replace('_', '-')}", str(getattr(a, flag))]
         if a.mask:
