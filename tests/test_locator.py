@@ -103,6 +103,27 @@ def test_locator_samples_are_deterministic_and_aligned(p_paste):
         assert max(ncomp) >= 2
 
 
+def test_black_borders_replace_the_reflected_frame_beyond_its_edges():
+    """p_black: a zoomed-out sample shows black (a vignette, a warped view) beyond the frame instead
+    of its reflection, with the label still on the disc; p_black = 0 draws the samples it always did."""
+    pcs = [_fake_case("a"), _fake_case("b", cx=1500, cy=800, r=90)]
+    dark = {}
+    for p_black in (0.0, 1.0):
+        cfg = LocatorConfig(width=128, height=72, seed=3, p_black=p_black, min_scale=0.4, max_scale=0.4)
+        imgs, tgts = generate_locator(pcs, cfg, 6)
+        lum = imgs.astype(np.float32).mean(axis=-1)
+        dark[p_black] = [(l < 20).mean() for l in lum]
+        for l, t in zip(lum, tgts):
+            m = t[0] > 0.5
+            # the label lies on the bright disc, brighter than the rest of the frame
+            assert m.any() and l[m].mean() > l[~m & (l >= 20)].mean() + 30
+    # the frame covers a fifth of each sample's width: the rest is reflected or black
+    assert max(dark[0.0]) < 0.01 and min(dark[1.0]) > 0.5, dark
+    old = generate_locator(pcs, LocatorConfig(width=128, height=72, seed=3), 4)
+    new = generate_locator(pcs, LocatorConfig(width=128, height=72, seed=3, p_black=0.0), 4)
+    assert all(np.array_equal(a, b) for a, b in zip(old, new))
+
+
 def test_score_of_a_perfect_and_an_empty_locator():
     import cv2
 

@@ -45,6 +45,7 @@ class LocatorConfig:
     min_scale: float = 0.6
     seed: int = 0
     p_paste: float = 0.0  # chance of pasting an extra incus (copy-paste augmentation)
+    p_black: float = 0.0  # chance that the sample's area beyond the frame is black instead of reflected
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -122,9 +123,13 @@ def locator_sample(pc: PreparedCase, cfg: LocatorConfig, rng, prepared: list[Pre
     # keep the incus inside the output, anywhere
     A = _similarity(rng, cfg, xs.mean(), ys.mean(), W / W2, W, H)
     # beyond the frame the image is reflected; so is the label, or a mirrored copy of the incus
-    # would be taught as background
-    img = cv2.warpAffine(small, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    m = cv2.warpAffine(msk, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT) > 0.35
+    # would be taught as background. With p_black it is black instead, as in a microscope's
+    # vignette or a frame warped by a camera rotation (the re-views of `incusreg eval`); the draw is
+    # skipped at p_black = 0 so that older recipes reproduce.
+    black = cfg.p_black > 0 and rng.random() < cfg.p_black
+    border = cv2.BORDER_CONSTANT if black else cv2.BORDER_REFLECT
+    img = cv2.warpAffine(small, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=border, borderValue=0)
+    m = cv2.warpAffine(msk, A, (W, H), flags=cv2.INTER_LINEAR, borderMode=border, borderValue=0) > 0.35
     if cfg.p_paste > 0 and prepared and rng.random() < cfg.p_paste:
         img, m = _paste(img, m, prepared[rng.integers(len(prepared))], cfg, rng, W2, H2)
     img = randomise_appearance(img, rng, m, "strong")
@@ -198,7 +203,8 @@ def train_locator(prepared: list[PreparedCase], a, out: Path) -> dict:
     t0 = time.monotonic()
     names = [pc.case.name for pc in prepared]
     W, H = (int(x) for x in a.size.split(","))
-    cfg = LocatorConfig(width=W, height=H, seed=a.seed, min_scale=a.min_scale, max_scale=a.max_scale, p_paste=a.p_paste)
+    cfg = LocatorConfig(width=W, height=H, seed=a.seed, min_scale=a.min_scale, max_scale=a.max_scale, p_paste=a.p_paste,
+                        p_black=a.p_black)
     imgs, tgts = generate_locator(prepared, cfg, a.samples)
     t_syn = time.monotonic() - t0
     net_cfg = locator_net_config(a.arch, a.base)
@@ -236,6 +242,8 @@ def parse_args(argv=None):
     ap.add_argument("--min-scale", type=float, default=0.6, help="smallest zoom of the downscaled frame")
     ap.add_argument("--max-scale", type=float, default=1.6, help="largest zoom of the downscaled frame")
     ap.add_argument("--p-paste", type=float, default=0.0, help="share of samples with a pasted extra incus")
+    ap.add_argument("--p-black", type=float, default=0.0,
+                    help="share of samples whose area beyond the frame is black (a vignette, a warped view) instead of reflected")
     ap.add_argument("--pos-weight", type=float, default=10.0, help="BCE weight of incus pixels")
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--lr", type=float, default=2e-3)

@@ -41,6 +41,9 @@ def parse_args(argv=None):
     ap.add_argument("--size", type=int, default=64, help="coordinate-map input side S")
     ap.add_argument("--crop-scale", type=float, default=1.5)
     ap.add_argument("--crop-mode", choices=["zoom", "paper"], default="zoom")
+    ap.add_argument("--centre-jitter", type=float, default=0.08,
+                    help="crop centre offset, uniform in ± this × the crop side (a locator's box is off-centre)")
+    ap.add_argument("--scale-jitter", type=float, default=0.2, help="crop side × exp(U(−j, j))")
     ap.add_argument("--samples", type=int, default=0, help="synthetic samples (0: as many as a fifth of the budget allows)")
     ap.add_argument("--p-real", type=float, default=0.4)
     ap.add_argument("--p-transfer", type=float, default=0.3)
@@ -66,6 +69,10 @@ def parse_args(argv=None):
     a = ap.parse_args(argv)
     if a.members < 1:
         ap.error(f"--members {a.members}: need at least 1")
+    if not 0 <= a.centre_jitter <= 0.5:
+        ap.error(f"--centre-jitter {a.centre_jitter}: expected a value in [0, 0.5]")
+    if not 0 <= a.scale_jitter <= 1.0:
+        ap.error(f"--scale-jitter {a.scale_jitter}: expected a value in [0, 1]")
     if not 0 <= a.shape_jitter <= 0.5:
         ap.error(f"--shape-jitter {a.shape_jitter}: expected a value in [0, 0.5]")
     return a
@@ -130,7 +137,8 @@ def train_coordmap(a, cases, cmap, seed: int, end: float, out: Path, name: str, 
     prepared = [prepare_case(c, cmap, seed) for c in cases]
     cfg = SynthConfig(size=a.size, crop_scale=a.crop_scale, crop_mode=a.crop_mode, p_real=a.p_real,
                       p_transfer=a.p_transfer, max_tilt_deg=a.max_tilt_deg, appearance=a.appearance,
-                      shape_jitter=a.shape_jitter, seed=seed)
+                      shape_jitter=a.shape_jitter, centre_jitter=a.centre_jitter, scale_jitter=a.scale_jitter,
+                      seed=seed)
     n = a.samples if a.samples > 0 else None
     if n is not None:
         n = max(1, n // dist.world)
