@@ -399,6 +399,7 @@ def test_refinement_uses_the_prior_in_the_model_metadata(run_cli, phantom, tmp_p
     entry = doc["frames"][0]
     assert_close_to_truth(entry)
     h = entry["hypothesis"]
+    assert h["depth_sigmas"] is None  # no measured depth
     assert h["hypotheses"] > 1 and h["winner"] and 5 < h["prior_deg"] < 15
     off = run_pose(run_cli, *args, "--prior", "off")
     assert off["pipeline"]["prior"] is None and off["frames"][0]["hypothesis"]["prior_deg"] is None
@@ -432,5 +433,7 @@ def test_a_measured_depth_moves_the_pose_to_it(run_cli, phantom, tmp_path):
         R = np.array(entry["cam_R_m2c"]).reshape(3, 3)
         assert rotation_error_deg(R, TRUE_R) < max_deg
         assert np.hypot(entry["cam_t_m2c"][0] - TRUE_T[0], entry["cam_t_m2c"][1] - TRUE_T[1]) < 0.1
+        # the quality figure: the pose lies within one σ of the measurement
+        assert abs(entry["hypothesis"]["depth_sigmas"]) < 1.0, entry["hypothesis"]
         tz.append(entry["cam_t_m2c"][2])
     assert abs(tz[1] - tz[0] - 20.0) < 1.0, tz

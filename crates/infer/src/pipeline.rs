@@ -197,6 +197,8 @@ pub struct Refinement {
     pub prior_deg: Option<f64>,
     /// The winner's facial-recess cost, when the cue is used and defined (lower: darker gap).
     pub recess: Option<f64>,
+    /// With a measured depth: the winner's distance from it, `ln(z/z₀)/σ`.
+    pub depth_sigmas: Option<f64>,
 }
 
 impl Refinement {
@@ -230,6 +232,7 @@ impl Refinement {
             "hypotheses": self.hypotheses,
             "prior_deg": self.prior_deg.map(num),
             "recess": self.recess.map(num),
+            "depth_sigmas": self.depth_sigmas.map(num),
         })
     }
 }
@@ -687,6 +690,7 @@ impl Estimator {
                     hypotheses: res.hypotheses.len(),
                     prior_deg: res.score.prior_deg,
                     recess: res.recess,
+                    depth_sigmas: res.score.depth_sigmas,
                 });
                 r.pose = res.pose;
                 r.rmse_px = inlier_rmse(&res.pose, c, &r.inliers, k);

@@ -374,6 +374,9 @@ pub struct Score {
     pub rendered: usize,
     /// Angle (degrees) of the optical axis to the prior's mean axis, when a prior is used.
     pub prior_deg: Option<f64>,
+    /// With a measured depth: `ln(z/z₀)/σ` at the pose (how many σ the pose lies from the
+    /// measurement, positive when farther).
+    pub depth_sigmas: Option<f64>,
 }
 
 /// One rendered mapped pixel: crop pixel index, triangle, barycentric coordinates, (μ, ν).
@@ -550,9 +553,8 @@ impl<'a> Scorer<'a> {
         let prior_term = self.prior.map_or(0.0, |p| {
             opt.prior_weight * p.cost(&pose.rotation, self.scene.side)
         });
-        let depth_term = opt.depth.map_or(0.0, |d| {
-            d.cost((pose.rotation * self.scene.region_centroid + pose.translation).z)
-        });
+        let z = (pose.rotation * self.scene.region_centroid + pose.translation).z;
+        let depth_term = opt.depth.map_or(0.0, |d| d.cost(z));
         let data_cost = opt.mask_weight * (1.0 - mask_iou) + opt.uv_weight * uv_cost + depth_term;
         Score {
             cost: data_cost + prior_term,
@@ -567,6 +569,7 @@ impl<'a> Scorer<'a> {
             overlap,
             rendered: self.mapped.len(),
             prior_deg,
+            depth_sigmas: opt.depth.and_then(|d| d.residual(z)),
         }
     }
 }
