@@ -9,7 +9,9 @@ use incusreg_infer::refine::{
 };
 use incusreg_infer::score::{DepthPrior, Observation, ScoreOptions, Scorer};
 use nalgebra::Vector3;
-use refine_common::{correspondences, errors, fixture, perturb, scorer, select_on_fixture};
+use refine_common::{
+    correspondences, errors, fixture, perturb, scorer, scorer_with, select_on_fixture,
+};
 
 #[test]
 fn the_truth_scores_perfectly_and_worse_poses_score_worse() {
@@ -53,18 +55,15 @@ fn a_lower_rendered_beyond_weight_forgives_a_render_beyond_the_silhouette() {
     let hidden = hide_right_half(&fx.output);
     let obs = Observation::from_network_output(&hidden, 64, 0.5, None).unwrap();
     let iou_at = |beta: f64, pose: &incusreg_pnp::Pose| {
-        let mut sc = Scorer::new(
+        let mut sc = scorer_with(
+            &fx,
             &fx.scene,
             &obs,
-            &fx.camera,
-            &fx.crop,
-            None,
             ScoreOptions {
                 rendered_beyond_weight: beta,
                 ..ScoreOptions::default()
             },
-        )
-        .unwrap();
+        );
         sc.score(pose).unwrap().mask_iou
     };
     let (one, quarter, zero) = (
@@ -105,18 +104,15 @@ fn a_measured_depth_holds_a_partly_hidden_patch_at_its_distance() {
         Vector3::new(0.2, -0.2, 0.1 * z),
     );
     let refine = |depth: Option<DepthPrior>| {
-        let mut sc = Scorer::new(
+        let mut sc = scorer_with(
+            &fx,
             &fx.scene,
             &obs,
-            &fx.camera,
-            &fx.crop,
-            None,
             ScoreOptions {
                 depth,
                 ..ScoreOptions::default()
             },
-        )
-        .unwrap();
+        );
         let out = refine_pose(&mut sc, &start, &RefineOptions::default()).unwrap();
         errors(&out.pose, &fx.truth, &c)
     };

@@ -146,6 +146,11 @@ fn parse_count(s: &str) -> Result<usize, String> {
     }
 }
 
+/// The comma-separated numbers of an option's value (`None` when one is not a number).
+pub fn parse_numbers(s: &str) -> Option<Vec<f64>> {
+    s.split(',').map(|p| p.trim().parse::<f64>().ok()).collect()
+}
+
 pub fn parse_weight(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(w) if w.is_finite() && w >= 0.0 => Ok(w),

@@ -60,16 +60,13 @@ pub struct Args {
 
 fn parse_measured_depth(s: &str) -> Result<(f64, f64), String> {
     let bad = || format!("{s:?} is not SIGMA[,BIAS] (e.g. 0.1 or 0.1,0.05)");
-    let mut parts = s.split(',').map(|p| p.trim().parse::<f64>());
-    let sigma = parts.next().and_then(Result::ok).ok_or_else(bad)?;
-    let bias = match parts.next() {
-        Some(b) => b.map_err(|_| bad())?,
-        None => 0.0,
+    let v = super::common::parse_numbers(s).ok_or_else(bad)?;
+    let (sigma, bias) = match v[..] {
+        [sigma] => (sigma, 0.0),
+        [sigma, bias] => (sigma, bias),
+        _ => return Err(bad()),
     };
-    if parts.next().is_some()
-        || !(sigma.is_finite() && sigma > 0.0)
-        || !(bias.is_finite() && bias > -1.0)
-    {
+    if !(sigma.is_finite() && sigma > 0.0 && bias.is_finite() && bias > -1.0) {
         return Err(bad());
     }
     Ok((sigma, bias))

@@ -14,7 +14,7 @@ use incusreg_render::SceneMesh;
 use incusreg_render::overlay::{MeshStyle, Polyline, default_color, draw_overlay};
 use serde_json::{Value, json};
 
-use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator};
+use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator, parse_numbers};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -72,11 +72,8 @@ pub struct Args {
 
 fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
     let bad = |why: &str| CliError::input(format!("--depth {s:?}: {why}"));
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)"))?;
+    let v =
+        parse_numbers(s).ok_or_else(|| bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)"))?;
     let (mm, sigma) = match v[..] {
         [mm] => (mm, 0.1),
         [mm, sigma] => (mm, sigma),
@@ -107,15 +104,11 @@ fn read_frame(path: &Path) -> Result<RgbImage, String> {
 }
 
 fn parse_trajectory(s: &str) -> Result<[[f64; 3]; 2], CliError> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| {
-            CliError::input(format!(
-                "--trajectory {s:?}: expected six numbers x,y,z,x,y,z"
-            ))
-        })?;
+    let v = parse_numbers(s).ok_or_else(|| {
+        CliError::input(format!(
+            "--trajectory {s:?}: expected six numbers x,y,z,x,y,z"
+        ))
+    })?;
     if v.len() != 6 || !v.iter().all(|x| x.is_finite()) {
         return Err(CliError::input(format!(
             "--trajectory {s:?}: expected six finite numbers x,y,z,x,y,z"

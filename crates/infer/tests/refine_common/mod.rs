@@ -186,15 +186,17 @@ fn nearest_vertex(mesh: &Mesh, p: [f64; 3]) -> u32 {
 
 /// The scorer of the fixture's camera and crop for `scene` and `obs`, no prior, default weights.
 pub fn scorer<'a>(fx: &Fixture, scene: &'a MappedScene, obs: &'a Observation) -> Scorer<'a> {
-    Scorer::new(
-        scene,
-        obs,
-        &fx.camera,
-        &fx.crop,
-        None,
-        ScoreOptions::default(),
-    )
-    .unwrap()
+    scorer_with(fx, scene, obs, ScoreOptions::default())
+}
+
+/// The scorer of the fixture's camera and crop for `scene` and `obs`, no prior, with `options`.
+pub fn scorer_with<'a>(
+    fx: &Fixture,
+    scene: &'a MappedScene,
+    obs: &'a Observation,
+    options: ScoreOptions,
+) -> Scorer<'a> {
+    Scorer::new(scene, obs, &fx.camera, &fx.crop, None, options).unwrap()
 }
 
 /// Correspondences of the fixture's perfect network output through the pipeline's own inverter,
