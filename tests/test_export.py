@@ -18,6 +18,7 @@ from incusreg.nets import NetConfig, build_net  # noqa: E402
     "kind,cfg,wh",
     [
         ("coordmap", NetConfig(kind="coordmap", arch="unet", base=8, levels=2, out_channels=3, input_norm=True), (64, 64)),
+        ("coordmap", NetConfig(kind="coordmap", arch="unet", base=8, levels=2, out_channels=4), (64, 64)),
         ("locator", NetConfig(kind="locator", arch="unet", base=4, levels=3, out_channels=1), (96, 56)),
     ],
 )
@@ -26,7 +27,8 @@ def test_export_parity_and_metadata(tmp_path, kind, cfg, wh):
     net = build_net(cfg).eval()
     md = contract_metadata(kind, wh, (0.5, 0.4, 0.3), (0.25, 0.2, 0.2), ["5997", "6088"],
                            crop_scale=1.5 if kind == "coordmap" else None,
-                           coordmap_id="0123456789abcdef" if kind == "coordmap" else None)
+                           coordmap_id="0123456789abcdef" if kind == "coordmap" else None,
+                           amodal=cfg.out_channels == 4)
     path = tmp_path / f"{kind}.onnx"
     diff = export_onnx(net, path, wh, md)
     assert diff <= 1e-4
@@ -37,7 +39,8 @@ def test_export_parity_and_metadata(tmp_path, kind, cfg, wh):
     assert got["incusreg.normalize_mean"] == "0.5,0.4,0.3"
     assert got["incusreg.training_cases"] == "5997,6088"
     assert got["incusreg.version"] == incusreg.__version__
-    assert got["incusreg.output_layout"] == ("mask,mu,nu" if kind == "coordmap" else "mask")
+    layout = {1: "mask", 3: "mask,mu,nu", 4: "mask,mu,nu,amodal"}[cfg.out_channels]
+    assert got["incusreg.output_layout"] == layout
     if kind == "coordmap":
         assert got["incusreg.crop_scale"] == "1.5" and got["incusreg.coordmap_id"] == "0123456789abcdef"
     # batch axis is dynamic, opset >= 17

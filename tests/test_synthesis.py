@@ -159,3 +159,21 @@ def test_train_cli_rejects_a_bad_case_folder(shared_data, tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert "case 9999" in proc.stderr and "frame.png: missing" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_the_amodal_target_is_the_whole_mapped_region(prepared, atlas):
+    """With ``amodal``, the fourth target plane is the mapped region as rendered: it holds every
+    visible pixel, and also the pixels tissue (the hand mask's edge, blobs) hides."""
+    from incusreg.synthesis import SynthConfig, generate
+
+    hidden = 0
+    for p_real, p_transfer in ((1.0, 0.0), (0.0, 0.0)):
+        cfg = SynthConfig(seed=2, p_real=p_real, p_transfer=p_transfer, amodal=True)
+        _, t = generate([prepared], atlas, cfg, 6)
+        assert t.shape[1] == 4
+        mask, region = t[:, 0] > 0.5, t[:, 3] > 0.5
+        assert not (mask & ~region).any()
+        hidden += int((region & ~mask).sum())
+        _, t3 = generate([prepared], atlas, SynthConfig(seed=2, p_real=p_real, p_transfer=p_transfer), 6)
+        assert t3.shape[1] == 3 and np.array_equal(t3, t[:, :3])
+    assert hidden > 0

@@ -41,6 +41,23 @@ def test_coordmap_loss_ignores_mu_nu_outside_the_mask():
     assert float(coordmap_loss(p3, t)["mse"]) > float(base["mse"])
 
 
+def test_the_amodal_plane_adds_its_own_bce_and_leaves_the_other_terms():
+    t = torch.zeros(1, 4, 16, 16)
+    t[:, 0, 4:12, 4:12] = 1
+    t[:, 1:3, 4:12, 4:12] = 0.3
+    t[:, 3, 2:14, 4:12] = 1  # the amodal region: the visible one and what tissue hides
+    p = t.clone().clamp(0.01, 0.99)
+    good = coordmap_loss(p, t)
+    three = coordmap_loss(p[:, :3], t[:, :3])
+    assert "amodal" in good and "amodal" not in three
+    for k in ("bce", "mse", "ssim"):
+        assert float(good[k]) == pytest.approx(float(three[k]))
+    assert float(good["loss"]) == pytest.approx(float(three["loss"]) + float(good["amodal"]))
+    bad = p.clone()
+    bad[:, 3] = p[:, 0]  # the visible silhouette in place of the amodal one
+    assert float(coordmap_loss(bad, t)["amodal"]) > 10 * float(good["amodal"])
+
+
 def test_crop_camera_matches_the_crop_sampling_points():
     """A 3D point projected with the crop camera lands where the contract's crop samples it."""
     win = CropWindow.from_bbox((900.3, 500.7, 40.0, 25.0), 1.5)

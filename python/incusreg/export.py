@@ -20,7 +20,8 @@ def _fmt(v) -> str:
     return ",".join(f"{float(x):.6g}" for x in v)
 
 
-def contract_metadata(kind: str, input_wh, mean, std, training_cases, crop_scale=None, coordmap_id=None, extra=None) -> dict[str, str]:
+def contract_metadata(kind: str, input_wh, mean, std, training_cases, crop_scale=None, coordmap_id=None, extra=None,
+                      amodal: bool = False) -> dict[str, str]:
     import incusreg
 
     md = {
@@ -30,7 +31,7 @@ def contract_metadata(kind: str, input_wh, mean, std, training_cases, crop_scale
         "incusreg.normalize_std": _fmt(std),
         "incusreg.training_cases": ",".join(training_cases),
         "incusreg.version": incusreg.__version__,
-        "incusreg.output_layout": "mask,mu,nu" if kind == "coordmap" else "mask",
+        "incusreg.output_layout": ("mask,mu,nu,amodal" if amodal else "mask,mu,nu") if kind == "coordmap" else "mask",
     }
     if kind == "coordmap":
         if crop_scale is None or coordmap_id is None:

@@ -34,19 +34,26 @@ def ssim_map(a: torch.Tensor, b: torch.Tensor, window: int = 7, sigma: float = 1
 
 
 def coordmap_loss(pred: torch.Tensor, target: torch.Tensor, weights=(1.0, 1.0, 1.0)) -> dict[str, torch.Tensor]:
-    """pred, target: [N, 3, H, W], channel 0 the visibility, 1–2 (μ, ν), all in [0, 1]. The target's
-    channels 1–2 are only meaningful where channel 0 is 1. Returns the total and its three terms."""
+    """pred, target: [N, C, H, W], channel 0 the visibility, 1–2 (μ, ν), all in [0, 1]; with C = 4,
+    channel 3 the amodal silhouette (the mapped region, hidden by tissue or not), a second BCE with the
+    visibility's weight. The target's channels 1–2 are only meaningful where channel 0 is 1. Returns
+    the total and its terms."""
     pred = pred.float()
     target = target.float()
     m = target[:, :1]
     bce = F.binary_cross_entropy(pred[:, :1].clamp(1e-6, 1 - 1e-6), m)
     denom = m.sum().clamp_min(1.0) * 2
-    mse = (((pred[:, 1:] - target[:, 1:]) ** 2) * m).sum() / denom
+    mse = (((pred[:, 1:3] - target[:, 1:3]) ** 2) * m).sum() / denom
     # SSIM of the masked maps (outside the visible region both are 0), averaged over visible pixels
-    s = ssim_map(pred[:, 1:] * m, target[:, 1:] * m)
+    s = ssim_map(pred[:, 1:3] * m, target[:, 1:3] * m)
     ssim = 1.0 - (s * m).sum() / denom
     total = weights[0] * bce + weights[1] * mse + weights[2] * ssim
-    return {"loss": total, "bce": bce.detach(), "mse": mse.detach(), "ssim": ssim.detach()}
+    out = {"bce": bce.detach(), "mse": mse.detach(), "ssim": ssim.detach()}
+    if pred.shape[1] == 4:
+        amodal = F.binary_cross_entropy(pred[:, 3:4].clamp(1e-6, 1 - 1e-6), target[:, 3:4])
+        total = total + weights[0] * amodal
+        out["amodal"] = amodal.detach()
+    return {"loss": total, **out}
 
 
 def mask_loss(pred: torch.Tensor, target: torch.Tensor, pos_weight: float = 10.0) -> dict[str, torch.Tensor]:

@@ -53,6 +53,9 @@ class SynthConfig:
     # re-rendered views: the patient's anatomy stretched along random axes by exp(U(−j, j)) (the
     # training cases are two or three incus shapes; an unseen patient's is a different one)
     shape_jitter: float = 0.0
+    # a fourth target channel: the mapped region rendered at the true pose, tissue or not (the amodal
+    # silhouette; docs/pose_refinement.md, "The amodal silhouette")
+    amodal: bool = False
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -92,6 +95,9 @@ class Sample:
     A: np.ndarray | None  # real crops: 3×3, crop pixel coords → original frame pixel coords
     # re-rendered views with shape jitter: (B, c), the mesh was X → B (X − c) + c before mirroring
     stretch: tuple[np.ndarray, np.ndarray] | None = None
+    # S×S bool: the mapped region as rendered (with the nerve and chorda as occluders), including
+    # what tissue hides in the image
+    region: np.ndarray | None = None
 
 
 # --- ground truth ------------------------------------------------------------------------------
@@ -372,7 +378,7 @@ def sample_real(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng) -> Samp
     if mask.sum() < cfg.min_visible_frac * S * S * 0.5:
         return None
     img = randomise_appearance(img, rng, mask, cfg.appearance)
-    return _finish(img, mask, mu, nu, "real", case.name, Kc, Rv, tv, mirror, A)
+    return _finish(img, mask, mu, nu, "real", case.name, Kc, Rv, tv, mirror, A, region=region)
 
 
 def _apply_blobs(img, mask, bb, pc, rng, S):
@@ -386,11 +392,11 @@ def _apply_blobs(img, mask, bb, pc, rng, S):
     return mask & (f[..., 0] < 0.5), img
 
 
-def _finish(img, mask, mu, nu, source, name, K, R, t, mirror, A, stretch=None):
+def _finish(img, mask, mu, nu, source, name, K, R, t, mirror, A, stretch=None, region=None):
     mu = np.where(mask, mu, 0).astype(np.float32)
     nu = np.where(mask, nu, 0).astype(np.float32)
     return Sample((np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8), mask, mu, nu, source, name, K, R, t, mirror, A,
-                  stretch)
+                  stretch, region)
 
 
 def random_pose(case: Case, cfg: SynthConfig, rng):
@@ -475,6 +481,7 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
     if rng.random() < 0.5:  # the surgical cavity is darker around the bone
         bg = bg * rng.uniform(0.3, 0.9)
     img = np.where(fg[..., None], shaded, bg)
+    amodal = region
     mask = region
     if blobs:
         fu, fv = win.pixel_to_frame(ii, jj, S)
@@ -486,7 +493,7 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
         return None  # a sliver: too few pixels for dense correspondences
     img = randomise_appearance(img, rng, mask, cfg.appearance)
     return _finish(img, mask, attrs[..., 0], attrs[..., 1], "transfer" if transfer else "procedural",
-                   case.name, Kc, Rv, tv, mirror, None, (A, c0) if cfg.shape_jitter > 0 else None)
+                   case.name, Kc, Rv, tv, mirror, None, (A, c0) if cfg.shape_jitter > 0 else None, amodal)
 
 
 def make_sample(prepared: list[PreparedCase], cmap: CoordMap, cfg: SynthConfig, index: int, max_tries: int = 20) -> Sample:
@@ -504,16 +511,19 @@ def make_sample(prepared: list[PreparedCase], cmap: CoordMap, cfg: SynthConfig, 
 
 
 def generate(prepared, cmap, cfg: SynthConfig, n: int, start: int = 0, progress=None):
-    """n samples as arrays: images N×S×S×3 uint8, targets N×3×S×S float16 (mask, μ, ν)."""
+    """n samples as arrays: images N×S×S×3 uint8, targets N×C×S×S float16 (mask, μ, ν, and the amodal
+    region when ``cfg.amodal``)."""
     S = cfg.size
     imgs = np.zeros((n, S, S, 3), np.uint8)
-    tgts = np.zeros((n, 3, S, S), np.float16)
+    tgts = np.zeros((n, 4 if cfg.amodal else 3, S, S), np.float16)
     for k in range(n):
         s = make_sample(prepared, cmap, cfg, start + k)
         imgs[k] = s.image
         tgts[k, 0] = s.mask
         tgts[k, 1] = s.mu
         tgts[k, 2] = s.nu
+        if cfg.amodal:
+            tgts[k, 3] = s.region
         if progress is not None:
             progress(k + 1)
     return imgs, tgts

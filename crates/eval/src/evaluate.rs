@@ -78,6 +78,9 @@ pub struct MapErrors {
     pub nu_slope: f64,
     pub true_pixels: usize,
     pub predicted_pixels: usize,
+    /// With a model that predicts the amodal silhouette: its IoU with the mapped region rendered
+    /// at the true pose, hidden by tissue or not.
+    pub amodal_iou: Option<f64>,
 }
 
 /// Distances between an anatomy mesh placed by the estimate and by the truth (mm).
@@ -322,6 +325,8 @@ fn coordinate_map_errors(
     let attributes = rendered.attributes();
     let (mut inter, mut union, mut truth, mut predicted) = (0usize, 0usize, 0usize, 0usize);
     let (mut dmu, mut dnu) = (0.0, 0.0);
+    let amodal = (output.len() == 4 * plane).then(|| &output[3 * plane..]);
+    let (mut amodal_inter, mut amodal_union) = (0usize, 0usize);
     let mut mu_fit = SlopeFit::default();
     let mut nu_fit = SlopeFit::default();
     for j in 0..s {
@@ -334,8 +339,13 @@ fn coordinate_map_errors(
                 && (y as u32) < mask.height()
                 && mask.get_pixel(x as u32, y as u32).0[0] > 127;
             let a = &attributes[2 * p..2 * p + 2];
-            let true_uv = (in_mask && a[0].is_finite() && a[1].is_finite())
-                .then(|| (a[0] as f64, a[1] as f64));
+            let mapped = a[0].is_finite() && a[1].is_finite();
+            let true_uv = (in_mask && mapped).then(|| (a[0] as f64, a[1] as f64));
+            if let Some(am) = amodal {
+                let pred = am[p] > threshold;
+                amodal_inter += (pred && mapped) as usize;
+                amodal_union += (pred || mapped) as usize;
+            }
             let pred = output[p] > threshold;
             truth += true_uv.is_some() as usize;
             predicted += pred as usize;
@@ -369,6 +379,13 @@ fn coordinate_map_errors(
         nu_slope: nu_fit.slope(),
         true_pixels: truth,
         predicted_pixels: predicted,
+        amodal_iou: amodal.map(|_| {
+            if amodal_union > 0 {
+                amodal_inter as f64 / amodal_union as f64
+            } else {
+                0.0
+            }
+        }),
     })
 }
 
@@ -455,6 +472,7 @@ pub fn frame_json(r: &FrameReport) -> Value {
             "nu_slope": num(m.nu_slope),
             "true_pixels": m.true_pixels,
             "predicted_pixels": m.predicted_pixels,
+            "amodal_iou": m.amodal_iou.map(num),
         })),
         "targets": {"facial_nerve": target(r.facial_nerve), "chorda": target(r.chorda)},
         "total_ms": num(r.total_ms),
@@ -470,13 +488,14 @@ fn rows(p: &Pose) -> Vec<Vec<f64>> {
 }
 
 /// The quantities summarised over a set of frames.
-pub const SUMMARY_COLUMNS: [&str; 11] = [
+pub const SUMMARY_COLUMNS: [&str; 12] = [
     "rotation_deg",
     "x_mm",
     "y_mm",
     "z_percent",
     "add_mm",
     "mask_iou",
+    "amodal_iou",
     "mean_abs_dmu",
     "mean_abs_dnu",
     "mu_slope",
@@ -494,6 +513,7 @@ pub fn column(r: &FrameReport, name: &str) -> Option<f64> {
         "z_percent" => pose.map(|e| e.depth_error_pct.abs()),
         "add_mm" => pose.and_then(|e| e.add_mm),
         "mask_iou" => r.map.map(|m| m.iou),
+        "amodal_iou" => r.map.and_then(|m| m.amodal_iou),
         "mean_abs_dmu" => r.map.map(|m| m.mean_abs_dmu),
         "mean_abs_dnu" => r.map.map(|m| m.mean_abs_dnu),
         "mu_slope" => r.map.map(|m| m.mu_slope),

@@ -28,17 +28,13 @@ impl ModelKind {
         }
     }
 
-    fn output_channels(self) -> usize {
+    /// The output layouts (`incusreg.output_layout`) a model of this kind may have; the first is
+    /// assumed when the metadata names none. A coordmap's optional fourth plane is the amodal
+    /// silhouette: the mapped region as it would be without the tissue that hides part of it.
+    fn output_layouts(self) -> &'static [&'static str] {
         match self {
-            ModelKind::CoordMap => 3,
-            ModelKind::Locator => 1,
-        }
-    }
-
-    fn output_layout(self) -> &'static str {
-        match self {
-            ModelKind::CoordMap => "mask,mu,nu",
-            ModelKind::Locator => "mask",
+            ModelKind::CoordMap => &["mask,mu,nu", "mask,mu,nu,amodal"],
+            ModelKind::Locator => &["mask"],
         }
     }
 }
@@ -64,6 +60,9 @@ pub struct ModelMeta {
     /// with the model so that a leave-one-case-out model carries the prior of its own training
     /// cases only; `None` for models exported without it.
     pub viewing_prior: Option<ViewingPrior>,
+    /// Coordmap only: the output has a fourth plane, the amodal silhouette (layout
+    /// `mask,mu,nu,amodal`; docs/model_contract.md).
+    pub amodal: bool,
 }
 
 /// Where a model comes from: a file, or bytes built into the binary.
@@ -187,17 +186,22 @@ impl ModelMeta {
                 "incusreg.normalize_std must be positive",
             ));
         }
-        if let Some(layout) = get("incusreg.output_layout")
-            && layout != kind.output_layout()
-        {
+        let layouts = kind.output_layouts();
+        let layout = get("incusreg.output_layout").unwrap_or_else(|| layouts[0].to_string());
+        if !layouts.contains(&layout.as_str()) {
             return Err(InferError::model(
                 origin,
                 format!(
-                    "incusreg.output_layout is {layout:?}, expected {:?}",
-                    kind.output_layout()
+                    "incusreg.output_layout is {layout:?}, expected {}",
+                    layouts
+                        .iter()
+                        .map(|l| format!("{l:?}"))
+                        .collect::<Vec<_>>()
+                        .join(" or ")
                 ),
             ));
         }
+        let amodal = layout.ends_with(",amodal");
         let (crop_scale, coordmap_id) = if kind == ModelKind::CoordMap {
             let [scale] = parse_floats::<1>(
                 origin,
@@ -253,7 +257,17 @@ impl ModelMeta {
                 .unwrap_or_default(),
             version: get("incusreg.version"),
             viewing_prior,
+            amodal,
         })
+    }
+
+    /// Planes of the network's output: the layout's names.
+    pub fn output_channels(&self) -> usize {
+        match self.kind {
+            ModelKind::CoordMap if self.amodal => 4,
+            ModelKind::CoordMap => 3,
+            ModelKind::Locator => 1,
+        }
     }
 }
 
@@ -296,6 +310,7 @@ impl ModelMeta {
             "training_cases": self.training_cases,
             "version": self.version,
             "viewing_prior": self.viewing_prior.map(|p| p.to_json()),
+            "amodal": self.amodal,
         })
     }
 }
@@ -404,7 +419,7 @@ impl Network {
             "output",
             "output",
             out.dtype(),
-            expected.output_channels(),
+            meta.output_channels(),
             &meta,
         )?;
         Ok(Network {
@@ -418,7 +433,7 @@ impl Network {
     /// `[n, C, H, W]` row-major.
     pub fn run(&mut self, input: &[f32], n: usize) -> Result<Vec<f32>, InferError> {
         let (h, w) = (self.meta.input_height, self.meta.input_width);
-        let c = self.meta.kind.output_channels();
+        let c = self.meta.output_channels();
         if input.len() != n * 3 * h * w {
             return Err(InferError::InvalidInput(format!(
                 "network input has {} values, expected {n}×3×{h}×{w}",
@@ -552,5 +567,22 @@ mod tests {
             let e = coordmap_meta(&extra).unwrap_err().to_string();
             assert!(e.contains("m.onnx") && e.contains(needle), "{e}");
         }
+    }
+
+    #[test]
+    fn the_output_layout_names_the_amodal_plane() {
+        let plain = coordmap_meta(&[]).unwrap();
+        assert!(!plain.amodal);
+        assert_eq!(plain.output_channels(), 3);
+        let m = coordmap_meta(&[("incusreg.output_layout", "mask,mu,nu,amodal")]).unwrap();
+        assert!(m.amodal);
+        assert_eq!(m.output_channels(), 4);
+        let e = coordmap_meta(&[("incusreg.output_layout", "mask,mu")])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("m.onnx") && e.contains("\"mask,mu,nu,amodal\""),
+            "{e}"
+        );
     }
 }

@@ -344,7 +344,8 @@ impl Estimator {
         crop.sample(frame, meta.mean, meta.std, &mut input);
         let out = if self.options.tta {
             let batch = dihedral_batch(&input, s);
-            dihedral_mean(&self.coordmap.run(&batch, 8)?, s, 3)
+            let channels = meta.output_channels();
+            dihedral_mean(&self.coordmap.run(&batch, 8)?, s, channels)
         } else {
             self.coordmap.run(&input, 1)?
         };

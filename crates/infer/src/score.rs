@@ -191,11 +191,16 @@ pub struct Observation {
     /// `prob > threshold`.
     pub visible: Vec<bool>,
     pub count: usize,
+    /// The amodal silhouette's probability per crop pixel, from a model with a fourth output plane
+    /// (`ModelMeta::amodal`): the mapped region hidden by tissue or not. Not restricted by
+    /// `allowed`, which marks what is visible.
+    pub amodal: Option<Vec<f32>>,
 }
 
 impl Observation {
-    /// From the network's `[3, S, S]` output (visibility, μ, ν). `allowed`, when given, marks the
-    /// crop pixels that may be the incus (e.g. inside a user mask); others count as not visible.
+    /// From the network's `[3, S, S]` output (visibility, μ, ν), or `[4, S, S]` with the amodal
+    /// silhouette. `allowed`, when given, marks the crop pixels that may be the incus (e.g. inside
+    /// a user mask); others count as not visible.
     pub fn from_network_output(
         output: &[f32],
         size: usize,
@@ -203,9 +208,9 @@ impl Observation {
         allowed: Option<&[bool]>,
     ) -> Result<Observation, InferError> {
         let plane = size * size;
-        if size == 0 || output.len() != 3 * plane {
+        if size == 0 || !(output.len() == 3 * plane || output.len() == 4 * plane) {
             return Err(InferError::InvalidInput(format!(
-                "the network output has {} values, expected 3 × {size} × {size}",
+                "the network output has {} values, expected 3 or 4 × {size} × {size}",
                 output.len()
             )));
         }
@@ -233,10 +238,20 @@ impl Observation {
             size,
             prob,
             mu: output[plane..2 * plane].to_vec(),
-            nu: output[2 * plane..].to_vec(),
+            nu: output[2 * plane..3 * plane].to_vec(),
             visible,
             count,
+            amodal: (output.len() == 4 * plane).then(|| output[3 * plane..].to_vec()),
         })
+    }
+
+    /// The probabilities the silhouette terms compare the render with: the amodal silhouette when
+    /// the network gives one and `use_amodal`, else the visibility.
+    pub fn silhouette(&self, use_amodal: bool) -> &[f32] {
+        match (&self.amodal, use_amodal) {
+            (Some(a), true) => a,
+            _ => &self.prob,
+        }
     }
 
     /// Centroid (continuous crop coordinates, pixel centres at +½) and RMS radius (crop pixels) of
@@ -334,6 +349,10 @@ pub struct ScoreOptions {
     pub threshold: f32,
     /// A measured depth of the ossicles, when known; part of the data cost.
     pub depth: Option<DepthPrior>,
+    /// Compare the render with the network's amodal silhouette, when it gives one, instead of its
+    /// visibility (the silhouette IoU and the refinement's contour term). Tissue hides part of the
+    /// mapped region in the image but not in the render; the amodal silhouette includes that part.
+    pub amodal: bool,
 }
 
 impl Default for ScoreOptions {
@@ -349,6 +368,7 @@ impl Default for ScoreOptions {
             prior_weight: 0.05,
             threshold: 0.5,
             depth: None,
+            amodal: true,
         }
     }
 }
@@ -434,7 +454,15 @@ impl<'a> Scorer<'a> {
             mapped: Vec::new(),
             rendered_uv: vec![None; obs.size * obs.size],
             renders: 0,
-            silhouette: SignedDistance::new(&obs.visible, obs.size),
+            silhouette: {
+                let thr = options.threshold;
+                let inside: Vec<bool> = obs
+                    .silhouette(options.amodal)
+                    .iter()
+                    .map(|&p| p > thr)
+                    .collect();
+                SignedDistance::new(&inside, obs.size)
+            },
         })
     }
 
@@ -518,8 +546,9 @@ impl<'a> Scorer<'a> {
         let (mut inter, mut missed, mut beyond) = (0.0f64, 0.0f64, 0.0f64);
         let (mut uv_sum, mut sq_sum, mut overlap) = (0.0f64, 0.0f64, 0usize);
         let inv_s2 = 1.0 / (opt.uv_scale * opt.uv_scale);
+        let sil = o.silhouette(opt.amodal);
         for (i, uv) in self.rendered_uv.iter().enumerate() {
-            let p = o.prob[i] as f64;
+            let p = sil[i] as f64;
             let r = if uv.is_some() { 1.0 } else { 0.0 };
             inter += p * r;
             missed += p * (1.0 - r);

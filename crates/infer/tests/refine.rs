@@ -127,6 +127,58 @@ fn a_measured_depth_holds_a_partly_hidden_patch_at_its_distance() {
     assert!(rot_measured < 2.0, "{rot_measured}°");
 }
 
+/// Tissue hides the right half of the patch, and the network also gives the amodal silhouette
+/// (the whole mapped region): compared with it, the silhouette terms no longer favour a patch
+/// shrunk by distance, and the refinement returns to the truth without a measured depth.
+#[test]
+fn an_amodal_silhouette_holds_a_partly_hidden_patch_at_its_distance() {
+    let fx = fixture();
+    let plane = 64 * 64;
+    let mut output = hide_right_half(&fx.output);
+    output.extend_from_slice(&fx.output[..plane]);
+    let obs = Observation::from_network_output(&output, 64, 0.5, None).unwrap();
+    assert!(
+        obs.amodal.is_some() && obs.count < fx.output[..plane].iter().filter(|&&p| p > 0.5).count()
+    );
+    let c = fx.scene.region_centroid();
+    let z = (fx.truth.rotation * c + fx.truth.translation).z;
+    let start = perturb(
+        &fx.truth,
+        &c,
+        Vector3::new(0.0, 1.0, 0.3),
+        5.0,
+        Vector3::new(0.2, -0.2, 0.1 * z),
+    );
+    let refine = |amodal: bool| {
+        let mut sc = scorer_with(
+            &fx,
+            &fx.scene,
+            &obs,
+            ScoreOptions {
+                amodal,
+                ..ScoreOptions::default()
+            },
+        );
+        let at_truth = sc.score(&fx.truth).unwrap();
+        let out = refine_pose(&mut sc, &start, &RefineOptions::default()).unwrap();
+        (at_truth.mask_iou, errors(&out.pose, &fx.truth, &c))
+    };
+    let (iou_visible, (rot_visible, d_visible)) = refine(false);
+    let (iou_amodal, (rot_amodal, d_amodal)) = refine(true);
+    eprintln!(
+        "{}: visible silhouette {rot_visible:.2}°, Δz {:.2} mm; amodal {rot_amodal:.2}°, Δz {:.3} mm (z {z:.0})",
+        fx.name, d_visible.z, d_amodal.z
+    );
+    // At the truth the render matches the amodal silhouette, not the visible one.
+    assert!(
+        iou_amodal > 0.999 && iou_visible < 0.8,
+        "{iou_amodal} {iou_visible}"
+    );
+    assert!(d_amodal.z.abs() < 0.01 * z, "Δz {} mm", d_amodal.z);
+    assert!(d_amodal.z.abs() < 0.25 * d_visible.z.abs());
+    assert!(rot_amodal < 1.0, "{rot_amodal}°");
+}
+
 /// The fixture's output with the visible pixels right of the patch's middle column cleared.
 fn hide_right_half(output: &[f32]) -> Vec<f32> {
     let mut hidden = output.to_vec();

@@ -30,6 +30,7 @@ impl RefineArg {
         refine_top: Option<usize>,
         silhouette_weight: Option<f64>,
         rendered_beyond_weight: Option<f64>,
+        visible_silhouette: bool,
     ) -> Option<SelectOptions> {
         let mode = match self {
             RefineArg::Off => return None,
@@ -52,6 +53,7 @@ impl RefineArg {
         if let Some(w) = rendered_beyond_weight {
             o.score.rendered_beyond_weight = w;
         }
+        o.score.amodal = !visible_silhouette;
         Some(o)
     }
 }
@@ -125,6 +127,10 @@ pub struct NetworkArgs {
     /// IoU; below 1 the render may extend beyond the silhouette, where tissue can hide the incus).
     #[arg(long, value_parser = parse_weight)]
     pub rendered_beyond_weight: Option<f64>,
+    /// With a model that predicts the amodal silhouette (the incus hidden by tissue or not):
+    /// compare the render with its visibility instead.
+    #[arg(long)]
+    pub visible_silhouette: bool,
     /// Test-time augmentation: average the coordinate-map network over the 8 rotations and
     /// flips of the crop (8 network runs per frame).
     #[arg(long)]
@@ -170,6 +176,7 @@ pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
         "refine_top": o.refine.as_ref().map(|r| r.refine_top),
         "silhouette_weight": o.refine.as_ref().map(|r| r.refine.silhouette_weight),
         "rendered_beyond_weight": o.refine.as_ref().map(|r| r.score.rendered_beyond_weight),
+        "silhouette": o.refine.as_ref().map(|r| if r.score.amodal && estimator.coordmap_meta().amodal { "amodal" } else { "visible" }),
         "depth": o.refine.as_ref().and_then(|r| r.score.depth).map(|d| json!({"mm": d.depth_mm, "sigma": d.sigma})),
         "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| {
             let mut j = p.to_json();
@@ -206,6 +213,7 @@ pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), Cl
             args.refine_top,
             args.silhouette_weight,
             args.rendered_beyond_weight,
+            args.visible_silhouette,
         ),
         prior: match args.prior {
             PriorArg::Model => PriorSource::Model,

@@ -165,7 +165,7 @@ fn vertices(mesh: &Mesh) -> Vec<Point3<f64>> {
 
 fn options(args: &Args) -> EstimatorOptions {
     let mut o = EstimatorOptions {
-        refine: args.refine.select_options(None, None, None, None),
+        refine: args.refine.select_options(None, None, None, None, false),
         ..EstimatorOptions::default()
     };
     o.session.intra_threads = args.threads;
