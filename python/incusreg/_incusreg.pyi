@@ -186,6 +186,7 @@ class Estimator:
         locate_candidates: int = 3,
         silhouette_weight: float = 1.0,
         mask_is_silhouette: bool = False,
+        visible_silhouette: bool = False,
     ) -> None: ...
     def estimate(
         self,

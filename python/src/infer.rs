@@ -55,9 +55,11 @@ impl Estimator {
     /// largest first, until the coordinate-map network sees an incus in the crop;
     /// `silhouette_weight`: weight of the refinement's contour term (rendered outline onto the
     /// predicted silhouette; 0 refines on (μ, ν) alone); `mask_is_silhouette`: with a `mask`, take
-    /// it as the visible incus instead of only restricting the network's pixels to it.
+    /// it as the visible incus instead of only restricting the network's pixels to it;
+    /// `visible_silhouette`: with a model that predicts the amodal silhouette (the incus hidden by
+    /// tissue or not), compare the render with its visibility instead.
     #[new]
-    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false))]
+    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false, visible_silhouette=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -73,6 +75,7 @@ impl Estimator {
         locate_candidates: usize,
         silhouette_weight: f64,
         mask_is_silhouette: bool,
+        visible_silhouette: bool,
     ) -> PyResult<Self> {
         if locate_candidates == 0 {
             return Err(PyValueError::new_err(
@@ -99,6 +102,7 @@ impl Estimator {
         };
         if let Some(r) = refine.as_mut() {
             r.refine.silhouette_weight = silhouette_weight;
+            r.score.amodal = !visible_silhouette;
         }
         let prior = match prior {
             "model" => PriorSource::Model,

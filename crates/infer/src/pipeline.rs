@@ -1242,6 +1242,19 @@ mod tests {
             crate::onnx_fixture::model("Identity", None, &[-1, 3, 16, 16], &[-1, 3, 16, 16], &meta);
         let e = load(&bytes, ModelKind::CoordMap).unwrap_err();
         assert!(e.to_string().contains("expected [N, 3, 32, 32]"), "{e}");
+        // A layout with the amodal plane needs four output channels.
+        let mut amodal = crate::onnx_fixture::coordmap_metadata(32, 1.5, "00");
+        amodal.retain(|(k, _)| *k != "incusreg.output_layout");
+        amodal.push(("incusreg.output_layout", "mask,mu,nu,amodal".into()));
+        let bytes = crate::onnx_fixture::model(
+            "Identity",
+            None,
+            &[-1, 3, 32, 32],
+            &[-1, 3, 32, 32],
+            &amodal,
+        );
+        let e = load(&bytes, ModelKind::CoordMap).unwrap_err();
+        assert!(e.to_string().contains("expected [N, 4, 32, 32]"), "{e}");
         meta.retain(|(k, _)| *k != "incusreg.crop_scale");
         let bytes =
             crate::onnx_fixture::model("Identity", None, &[-1, 3, 32, 32], &[-1, 3, 32, 32], &meta);
