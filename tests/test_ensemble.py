@@ -107,3 +107,58 @@ def test_train_refuses_zero_members(tmp_path):
                         "--members", "0"], capture_output=True, text=True)
     assert r.returncode == 2
     assert "--members 0: need at least 1" in r.stderr
+
+
+def _amodal_member(tmp_path, cases=("5997", "6088")):
+    """A coordmap net with the amodal plane (layout mask,mu,nu,amodal)."""
+    torch.manual_seed(5)
+    net = build_net(NetConfig(kind="coordmap", arch="unet", base=8, levels=2, out_channels=4)).eval()
+    md = contract_metadata("coordmap", (64, 64), (0.5, 0.5, 0.5), (0.5, 0.5, 0.5), list(cases),
+                           crop_scale=1.5, coordmap_id="0123456789abcdef", amodal=True)
+    path = tmp_path / "amodal.onnx"
+    export_onnx(net, path, (64, 64), md)
+    return path, net
+
+
+def test_an_amodal_model_adds_its_fourth_channel_to_the_members_mean(tmp_path):
+    paths, nets = _members(tmp_path)
+    amodal, anet = _amodal_member(tmp_path)
+    out = tmp_path / "ens.onnx"
+    assert write_ensemble(paths[:2], out, amodal=[amodal]) <= 1e-5
+    x = np.random.default_rng(4).normal(size=(2, 3, 64, 64)).astype(np.float32)
+    got = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"]).run(["output"], {"image": x})[0]
+    with torch.no_grad():
+        visible = np.mean([n(torch.from_numpy(x)).numpy() for n in nets[:2]], axis=0)
+        plane = anet(torch.from_numpy(x)).numpy()[:, 3:4]
+    assert got.shape == (2, 4, 64, 64)
+    assert np.abs(got[:, :3] - visible).max() <= 1e-4 and np.abs(got[:, 3:] - plane).max() <= 1e-4
+    md = read_metadata(out)
+    assert md["incusreg.output_layout"] == "mask,mu,nu,amodal"
+    assert md["incusreg.ensemble_members"] == "2" and md["incusreg.amodal_members"] == "1"
+    # Refused: a model without the plane as the amodal one, or one of other training cases.
+    with pytest.raises(EnsembleError, match=r"m2\.onnx: output layout 'mask,mu,nu'"):
+        ensemble_model(paths[:2], [paths[2]])
+    other_dir = tmp_path / "other"
+    other_dir.mkdir()
+    other, _ = _amodal_member(other_dir, cases=("5997", "6742"))
+    with pytest.raises(EnsembleError, match=r"other/amodal\.onnx: incusreg\.training_cases"):
+        ensemble_model(paths[:2], [other])
+
+
+def test_train_amodal_members_ship_the_amodal_plane(shared_data, tmp_path):
+    cases = [str(shared_data / "cases" / c) for c in ("5997", "6742")]
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "incusreg.train", "--cases", *cases, "--out", str(out), "--members", "1",
+                        "--amodal-members", "1", "--max-steps", "2", "--samples", "8", "--arch", "unet", "--base", "4",
+                        "--levels", "2", "--locator", "skip", "--threads", "1", "--budget-min", "2"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    import json
+
+    c = json.loads((out / "train_summary.json").read_text())["coordmap"]
+    assert [m["seed"] for m in c["members"]] == [0] and [m["seed"] for m in c["amodal_members"]] == [1]
+    assert c["amodal_members"][0]["config"]["synth"]["amodal"] is True
+    assert c["ensemble_parity_max_abs"] <= 1e-5
+    assert read_metadata(out / "members" / "coordmap_amodal_0.onnx")["incusreg.output_layout"] == "mask,mu,nu,amodal"
+    md = read_metadata(out / "coordmap.onnx")
+    assert md["incusreg.output_layout"] == "mask,mu,nu,amodal" and md["incusreg.amodal_members"] == "1"

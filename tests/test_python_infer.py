@@ -106,7 +106,8 @@ def _compare(estimator: incusreg.Estimator, model_path, size: int) -> float:
     ours = estimator.run_coordmap(x)
     sess = ort.InferenceSession(str(model_path), providers=["CPUExecutionProvider"])
     theirs = sess.run(["output"], {"image": x})[0]
-    assert ours.shape == theirs.shape == (2, 3, size, size)
+    channels = 4 if estimator.metadata["amodal"] else 3
+    assert ours.shape == theirs.shape == (2, channels, size, size)
     return float(np.abs(ours - theirs).max())
 
 

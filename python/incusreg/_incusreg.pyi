@@ -207,7 +207,8 @@ class Estimator:
         known to ±``depth_sigma`` (a fraction); ValueError without refinement."""
         ...
     def run_coordmap(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-        """The coordinate-map network on a normalised (N, 3, S, S) batch → (N, 3, S, S)."""
+        """The coordinate-map network on a normalised (N, 3, S, S) batch → (N, C, S, S): C = 3 (mask, μ, ν),
+        or 4 with the amodal silhouette (``metadata["amodal"]``)."""
         ...
     @property
     def metadata(self) -> dict: ...

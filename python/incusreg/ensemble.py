@@ -2,13 +2,19 @@
 cases, prior) as one ONNX model whose output is the mean of theirs, so that the Rust pipeline runs it
 like any other model.
 
-    python -m incusreg.ensemble OUT.onnx MODEL.onnx MODEL.onnx [MODEL.onnx...]
+    python -m incusreg.ensemble OUT.onnx MODEL.onnx MODEL.onnx [MODEL.onnx...] [--amodal AMODAL.onnx...]
 
 Why: on a patient the networks never saw, two runs of the same recipe that differ only in their seed
 can give a held-out pose 16° or 150° off (docs/results.md); the mean of a few such runs does not
 depend on one run's luck. The members' frozen encoder weights are bit-identical, so identical
 initializers are stored once (the file grows by one decoder per member, not one network) and ONNX
 Runtime's common-subexpression elimination computes the shared encoder once.
+
+With ``--amodal``, the visibility, μ and ν are the mean of the members' and a fourth channel, the
+amodal silhouette, the mean of the amodal models' (``train --amodal``, layout ``mask,mu,nu,amodal``):
+networks trained with the amodal target regress (μ, ν) worse on held-out cases than networks trained
+without it, so the shipped model takes each output from the networks that predict it best
+(docs/results.md, "The amodal silhouette").
 """
 
 from __future__ import annotations
@@ -48,37 +54,63 @@ def _tensor_key(t) -> str:
     return h.hexdigest()
 
 
-def ensemble_model(paths: list[Path]):
-    """The merged ``onnx.ModelProto`` of ``paths`` (at least two)."""
-    import onnx
-    from onnx import compose, helper
+AMODAL_LAYOUT = "mask,mu,nu,amodal"
 
-    if len(paths) < 2:
+
+def _load(p: Path):
+    import onnx
+
+    if not Path(p).is_file():
+        raise EnsembleError(f"{p}: no such model")
+    try:
+        m = onnx.load(str(p))
+    except Exception as e:  # noqa: BLE001 - protobuf raises several types
+        raise EnsembleError(f"{p}: not an ONNX model ({e})") from None
+    names = ([i.name for i in m.graph.input], [o.name for o in m.graph.output])
+    if names != (["image"], ["output"]):
+        raise EnsembleError(f"{p}: inputs {names[0]} / outputs {names[1]}, expected ['image'] / ['output']")
+    return m
+
+
+def _layout(md: dict) -> str:
+    return md.get("incusreg.output_layout", "mask,mu,nu")
+
+
+def ensemble_model(paths: list[Path], amodal: list[Path] | None = None):
+    """The merged ``onnx.ModelProto`` of ``paths`` (at least two models in all): the mean of their
+    outputs, or with ``amodal`` (models of layout ``mask,mu,nu,amodal``) the mean of the members'
+    three channels and the mean of the amodal models' fourth."""
+    import onnx
+    from onnx import compose, helper, numpy_helper
+
+    amodal = list(amodal or [])
+    if len(paths) + len(amodal) < 2 or not paths:
         raise EnsembleError("an ensemble needs at least two models")
-    models = []
-    for p in paths:
-        if not Path(p).is_file():
-            raise EnsembleError(f"{p}: no such model")
-        try:
-            m = onnx.load(str(p))
-        except Exception as e:  # noqa: BLE001 - protobuf raises several types
-            raise EnsembleError(f"{p}: not an ONNX model ({e})") from None
-        names = ([i.name for i in m.graph.input], [o.name for o in m.graph.output])
-        if names != (["image"], ["output"]):
-            raise EnsembleError(f"{p}: inputs {names[0]} / outputs {names[1]}, expected ['image'] / ['output']")
-        models.append(m)
+    models = [_load(p) for p in paths]
+    extra = [_load(p) for p in amodal]
     meta = [{q.key: q.value for q in m.metadata_props} for m in models]
+    extra_meta = [{q.key: q.value for q in m.metadata_props} for m in extra]
     for p, md in zip(paths[1:], meta[1:]):
         for k in SHARED_KEYS:
             if md.get(k) != meta[0].get(k):
                 raise EnsembleError(f"{p}: {k} is {md.get(k)!r} but {paths[0]} has {meta[0].get(k)!r}")
-    opsets = {(o.domain, o.version) for m in models for o in m.opset_import}
+    if amodal and _layout(meta[0]) != "mask,mu,nu":
+        raise EnsembleError(f"{paths[0]}: output layout {_layout(meta[0])!r}; with --amodal the members must be "
+                            "'mask,mu,nu'")
+    for p, md in zip(amodal, extra_meta):
+        if _layout(md) != AMODAL_LAYOUT:
+            raise EnsembleError(f"{p}: output layout {_layout(md)!r}, expected {AMODAL_LAYOUT!r} (train --amodal)")
+        for k in SHARED_KEYS:
+            if k != "incusreg.output_layout" and md.get(k) != meta[0].get(k):
+                raise EnsembleError(f"{p}: {k} is {md.get(k)!r} but {paths[0]} has {meta[0].get(k)!r}")
+    everything = models + extra
+    opsets = {(o.domain, o.version) for m in everything for o in m.opset_import}
     if len({d for d, _ in opsets}) != len(opsets):
         raise EnsembleError(f"{paths[0]}: the members use different opset versions {sorted(opsets)}")
 
     nodes, outputs = [], []
     initializers: dict[str, object] = {}  # content hash → the stored tensor
-    for k, m in enumerate(models):
+    for k, m in enumerate(everything):
         m = compose.add_prefix(m, f"m{k}_")
         rename = {f"m{k}_image": "image"}
         for t in m.graph.initializer:
@@ -92,56 +124,91 @@ def ensemble_model(paths: list[Path]):
             n.input[:] = [rename.get(x, x) for x in n.input]
             nodes.append(n)
         outputs.append(f"m{k}_output")
-    nodes.append(helper.make_node("Mean", outputs, ["output"], name="ensemble_mean"))
-    g = helper.make_graph(nodes, "incusreg_ensemble", [models[0].graph.input[0]], [models[0].graph.output[0]],
+    out_info = models[0].graph.output[0]
+    if not extra:
+        nodes.append(helper.make_node("Mean", outputs, ["output"], name="ensemble_mean"))
+    else:
+        # Mean of one input is the identity, so both halves may have a single model.
+        nodes.append(helper.make_node("Mean", outputs[: len(models)], ["visible_mean"], name="ensemble_mean"))
+        nodes.append(helper.make_node("Mean", outputs[len(models):], ["amodal_mean"], name="amodal_mean"))
+        for name, v in (("amodal_start", 3), ("amodal_end", 4), ("amodal_axis", 1)):
+            t = numpy_helper.from_array(np.array([v], np.int64), name)
+            initializers[name] = t
+        nodes.append(helper.make_node("Slice", ["amodal_mean", "amodal_start", "amodal_end", "amodal_axis"],
+                                      ["amodal_plane"], name="amodal_plane"))
+        nodes.append(helper.make_node("Concat", ["visible_mean", "amodal_plane"], ["output"], axis=1,
+                                      name="with_amodal"))
+        out_info = extra[0].graph.output[0]
+    g = helper.make_graph(nodes, "incusreg_ensemble", [models[0].graph.input[0]], [out_info],
                           list(initializers.values()))
     out = helper.make_model(g, opset_imports=list(models[0].opset_import), ir_version=models[0].ir_version)
     out.producer_name = "incusreg"
     for key, value in meta[0].items():
+        if key in ("incusreg.ensemble_members", "incusreg.amodal_members"):
+            continue  # a member that is itself an ensemble: this ensemble's counts follow
         q = out.metadata_props.add()
-        q.key, q.value = key, value
+        q.key, q.value = key, (AMODAL_LAYOUT if extra and key == "incusreg.output_layout" else value)
+    if extra and "incusreg.output_layout" not in meta[0]:
+        q = out.metadata_props.add()
+        q.key, q.value = "incusreg.output_layout", AMODAL_LAYOUT
     q = out.metadata_props.add()
     q.key, q.value = "incusreg.ensemble_members", str(len(models))
+    if extra:
+        q = out.metadata_props.add()
+        q.key, q.value = "incusreg.amodal_members", str(len(extra))
     onnx.checker.check_model(out)
     return out
 
 
-def parity(paths: list[Path], out: Path, n: int = 2, seed: int = 0) -> float:
-    """Max |ensemble − mean of the members| on a random batch, through onnxruntime."""
+def parity(paths: list[Path], out: Path, n: int = 2, seed: int = 0, amodal: list[Path] | None = None) -> float:
+    """Max |ensemble − mean of the members| on a random batch, through onnxruntime (with ``amodal``:
+    the members' mean, then the amodal models' mean fourth channel)."""
     import onnxruntime as ort
 
     sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     dims = sess.get_inputs()[0].shape
     x = np.random.default_rng(seed).standard_normal([n] + [int(d) for d in dims[1:]]).astype(np.float32)
-    ref = np.mean([ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(["output"], {"image": x})[0]
-                   for p in paths], axis=0)
+
+    def mean(ps):
+        return np.mean([ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(["output"], {"image": x})[0]
+                        for p in ps], axis=0)
+
+    ref = mean(paths)
+    if amodal:
+        ref = np.concatenate([ref, mean(amodal)[:, 3:4]], axis=1)
     got = sess.run(["output"], {"image": x})[0]
     return float(np.abs(ref - got).max())
 
 
-def write_ensemble(paths: list[Path], out: Path) -> float:
-    """Write the ensemble of ``paths`` to ``out``; returns its parity with the members' mean."""
+def write_ensemble(paths: list[Path], out: Path, amodal: list[Path] | None = None) -> float:
+    """Write the ensemble of ``paths`` (and ``amodal``) to ``out``; returns its parity with the
+    members' mean."""
     import onnx
 
-    model = ensemble_model([Path(p) for p in paths])
+    amodal = [Path(p) for p in amodal or []]
+    model = ensemble_model([Path(p) for p in paths], amodal)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     onnx.save_model(model, str(out), save_as_external_data=False)
-    return parity([Path(p) for p in paths], out)
+    return parity([Path(p) for p in paths], out, amodal=amodal)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m incusreg.ensemble", description=__doc__.splitlines()[0])
     ap.add_argument("out", type=Path)
     ap.add_argument("models", nargs="+", type=Path)
+    ap.add_argument("--amodal", nargs="+", type=Path, default=[],
+                    help="models trained with --amodal whose mean fourth channel (the amodal silhouette) the "
+                         "ensemble adds to the members' mean visibility, μ and ν")
     a = ap.parse_args(argv)
     try:
-        diff = write_ensemble(a.models, a.out)
+        diff = write_ensemble(a.models, a.out, a.amodal)
     except EnsembleError as e:
         print(f"incusreg.ensemble: error: {e}", file=sys.stderr)
         return 2
     size = a.out.stat().st_size / 2**20
-    print(f"{a.out}: {len(a.models)} members, {size:.1f} MiB, max |ensemble - mean of members| = {diff:.1e}")
+    extra = f" + {len(a.amodal)} amodal" if a.amodal else ""
+    print(f"{a.out}: {len(a.models)} members{extra}, {size:.1f} MiB, max |ensemble - mean of members| = {diff:.1e}")
     return 0
 
 

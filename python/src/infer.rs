@@ -266,7 +266,7 @@ impl Estimator {
     }
 
     /// Run the coordinate-map network on a normalised (N, 3, S, S) float32 batch; returns
-    /// (N, 3, S, S) (visibility, μ, ν).
+    /// (N, C, S, S): visibility, μ, ν, and the amodal silhouette when the model has one.
     fn run_coordmap<'py>(
         &mut self,
         py: Python<'py>,
@@ -283,10 +283,11 @@ impl Estimator {
         let n = a.shape()[0];
         let data: Vec<f32> = a.iter().copied().collect();
         let core = &mut self.core;
+        let channels = core.coordmap_meta().output_channels();
         let out = py.detach(|| core.run_coordmap(&data, n)).map_err(to_py)?;
         Ok(out
             .into_pyarray(py)
-            .reshape([n, 3, s, s])?
+            .reshape([n, channels, s, s])?
             .into_any()
             .unbind())
     }

@@ -158,7 +158,8 @@ pub struct FrameEstimate {
     /// The bbox the crop was built from (`None` when the locator found nothing).
     pub bbox: Option<BBox>,
     pub crop: Option<Crop>,
-    /// The network's output on the crop, `[3, S, S]` (visibility, μ, ν), for scoring poses.
+    /// The network's output on the crop, `[C, S, S]` (visibility, μ, ν, and the amodal silhouette
+    /// when the model has one), for scoring poses.
     pub network_output: Vec<f32>,
     /// Crop pixels above the visibility threshold (and inside a given mask).
     pub mask_pixels: usize,

@@ -12,7 +12,10 @@
 //! - `IoU_soft = Σ pᵢ rᵢ / Σ (pᵢ + rᵢ − pᵢ rᵢ)` between the predicted visibility probabilities p and
 //!   the rendered mapped-region indicator r: the silhouette agreement, which is what tells a pose
 //!   from its near-orthographic mirror partner (same (μ, ν) gradients to first order, different
-//!   outline);
+//!   outline). With a model that predicts the amodal silhouette (the mapped region hidden by tissue
+//!   or not; `ScoreOptions::amodal`), p is that probability: the render shows the whole region,
+//!   and compared with the visible part only it is pulled to shrink where tissue hides the incus
+//!   (docs/pose_refinement.md, "The amodal silhouette");
 //! - over the pixels predicted visible, `c_p = x/(1 + x)`, `x = (Δμ² + Δν²)/σ_uv²` (Geman–McClure,
 //!   bounded so that a wrong patch of the network costs at most as much as a missed pixel) where
 //!   the mapped region is rendered there, and `c_p = 1` where it is not; Δν is taken modulo 1 (the
@@ -350,9 +353,19 @@ pub struct ScoreOptions {
     /// A measured depth of the ossicles, when known; part of the data cost.
     pub depth: Option<DepthPrior>,
     /// Compare the render with the network's amodal silhouette, when it gives one, instead of its
-    /// visibility (the silhouette IoU and the refinement's contour term). Tissue hides part of the
-    /// mapped region in the image but not in the render; the amodal silhouette includes that part.
+    /// visibility (the silhouette IoU and the refinement's contour term), unless a depth is
+    /// measured. Tissue hides part of the mapped region in the image but not in the render; the
+    /// amodal silhouette includes that part, which mostly fixes the patch's size, hence its depth.
+    /// With a measured depth the size is known and the amodal outline's own errors only turn the
+    /// patch (docs/results.md, "The amodal silhouette").
     pub amodal: bool,
+}
+
+impl ScoreOptions {
+    /// Whether the silhouette terms use the amodal silhouette (when the network gives one).
+    pub fn uses_amodal(&self) -> bool {
+        self.amodal && self.depth.is_none()
+    }
 }
 
 impl Default for ScoreOptions {
@@ -381,8 +394,8 @@ pub struct Score {
     /// The image terms only, `w_mask (1 − IoU) + w_uv · uv_cost`, plus the measured depth's term
     /// when given.
     pub data_cost: f64,
-    /// Soft IoU of predicted visibility and rendered mapped region (the Tversky index when
-    /// `ScoreOptions::rendered_beyond_weight` ≠ 1).
+    /// Soft IoU of the predicted silhouette (visibility, or the amodal silhouette) and the
+    /// rendered mapped region (the Tversky index when `ScoreOptions::rendered_beyond_weight` ≠ 1).
     pub mask_iou: f64,
     /// Mean robust (μ, ν) cost over the predicted-visible pixels, in [0, 1].
     pub uv_cost: f64,
@@ -457,7 +470,7 @@ impl<'a> Scorer<'a> {
             silhouette: {
                 let thr = options.threshold;
                 let inside: Vec<bool> = obs
-                    .silhouette(options.amodal)
+                    .silhouette(options.uses_amodal())
                     .iter()
                     .map(|&p| p > thr)
                     .collect();
@@ -546,7 +559,7 @@ impl<'a> Scorer<'a> {
         let (mut inter, mut missed, mut beyond) = (0.0f64, 0.0f64, 0.0f64);
         let (mut uv_sum, mut sq_sum, mut overlap) = (0.0f64, 0.0f64, 0usize);
         let inv_s2 = 1.0 / (opt.uv_scale * opt.uv_scale);
-        let sil = o.silhouette(opt.amodal);
+        let sil = o.silhouette(opt.uses_amodal());
         for (i, uv) in self.rendered_uv.iter().enumerate() {
             let p = sil[i] as f64;
             let r = if uv.is_some() { 1.0 } else { 0.0 };

@@ -14,7 +14,8 @@
 //!
 //! with `X_k` the object point seen at contour pixel k (held fixed on the object during a step,
 //! re-extracted after each accepted step) and `D` the signed distance (crop pixels, bilinear) to
-//! the predicted mask's boundary: positive outside the mask, negative inside. A contour point inside
+//! the predicted mask's boundary (the amodal silhouette's, when the network gives one and
+//! `ScoreOptions::amodal`): positive outside the mask, negative inside. A contour point inside
 //! the mask is pushed outwards, one outside pulled in, so the term grows a too-small rendered patch
 //! and shrinks a too-large one. Its loss is the same bounded Geman–McClure as the (μ, ν) term, so
 //! boundary stretches the network missed (or tissue that hides part of the incus in the image but

@@ -177,6 +177,21 @@ fn an_amodal_silhouette_holds_a_partly_hidden_patch_at_its_distance() {
     assert!(d_amodal.z.abs() < 0.01 * z, "Δz {} mm", d_amodal.z);
     assert!(d_amodal.z.abs() < 0.25 * d_visible.z.abs());
     assert!(rot_amodal < 1.0, "{rot_amodal}°");
+    // With a measured depth the size is known: the score compares with the visible silhouette.
+    let mut sc = scorer_with(
+        &fx,
+        &fx.scene,
+        &obs,
+        ScoreOptions {
+            depth: Some(DepthPrior::new(z, 0.1, 1.0).unwrap()),
+            ..ScoreOptions::default()
+        },
+    );
+    let with_depth = sc.score(&fx.truth).unwrap().mask_iou;
+    assert!(
+        (with_depth - iou_visible).abs() < 1e-9,
+        "{with_depth} {iou_visible}"
+    );
 }
 
 /// The fixture's output with the visible pixels right of the patch's middle column cleared.

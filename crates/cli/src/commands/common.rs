@@ -176,7 +176,7 @@ pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
         "refine_top": o.refine.as_ref().map(|r| r.refine_top),
         "silhouette_weight": o.refine.as_ref().map(|r| r.refine.silhouette_weight),
         "rendered_beyond_weight": o.refine.as_ref().map(|r| r.score.rendered_beyond_weight),
-        "silhouette": o.refine.as_ref().map(|r| if r.score.amodal && estimator.coordmap_meta().amodal { "amodal" } else { "visible" }),
+        "silhouette": o.refine.as_ref().map(|r| if r.score.uses_amodal() && estimator.coordmap_meta().amodal { "amodal" } else { "visible" }),
         "depth": o.refine.as_ref().and_then(|r| r.score.depth).map(|d| json!({"mm": d.depth_mm, "sigma": d.sigma})),
         "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| {
             let mut j = p.to_json();

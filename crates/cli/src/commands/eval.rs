@@ -136,6 +136,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
     if let Some(r) = estimator.refine_options_mut() {
         r.score.depth = None;
     }
+    let mut pipeline = super::common::pipeline_json(&estimator);
+    if args.measured_depth.is_some() && !pipeline["silhouette"].is_null() {
+        // With a measured depth the score compares the render with the visible silhouette.
+        pipeline["silhouette"] = json!("visible");
+    }
     let meta = estimator.coordmap_meta();
     let report = report_json(
         &frames,
@@ -145,7 +150,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "training_cases": meta.training_cases,
             "hint": match hint { HintKind::Locate => "locate", HintKind::HandMask => "hand-mask" },
             "views_per_case": args.views,
-            "pipeline": super::common::pipeline_json(&estimator),
+            "pipeline": pipeline,
             "recess": args.recess.then_some(args.recess_weight),
             "measured_depth": args.measured_depth.map(|(sigma, bias)| json!({"sigma": sigma, "bias": bias})),
             "seed": args.seed,
