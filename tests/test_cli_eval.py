@@ -72,11 +72,18 @@ def test_refinement_with_the_prior_and_the_recess_cue_is_reported(run_cli, share
     pipe = r["meta"]["pipeline"]
     assert pipe["refine"] == "fast" and pipe["tta"] is True and pipe["prior"]["source"] == "model"
     assert r["meta"]["recess"] == 0.2
+    # The shipped model predicts the amodal silhouette, and the score compares the render with it.
+    assert pipe["silhouette"] == "amodal"
     (f,) = r["frames"]
+    assert 0.0 < f["coordinate_map"]["amodal_iou"] <= 1.0
     h = f["hypothesis"]
     assert h["winner"] and h["score"] is not None and 0 <= h["prior_deg"] <= 180
     # 5997's nerve and chorda are in view at any pose near the truth: the cue is defined.
     assert h["recess"] is not None and 0 < h["recess"] < 2
+    p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--refine", "fast", "--visible-silhouette",
+                "-o", report)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(report.read_text())["meta"]["pipeline"]["silhouette"] == "visible"
 
 
 def test_the_recess_cue_needs_the_nerve_and_chorda(run_cli, shared_data, tmp_path):
@@ -97,6 +104,8 @@ def test_a_simulated_measured_depth_is_followed_and_reported(run_cli, shared_dat
     r = json.loads(report.read_text())
     assert r["meta"]["measured_depth"] == {"sigma": 0.02, "bias": 0.05}
     assert r["meta"]["pipeline"]["depth"] is None
+    # With the depth measured, the score uses the visible silhouette.
+    assert r["meta"]["pipeline"]["silhouette"] == "visible"
     (f,) = r["frames"]
     # The measurement is 5 % too far and known to ±2 %: the pose follows it.
     assert 3.0 < f["pose_errors"]["z_percent"] < 7.0, f["pose_errors"]
