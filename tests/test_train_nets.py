@@ -53,6 +53,8 @@ def test_the_amodal_plane_adds_its_own_bce_and_leaves_the_other_terms():
     for k in ("bce", "mse", "ssim"):
         assert float(good[k]) == pytest.approx(float(three[k]))
     assert float(good["loss"]) == pytest.approx(float(three["loss"]) + float(good["amodal"]))
+    heavy = coordmap_loss(p, t, amodal_weight=3.0)
+    assert float(heavy["loss"]) == pytest.approx(float(three["loss"]) + 3 * float(good["amodal"]))
     bad = p.clone()
     bad[:, 3] = p[:, 0]  # the visible silhouette in place of the amodal one
     assert float(coordmap_loss(bad, t)["amodal"]) > 10 * float(good["amodal"])

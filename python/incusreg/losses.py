@@ -33,11 +33,12 @@ def ssim_map(a: torch.Tensor, b: torch.Tensor, window: int = 7, sigma: float = 1
     return ((2 * mu_a * mu_b + c1) * (2 * cov + c2)) / ((mu_a**2 + mu_b**2 + c1) * (var_a + var_b + c2))
 
 
-def coordmap_loss(pred: torch.Tensor, target: torch.Tensor, weights=(1.0, 1.0, 1.0)) -> dict[str, torch.Tensor]:
+def coordmap_loss(pred: torch.Tensor, target: torch.Tensor, weights=(1.0, 1.0, 1.0),
+                  amodal_weight: float | None = None) -> dict[str, torch.Tensor]:
     """pred, target: [N, C, H, W], channel 0 the visibility, 1–2 (μ, ν), all in [0, 1]; with C = 4,
     channel 3 the amodal silhouette (the mapped region, hidden by tissue or not), a second BCE with the
-    visibility's weight. The target's channels 1–2 are only meaningful where channel 0 is 1. Returns
-    the total and its terms."""
+    visibility's weight unless ``amodal_weight`` is given. The target's channels 1–2 are only
+    meaningful where channel 0 is 1. Returns the total and its terms."""
     pred = pred.float()
     target = target.float()
     m = target[:, :1]
@@ -51,7 +52,7 @@ def coordmap_loss(pred: torch.Tensor, target: torch.Tensor, weights=(1.0, 1.0, 1
     out = {"bce": bce.detach(), "mse": mse.detach(), "ssim": ssim.detach()}
     if pred.shape[1] == 4:
         amodal = F.binary_cross_entropy(pred[:, 3:4].clamp(1e-6, 1 - 1e-6), target[:, 3:4])
-        total = total + weights[0] * amodal
+        total = total + (weights[0] if amodal_weight is None else amodal_weight) * amodal
         out["amodal"] = amodal.detach()
     return {"loss": total, **out}
 

@@ -10,6 +10,7 @@ logs and checkpoints (OUT/checkpoints/). Runs unchanged under ``torchrun --nproc
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
@@ -53,6 +54,8 @@ def parse_args(argv=None):
                     help="re-rendered views stretch the anatomy along random axes by exp(U(-j, j))")
     ap.add_argument("--amodal", action="store_true",
                     help="a fourth output: the mapped region hidden by tissue or not (the amodal silhouette)")
+    ap.add_argument("--amodal-weight", type=float, default=1.0,
+                    help="weight of the amodal silhouette's BCE (the visibility's is 1)")
     ap.add_argument("--amodal-members", type=int, default=0,
                     help="also train this many networks with the amodal target (seeds after the members') and ship "
                          "their amodal silhouette as the model's fourth channel, the members' mean as the other three")
@@ -74,6 +77,8 @@ def parse_args(argv=None):
     a = ap.parse_args(argv)
     if a.members < 1:
         ap.error(f"--members {a.members}: need at least 1")
+    if not (np.isfinite(a.amodal_weight) and a.amodal_weight >= 0):
+        ap.error(f"--amodal-weight {a.amodal_weight}: expected a finite weight ≥ 0")
     if a.amodal_members < 0:
         ap.error(f"--amodal-members {a.amodal_members}: expected a count ≥ 0")
     if a.amodal_members and a.amodal:
@@ -165,9 +170,11 @@ def train_coordmap(a, cases, cmap, seed: int, end: float, out: Path, name: str, 
     md = contract_metadata("coordmap", (a.size, a.size), mean, std, names, crop_scale=a.crop_scale if a.crop_mode == "zoom" else float("nan"), coordmap_id=cmap.id,
                            amodal=amodal)
     md.update(prior_metadata(cases))
-    meta = {"net": net_cfg.to_dict(), "synth": cfg.to_dict(), "input_wh": [a.size, a.size], "onnx_metadata": md,
+    meta = {"net": net_cfg.to_dict(), "synth": cfg.to_dict(), "amodal_weight": a.amodal_weight if amodal else None,
+            "input_wh": [a.size, a.size], "onnx_metadata": md,
             "mean": list(mean), "std": list(std), "training_cases": names}
-    res = trainer.fit(net, imgs, tgts, coordmap_loss, mean, std, max(end - time.monotonic(), 10.0), out, name, seed=seed,
+    loss = functools.partial(coordmap_loss, amodal_weight=a.amodal_weight)
+    res = trainer.fit(net, imgs, tgts, loss, mean, std, max(end - time.monotonic(), 10.0), out, name, seed=seed,
                       batch=a.batch, lr=a.lr, max_steps=a.max_steps, precision=a.precision, meta=meta, dist=dist,
                       encoder_lr_scale=a.encoder_lr_scale if a.arch == "effnet" else 1.0)
     entry = {"seed": seed, "steps": res.steps, "seconds": round(res.seconds, 1), "samples": int(len(imgs)) * dist.world,
