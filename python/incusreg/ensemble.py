@@ -90,18 +90,18 @@ def ensemble_model(paths: list[Path], amodal: list[Path] | None = None):
     extra = [_load(p) for p in amodal]
     meta = [{q.key: q.value for q in m.metadata_props} for m in models]
     extra_meta = [{q.key: q.value for q in m.metadata_props} for m in extra]
-    for p, md in zip(paths[1:], meta[1:]):
-        for k in SHARED_KEYS:
-            if md.get(k) != meta[0].get(k):
-                raise EnsembleError(f"{p}: {k} is {md.get(k)!r} but {paths[0]} has {meta[0].get(k)!r}")
     if amodal and _layout(meta[0]) != "mask,mu,nu":
         raise EnsembleError(f"{paths[0]}: output layout {_layout(meta[0])!r}; with --amodal the members must be "
                             "'mask,mu,nu'")
     for p, md in zip(amodal, extra_meta):
         if _layout(md) != AMODAL_LAYOUT:
             raise EnsembleError(f"{p}: output layout {_layout(md)!r}, expected {AMODAL_LAYOUT!r} (train --amodal)")
-        for k in SHARED_KEYS:
-            if k != "incusreg.output_layout" and md.get(k) != meta[0].get(k):
+    # Every model shares the first one's contract; the amodal ones differ in their layout only.
+    others = [(p, md, SHARED_KEYS) for p, md in zip(paths[1:], meta[1:])]
+    others += [(p, md, [k for k in SHARED_KEYS if k != "incusreg.output_layout"]) for p, md in zip(amodal, extra_meta)]
+    for p, md, keys in others:
+        for k in keys:
+            if md.get(k) != meta[0].get(k):
                 raise EnsembleError(f"{p}: {k} is {md.get(k)!r} but {paths[0]} has {meta[0].get(k)!r}")
     everything = models + extra
     opsets = {(o.domain, o.version) for m in everything for o in m.opset_import}
@@ -143,19 +143,15 @@ def ensemble_model(paths: list[Path], amodal: list[Path] | None = None):
                           list(initializers.values()))
     out = helper.make_model(g, opset_imports=list(models[0].opset_import), ir_version=models[0].ir_version)
     out.producer_name = "incusreg"
-    for key, value in meta[0].items():
-        if key in ("incusreg.ensemble_members", "incusreg.amodal_members"):
-            continue  # a member that is itself an ensemble: this ensemble's counts follow
-        q = out.metadata_props.add()
-        q.key, q.value = key, (AMODAL_LAYOUT if extra and key == "incusreg.output_layout" else value)
-    if extra and "incusreg.output_layout" not in meta[0]:
-        q = out.metadata_props.add()
-        q.key, q.value = "incusreg.output_layout", AMODAL_LAYOUT
-    q = out.metadata_props.add()
-    q.key, q.value = "incusreg.ensemble_members", str(len(models))
+    # A member that is itself an ensemble brings its own counts: this ensemble's replace them.
+    md = {k: v for k, v in meta[0].items() if k not in ("incusreg.ensemble_members", "incusreg.amodal_members")}
+    md["incusreg.ensemble_members"] = str(len(models))
     if extra:
+        md["incusreg.output_layout"] = AMODAL_LAYOUT
+        md["incusreg.amodal_members"] = str(len(extra))
+    for key, value in md.items():
         q = out.metadata_props.add()
-        q.key, q.value = "incusreg.amodal_members", str(len(extra))
+        q.key, q.value = key, value
     onnx.checker.check_model(out)
     return out
 

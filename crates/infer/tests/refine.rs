@@ -94,15 +94,7 @@ fn a_measured_depth_holds_a_partly_hidden_patch_at_its_distance() {
     let fx = fixture();
     let hidden = hide_right_half(&fx.output);
     let obs = Observation::from_network_output(&hidden, 64, 0.5, None).unwrap();
-    let c = fx.scene.region_centroid();
-    let z = (fx.truth.rotation * c + fx.truth.translation).z;
-    let start = perturb(
-        &fx.truth,
-        &c,
-        Vector3::new(0.0, 1.0, 0.3),
-        5.0,
-        Vector3::new(0.2, -0.2, 0.1 * z),
-    );
+    let (c, z, start) = too_far_start(&fx);
     let refine = |depth: Option<DepthPrior>| {
         let mut sc = scorer_with(
             &fx,
@@ -140,15 +132,7 @@ fn an_amodal_silhouette_holds_a_partly_hidden_patch_at_its_distance() {
     assert!(
         obs.amodal.is_some() && obs.count < fx.output[..plane].iter().filter(|&&p| p > 0.5).count()
     );
-    let c = fx.scene.region_centroid();
-    let z = (fx.truth.rotation * c + fx.truth.translation).z;
-    let start = perturb(
-        &fx.truth,
-        &c,
-        Vector3::new(0.0, 1.0, 0.3),
-        5.0,
-        Vector3::new(0.2, -0.2, 0.1 * z),
-    );
+    let (c, z, start) = too_far_start(&fx);
     let refine = |amodal: bool| {
         let mut sc = scorer_with(
             &fx,
@@ -192,6 +176,21 @@ fn an_amodal_silhouette_holds_a_partly_hidden_patch_at_its_distance() {
         (with_depth - iou_visible).abs() < 1e-9,
         "{with_depth} {iou_visible}"
     );
+}
+
+/// The region centroid, its true depth, and a start 5° off and 10 % too far (with a small lateral
+/// offset), from which the partly hidden patch's refinement must find its distance.
+fn too_far_start(fx: &refine_common::Fixture) -> (Vector3<f64>, f64, incusreg_pnp::Pose) {
+    let c = fx.scene.region_centroid();
+    let z = (fx.truth.rotation * c + fx.truth.translation).z;
+    let start = perturb(
+        &fx.truth,
+        &c,
+        Vector3::new(0.0, 1.0, 0.3),
+        5.0,
+        Vector3::new(0.2, -0.2, 0.1 * z),
+    );
+    (c, z, start)
 }
 
 /// The fixture's output with the visible pixels right of the patch's middle column cleared.
