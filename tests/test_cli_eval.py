@@ -113,3 +113,32 @@ def test_a_simulated_measured_depth_is_followed_and_reported(run_cli, shared_dat
     assert_one_line_error(p, 2, mention="--measured-depth needs --refine")
     p = run_cli("eval", case, *_model_args(), "--refine", "fast", "--measured-depth", "0")
     assert_one_line_error(p, 2, mention="--measured-depth")
+
+
+def test_the_oracle_hands_the_pose_step_the_truth_and_says_so(run_cli, shared_data, tmp_path):
+    report = tmp_path / "report.json"
+    case = shared_data / "cases" / "5997"
+    base = ["eval", case, *_model_args(), "--hint", "hand-mask", "--refine", "fast", "-o", report]
+    p = run_cli(*base)
+    assert p.returncode == 0, p.stderr
+    (plain,) = json.loads(report.read_text())["frames"]
+    # A refinement started at the truth is reported beside the pose, which it does not change.
+    p = run_cli(*base, "--oracle", "truth-start")
+    assert p.returncode == 0, p.stderr
+    r = json.loads(report.read_text())
+    assert r["meta"]["oracle"] == ["truth-start"]
+    (f,) = r["frames"]
+    assert f["cam_T_obj"] == plain["cam_T_obj"]
+    t = f["truth_start"]
+    assert 0 <= t["rotation_deg"] <= 180 and t["cost"] is not None and t["winner_cost"] == f["hypothesis"]["score"]
+    assert "5997 real frame: refined from the truth" in p.stdout
+    # With the true map and amodal silhouette in place of the network's, the pose is the truth.
+    p = run_cli(*base, "--oracle", "map,amodal,truth-start")
+    assert p.returncode == 0, p.stderr
+    r = json.loads(report.read_text())
+    assert r["meta"]["oracle"] == ["truth-start", "amodal", "map"]
+    (f,) = r["frames"]
+    assert f["coordinate_map"]["amodal_iou"] == 1.0
+    assert f["pose_errors"]["rotation_deg"] < 1.0 and f["truth_start"]["rotation_deg"] < 1.0, f
+    p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--oracle", "truth-start")
+    assert_one_line_error(p, 2, mention="--oracle truth-start needs --refine")

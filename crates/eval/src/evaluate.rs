@@ -7,13 +7,13 @@
 //! them (mean and max over their vertices) — the error a surgeon would see in the overlay.
 
 use image::{GrayImage, RgbImage};
-use incusreg_infer::score::{DepthPrior, crop_camera};
+use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{AtlasMap, Crop, Estimator, Hint, Mask, Patient, fnv1a64};
 use incusreg_pnp::{Pose, PoseErrors, metrics, pose_errors};
-use incusreg_render::{Attributes, RenderOptions, SceneMesh, render};
 use nalgebra::Point3;
 use serde_json::{Value, json};
 
+use crate::oracle::{Oracle, OracleProbe, TrueMap, TruthStart};
 use crate::reviews::{random_camera_rotations, re_view};
 use crate::{Case, EvalError, Summary};
 
@@ -39,6 +39,8 @@ pub struct EvalOptions {
     /// Simulate a measured depth (a microscope's focus distance) in every frame: the true depth of
     /// the mapped region's centroid times `1 + bias`, with this σ (`incusreg_infer::score::DepthPrior`).
     pub measured_depth: Option<MeasuredDepth>,
+    /// Diagnostics: parts of the truth handed to the pose step (`crate::oracle`).
+    pub oracle: Oracle,
 }
 
 /// How [`EvalOptions::measured_depth`] simulates the measurement.
@@ -59,6 +61,7 @@ impl Default for EvalOptions {
             max_roll_deg: 180.0,
             recess: false,
             measured_depth: None,
+            oracle: Oracle::default(),
         }
     }
 }
@@ -110,6 +113,8 @@ pub struct FrameReport {
     pub total_ms: f64,
     /// The render-and-compare selection's outcome, with refinement on.
     pub refinement: Option<incusreg_infer::Refinement>,
+    /// With `--oracle truth-start`: where a refinement started at the truth ended.
+    pub truth_start: Option<TruthStart>,
 }
 
 impl FrameReport {
@@ -154,10 +159,16 @@ pub fn evaluate_case(
             )));
         }
     };
+    // The oracle renders the truth with the estimator's map while the estimator runs: a copy.
+    let oracle_map = options
+        .oracle
+        .replaces_output()
+        .then(|| estimator.map().clone());
     let mut reports = vec![evaluate_frame(
         case,
         estimator,
         &patient,
+        oracle_map.as_ref(),
         &case.frame,
         hand_mask.as_ref(),
         &case.gt,
@@ -184,6 +195,7 @@ pub fn evaluate_case(
                 case,
                 estimator,
                 &patient,
+                oracle_map.as_ref(),
                 &view.frame,
                 Some(&view.mask),
                 &view.pose,
@@ -200,6 +212,7 @@ fn evaluate_frame(
     case: &Case,
     estimator: &mut Estimator,
     patient: &Patient,
+    oracle_map: Option<&AtlasMap>,
     frame: &RgbImage,
     mask: Option<&GrayImage>,
     gt: &Pose,
@@ -229,9 +242,19 @@ fn evaluate_frame(
                 .map_err(|e| err(e.to_string()))?,
         );
     }
+    let mut probe = OracleProbe {
+        oracle: options.oracle,
+        ossicles: &case.ossicles,
+        map: oracle_map,
+        camera: &case.camera,
+        gt,
+        mask,
+        truth_start: None,
+    };
     let est = estimator
-        .estimate(frame, patient, &case.camera, hint)
+        .estimate_probed(frame, patient, &case.camera, hint, &mut probe)
         .map_err(|e| err(e.to_string()))?;
+    let truth_start = probe.truth_start;
     let vertices: Vec<Point3<f64>> = case
         .ossicles
         .vertices
@@ -265,6 +288,7 @@ fn evaluate_frame(
         chorda: None,
         total_ms: est.timings.total,
         refinement: est.refinement.clone(),
+        truth_start,
     };
     match &est.outcome {
         Ok(r) => {
@@ -307,57 +331,39 @@ fn coordinate_map_errors(
     output: &[f32],
     threshold: f32,
 ) -> Result<MapErrors, EvalError> {
-    let s = crop.size;
-    let attrs: Vec<f64> = (0..map.num_vertices())
-        .flat_map(|v| match map.uv(v) {
-            Some((mu, nu)) => [mu, nu],
-            None => [f64::NAN, f64::NAN],
-        })
-        .collect();
-    let cam = crop_camera(&case.camera, crop);
-    let scene = [SceneMesh::new(&case.ossicles, *gt).with_attributes(Attributes::f64(&attrs, 2))];
-    let rendered =
-        render(&scene, &cam, None, RenderOptions::default()).map_err(|e| EvalError::Case {
+    let truth_map = TrueMap::render(&case.ossicles, map, &case.camera, crop, gt, Some(mask))
+        .map_err(|message| EvalError::Case {
             case: case.name.clone(),
-            message: format!("cannot render the true map: {e}"),
+            message,
         })?;
-    let plane = s * s;
-    let attributes = rendered.attributes();
+    let plane = crop.size * crop.size;
     let (mut inter, mut union, mut truth, mut predicted) = (0usize, 0usize, 0usize, 0usize);
     let (mut dmu, mut dnu) = (0.0, 0.0);
     let amodal = (output.len() == 4 * plane).then(|| &output[3 * plane..]);
     let (mut amodal_inter, mut amodal_union) = (0usize, 0usize);
     let mut mu_fit = SlopeFit::default();
     let mut nu_fit = SlopeFit::default();
-    for j in 0..s {
-        for i in 0..s {
-            let p = j * s + i;
-            let (x, y) = crop.pixel_to_frame(i as f64, j as f64);
-            let in_mask = x >= 0.0
-                && y >= 0.0
-                && (x as u32) < mask.width()
-                && (y as u32) < mask.height()
-                && mask.get_pixel(x as u32, y as u32).0[0] > 127;
-            let a = &attributes[2 * p..2 * p + 2];
-            let mapped = a[0].is_finite() && a[1].is_finite();
-            let true_uv = (in_mask && mapped).then(|| (a[0] as f64, a[1] as f64));
-            if let Some(am) = amodal {
-                let pred = am[p] > threshold;
-                amodal_inter += (pred && mapped) as usize;
-                amodal_union += (pred || mapped) as usize;
-            }
-            let pred = output[p] > threshold;
-            truth += true_uv.is_some() as usize;
-            predicted += pred as usize;
-            if let (Some((mu, nu)), true) = (true_uv, pred) {
-                inter += 1;
-                dmu += (output[plane + p] as f64 - mu).abs();
-                dnu += (output[2 * plane + p] as f64 - nu).abs();
-                mu_fit.add(mu, output[plane + p] as f64);
-                nu_fit.add(nu, output[2 * plane + p] as f64);
-            }
-            union += (true_uv.is_some() || pred) as usize;
+    for p in 0..plane {
+        let mapped = truth_map.uv[p].is_some();
+        let true_uv = truth_map.uv[p]
+            .filter(|_| truth_map.in_mask[p])
+            .map(|[mu, nu]| (mu, nu));
+        if let Some(am) = amodal {
+            let pred = am[p] > threshold;
+            amodal_inter += (pred && mapped) as usize;
+            amodal_union += (pred || mapped) as usize;
         }
+        let pred = output[p] > threshold;
+        truth += true_uv.is_some() as usize;
+        predicted += pred as usize;
+        if let (Some((mu, nu)), true) = (true_uv, pred) {
+            inter += 1;
+            dmu += (output[plane + p] as f64 - mu).abs();
+            dnu += (output[2 * plane + p] as f64 - nu).abs();
+            mu_fit.add(mu, output[plane + p] as f64);
+            nu_fit.add(nu, output[2 * plane + p] as f64);
+        }
+        union += (true_uv.is_some() || pred) as usize;
     }
     Ok(MapErrors {
         iou: if union > 0 {
@@ -477,6 +483,11 @@ pub fn frame_json(r: &FrameReport) -> Value {
         "targets": {"facial_nerve": target(r.facial_nerve), "chorda": target(r.chorda)},
         "total_ms": num(r.total_ms),
         "hypothesis": r.refinement.as_ref().map(|f| f.to_json()),
+        "truth_start": r.truth_start.map(|t| json!({
+            "rotation_deg": num(t.rotation_deg),
+            "cost": num(t.cost),
+            "winner_cost": num(t.winner_cost),
+        })),
     })
 }
 
@@ -488,7 +499,7 @@ fn rows(p: &Pose) -> Vec<Vec<f64>> {
 }
 
 /// The quantities summarised over a set of frames.
-pub const SUMMARY_COLUMNS: [&str; 12] = [
+pub const SUMMARY_COLUMNS: [&str; 13] = [
     "rotation_deg",
     "x_mm",
     "y_mm",
@@ -501,6 +512,7 @@ pub const SUMMARY_COLUMNS: [&str; 12] = [
     "mu_slope",
     "nu_slope",
     "facial_nerve_mean_mm",
+    "truth_start_deg",
 ];
 
 /// One value per frame of a summary column (`None` where the frame lacks it).
@@ -519,6 +531,7 @@ pub fn column(r: &FrameReport, name: &str) -> Option<f64> {
         "mu_slope" => r.map.map(|m| m.mu_slope),
         "nu_slope" => r.map.map(|m| m.nu_slope),
         "facial_nerve_mean_mm" => r.facial_nerve.map(|t| t.mean_mm),
+        "truth_start_deg" => r.truth_start.map(|t| t.rotation_deg),
         _ => None,
     }
 }

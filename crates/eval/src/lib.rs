@@ -4,6 +4,7 @@
 mod case;
 mod error;
 pub mod evaluate;
+pub mod oracle;
 pub mod plot;
 pub mod report;
 pub mod reviews;

@@ -78,6 +78,34 @@ pub fn markdown_table(frames: &[FrameReport]) -> String {
     out
 }
 
+/// With `--oracle truth-start`: per case and frame group, where refinements started at the truth
+/// ended (median rotation error) and in how many frames the selected pose scored at least as
+/// well; empty without it.
+pub fn truth_start_lines(frames: &[FrameReport]) -> String {
+    let mut out = String::new();
+    let mut cases: Vec<&str> = frames.iter().map(|f| f.case.as_str()).collect();
+    cases.dedup();
+    for case in cases {
+        for real in [true, false] {
+            let starts: Vec<_> = frames
+                .iter()
+                .filter(|f| f.case == case && f.is_real() == real)
+                .filter_map(|f| f.truth_start)
+                .collect();
+            let deg: Vec<f64> = starts.iter().map(|t| t.rotation_deg).collect();
+            let Some(s) = Summary::of(&deg) else { continue };
+            let selected_better = starts.iter().filter(|t| t.winner_cost <= t.cost).count();
+            out.push_str(&format!(
+                "{case} {}: refined from the truth, {:.1}° off (median); the selected pose scores at least as well in {selected_better}/{}\n",
+                if real { "real frame" } else { "re-views" },
+                s.median,
+                starts.len(),
+            ));
+        }
+    }
+    out
+}
+
 /// Box-plot groups: each case's real frame, then all re-views together.
 pub fn error_groups(frames: &[FrameReport]) -> Vec<ErrorGroup> {
     let to_group = |label: String, group: Vec<&FrameReport>| ErrorGroup {

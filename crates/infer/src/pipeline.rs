@@ -13,7 +13,7 @@ use crate::hypotheses::CorrespondenceView;
 use crate::model::builtin;
 use crate::prior::{Side, ViewingPrior};
 use crate::recess::{RecessAnatomy, RecessCue, Structure};
-use crate::refine::{RefineInputs, SelectOptions, select_and_refine};
+use crate::refine::{RefineInputs, RefineResult, SelectOptions, select_and_refine};
 use crate::score::MappedScene;
 use crate::{
     AtlasMap, BBox, Crop, InferError, Mask, ModelKind, ModelSource, Network, SessionOptions,
@@ -439,6 +439,18 @@ impl Estimator {
         k: &Intrinsics,
         hint: Hint<'_>,
     ) -> Result<FrameEstimate, InferError> {
+        self.estimate_probed(frame, patient, k, hint, &mut ())
+    }
+
+    /// [`Estimator::estimate`] with diagnostic hooks (see [`FrameProbe`]).
+    pub fn estimate_probed(
+        &mut self,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        hint: Hint<'_>,
+        probe: &mut dyn FrameProbe,
+    ) -> Result<FrameEstimate, InferError> {
         k.validate()
             .map_err(|e| InferError::InvalidInput(e.to_string()))?;
         let (fw, fh) = frame.dimensions();
@@ -540,6 +552,7 @@ impl Estimator {
             }
         }
         let (bbox, crop, mut out) = kept.expect("at least one candidate");
+        probe.network_output(&crop, &mut out)?;
         est.bbox = Some(bbox);
         est.crop = Some(crop);
         est.timings.unet = ms(t);
@@ -680,6 +693,7 @@ impl Estimator {
                 options: select,
             };
             if let Some(res) = select_and_refine(&inputs)? {
+                probe.selected(&inputs, &res)?;
                 est.refinement = Some(Refinement {
                     pnp_pose: r.pose,
                     source: res.source.name(),
@@ -703,6 +717,28 @@ impl Estimator {
         Ok(est)
     }
 }
+
+/// Hooks into [`Estimator::estimate_probed`] for diagnostics that know the truth (`incusreg eval
+/// --oracle`): they may replace what the network saw, and see the render-and-compare selection with
+/// its inputs. `()` is the probe that does nothing.
+pub trait FrameProbe {
+    /// The coordinate-map network's output on the crop it was run on (`[C, S, S]`, the model's
+    /// layout), before anything uses it.
+    fn network_output(&mut self, _crop: &Crop, _output: &mut [f32]) -> Result<(), InferError> {
+        Ok(())
+    }
+
+    /// The render-and-compare selection's result (with `refine` only).
+    fn selected(
+        &mut self,
+        _inputs: &RefineInputs<'_>,
+        _result: &RefineResult,
+    ) -> Result<(), InferError> {
+        Ok(())
+    }
+}
+
+impl FrameProbe for () {}
 
 /// Whether the coordinate-map network sees an incus in a crop: at least 1 % of its pixels
 /// visible (the visible part of a training crop is at least 4 %, and on an unseen patient the

@@ -623,23 +623,10 @@ pub struct RefineResult {
 /// incus or no hypothesis can be made.
 pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResult>, InferError> {
     let opts = inputs.options;
-    let obs = Observation::from_network_output(
-        inputs.network_output,
-        inputs.crop.size,
-        opts.score.threshold,
-        inputs.allowed,
-    )?;
-    if obs.count == 0 {
+    let Some(obs) = observation(inputs)? else {
         return Ok(None);
-    }
-    let mut sc = Scorer::new(
-        inputs.scene,
-        &obs,
-        inputs.camera,
-        inputs.crop,
-        inputs.prior,
-        opts.score,
-    )?;
+    };
+    let mut sc = scorer(inputs, &obs)?;
     let mut hyps = hypotheses::generate(&mut sc, inputs, &opts.hypotheses)?;
     if hyps.is_empty() {
         return Ok(None);
@@ -753,6 +740,44 @@ pub fn select_and_refine(inputs: &RefineInputs<'_>) -> Result<Option<RefineResul
         recess: recess[winner].1,
         cost: total[winner],
     }))
+}
+
+/// Refine one given start the way [`select_and_refine`] refines its hypotheses (same observation,
+/// score and settings; slid to the measured depth first when there is one). For diagnostics: a
+/// start at the true pose shows where the score's own minimum lies (`incusreg eval --oracle
+/// truth-start`). `Ok(None)` when the network sees no incus.
+pub fn refine_from(inputs: &RefineInputs<'_>, start: &Pose) -> Result<Option<Refined>, InferError> {
+    let Some(obs) = observation(inputs)? else {
+        return Ok(None);
+    };
+    let mut sc = scorer(inputs, &obs)?;
+    let start = match inputs.options.score.depth {
+        Some(d) => at_depth(start, &inputs.scene.region_centroid, d.depth_mm),
+        None => *start,
+    };
+    refine_pose(&mut sc, &start, &inputs.options.refine).map(Some)
+}
+
+/// The network's observation of the crop; `None` when it sees no incus.
+fn observation(inputs: &RefineInputs<'_>) -> Result<Option<Observation>, InferError> {
+    let obs = Observation::from_network_output(
+        inputs.network_output,
+        inputs.crop.size,
+        inputs.options.score.threshold,
+        inputs.allowed,
+    )?;
+    Ok((obs.count > 0).then_some(obs))
+}
+
+fn scorer<'a>(inputs: &RefineInputs<'a>, obs: &'a Observation) -> Result<Scorer<'a>, InferError> {
+    Scorer::new(
+        inputs.scene,
+        obs,
+        inputs.camera,
+        inputs.crop,
+        inputs.prior,
+        inputs.options.score,
+    )
 }
 
 /// `pose` slid along the camera ray through the object point `centroid` until that point lies at

@@ -364,7 +364,13 @@ pub struct ScoreOptions {
 impl ScoreOptions {
     /// Whether the silhouette terms use the amodal silhouette (when the network gives one).
     pub fn uses_amodal(&self) -> bool {
-        self.amodal && self.depth.is_none()
+        self.uses_amodal_with(self.depth.is_some())
+    }
+
+    /// [`ScoreOptions::uses_amodal`] for frames with (`measured_depth`) or without a measured depth,
+    /// whatever `depth` holds now (an evaluation sets it per frame).
+    pub fn uses_amodal_with(&self, measured_depth: bool) -> bool {
+        self.amodal && !measured_depth
     }
 }
 

@@ -164,9 +164,11 @@ pub fn parse_weight(s: &str) -> Result<f64, String> {
     }
 }
 
-/// The pose step's settings as the reports state them.
-pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
+/// The pose step's settings as the reports state them. `per_frame_depth`: every frame had its own
+/// measured depth (`eval --measured-depth`), which the report states apart.
+pub fn pipeline_json(estimator: &Estimator, per_frame_depth: bool) -> serde_json::Value {
     let o = estimator.options();
+    let measured = |r: &SelectOptions| per_frame_depth || r.score.depth.is_some();
     json!({
         "refine": o.refine.as_ref().map(|r| format!("{:?}", r.mode).to_lowercase()).unwrap_or_else(|| "off".into()),
         "tta": o.tta,
@@ -176,8 +178,8 @@ pub fn pipeline_json(estimator: &Estimator) -> serde_json::Value {
         "refine_top": o.refine.as_ref().map(|r| r.refine_top),
         "silhouette_weight": o.refine.as_ref().map(|r| r.refine.silhouette_weight),
         "rendered_beyond_weight": o.refine.as_ref().map(|r| r.score.rendered_beyond_weight),
-        "silhouette": o.refine.as_ref().map(|r| if r.score.uses_amodal() && estimator.coordmap_meta().amodal { "amodal" } else { "visible" }),
-        "depth": o.refine.as_ref().and_then(|r| r.score.depth).map(|d| json!({"mm": d.depth_mm, "sigma": d.sigma})),
+        "silhouette": o.refine.as_ref().map(|r| if r.score.uses_amodal_with(measured(r)) && estimator.coordmap_meta().amodal { "amodal" } else { "visible" }),
+        "depth": o.refine.as_ref().and_then(|r| r.score.depth).filter(|_| !per_frame_depth).map(|d| json!({"mm": d.depth_mm, "sigma": d.sigma})),
         "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| {
             let mut j = p.to_json();
             j["source"] = json!(match o.prior {

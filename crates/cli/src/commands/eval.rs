@@ -5,7 +5,8 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 use incusreg_eval::evaluate::{EvalOptions, HintKind, MeasuredDepth, evaluate_case};
-use incusreg_eval::report::{error_groups, markdown_table, report_json};
+use incusreg_eval::oracle::Oracle;
+use incusreg_eval::report::{error_groups, markdown_table, report_json, truth_start_lines};
 use incusreg_eval::{Case, box_plot};
 use serde_json::json;
 
@@ -18,6 +19,20 @@ pub enum HintArg {
     Locate,
     /// The case's hand_mask.png gives the incus region.
     HandMask,
+}
+
+/// What `--oracle` hands the pose step from the truth.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OracleArg {
+    /// Also refine a start at the true pose (the reported pose is unchanged): where the score's
+    /// own minimum lies, i.e. whether the search or the score limits the pose.
+    TruthStart,
+    /// The network's amodal silhouette becomes the mapped region rendered at the true pose.
+    Amodal,
+    /// The network's visibility becomes that region ∩ the hand mask.
+    Visibility,
+    /// The network's (μ, ν) become the true ones wherever the region is rendered.
+    Map,
 }
 
 #[derive(clap::Args)]
@@ -56,6 +71,11 @@ pub struct Args {
     /// (a fraction, e.g. 0.1).
     #[arg(long, value_name = "SIGMA[,BIAS]", value_parser = parse_measured_depth)]
     pub measured_depth: Option<(f64, f64)>,
+    /// Diagnostics, comma-separated: hand the pose step parts of the truth in place of what the
+    /// networks saw, to measure which input limits the pose (docs/results.md, "What limits the
+    /// pose"). These numbers bound what better networks would give; they are not results.
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub oracle: Vec<OracleArg>,
 }
 
 fn parse_measured_depth(s: &str) -> Result<(f64, f64), String> {
@@ -83,12 +103,24 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "--mask-is-silhouette needs --hint hand-mask (the mask it declares the silhouette)",
         ));
     }
+    let has = |o: OracleArg| args.oracle.contains(&o);
+    if has(OracleArg::TruthStart) && args.network.refine == super::common::RefineArg::Off {
+        return Err(CliError::input(
+            "--oracle truth-start needs --refine (it refines a start at the truth)",
+        ));
+    }
     let cases = args
         .cases
         .iter()
         .map(|d| Case::load(d).map_err(CliError::input))
         .collect::<Result<Vec<_>, _>>()?;
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
+    if has(OracleArg::Amodal) && !estimator.coordmap_meta().amodal {
+        return Err(CliError::input(format!(
+            "--oracle amodal needs a model with the amodal silhouette (layout mask,mu,nu,amodal); {} has none",
+            coordmap.origin()
+        )));
+    }
     if let Some(r) = estimator.refine_options_mut() {
         r.recess_weight = args.recess_weight;
     }
@@ -109,6 +141,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
             bias,
             weight: 1.0,
         }),
+        oracle: Oracle {
+            truth_start: has(OracleArg::TruthStart),
+            amodal: has(OracleArg::Amodal),
+            visibility: has(OracleArg::Visibility),
+            map: has(OracleArg::Map),
+        },
         ..EvalOptions::default()
     };
     let progress = (std::io::stderr().is_terminal()).then(|| {
@@ -133,14 +171,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         bar.finish_and_clear();
     }
     // The simulated measurement changed per frame; the report states it as `measured_depth`.
-    if let Some(r) = estimator.refine_options_mut() {
-        r.score.depth = None;
-    }
-    let mut pipeline = super::common::pipeline_json(&estimator);
-    if args.measured_depth.is_some() && !pipeline["silhouette"].is_null() {
-        // With a measured depth the score compares the render with the visible silhouette.
-        pipeline["silhouette"] = json!("visible");
-    }
+    let pipeline = super::common::pipeline_json(&estimator, args.measured_depth.is_some());
     let meta = estimator.coordmap_meta();
     let report = report_json(
         &frames,
@@ -152,6 +183,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "views_per_case": args.views,
             "pipeline": pipeline,
             "recess": args.recess.then_some(args.recess_weight),
+            "oracle": eval_options.oracle.names(),
             "measured_depth": args.measured_depth.map(|(sigma, bias)| json!({"sigma": sigma, "bias": bias})),
             "seed": args.seed,
             "version": env!("CARGO_PKG_VERSION"),
@@ -166,5 +198,6 @@ pub fn run(args: Args) -> Result<(), CliError> {
         box_plot(&error_groups(&frames), p).map_err(CliError::runtime)?;
     }
     print!("{}", markdown_table(&frames));
+    print!("{}", truth_start_lines(&frames));
     Ok(())
 }

@@ -385,7 +385,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "training_cases": meta.training_cases,
             "version": meta.version,
         },
-        "pipeline": super::common::pipeline_json(&estimator),
+        "pipeline": super::common::pipeline_json(&estimator, false),
     });
     let text = serde_json::to_string_pretty(&doc).expect("JSON values serialise");
     match &args.output {
