@@ -52,6 +52,8 @@ def parse_args(argv=None):
     ap.add_argument("--appearance", choices=["strong", "paper", "none"], default="strong")
     ap.add_argument("--shape-jitter", type=float, default=0.0,
                     help="re-rendered views stretch the anatomy along random axes by exp(U(-j, j))")
+    ap.add_argument("--p-blob", type=float, default=0.6,
+                    help="probability of tissue-like occluder blobs over a re-rendered view (half of it over a real crop)")
     ap.add_argument("--amodal", action="store_true",
                     help="a fourth output: the mapped region hidden by tissue or not (the amodal silhouette)")
     ap.add_argument("--amodal-weight", type=float, default=1.0,
@@ -87,6 +89,8 @@ def parse_args(argv=None):
         ap.error(f"--centre-jitter {a.centre_jitter}: expected a value in [0, 0.5]")
     if not 0 <= a.scale_jitter <= 1.0:
         ap.error(f"--scale-jitter {a.scale_jitter}: expected a value in [0, 1]")
+    if not 0 <= a.p_blob <= 1:
+        ap.error(f"--p-blob {a.p_blob}: expected a probability in [0, 1]")
     if not 0 <= a.shape_jitter <= 0.5:
         ap.error(f"--shape-jitter {a.shape_jitter}: expected a value in [0, 0.5]")
     return a
@@ -152,7 +156,7 @@ def train_coordmap(a, cases, cmap, seed: int, end: float, out: Path, name: str, 
     prepared = [prepare_case(c, cmap, seed) for c in cases]
     cfg = SynthConfig(size=a.size, crop_scale=a.crop_scale, crop_mode=a.crop_mode, p_real=a.p_real,
                       p_transfer=a.p_transfer, max_tilt_deg=a.max_tilt_deg, appearance=a.appearance,
-                      shape_jitter=a.shape_jitter, centre_jitter=a.centre_jitter, scale_jitter=a.scale_jitter,
+                      shape_jitter=a.shape_jitter, p_blob=a.p_blob, centre_jitter=a.centre_jitter, scale_jitter=a.scale_jitter,
                       amodal=amodal, seed=seed)
     n = a.samples if a.samples > 0 else None
     if n is not None:
