@@ -35,6 +35,8 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
         assert len(f["gt_cam_T_obj"]) == 4
         m = f["coordinate_map"]
         assert 0.0 <= m["mask_iou"] <= 1.0 and m["true_pixels"] > 0
+        # Without the render-and-compare score the amodal decoders are switched off.
+        assert m["amodal_iou"] is None
         if f["found"]:
             e = f["pose_errors"]
             assert 0.0 <= e["rotation_deg"] <= 180.0

@@ -135,6 +135,13 @@ def test_an_amodal_model_adds_its_fourth_channel_to_the_members_mean(tmp_path):
     md = read_metadata(out)
     assert md["incusreg.output_layout"] == "mask,mu,nu,amodal"
     assert md["incusreg.ensemble_members"] == "2" and md["incusreg.amodal_members"] == "1"
+    # The amodal decoders are switched off by the optional input the metadata names: the same three
+    # channels and a zero plane, for a caller that does not compare renders with the silhouette.
+    assert md["incusreg.amodal_input"] == "amodal"
+    sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    off = sess.run(["output"], {"image": x, "amodal": np.array(False)})[0]
+    assert np.array_equal(off[:, :3], got[:, :3]) and not off[:, 3:].any()
+    assert np.array_equal(sess.run(["output"], {"image": x, "amodal": np.array(True)})[0], got)
     # Refused: a model without the plane as the amodal one, or one of other training cases.
     with pytest.raises(EnsembleError, match=r"m2\.onnx: output layout 'mask,mu,nu'"):
         ensemble_model(paths[:2], [paths[2]])

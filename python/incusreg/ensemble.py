@@ -14,7 +14,10 @@ With ``--amodal``, the visibility, μ and ν are the mean of the members' and a 
 amodal silhouette, the mean of the amodal models' (``train --amodal``, layout ``mask,mu,nu,amodal``):
 networks trained with the amodal target regress (μ, ν) worse on held-out cases than networks trained
 without it, so the shipped model takes each output from the networks that predict it best
-(docs/results.md, "The amodal silhouette").
+(docs/results.md, "The amodal silhouette"). The amodal decoders sit in an ``If`` on an optional
+boolean input ``amodal`` (default true): a caller that will not compare renders with the silhouette
+feeds false, and the fourth channel is zeros at the cost of the three-channel model
+(docs/model_contract.md).
 """
 
 from __future__ import annotations
@@ -55,6 +58,68 @@ def _tensor_key(t) -> str:
 
 
 AMODAL_LAYOUT = "mask,mu,nu,amodal"
+# The optional boolean input that switches the amodal decoders on (metadata incusreg.amodal_input).
+AMODAL_INPUT = "amodal"
+
+
+def _eliminate_common_subexpressions(graph) -> None:
+    """Drop every node that repeats an earlier one (same op, attributes and inputs), renaming its
+    outputs to the earlier node's. The members' frozen encoders are the same nodes on the same
+    (deduplicated) weights, so this leaves one encoder. ONNX Runtime does the same when it loads
+    the model, but not across the boundary of the ``If`` that holds the amodal decoders."""
+    seen, rename, keep = {}, {}, []
+    for n in graph.node:  # ONNX graphs are topologically sorted
+        n.input[:] = [rename.get(x, x) for x in n.input]
+        key = (n.domain, n.op_type, tuple(n.input), tuple(a.SerializeToString() for a in n.attribute))
+        if key in seen and len(seen[key].output) == len(n.output):
+            rename.update(zip(n.output, seen[key].output))
+            continue
+        seen[key] = n
+        keep.append(n)
+    del graph.node[:]
+    graph.node.extend(keep)
+
+
+def _upstream(nodes, name: str) -> set[int]:
+    """Indices of the nodes that ``name`` depends on."""
+    producer = {o: i for i, n in enumerate(nodes) for o in n.output}
+    found, stack = set(), [name]
+    while stack:
+        i = producer.get(stack.pop())
+        if i is not None and i not in found:
+            found.add(i)
+            stack.extend(nodes[i].input)
+    return found
+
+
+def _switch_amodal(nodes, initializers: dict, visible: str, plane: str, output: str):
+    """``output`` = Concat(visible, If(amodal) {the nodes only ``plane`` needs} else {zeros}): the
+    nodes and initializers of the main graph, with the amodal decoders (and the weights only they
+    use, kept local so that ONNX Runtime optimises the branch like the main graph) in the branch."""
+    from onnx import TensorProto, helper, numpy_helper
+
+    needed = _upstream(nodes, visible)
+    branch = [n for i, n in enumerate(nodes) if i in _upstream(nodes, plane) and i not in needed]
+    main = [n for i, n in enumerate(nodes) if i in needed]
+    outside = {x for n in main for x in n.input} | {visible}
+    local = {x for n in branch for x in n.input} - outside
+    branch_weights = [t for t in initializers.values() if t.name in local]
+    for key in [k for k, t in initializers.items() if t.name in local]:
+        del initializers[key]
+    for name, v in (("zero_start", 0), ("zero_end", 1), ("zero_axis", 1)):
+        initializers[name] = numpy_helper.from_array(np.array([v], np.int64), name)
+    initializers["zero"] = numpy_helper.from_array(np.array(0, np.float32), "zero")
+    initializers[AMODAL_INPUT] = numpy_helper.from_array(np.array(True), AMODAL_INPUT)
+    with_plane = helper.make_graph(branch, "amodal_decoders", [],
+                                   [helper.make_tensor_value_info(plane, TensorProto.FLOAT, None)], branch_weights)
+    zeros = helper.make_graph(
+        [helper.make_node("Slice", [visible, "zero_start", "zero_end", "zero_axis"], ["first_plane"]),
+         helper.make_node("Mul", ["first_plane", "zero"], ["no_plane"])],
+        "no_amodal_decoders", [], [helper.make_tensor_value_info("no_plane", TensorProto.FLOAT, None)])
+    main.append(helper.make_node("If", [AMODAL_INPUT], ["amodal_or_zeros"], name="amodal_switch",
+                                 then_branch=with_plane, else_branch=zeros))
+    main.append(helper.make_node("Concat", [visible, "amodal_or_zeros"], [output], axis=1, name="with_amodal"))
+    return main, helper.make_tensor_value_info(AMODAL_INPUT, TensorProto.BOOL, [])
 
 
 def _load(p: Path):
@@ -136,11 +201,14 @@ def ensemble_model(paths: list[Path], amodal: list[Path] | None = None):
             initializers[name] = t
         nodes.append(helper.make_node("Slice", ["amodal_mean", "amodal_start", "amodal_end", "amodal_axis"],
                                       ["amodal_plane"], name="amodal_plane"))
-        nodes.append(helper.make_node("Concat", ["visible_mean", "amodal_plane"], ["output"], axis=1,
-                                      name="with_amodal"))
         out_info = extra[0].graph.output[0]
     g = helper.make_graph(nodes, "incusreg_ensemble", [models[0].graph.input[0]], [out_info],
                           list(initializers.values()))
+    _eliminate_common_subexpressions(g)
+    if extra:
+        nodes, switch = _switch_amodal(list(g.node), initializers, "visible_mean", "amodal_plane", "output")
+        g = helper.make_graph(nodes, "incusreg_ensemble", [models[0].graph.input[0], switch], [out_info],
+                              list(initializers.values()))
     out = helper.make_model(g, opset_imports=list(models[0].opset_import), ir_version=models[0].ir_version)
     out.producer_name = "incusreg"
     # A member that is itself an ensemble brings its own counts: this ensemble's replace them.
@@ -149,6 +217,7 @@ def ensemble_model(paths: list[Path], amodal: list[Path] | None = None):
     if extra:
         md["incusreg.output_layout"] = AMODAL_LAYOUT
         md["incusreg.amodal_members"] = str(len(extra))
+        md["incusreg.amodal_input"] = AMODAL_INPUT
     for key, value in md.items():
         q = out.metadata_props.add()
         q.key, q.value = key, value
@@ -170,10 +239,14 @@ def parity(paths: list[Path], out: Path, n: int = 2, seed: int = 0, amodal: list
                         for p in ps], axis=0)
 
     ref = mean(paths)
+    diff = 0.0
     if amodal:
+        # Switched off, the amodal decoders leave a zero plane beside the same three channels.
+        off = sess.run(["output"], {"image": x, AMODAL_INPUT: np.array(False)})[0]
+        diff = float(np.abs(np.concatenate([ref, np.zeros_like(ref[:, :1])], axis=1) - off).max())
         ref = np.concatenate([ref, mean(amodal)[:, 3:4]], axis=1)
     got = sess.run(["output"], {"image": x})[0]
-    return float(np.abs(ref - got).max())
+    return max(diff, float(np.abs(ref - got).max()))
 
 
 def write_ensemble(paths: list[Path], out: Path, amodal: list[Path] | None = None) -> float:

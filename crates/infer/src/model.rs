@@ -63,6 +63,10 @@ pub struct ModelMeta {
     /// Coordmap only: the output has a fourth plane, the amodal silhouette (layout
     /// `mask,mu,nu,amodal`; docs/model_contract.md).
     pub amodal: bool,
+    /// With `amodal`: the optional boolean input that switches the amodal decoders on
+    /// (`incusreg.amodal_input`; true when not fed). Fed false, the fourth plane is zeros and the
+    /// model costs what one without it does.
+    pub amodal_input: Option<String>,
 }
 
 /// Where a model comes from: a file, or bytes built into the binary.
@@ -202,6 +206,15 @@ impl ModelMeta {
             ));
         }
         let amodal = layout.ends_with(",amodal");
+        let amodal_input = get("incusreg.amodal_input");
+        if amodal_input.is_some() && !amodal {
+            return Err(InferError::model(
+                origin,
+                format!(
+                    "metadata incusreg.amodal_input without the amodal plane (layout {layout:?})"
+                ),
+            ));
+        }
         let (crop_scale, coordmap_id) = if kind == ModelKind::CoordMap {
             let [scale] = parse_floats::<1>(
                 origin,
@@ -258,6 +271,7 @@ impl ModelMeta {
             version: get("incusreg.version"),
             viewing_prior,
             amodal,
+            amodal_input,
         })
     }
 
@@ -311,6 +325,7 @@ impl ModelMeta {
             "version": self.version,
             "viewing_prior": self.viewing_prior.map(|p| p.to_json()),
             "amodal": self.amodal,
+            "amodal_input": self.amodal_input,
         })
     }
 }
@@ -432,6 +447,18 @@ impl Network {
     /// Run on `n` images already laid out as `[n, 3, H, W]` (normalised); returns
     /// `[n, C, H, W]` row-major.
     pub fn run(&mut self, input: &[f32], n: usize) -> Result<Vec<f32>, InferError> {
+        self.run_planes(input, n, true)
+    }
+
+    /// [`Network::run`], with the amodal plane only when `amodal`: without it a coordmap model
+    /// with the plane returns `[n, 3, H, W]`, and one with the switch input
+    /// ([`ModelMeta::amodal_input`]) skips the decoders that make it.
+    pub fn run_planes(
+        &mut self,
+        input: &[f32],
+        n: usize,
+        amodal: bool,
+    ) -> Result<Vec<f32>, InferError> {
         let (h, w) = (self.meta.input_height, self.meta.input_width);
         let c = self.meta.output_channels();
         if input.len() != n * 3 * h * w {
@@ -442,10 +469,16 @@ impl Network {
         }
         let tensor = TensorRef::from_array_view(([n, 3, h, w], input))
             .map_err(|e| InferError::Inference(e.to_string()))?;
-        let outputs = self
-            .session
-            .run(ort::inputs!["image" => tensor])
-            .map_err(|e| InferError::Inference(e.to_string()))?;
+        let outputs = match (&self.meta.amodal_input, amodal) {
+            (Some(name), false) => {
+                let off = ort::value::Tensor::from_array(((), vec![false]))
+                    .map_err(|e| InferError::Inference(e.to_string()))?;
+                self.session
+                    .run(ort::inputs!["image" => tensor, name.as_str() => off])
+            }
+            _ => self.session.run(ort::inputs!["image" => tensor]),
+        }
+        .map_err(|e| InferError::Inference(e.to_string()))?;
         let value = &outputs["output"];
         let (shape, data) = value
             .try_extract_tensor::<f32>()
@@ -462,6 +495,14 @@ impl Network {
                 &self.origin,
                 format!("produced a non-finite output at index {i}"),
             ));
+        }
+        if c == 4 && !amodal {
+            let plane = h * w;
+            return Ok(data
+                .chunks_exact(4 * plane)
+                .flat_map(|item| &item[..3 * plane])
+                .copied()
+                .collect());
         }
         Ok(data.to_vec())
     }
@@ -582,6 +623,21 @@ mod tests {
             .to_string();
         assert!(
             e.contains("m.onnx") && e.contains("\"mask,mu,nu,amodal\""),
+            "{e}"
+        );
+        // The switch of the amodal decoders comes with the amodal plane only.
+        let m = coordmap_meta(&[
+            ("incusreg.output_layout", "mask,mu,nu,amodal"),
+            ("incusreg.amodal_input", "amodal"),
+        ])
+        .unwrap();
+        assert_eq!(m.amodal_input.as_deref(), Some("amodal"));
+        assert_eq!(plain.amodal_input, None);
+        let e = coordmap_meta(&[("incusreg.amodal_input", "amodal")])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("m.onnx") && e.contains("without the amodal plane"),
             "{e}"
         );
     }

@@ -159,7 +159,7 @@ pub struct FrameEstimate {
     pub bbox: Option<BBox>,
     pub crop: Option<Crop>,
     /// The network's output on the crop, `[C, S, S]` (visibility, μ, ν, and the amodal silhouette
-    /// when the model has one), for scoring poses.
+    /// when the model has one and the score uses it), for scoring poses.
     pub network_output: Vec<f32>,
     /// Crop pixels above the visibility threshold (and inside a given mask).
     pub mask_pixels: usize,
@@ -343,14 +343,26 @@ impl Estimator {
         );
         let mut input = vec![0f32; 3 * s * s];
         crop.sample(frame, meta.mean, meta.std, &mut input);
+        // The amodal plane only serves the render-and-compare score: without it the model's
+        // switch skips the decoders that make it.
+        let amodal = meta.amodal && self.uses_amodal();
+        let channels = if amodal { 4 } else { 3 };
         let out = if self.options.tta {
             let batch = dihedral_batch(&input, s);
-            let channels = meta.output_channels();
-            dihedral_mean(&self.coordmap.run(&batch, 8)?, s, channels)
+            dihedral_mean(&self.coordmap.run_planes(&batch, 8, amodal)?, s, channels)
         } else {
-            self.coordmap.run(&input, 1)?
+            self.coordmap.run_planes(&input, 1, amodal)?
         };
         Ok((crop, out))
+    }
+
+    /// Whether this frame's score compares renders with the amodal silhouette (refinement on, the
+    /// amodal term allowed, no measured depth).
+    fn uses_amodal(&self) -> bool {
+        self.options
+            .refine
+            .as_ref()
+            .is_some_and(|r| r.score.uses_amodal())
     }
 
     /// Run the coordinate-map network on `n` normalised crops `[n, 3, S, S]`.
