@@ -5,7 +5,7 @@ mod refine_common;
 
 use incusreg_infer::hypotheses::{HypothesisSource, mirror_pose};
 use incusreg_infer::refine::{
-    Mode, RefineInputs, RefineOptions, SelectOptions, refine_pose, select_and_refine,
+    Mode, RefineInputs, RefineOptions, SelectOptions, refine_from, refine_pose, select_and_refine,
 };
 use incusreg_infer::score::{DepthPrior, Observation, ScoreOptions, Scorer};
 use nalgebra::Vector3;
@@ -244,6 +244,46 @@ fn refinement_returns_from_a_15_degree_2_mm_start() {
             "translation error {d:?} mm from axis {axis:?}"
         );
     }
+}
+
+/// `refine_from` (the oracle's truth start) refines a given start exactly as the selection refines
+/// its hypotheses, and has nothing to refine when the network sees no incus.
+#[test]
+fn refine_from_a_given_start_is_the_selection_s_refinement() {
+    let fx = fixture();
+    let obs = Observation::from_network_output(&fx.output, 64, 0.5, None).unwrap();
+    let mut sc = scorer(&fx, &fx.scene, &obs);
+    let c = fx.scene.region_centroid();
+    let start = perturb(
+        &fx.truth,
+        &c,
+        Vector3::new(1.0, 0.0, 0.0),
+        15.0,
+        Vector3::zeros(),
+    );
+    let options = SelectOptions::default();
+    let inputs = RefineInputs {
+        scene: &fx.scene,
+        crop: &fx.crop,
+        network_output: &fx.output,
+        allowed: None,
+        camera: &fx.camera,
+        correspondences: None,
+        candidates: &[],
+        prior: None,
+        recess: None,
+        options: &options,
+    };
+    let got = refine_from(&inputs, &start).unwrap().unwrap();
+    let want = refine_pose(&mut sc, &start, &options.refine).unwrap();
+    assert_eq!(got.pose, want.pose);
+    assert!(errors(&got.pose, &fx.truth, &c).0 < 1.0);
+    let empty = vec![0.0f32; fx.output.len()];
+    let none = RefineInputs {
+        network_output: &empty,
+        ..inputs
+    };
+    assert!(refine_from(&none, &start).unwrap().is_none());
 }
 
 #[test]
