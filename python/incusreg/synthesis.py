@@ -507,7 +507,10 @@ def make_sample(prepared: list[PreparedCase], cmap: CoordMap, cfg: SynthConfig, 
             s = sample_render(pc, cmap, cfg, rng, transfer=r < cfg.p_real + cfg.p_transfer)
         if s is not None:
             return s
-    raise RuntimeError(f"no usable sample in {max_tries} tries (sample {index}): is the visible incus empty?")
+    raise RuntimeError(f"no usable sample in {max_tries} tries (sample {index}): every draw showed too little "
+                       f"visible incus (under {cfg.min_visible_frac:.0%} of the {cfg.size}×{cfg.size} crop, half that for "
+                       f"real crops; crop scale "
+                       f"{cfg.crop_scale}: a larger scale shrinks the incus in the crop); is the visible incus empty?")
 
 
 def generate(prepared, cmap, cfg: SynthConfig, n: int, start: int = 0, progress=None):
