@@ -144,3 +144,5 @@ def test_the_oracle_hands_the_pose_step_the_truth_and_says_so(run_cli, shared_da
     assert f["pose_errors"]["rotation_deg"] < 1.0 and f["truth_start"]["rotation_deg"] < 1.0, f
     p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--oracle", "truth-start")
     assert_one_line_error(p, 2, mention="--oracle truth-start needs --refine")
+    p = run_cli(*base, "--visible-silhouette", "--oracle", "amodal")
+    assert_one_line_error(p, 2, mention="--oracle amodal needs a score that uses the amodal silhouette")

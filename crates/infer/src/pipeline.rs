@@ -734,8 +734,8 @@ impl Estimator {
 /// --oracle`): they may replace what the network saw, and see the render-and-compare selection with
 /// its inputs. `()` is the probe that does nothing.
 pub trait FrameProbe {
-    /// The coordinate-map network's output on the crop it was run on (`[C, S, S]`, the model's
-    /// layout), before anything uses it.
+    /// The coordinate-map network's output on the crop it was run on (`[C, S, S]`: visibility, μ,
+    /// ν, and the amodal silhouette when the score uses it), before anything uses it.
     fn network_output(&mut self, _crop: &Crop, _output: &mut [f32]) -> Result<(), InferError> {
         Ok(())
     }

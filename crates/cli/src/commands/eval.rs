@@ -109,6 +109,15 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "--oracle truth-start needs --refine (it refines a start at the truth)",
         ));
     }
+    if has(OracleArg::Amodal)
+        && (args.network.refine == super::common::RefineArg::Off
+            || args.network.visible_silhouette
+            || args.measured_depth.is_some())
+    {
+        return Err(CliError::input(
+            "--oracle amodal needs a score that uses the amodal silhouette (--refine, without --visible-silhouette or --measured-depth)",
+        ));
+    }
     let cases = args
         .cases
         .iter()
