@@ -230,7 +230,10 @@ def parity(paths: list[Path], out: Path, n: int = 2, seed: int = 0, amodal: list
     the members' mean, then the amodal models' mean fourth channel)."""
     import onnxruntime as ort
 
-    sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    so = ort.SessionOptions()
+    # ONNX Runtime warns that the switch, an input with a default, cannot be constant-folded: the point.
+    so.log_severity_level = 3
+    sess = ort.InferenceSession(str(out), so, providers=["CPUExecutionProvider"])
     dims = sess.get_inputs()[0].shape
     x = np.random.default_rng(seed).standard_normal([n] + [int(d) for d in dims[1:]]).astype(np.float32)
 

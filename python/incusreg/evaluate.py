@@ -35,6 +35,7 @@ class OnnxModel:
         self.md = read_metadata(path)
         so = ort.SessionOptions()
         so.intra_op_num_threads = 2
+        so.log_severity_level = 3  # not the amodal switch's "cannot constant-fold" warning
         self.sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
         self.wh = tuple(int(x) for x in self.md["incusreg.input_size"].split(","))
         self.mean = np.array([float(x) for x in self.md["incusreg.normalize_mean"].split(",")], np.float32)
