@@ -8,12 +8,12 @@
 
 use image::{GrayImage, RgbImage};
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::{AtlasMap, Crop, Estimator, Hint, Mask, Patient, fnv1a64};
+use incusreg_infer::{Crop, Estimator, Hint, Mask, Patient, fnv1a64};
 use incusreg_pnp::{Pose, PoseErrors, metrics, pose_errors};
 use nalgebra::Point3;
 use serde_json::{Value, json};
 
-use crate::oracle::{Oracle, OracleProbe, TrueMap, TruthStart};
+use crate::oracle::{Oracle, OracleProbe, TrueMap, TruthStart, map_attributes};
 use crate::reviews::{random_camera_rotations, re_view};
 use crate::{Case, EvalError, Summary};
 
@@ -159,16 +159,13 @@ pub fn evaluate_case(
             )));
         }
     };
-    // The oracle renders the truth with the estimator's map while the estimator runs: a copy.
-    let oracle_map = options
-        .oracle
-        .replaces_output()
-        .then(|| estimator.map().clone());
+    // Owned, so that the oracle can render the truth while the estimator runs.
+    let map_uv = map_attributes(estimator.map());
     let mut reports = vec![evaluate_frame(
         case,
         estimator,
         &patient,
-        oracle_map.as_ref(),
+        &map_uv,
         &case.frame,
         hand_mask.as_ref(),
         &case.gt,
@@ -195,7 +192,7 @@ pub fn evaluate_case(
                 case,
                 estimator,
                 &patient,
-                oracle_map.as_ref(),
+                &map_uv,
                 &view.frame,
                 Some(&view.mask),
                 &view.pose,
@@ -212,7 +209,7 @@ fn evaluate_frame(
     case: &Case,
     estimator: &mut Estimator,
     patient: &Patient,
-    oracle_map: Option<&AtlasMap>,
+    map_uv: &[f64],
     frame: &RgbImage,
     mask: Option<&GrayImage>,
     gt: &Pose,
@@ -245,7 +242,7 @@ fn evaluate_frame(
     let mut probe = OracleProbe {
         oracle: options.oracle,
         ossicles: &case.ossicles,
-        map: oracle_map,
+        map_uv,
         camera: &case.camera,
         gt,
         mask,
@@ -264,7 +261,7 @@ fn evaluate_frame(
     let map_errors = match (&est.crop, mask) {
         (Some(crop), Some(m)) => Some(coordinate_map_errors(
             case,
-            estimator.map(),
+            map_uv,
             crop,
             m,
             gt,
@@ -324,14 +321,14 @@ fn evaluate_frame(
 /// pose (the whole ossicles occlude, only the mapped region counts) ∩ the hand mask.
 fn coordinate_map_errors(
     case: &Case,
-    map: &AtlasMap,
+    map_uv: &[f64],
     crop: &Crop,
     mask: &GrayImage,
     gt: &Pose,
     output: &[f32],
     threshold: f32,
 ) -> Result<MapErrors, EvalError> {
-    let truth_map = TrueMap::render(&case.ossicles, map, &case.camera, crop, gt, Some(mask))
+    let truth_map = TrueMap::render(&case.ossicles, map_uv, &case.camera, crop, gt, Some(mask))
         .map_err(|message| EvalError::Case {
             case: case.name.clone(),
             message,

@@ -62,6 +62,17 @@ pub struct TruthStart {
     pub winner_cost: f64,
 }
 
+/// An atlas map's (μ, ν) per vertex as render attributes (NaN outside the region), once per case:
+/// the truth is rendered with it in every frame.
+pub fn map_attributes(map: &AtlasMap) -> Vec<f64> {
+    (0..map.num_vertices())
+        .flat_map(|v| match map.uv(v) {
+            Some((mu, nu)) => [mu, nu],
+            None => [f64::NAN, f64::NAN],
+        })
+        .collect()
+}
+
 /// The mapped region rendered at a pose inside a crop (the whole ossicles occlude; only the
 /// region counts), and which crop pixels lie inside a frame mask.
 pub struct TrueMap {
@@ -72,23 +83,18 @@ pub struct TrueMap {
 }
 
 impl TrueMap {
+    /// `map_uv`: [`map_attributes`] of the map.
     pub fn render(
         ossicles: &Mesh,
-        map: &AtlasMap,
+        map_uv: &[f64],
         camera: &incusreg_pnp::Intrinsics,
         crop: &Crop,
         pose: &Pose,
         mask: Option<&GrayImage>,
     ) -> Result<TrueMap, String> {
         let s = crop.size;
-        let attrs: Vec<f64> = (0..map.num_vertices())
-            .flat_map(|v| match map.uv(v) {
-                Some((mu, nu)) => [mu, nu],
-                None => [f64::NAN, f64::NAN],
-            })
-            .collect();
         let cam = crop_camera(camera, crop);
-        let scene = [SceneMesh::new(ossicles, *pose).with_attributes(Attributes::f64(&attrs, 2))];
+        let scene = [SceneMesh::new(ossicles, *pose).with_attributes(Attributes::f64(map_uv, 2))];
         let rendered = render(&scene, &cam, None, RenderOptions::default())
             .map_err(|e| format!("cannot render the true map: {e}"))?;
         let a = rendered.attributes();
@@ -117,8 +123,8 @@ impl TrueMap {
 pub(crate) struct OracleProbe<'a> {
     pub oracle: Oracle,
     pub ossicles: &'a Mesh,
-    /// The estimator's atlas map (needed when the network's output is replaced).
-    pub map: Option<&'a AtlasMap>,
+    /// [`map_attributes`] of the estimator's atlas map.
+    pub map_uv: &'a [f64],
     pub camera: &'a incusreg_pnp::Intrinsics,
     pub gt: &'a Pose,
     pub mask: Option<&'a GrayImage>,
@@ -128,11 +134,18 @@ pub(crate) struct OracleProbe<'a> {
 
 impl FrameProbe for OracleProbe<'_> {
     fn network_output(&mut self, crop: &Crop, output: &mut [f32]) -> Result<(), InferError> {
-        let (true, Some(map)) = (self.oracle.replaces_output(), self.map) else {
+        if !self.oracle.replaces_output() {
             return Ok(());
-        };
-        let truth = TrueMap::render(self.ossicles, map, self.camera, crop, self.gt, self.mask)
-            .map_err(InferError::InvalidInput)?;
+        }
+        let truth = TrueMap::render(
+            self.ossicles,
+            self.map_uv,
+            self.camera,
+            crop,
+            self.gt,
+            self.mask,
+        )
+        .map_err(InferError::InvalidInput)?;
         let plane = crop.size * crop.size;
         let amodal = output.len() == 4 * plane;
         for (p, uv) in truth.uv.iter().enumerate() {
