@@ -32,6 +32,26 @@ fn median(frames: &[&FrameReport], name: &str) -> Option<f64> {
     Summary::of(&v).map(|s| s.median)
 }
 
+/// Per case in report order, its real frame's group then its re-views' (each non-empty): the
+/// rows of the summaries.
+fn case_groups(frames: &[FrameReport]) -> Vec<(&str, bool, Vec<&FrameReport>)> {
+    let mut cases: Vec<&str> = frames.iter().map(|f| f.case.as_str()).collect();
+    cases.dedup();
+    let mut groups = Vec::new();
+    for case in cases {
+        for real in [true, false] {
+            let group: Vec<&FrameReport> = frames
+                .iter()
+                .filter(|f| f.case == case && f.is_real() == real)
+                .collect();
+            if !group.is_empty() {
+                groups.push((case, real, group));
+            }
+        }
+    }
+    groups
+}
+
 /// A Markdown table: one row per case's real frame, one per case's re-views (medians), and the
 /// paper's levels for comparison.
 pub fn markdown_table(frames: &[FrameReport]) -> String {
@@ -39,38 +59,27 @@ pub fn markdown_table(frames: &[FrameReport]) -> String {
         "| case | frames | found | rotation (°) | x (mm) | y (mm) | depth (%) | ADD (mm) | facial nerve (mm) | mask IoU | \\|Δμ\\| | \\|Δν\\| |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    let mut cases: Vec<&str> = frames.iter().map(|f| f.case.as_str()).collect();
-    cases.dedup();
-    for case in cases {
-        for real in [true, false] {
-            let group: Vec<&FrameReport> = frames
-                .iter()
-                .filter(|f| f.case == case && f.is_real() == real)
-                .collect();
-            if group.is_empty() {
-                continue;
-            }
-            let label = if real {
-                "real frame".to_string()
-            } else {
-                format!("{} views (median)", group.len())
-            };
-            let found = group.iter().filter(|f| f.estimate.is_some()).count();
-            let m = |name: &str, d: usize| fmt(median(&group, name), d);
-            out.push_str(&format!(
-                "| {case} | {label} | {found}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-                group.len(),
-                m("rotation_deg", 1),
-                m("x_mm", 2),
-                m("y_mm", 2),
-                m("z_percent", 2),
-                m("add_mm", 2),
-                m("facial_nerve_mean_mm", 2),
-                m("mask_iou", 2),
-                m("mean_abs_dmu", 3),
-                m("mean_abs_dnu", 3),
-            ));
-        }
+    for (case, real, group) in case_groups(frames) {
+        let label = if real {
+            "real frame".to_string()
+        } else {
+            format!("{} views (median)", group.len())
+        };
+        let found = group.iter().filter(|f| f.estimate.is_some()).count();
+        let m = |name: &str, d: usize| fmt(median(&group, name), d);
+        out.push_str(&format!(
+            "| {case} | {label} | {found}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            group.len(),
+            m("rotation_deg", 1),
+            m("x_mm", 2),
+            m("y_mm", 2),
+            m("z_percent", 2),
+            m("add_mm", 2),
+            m("facial_nerve_mean_mm", 2),
+            m("mask_iou", 2),
+            m("mean_abs_dmu", 3),
+            m("mean_abs_dnu", 3),
+        ));
     }
     out.push_str(
         "| Zhang et al. (paper) | 30 predicted masks | | < 25 | < 2 | < 3 | 0.55 | | | | | |\n",
@@ -83,25 +92,17 @@ pub fn markdown_table(frames: &[FrameReport]) -> String {
 /// well; empty without it.
 pub fn truth_start_lines(frames: &[FrameReport]) -> String {
     let mut out = String::new();
-    let mut cases: Vec<&str> = frames.iter().map(|f| f.case.as_str()).collect();
-    cases.dedup();
-    for case in cases {
-        for real in [true, false] {
-            let starts: Vec<_> = frames
-                .iter()
-                .filter(|f| f.case == case && f.is_real() == real)
-                .filter_map(|f| f.truth_start)
-                .collect();
-            let deg: Vec<f64> = starts.iter().map(|t| t.rotation_deg).collect();
-            let Some(s) = Summary::of(&deg) else { continue };
-            let selected_better = starts.iter().filter(|t| t.winner_cost <= t.cost).count();
-            out.push_str(&format!(
-                "{case} {}: refined from the truth, {:.1}° off (median); the selected pose scores at least as well in {selected_better}/{}\n",
-                if real { "real frame" } else { "re-views" },
-                s.median,
-                starts.len(),
-            ));
-        }
+    for (case, real, group) in case_groups(frames) {
+        let starts: Vec<_> = group.iter().filter_map(|f| f.truth_start).collect();
+        let deg: Vec<f64> = starts.iter().map(|t| t.rotation_deg).collect();
+        let Some(s) = Summary::of(&deg) else { continue };
+        let selected_better = starts.iter().filter(|t| t.winner_cost <= t.cost).count();
+        out.push_str(&format!(
+            "{case} {}: refined from the truth, {:.1}° off (median); the selected pose scores at least as well in {selected_better}/{}\n",
+            if real { "real frame" } else { "re-views" },
+            s.median,
+            starts.len(),
+        ));
     }
     out
 }
