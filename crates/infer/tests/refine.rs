@@ -10,7 +10,8 @@ use incusreg_infer::refine::{
 use incusreg_infer::score::{DepthPrior, Observation, ScoreOptions, Scorer};
 use nalgebra::Vector3;
 use refine_common::{
-    correspondences, errors, fixture, perturb, scorer, scorer_with, select_on_fixture,
+    correspondences, errors, fixture, fixture_inputs, perturb, scorer, scorer_with,
+    select_on_fixture,
 };
 
 #[test]
@@ -262,18 +263,7 @@ fn refine_from_a_given_start_is_the_selection_s_refinement() {
         Vector3::zeros(),
     );
     let options = SelectOptions::default();
-    let inputs = RefineInputs {
-        scene: &fx.scene,
-        crop: &fx.crop,
-        network_output: &fx.output,
-        allowed: None,
-        camera: &fx.camera,
-        correspondences: None,
-        candidates: &[],
-        prior: None,
-        recess: None,
-        options: &options,
-    };
+    let inputs = fixture_inputs(&fx, &[], &options);
     let got = refine_from(&inputs, &start).unwrap().unwrap();
     let want = refine_pose(&mut sc, &start, &options.refine).unwrap();
     assert_eq!(got.pose, want.pose);
@@ -334,20 +324,9 @@ fn the_mirror_ambiguous_hypothesis_is_rejected_by_its_contour() {
             },
             ..Default::default()
         };
-        let res = select_and_refine(&RefineInputs {
-            scene: &fx.scene,
-            crop: &fx.crop,
-            network_output: &fx.output,
-            allowed: None,
-            camera: &fx.camera,
-            correspondences: None,
-            candidates: &candidates,
-            prior: None,
-            recess: None,
-            options: &opts,
-        })
-        .unwrap()
-        .unwrap();
+        let res = select_and_refine(&fixture_inputs(&fx, &candidates, &opts))
+            .unwrap()
+            .unwrap();
         let (rot, _) = errors(&res.pose, &fx.truth, &c);
         let (from_mirror, _) = errors(&res.pose, &mirror, &c);
         eprintln!(
@@ -471,16 +450,8 @@ fn bad_input_is_an_error_not_a_panic() {
     let empty = vec![0f32; 3 * 64 * 64];
     let opts = SelectOptions::default();
     let r = select_and_refine(&RefineInputs {
-        scene: &fx.scene,
-        crop: &fx.crop,
         network_output: &empty,
-        allowed: None,
-        camera: &fx.camera,
-        correspondences: None,
-        candidates: &[fx.truth],
-        prior: None,
-        recess: None,
-        options: &opts,
+        ..fixture_inputs(&fx, &[fx.truth], &opts)
     })
     .unwrap();
     assert!(r.is_none());

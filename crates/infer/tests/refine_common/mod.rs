@@ -246,22 +246,36 @@ pub fn select_on_fixture(
     options: &SelectOptions,
 ) -> Option<RefineResult> {
     select_and_refine(&RefineInputs {
-        scene: &fx.scene,
-        crop: &fx.crop,
-        network_output: &fx.output,
-        allowed: None,
-        camera: &fx.camera,
         correspondences: Some(CorrespondenceView {
             image: &corr.0,
             object: &corr.1,
             pixel: &corr.2,
         }),
-        candidates,
         prior,
-        recess: None,
-        options,
+        ..fixture_inputs(fx, candidates, options)
     })
     .unwrap()
+}
+
+/// The fixture's perfect output as refinement inputs, with the given candidates and no
+/// correspondences, prior or recess cue.
+pub fn fixture_inputs<'a>(
+    fx: &'a Fixture,
+    candidates: &'a [Pose],
+    options: &'a SelectOptions,
+) -> RefineInputs<'a> {
+    RefineInputs {
+        scene: &fx.scene,
+        crop: &fx.crop,
+        network_output: &fx.output,
+        allowed: None,
+        camera: &fx.camera,
+        correspondences: None,
+        candidates,
+        prior: None,
+        recess: None,
+        options,
+    }
 }
 
 /// `pose` rotated by `deg` about `axis` through the mapped region's centroid and shifted by `shift` mm
