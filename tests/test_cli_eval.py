@@ -30,6 +30,7 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
     r = json.loads(report.read_text())
     assert len(r["frames"]) == 3 * len(CASES)
     assert r["meta"]["hint"] == "hand-mask" and r["meta"]["views_per_case"] == 2
+    assert r["meta"]["locator"] is None  # the hand mask places the crop
     for f in r["frames"]:
         assert f["case"] in CASES and f["frame"] in ("real", "view 1", "view 2")
         assert len(f["gt_cam_T_obj"]) == 4

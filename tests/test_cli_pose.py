@@ -224,6 +224,7 @@ def test_pose_through_the_locator_recovers_the_known_pose(run_cli, phantom):
     t = entry["timings_ms"]
     assert t["total"] >= t["locate"] + t["unet"] + t["correspond"] + t["pnp"] - 1e-6
     assert doc["model"]["coordmap_id"] == phantom.id
+    assert doc["model"]["locator"] == str(phantom.locator)  # the report names the locator it ran
 
 
 def test_pose_with_bbox_mask_overlay_and_output_file(run_cli, phantom, tmp_path):
@@ -242,7 +243,9 @@ def test_pose_with_bbox_mask_overlay_and_output_file(run_cli, phantom, tmp_path)
 
     mask = tmp_path / "mask.png"
     Image.fromarray(np.where(phantom.image[..., 0] > 0, 255, 0).astype(np.uint8)).save(mask)
-    entry = run_pose(run_cli, *phantom.args(locator=False), "--mask", mask)["frames"][0]
+    doc = run_pose(run_cli, *phantom.args(locator=False), "--mask", mask)
+    assert doc["model"]["locator"] is None  # a mask: no locator ran
+    entry = doc["frames"][0]
     assert entry["bbox_from"] == "mask"
     assert_close_to_truth(entry)
 

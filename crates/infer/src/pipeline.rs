@@ -374,6 +374,12 @@ impl Estimator {
         &self.coordmap.meta
     }
 
+    /// Where the locator came from (a file, or the built-in model), once it has been loaded: the
+    /// locator runs only on frames without a mask or bbox.
+    pub fn locator_origin(&self) -> Option<&str> {
+        self.locator.as_ref().map(|l| l.origin())
+    }
+
     pub fn map(&self) -> &AtlasMap {
         &self.map
     }

@@ -188,6 +188,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "coordmap": coordmap.origin(),
             "coordmap_id": meta.coordmap_id,
             "training_cases": meta.training_cases,
+            "locator": estimator.locator_origin(),
             "hint": match hint { HintKind::Locate => "locate", HintKind::HandMask => "hand-mask" },
             "views_per_case": args.views,
             "pipeline": pipeline,

@@ -384,6 +384,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "coordmap_id": meta.coordmap_id,
             "training_cases": meta.training_cases,
             "version": meta.version,
+            "locator": estimator.locator_origin(),
         },
         "pipeline": super::common::pipeline_json(&estimator, false),
     });
