@@ -40,8 +40,8 @@ class Case:
         return self.frame.shape[1], self.frame.shape[0]
 
 
-def _err(case: str, file: Path | str, problem: str) -> CaseError:
-    return CaseError(f"case {case}: {file}: {problem}")
+def _err(case: str, file: Path | str, problem: str, kind: str = "case") -> CaseError:
+    return CaseError(f"{kind} {case}: {file}: {problem}")
 
 
 def read_pose_txt(path: Path, case: str) -> tuple[np.ndarray, np.ndarray]:
@@ -87,13 +87,13 @@ def read_image(path: Path, case: str, mode: str) -> np.ndarray:
         raise _err(case, path, f"cannot read the image ({e})") from None
 
 
-def read_mesh(path: Path, case: str) -> tuple[np.ndarray, np.ndarray]:
+def read_mesh(path: Path, case: str, kind: str = "case") -> tuple[np.ndarray, np.ndarray]:
     import incusreg
 
     try:
         V, F = incusreg.load_mesh(str(path))
     except Exception as e:  # the binding raises ValueError/OSError naming the problem
-        raise _err(case, path, f"cannot load the mesh ({e})") from None
+        raise _err(case, path, f"cannot load the mesh ({e})", kind) from None
     return np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
 
 
@@ -123,17 +123,58 @@ def load_case(case_dir: str | Path, atlas_F: np.ndarray | None = None, with_occl
     R, t = read_pose_txt(d / "gt_cam_T_obj.txt", name)
     if t[2] <= 0:
         raise _err(name, d / "gt_cam_T_obj.txt", f"the object is behind the camera (t_z = {t[2]:.3g} mm)")
-    V, F = read_mesh(d / "ossicles.obj", name)
+    V, F = _read_ossicles(d, name, atlas_F)
+    occ = _read_occluders(d, name) if with_occluders else []
+    return Case(name, d, frame, hand, V, F, K, R, t, occ)
+
+
+def _read_ossicles(d: Path, name: str, atlas_F: np.ndarray | None, kind: str = "case") -> tuple[np.ndarray, np.ndarray]:
+    V, F = read_mesh(d / "ossicles.obj", name, kind)
     if atlas_F is not None and (F.shape != np.asarray(atlas_F).shape or not np.array_equal(F, atlas_F)):
         raise _err(
             name,
             d / "ossicles.obj",
             f"not in atlas correspondence ({len(V)} vertices / {len(F)} triangles; the atlas has "
             f"{np.asarray(atlas_F).max() + 1} / {len(atlas_F)} with one shared triangle list)",
+            kind,
         )
-    occ = []
-    if with_occluders:
-        for f in ("facial_nerve.obj", "chorda.obj"):
-            if (d / f).is_file():
-                occ.append(read_mesh(d / f, name))
-    return Case(name, d, frame, hand, V, F, K, R, t, occ)
+    return V, F
+
+
+def _read_occluders(d: Path, name: str, kind: str = "case") -> list[tuple[np.ndarray, np.ndarray]]:
+    return [read_mesh(d / f, name, kind) for f in ("facial_nerve.obj", "chorda.obj") if (d / f).is_file()]
+
+
+@dataclass
+class Anatomy:
+    """A patient's CT meshes without a frame: the ossicles (in atlas correspondence) and the facial
+    nerve and chorda where present. What ``incusreg pose`` is given for a patient, and all that
+    patient-specific training (``train --patient``) reads of them."""
+
+    name: str
+    path: Path
+    V: np.ndarray
+    F: np.ndarray
+    occluders: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+
+
+def load_anatomy(folder: str | Path, atlas_F: np.ndarray | None = None) -> Anatomy:
+    """``ossicles.obj`` (required) and ``facial_nerve.obj`` / ``chorda.obj`` (optional) of a folder.
+    Nothing else in it is read: a case folder may be given without its frame, mask or pose being
+    used."""
+    d = Path(folder)
+    name = d.name
+    if not d.is_dir():
+        raise CaseError(f"patient {name}: {d}: not a directory")
+    if not (d / "ossicles.obj").is_file():
+        raise _err(name, d / "ossicles.obj", "missing (the patient's ossicles mesh, in atlas correspondence)", "patient")
+    V, F = _read_ossicles(d, name, atlas_F, "patient")
+    return Anatomy(name, d, V, F, _read_occluders(d, name, "patient"))
+
+
+def signed_volume(V: np.ndarray, F: np.ndarray) -> float:
+    """Volume enclosed by a closed mesh with its triangles' winding (mm³). On the atlas's shared
+    triangle list it is positive for right ears and negative for left ears, whose meshes were built
+    by a reflection (crates/infer/src/prior.rs, ``Side::of_atlas_mesh``)."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
