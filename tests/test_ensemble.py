@@ -157,7 +157,8 @@ def test_train_amodal_members_ship_the_amodal_plane(shared_data, tmp_path):
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "incusreg.train", "--cases", *cases, "--out", str(out), "--members", "1",
                         "--amodal-members", "1", "--max-steps", "2", "--samples", "8", "--arch", "unet", "--base", "4",
-                        "--levels", "2", "--locator", "skip", "--threads", "1", "--budget-min", "2"],
+                        "--levels", "2", "--locator", "skip", "--threads", "1", "--budget-min", "2",
+                        "--patient", str(shared_data / "cases" / "6088")],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-2000:]
     import json
@@ -165,6 +166,9 @@ def test_train_amodal_members_ship_the_amodal_plane(shared_data, tmp_path):
     c = json.loads((out / "train_summary.json").read_text())["coordmap"]
     assert [m["seed"] for m in c["members"]] == [0] and [m["seed"] for m in c["amodal_members"]] == [1]
     assert c["amodal_members"][0]["config"]["synth"]["amodal"] is True
+    # --patient: every network saw the patient's anatomy in half its re-rendered views, and says so
+    assert all(m["config"]["synth"]["p_patient"] == 0.5 for m in c["members"] + c["amodal_members"])
+    assert read_metadata(out / "coordmap.onnx")["incusreg.patient_anatomy"] == "6088"
     assert c["ensemble_parity_max_abs"] <= 1e-5
     assert read_metadata(out / "members" / "coordmap_amodal_0.onnx")["incusreg.output_layout"] == "mask,mu,nu,amodal"
     md = read_metadata(out / "coordmap.onnx")

@@ -159,6 +159,12 @@ def test_train_cli_rejects_a_bad_case_folder(shared_data, tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert "case 9999" in proc.stderr and "frame.png: missing" in proc.stderr
     assert "Traceback" not in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "incusreg.train", "--cases", str(shared_data / "cases" / "5997"),
+                           "--patient", str(bad), "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "patient 9999" in proc.stderr and "ossicles.obj: missing" in proc.stderr
+    assert "Traceback" not in proc.stderr
 
 
 def test_the_amodal_target_is_the_whole_mapped_region(prepared, atlas):
@@ -177,3 +183,56 @@ def test_the_amodal_target_is_the_whole_mapped_region(prepared, atlas):
         _, t3 = generate([prepared], atlas, SynthConfig(seed=2, p_real=p_real, p_transfer=p_transfer), 6)
         assert t3.shape[1] == 3 and np.array_equal(t3, t[:, :3])
     assert hidden > 0
+
+
+def test_a_patients_anatomy_is_placed_in_the_case_frame_and_its_labels_follow_it(shared_data, atlas):
+    """``prepare_case(..., patient=)``: another patient's ossicles, mirrored when the ears differ
+    (6742 is a left ear), land on the case's own (rigidly, vertex to vertex); re-rendered views of
+    it carry (μ, ν) that decode on *its* vertices onto the pixel they came from, and not on the
+    case's."""
+    from incusreg.cases import load_anatomy, signed_volume
+    from incusreg.synthesis import SynthConfig, make_sample, place_anatomy, prepare_case
+
+    case = load_case(shared_data / "cases" / "5997", atlas_F=atlas.F)
+    own = place_anatomy(load_anatomy(shared_data / "cases" / "5997", atlas_F=atlas.F), case)
+    assert np.abs(own.V - case.V).max() < 1e-9
+    left = load_anatomy(shared_data / "cases" / "6742", atlas_F=atlas.F)
+    assert signed_volume(left.V, left.F) < 0 < signed_volume(case.V, case.F)
+    pc = prepare_case(case, atlas, patient=left)
+    placed = pc.patient.V
+    assert signed_volume(placed, case.F) > 0  # mirrored into a right ear
+    rms = np.sqrt(((placed - case.V) ** 2).sum(1).mean())
+    assert 0.05 < rms < 1.0, rms  # the same anatomy, a different shape
+    assert np.allclose(placed.mean(0), case.V.mean(0))
+    assert len(pc.patient.occluders) == 2
+    dec = MapDecoder(atlas.lat, atlas.lon, atlas.F, atlas.north, atlas.south)
+    cfg = SynthConfig(seed=5, p_real=0.0, p_transfer=0.5, p_patient=1.0)
+
+    def reprojection(s, V):
+        j, i = np.nonzero(s.mask)
+        P, ok = dec.points(V, s.mu[s.mask], s.nu[s.mask])
+        assert ok.mean() > 0.99
+        uv, _ = project(s.K, s.R, s.t, P @ MIRROR if s.mirror else P)
+        return np.linalg.norm(uv - np.stack([i + 0.5, j + 0.5], 1), axis=1)
+
+    for index in range(4):
+        s = make_sample([pc], atlas, cfg, index)
+        assert s.anatomy == "6742"
+        assert np.median(reprojection(s, placed)) < 0.25
+        assert np.median(reprojection(s, case.V)) > 0.5  # the case's shape would not fit the labels
+    s = make_sample([pc], atlas, SynthConfig(seed=5, p_real=0.0, p_transfer=0.5, p_patient=0.0), 0)
+    assert s.anatomy is None
+
+
+def test_patient_anatomy_folders_get_clear_errors(shared_data, atlas, tmp_path):
+    from incusreg.cases import load_anatomy
+
+    with pytest.raises(CaseError, match=r"patient p1: .*p1: not a directory"):
+        load_anatomy(tmp_path / "p1")
+    d = tmp_path / "p2"
+    d.mkdir()
+    with pytest.raises(CaseError, match=r"patient p2: .*ossicles.obj: missing"):
+        load_anatomy(d)
+    (d / "ossicles.obj").write_bytes((shared_data / "cases" / "5997" / "chorda.obj").read_bytes())
+    with pytest.raises(CaseError, match=r"patient p2: .*ossicles.obj: not in atlas correspondence"):
+        load_anatomy(d, atlas_F=atlas.F)

@@ -214,6 +214,10 @@ def ensemble_model(paths: list[Path], amodal: list[Path] | None = None):
     # A member that is itself an ensemble brings its own counts: this ensemble's replace them.
     md = {k: v for k, v in meta[0].items() if k not in ("incusreg.ensemble_members", "incusreg.amodal_members")}
     md["incusreg.ensemble_members"] = str(len(models))
+    # Networks trained for a patient's anatomy (train --patient) say so, whichever half they are in.
+    patients = sorted({m["incusreg.patient_anatomy"] for m in meta + extra_meta if m.get("incusreg.patient_anatomy")})
+    if patients:
+        md["incusreg.patient_anatomy"] = ",".join(patients)
     if extra:
         md["incusreg.output_layout"] = AMODAL_LAYOUT
         md["incusreg.amodal_members"] = str(len(extra))

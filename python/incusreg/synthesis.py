@@ -30,7 +30,7 @@ import numpy as np
 
 from incusreg import geometry
 from incusreg.atlas import CoordMap
-from incusreg.cases import Case
+from incusreg.cases import Anatomy, Case, signed_volume
 from incusreg.crop import CropWindow, bbox_of_mask, sample_affine, sample_bilinear
 
 
@@ -56,6 +56,10 @@ class SynthConfig:
     # a fourth target channel: the mapped region rendered at the true pose, tissue or not (the amodal
     # silhouette; docs/pose_refinement.md, "The amodal silhouette")
     amodal: bool = False
+    # re-rendered views show the patient's own anatomy (``prepare_case(..., patient=)``) in place of
+    # the training case's with this probability: the patient's CT is there before surgery, and an
+    # unseen incus shape is what the amodal silhouette fails to complete (docs/results.md)
+    p_patient: float = 0.0
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -78,6 +82,41 @@ class PreparedCase:
     seen: np.ndarray  # per-vertex bool
     occluders: list = field(default_factory=list)  # (V, F, normals)
     hand_f: np.ndarray | None = None  # the hand mask as float32 (sampled bilinearly, > 0.5 inside)
+    patient: Shape | None = None  # the patient's anatomy placed in this case's CT frame
+
+
+@dataclass
+class Shape:
+    """Anatomy to re-render a case's views with: ossicles vertices (atlas triangles), their normals and
+    the occluders (V, F, normals), all in the case's CT frame."""
+
+    name: str
+    V: np.ndarray
+    normals: np.ndarray
+    occluders: list
+
+
+def place_anatomy(anatomy: Anatomy, case: Case) -> Shape:
+    """A patient's anatomy in a training case's CT frame, so that the case's ground-truth pose views it
+    as it views the case: mirrored through x when the two are different ears (the sign of the enclosed
+    volume), then the rigid motion that best maps its ossicles onto the case's, vertex to vertex
+    (Kabsch; both meshes are in atlas correspondence). No scaling: the patient's size is its own."""
+    S = geometry.MIRROR if (signed_volume(anatomy.V, anatomy.F) > 0) != (signed_volume(case.V, case.F) > 0) else np.eye(3)
+    P = anatomy.V @ S
+    pc, qc = P.mean(axis=0), case.V.mean(axis=0)
+    U, _, Wt = np.linalg.svd((P - pc).T @ (case.V - qc))
+    d = np.sign(np.linalg.det(Wt.T @ U.T))
+    Rk = Wt.T @ np.diag([1.0, 1.0, d]) @ U.T
+
+    def move(X):
+        return (X @ S - pc) @ Rk.T + qc
+
+    V = move(anatomy.V)
+    occ = []
+    for Vo, Fo in anatomy.occluders:
+        Vm = move(Vo)
+        occ.append((Vm, Fo, geometry.vertex_normals(Vm, Fo)))
+    return Shape(anatomy.name, V, geometry.vertex_normals(V, case.F), occ)
 
 
 @dataclass
@@ -98,6 +137,9 @@ class Sample:
     # S×S bool: the mapped region as rendered (with the nerve and chorda as occluders), including
     # what tissue hides in the image
     region: np.ndarray | None = None
+    # re-rendered views of a patient's anatomy (``PreparedCase.patient``): its name; the vertices
+    # rendered are that shape's, not the case's
+    anatomy: str | None = None
 
 
 # --- ground truth ------------------------------------------------------------------------------
@@ -141,7 +183,9 @@ def ground_truth_full(case: Case, cmap: CoordMap, margin: int = 16):
     return vis, mu_full, nu_full
 
 
-def prepare_case(case: Case, cmap: CoordMap, seed: int = 0) -> PreparedCase:
+def prepare_case(case: Case, cmap: CoordMap, seed: int = 0, patient: Anatomy | None = None) -> PreparedCase:
+    """Per-case data for synthesis; with ``patient``, that anatomy placed in the case's CT frame for
+    re-rendered views (``SynthConfig.p_patient``), wearing the case's transferred colours."""
     vis, _, _ = ground_truth_full(case, cmap)
     if vis.sum() == 0:
         raise ValueError(f"case {case.name}: {case.path / 'hand_mask.png'}: no hand-mask pixel lies on the mapped region")
@@ -174,7 +218,7 @@ def prepare_case(case: Case, cmap: CoordMap, seed: int = 0) -> PreparedCase:
     colours[~seen] = procedural_albedo(case.V, rng, base=base)[~seen]
     occ = [(Vo, Fo, geometry.vertex_normals(Vo, Fo)) for Vo, Fo in case.occluders]
     return PreparedCase(case, np.stack([xs + 0.5, ys + 0.5], axis=1), vis, normals, colours, seen, occ,
-                        case.hand_mask.astype(np.float32))
+                        case.hand_mask.astype(np.float32), place_anatomy(patient, case) if patient is not None else None)
 
 
 # --- appearance ---------------------------------------------------------------------------------
@@ -392,11 +436,11 @@ def _apply_blobs(img, mask, bb, pc, rng, S):
     return mask & (f[..., 0] < 0.5), img
 
 
-def _finish(img, mask, mu, nu, source, name, K, R, t, mirror, A, stretch=None, region=None):
+def _finish(img, mask, mu, nu, source, name, K, R, t, mirror, A, stretch=None, region=None, anatomy=None):
     mu = np.where(mask, mu, 0).astype(np.float32)
     nu = np.where(mask, nu, 0).astype(np.float32)
     return Sample((np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8), mask, mu, nu, source, name, K, R, t, mirror, A,
-                  stretch, region)
+                  stretch, region, anatomy)
 
 
 def random_pose(case: Case, cfg: SynthConfig, rng):
@@ -429,19 +473,23 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
     D = geometry.MIRROR if mirror else np.eye(3)
     R0, t0 = random_pose(case, cfg, rng)
     Rv, tv = D @ R0 @ D, D @ t0
+    # the patient's own anatomy in place of the case's (same CT frame and centroid, so the pose
+    # applies unchanged); drawn only when there is one, so other runs keep their random stream
+    shape = pc.patient if pc.patient is not None and rng.random() < cfg.p_patient else None
+    V0, N0, occ0 = (shape.V, shape.normals, shape.occluders) if shape else (case.V, pc.normals, pc.occluders)
     # the anatomy stretched about the ossicles' centroid, the same for nerve and chorda (one CT);
     # (μ, ν) stay per vertex, so the labels follow the new shape
     A = random_stretch(rng, cfg.shape_jitter)
-    c0 = case.V.mean(axis=0)
+    c0 = V0.mean(axis=0)
     stretch = (lambda X: (X - c0) @ A.T + c0) if cfg.shape_jitter > 0 else (lambda X: X)
-    V = stretch(case.V) @ D
-    normals = geometry.vertex_normals(stretch(case.V), case.F) if cfg.shape_jitter > 0 else pc.normals
+    V = stretch(V0) @ D
+    normals = geometry.vertex_normals(stretch(V0), case.F) if cfg.shape_jitter > 0 else N0
     region_v = cmap.region
     uv, _ = geometry.project(case.K, Rv, tv, V[region_v])
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     side = 1.3 * max(hi - lo)
     win0 = CropWindow((lo[0] + hi[0]) / 2 - side / 2, (lo[1] + hi[1]) / 2 - side / 2, side)
-    occ = [(stretch(Vo) @ D, Fo) for Vo, Fo in case.occluders]
+    occ = [(stretch(Vo) @ D, Fo) for Vo, Fo, _ in occ0]
     region, _, _, _ = render_map(V, case.F, win0.camera(case.K, S), Rv, tv, cmap, S, extra=occ)
     blobs = []
     if rng.random() < cfg.p_blob:
@@ -461,9 +509,9 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
     bb_f = (float(u0[0]) - 0.5 * side / S, float(v0[0]) - 0.5 * side / S, bb[2] * side / S, bb[3] * side / S)
     win = crop_window_for(bb_f, cfg, rng)
     Kc = win.camera(case.K, S)
-    albedo = pc.colours if transfer else procedural_albedo(case.V, rng)
+    albedo = pc.colours if transfer else procedural_albedo(V0, rng)
     meshes = [(V, case.F, Rv, tv, np.concatenate([np.stack([np.nan_to_num(cmap.lat, nan=-1.0), np.nan_to_num(cmap.lon, nan=-1.0)], 1), normals @ D, albedo], 1))]
-    for Vo, Fo, No in pc.occluders:
+    for Vo, Fo, No in occ0:
         if cfg.shape_jitter > 0:
             Vo = stretch(Vo)
             No = geometry.vertex_normals(Vo, Fo)
@@ -493,7 +541,8 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
         return None  # a sliver: too few pixels for dense correspondences
     img = randomise_appearance(img, rng, mask, cfg.appearance)
     return _finish(img, mask, attrs[..., 0], attrs[..., 1], "transfer" if transfer else "procedural",
-                   case.name, Kc, Rv, tv, mirror, None, (A, c0) if cfg.shape_jitter > 0 else None, amodal)
+                   case.name, Kc, Rv, tv, mirror, None, (A, c0) if cfg.shape_jitter > 0 else None, amodal,
+                   shape.name if shape else None)
 
 
 def make_sample(prepared: list[PreparedCase], cmap: CoordMap, cfg: SynthConfig, index: int, max_tries: int = 20) -> Sample:

@@ -22,7 +22,7 @@ import torch
 
 from incusreg import trainer
 from incusreg.atlas import CoordMap, atlas_map
-from incusreg.cases import CaseError, load_case
+from incusreg.cases import CaseError, load_anatomy, load_case
 from incusreg.losses import coordmap_loss, mask_loss
 from incusreg.nets import NetConfig, build_net, default_normalisation
 from incusreg.synthesis import SynthConfig, generate, prepare_case
@@ -52,6 +52,12 @@ def parse_args(argv=None):
     ap.add_argument("--appearance", choices=["strong", "paper", "none"], default="strong")
     ap.add_argument("--shape-jitter", type=float, default=0.0,
                     help="re-rendered views stretch the anatomy along random axes by exp(U(-j, j))")
+    ap.add_argument("--patient", type=Path, default=None,
+                    help="a folder with the patient's CT meshes (ossicles.obj in atlas correspondence, facial_nerve.obj and "
+                         "chorda.obj where present; nothing else is read): re-rendered views show this anatomy in a share "
+                         "--p-patient of them (patient-specific training before surgery)")
+    ap.add_argument("--p-patient", type=float, default=0.5,
+                    help="share of re-rendered views that show the --patient's anatomy instead of the training case's")
     ap.add_argument("--p-blob", type=float, default=0.6,
                     help="probability of tissue-like occluder blobs over a re-rendered view (half of it over a real crop)")
     ap.add_argument("--amodal", action="store_true",
@@ -91,6 +97,8 @@ def parse_args(argv=None):
         ap.error(f"--scale-jitter {a.scale_jitter}: expected a value in [0, 1]")
     if not 0 <= a.p_blob <= 1:
         ap.error(f"--p-blob {a.p_blob}: expected a probability in [0, 1]")
+    if not 0 <= a.p_patient <= 1:
+        ap.error(f"--p-patient {a.p_patient}: expected a probability in [0, 1]")
     if not 0 <= a.shape_jitter <= 0.5:
         ap.error(f"--shape-jitter {a.shape_jitter}: expected a value in [0, 0.5]")
     return a
@@ -146,18 +154,18 @@ def generate_timed(prepared, cmap, cfg: SynthConfig, n: int | None, budget_s: fl
 
 
 def train_coordmap(a, cases, cmap, seed: int, end: float, out: Path, name: str, onnx_path: Path, dist,
-                   amodal: bool = False) -> dict:
+                   amodal: bool = False, patient=None) -> dict:
     """Synthesise, train (until the monotonic time ``end`` or ``--max-steps``) and export one
     coordinate-map network with ``seed`` (with the amodal target when ``amodal``); its summary entry."""
     from incusreg.export import contract_metadata, export_onnx, prior_metadata
 
     t0 = time.monotonic()
     names = [c.name for c in cases]
-    prepared = [prepare_case(c, cmap, seed) for c in cases]
+    prepared = [prepare_case(c, cmap, seed, patient=patient) for c in cases]
     cfg = SynthConfig(size=a.size, crop_scale=a.crop_scale, crop_mode=a.crop_mode, p_real=a.p_real,
                       p_transfer=a.p_transfer, max_tilt_deg=a.max_tilt_deg, appearance=a.appearance,
                       shape_jitter=a.shape_jitter, p_blob=a.p_blob, centre_jitter=a.centre_jitter, scale_jitter=a.scale_jitter,
-                      amodal=amodal, seed=seed)
+                      amodal=amodal, p_patient=a.p_patient if patient is not None else 0.0, seed=seed)
     n = a.samples if a.samples > 0 else None
     if n is not None:
         n = max(1, n // dist.world)
@@ -174,9 +182,12 @@ def train_coordmap(a, cases, cmap, seed: int, end: float, out: Path, name: str, 
     md = contract_metadata("coordmap", (a.size, a.size), mean, std, names, crop_scale=a.crop_scale if a.crop_mode == "zoom" else float("nan"), coordmap_id=cmap.id,
                            amodal=amodal)
     md.update(prior_metadata(cases))
+    if patient is not None:
+        md["incusreg.patient_anatomy"] = patient.name
     meta = {"net": net_cfg.to_dict(), "synth": cfg.to_dict(), "amodal_weight": a.amodal_weight if amodal else None,
             "input_wh": [a.size, a.size], "onnx_metadata": md,
-            "mean": list(mean), "std": list(std), "training_cases": names}
+            "mean": list(mean), "std": list(std), "training_cases": names,
+            "patient_anatomy": str(patient.path) if patient is not None else None}
     loss = functools.partial(coordmap_loss, amodal_weight=a.amodal_weight)
     res = trainer.fit(net, imgs, tgts, loss, mean, std, max(end - time.monotonic(), 10.0), out, name, seed=seed,
                       batch=a.batch, lr=a.lr, max_steps=a.max_steps, precision=a.precision, meta=meta, dist=dist,
@@ -201,6 +212,9 @@ def run(a) -> dict:
     cmap, cases = load_inputs(a.cases, a.map)
     names = [c.name for c in cases]
     log(f"training on {', '.join(names)}; map {cmap.id} ({len(cmap.region)} region vertices)", dist)
+    patient = load_anatomy(a.patient, atlas_F=cmap.F) if a.patient is not None else None
+    if patient is not None:
+        log(f"patient anatomy {patient.name} ({patient.path}) in {a.p_patient:.0%} of the re-rendered views", dist)
     loc_frac = a.locator_frac if a.locator == "train" else 0.0
     out = Path(a.out)
     # Each member of an ensemble is the run `--seed SEED+k` would make (its own synthesis and
@@ -217,7 +231,8 @@ def run(a) -> dict:
         path = out / f"{name}.onnx" if single else out / "members" / f"{name}.onnx"
         if not single:
             log(f"member {k + 1}/{len(jobs)} (seed {seed}{', amodal' if amodal and not a.amodal else ''})", dist)
-        trained.append(train_coordmap(a, cases, cmap, seed, share_end, out, name, path, dist, amodal=amodal))
+        trained.append(train_coordmap(a, cases, cmap, seed, share_end, out, name, path, dist, amodal=amodal,
+                                      patient=patient))
     members, amodal_members = trained[: a.members], trained[a.members:]
     summary = {"training_cases": names, "coordmap": trained[0] if single else {
         "members": members, "amodal_members": amodal_members, "steps": sum(m["steps"] for m in trained),
