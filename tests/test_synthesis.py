@@ -236,3 +236,20 @@ def test_patient_anatomy_folders_get_clear_errors(shared_data, atlas, tmp_path):
     (d / "ossicles.obj").write_bytes((shared_data / "cases" / "5997" / "chorda.obj").read_bytes())
     with pytest.raises(CaseError, match=r"patient p2: .*ossicles.obj: not in atlas correspondence"):
         load_anatomy(d, atlas_F=atlas.F)
+
+
+def test_a_wall_hides_much_of_the_incus_and_the_amodal_target_keeps_it(prepared, atlas):
+    """``p_wall``: a canal-wall-like edge across the re-rendered incus. The visible share of the
+    mapped region drops (6742's real frame shows 7 % of it), the amodal target still holds the hidden
+    part, and the visible pixels are a subset of it."""
+    from incusreg.synthesis import SynthConfig, generate
+
+    shares = {}
+    for p_wall in (0.0, 1.0):
+        cfg = SynthConfig(seed=4, p_real=0.0, p_transfer=0.5, p_blob=0.0, p_wall=p_wall, amodal=True)
+        _, t = generate([prepared], atlas, cfg, 12)
+        mask, region = t[:, 0] > 0.5, t[:, 3] > 0.5
+        assert not (mask & ~region).any()
+        shares[p_wall] = np.median(mask.sum((1, 2)) / region.sum((1, 2)))
+    assert shares[0.0] > 0.99  # no blobs, no wall: the nerve and chorda alone rarely hide it
+    assert shares[1.0] < 0.8, shares

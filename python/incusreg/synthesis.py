@@ -48,6 +48,9 @@ class SynthConfig:
     depth_mm: tuple[float, float] = (400.0, 950.0)
     min_visible_frac: float = 0.04
     p_blob: float = 0.6
+    # re-rendered views: probability of a canal-wall-like occluder, a nearly straight edge across the
+    # incus hiding 25–90 % of it (the blobs hide its border; 6742's wall hides 93 %)
+    p_wall: float = 0.0
     p_mirror: float = 0.5
     appearance: str = "strong"  # strong | paper (jitter, blur, noise only) | none
     # re-rendered views: the patient's anatomy stretched along random axes by exp(U(−j, j)) (the
@@ -310,6 +313,19 @@ def random_blobs(rng, bbox, n_max: int = 3):
     return blobs
 
 
+def random_wall(rng, bbox):
+    """One occluder like the canal wall: the edge of a disc five times the region's size, so nearly
+    straight across it, passing between 1.0 of the region's radius beyond its centre (most of it
+    hidden) and 0.4 short of it; in the blob format of ``blob_field`` (a sharp edge)."""
+    x, y, w, h = bbox
+    r = max(w, h) / 2
+    ang = rng.uniform(0, 2 * np.pi)
+    a = 5 * r
+    d = a + rng.uniform(-1.0, 0.4) * r
+    return (x + w / 2 + d * np.cos(ang), y + h / 2 + d * np.sin(ang), a, a * rng.uniform(0.8, 1.0),
+            rng.uniform(0, np.pi), rng.uniform(40, 150))
+
+
 def shade(albedo, normals_cam, rng):
     """Two-sided Lambert + Blinn–Phong under a light near the microscope's optical axis (coaxial
     illumination), with ambient; albedo H×W×3, normals H×W×3 (camera frame, unnormalised)."""
@@ -498,6 +514,12 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
             u0, v0 = win0.pixel_to_frame(np.array([bb[0]]), np.array([bb[1]]), S)
             bb_f = (float(u0[0]) - 0.5 * side / S, float(v0[0]) - 0.5 * side / S, bb[2] * side / S, bb[3] * side / S)
             blobs = random_blobs(rng, bb_f)
+    if cfg.p_wall > 0 and rng.random() < cfg.p_wall:  # drawn only when asked: other runs keep their stream
+        bb = bbox_of_mask(region)
+        if bb is not None:
+            u0, v0 = win0.pixel_to_frame(np.array([bb[0]]), np.array([bb[1]]), S)
+            bb_f = (float(u0[0]) - 0.5 * side / S, float(v0[0]) - 0.5 * side / S, bb[2] * side / S, bb[3] * side / S)
+            blobs.append(random_wall(rng, bb_f))
     jj, ii = np.mgrid[0:S, 0:S]
     if blobs:
         fu, fv = win0.pixel_to_frame(ii, jj, S)

@@ -58,6 +58,8 @@ def parse_args(argv=None):
                          "--p-patient of them (patient-specific training before surgery)")
     ap.add_argument("--p-patient", type=float, default=0.5,
                     help="share of re-rendered views that show the --patient's anatomy instead of the training case's")
+    ap.add_argument("--p-wall", type=float, default=0.0,
+                    help="probability of a canal-wall-like occluder hiding 25-90 %% of the incus in a re-rendered view")
     ap.add_argument("--p-blob", type=float, default=0.6,
                     help="probability of tissue-like occluder blobs over a re-rendered view (half of it over a real crop)")
     ap.add_argument("--amodal", action="store_true",
@@ -95,6 +97,8 @@ def parse_args(argv=None):
         ap.error(f"--centre-jitter {a.centre_jitter}: expected a value in [0, 0.5]")
     if not 0 <= a.scale_jitter <= 1.0:
         ap.error(f"--scale-jitter {a.scale_jitter}: expected a value in [0, 1]")
+    if not 0 <= a.p_wall <= 1:
+        ap.error(f"--p-wall {a.p_wall}: expected a probability in [0, 1]")
     if not 0 <= a.p_blob <= 1:
         ap.error(f"--p-blob {a.p_blob}: expected a probability in [0, 1]")
     if not 0 <= a.p_patient <= 1:
@@ -164,7 +168,7 @@ def train_coordmap(a, cases, cmap, seed: int, end: float, out: Path, name: str, 
     prepared = [prepare_case(c, cmap, seed, patient=patient) for c in cases]
     cfg = SynthConfig(size=a.size, crop_scale=a.crop_scale, crop_mode=a.crop_mode, p_real=a.p_real,
                       p_transfer=a.p_transfer, max_tilt_deg=a.max_tilt_deg, appearance=a.appearance,
-                      shape_jitter=a.shape_jitter, p_blob=a.p_blob, centre_jitter=a.centre_jitter, scale_jitter=a.scale_jitter,
+                      shape_jitter=a.shape_jitter, p_blob=a.p_blob, p_wall=a.p_wall, centre_jitter=a.centre_jitter, scale_jitter=a.scale_jitter,
                       amodal=amodal, p_patient=a.p_patient if patient is not None else 0.0, seed=seed)
     n = a.samples if a.samples > 0 else None
     if n is not None:
