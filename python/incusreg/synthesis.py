@@ -49,7 +49,7 @@ class SynthConfig:
     min_visible_frac: float = 0.04
     p_blob: float = 0.6
     # re-rendered views: probability of a canal-wall-like occluder, a nearly straight edge across the
-    # incus hiding 25–90 % of it (the blobs hide its border; 6742's wall hides 93 %)
+    # incus hiding most of it or a little (the blobs hide its border; 6742's wall hides 93 %)
     p_wall: float = 0.0
     p_mirror: float = 0.5
     appearance: str = "strong"  # strong | paper (jitter, blur, noise only) | none
@@ -60,8 +60,8 @@ class SynthConfig:
     # silhouette; docs/pose_refinement.md, "The amodal silhouette")
     amodal: bool = False
     # re-rendered views show the patient's own anatomy (``prepare_case(..., patient=)``) in place of
-    # the training case's with this probability: the patient's CT is there before surgery, and an
-    # unseen incus shape is what the amodal silhouette fails to complete (docs/results.md)
+    # the training case's with this probability: the patient's CT is there before surgery (measured
+    # with the held-out patient's meshes and no better, docs/results.md)
     p_patient: float = 0.0
     seed: int = 0
 
@@ -482,6 +482,17 @@ def random_stretch(rng, jitter: float) -> np.ndarray:
     return q @ np.diag(np.exp(rng.uniform(-jitter, jitter, 3))) @ q.T
 
 
+def _frame_box(mask: np.ndarray, win: CropWindow, S: int):
+    """The box (x, y, w, h) of a mask rendered through ``win`` at S × S, in frame pixels; None when
+    the mask is empty."""
+    bb = bbox_of_mask(mask)
+    if bb is None:
+        return None
+    step = win.s / S
+    u0, v0 = win.pixel_to_frame(np.array([bb[0]]), np.array([bb[1]]), S)
+    return float(u0[0]) - 0.5 * step, float(v0[0]) - 0.5 * step, bb[2] * step, bb[3] * step
+
+
 def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, transfer: bool) -> Sample | None:
     case = pc.case
     S = cfg.size
@@ -508,27 +519,20 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
     occ = [(stretch(Vo) @ D, Fo) for Vo, Fo, _ in occ0]
     region, _, _, _ = render_map(V, case.F, win0.camera(case.K, S), Rv, tv, cmap, S, extra=occ)
     blobs = []
-    if rng.random() < cfg.p_blob:
-        bb = bbox_of_mask(region)
-        if bb is not None:
-            u0, v0 = win0.pixel_to_frame(np.array([bb[0]]), np.array([bb[1]]), S)
-            bb_f = (float(u0[0]) - 0.5 * side / S, float(v0[0]) - 0.5 * side / S, bb[2] * side / S, bb[3] * side / S)
-            blobs = random_blobs(rng, bb_f)
-    if cfg.p_wall > 0 and rng.random() < cfg.p_wall:  # drawn only when asked: other runs keep their stream
-        bb = bbox_of_mask(region)
-        if bb is not None:
-            u0, v0 = win0.pixel_to_frame(np.array([bb[0]]), np.array([bb[1]]), S)
-            bb_f = (float(u0[0]) - 0.5 * side / S, float(v0[0]) - 0.5 * side / S, bb[2] * side / S, bb[3] * side / S)
-            blobs.append(random_wall(rng, bb_f))
+    # the region's box in frame pixels, the blobs' and the wall's frame of reference (None: empty)
+    box0 = _frame_box(region, win0, S)
+    if rng.random() < cfg.p_blob and box0 is not None:
+        blobs = random_blobs(rng, box0)
+    # drawn only when asked, so that other runs keep their random stream
+    if cfg.p_wall > 0 and rng.random() < cfg.p_wall and box0 is not None:
+        blobs.append(random_wall(rng, box0))
     jj, ii = np.mgrid[0:S, 0:S]
     if blobs:
         fu, fv = win0.pixel_to_frame(ii, jj, S)
         region = region & (blob_field(fu, fv, blobs) < 0.5)
-    bb = bbox_of_mask(region)
-    if bb is None:
+    bb_f = _frame_box(region, win0, S)
+    if bb_f is None:
         return None
-    u0, v0 = win0.pixel_to_frame(np.array([bb[0]]), np.array([bb[1]]), S)
-    bb_f = (float(u0[0]) - 0.5 * side / S, float(v0[0]) - 0.5 * side / S, bb[2] * side / S, bb[3] * side / S)
     win = crop_window_for(bb_f, cfg, rng)
     Kc = win.camera(case.K, S)
     albedo = pc.colours if transfer else procedural_albedo(V0, rng)
