@@ -59,7 +59,8 @@ def parse_args(argv=None):
     ap.add_argument("--p-patient", type=float, default=0.5,
                     help="share of re-rendered views that show the --patient's anatomy instead of the training case's")
     ap.add_argument("--p-wall", type=float, default=0.0,
-                    help="probability of a canal-wall-like occluder hiding 25-90 %% of the incus in a re-rendered view")
+                    help="probability of a canal-wall-like occluder (a nearly straight edge across the incus, hiding 43 %% of it in "
+                         "the median) in a re-rendered view")
     ap.add_argument("--p-blob", type=float, default=0.6,
                     help="probability of tissue-like occluder blobs over a re-rendered view (half of it over a real crop)")
     ap.add_argument("--amodal", action="store_true",
