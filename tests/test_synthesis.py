@@ -190,17 +190,18 @@ def test_a_patients_anatomy_is_placed_in_the_case_frame_and_its_labels_follow_it
     (6742 is a left ear), land on the case's own (rigidly, vertex to vertex); re-rendered views of
     it carry (μ, ν) that decode on *its* vertices onto the pixel they came from, and not on the
     case's."""
-    from incusreg.cases import load_anatomy, signed_volume
+    from incusreg import mesh_side
+    from incusreg.cases import load_anatomy
     from incusreg.synthesis import SynthConfig, make_sample, place_anatomy, prepare_case
 
     case = load_case(shared_data / "cases" / "5997", atlas_F=atlas.F)
     own = place_anatomy(load_anatomy(shared_data / "cases" / "5997", atlas_F=atlas.F), case)
     assert np.abs(own.V - case.V).max() < 1e-9
     left = load_anatomy(shared_data / "cases" / "6742", atlas_F=atlas.F)
-    assert signed_volume(left.V, left.F) < 0 < signed_volume(case.V, case.F)
+    assert (mesh_side(left.V, left.F), mesh_side(case.V, case.F)) == ("left", "right")
     pc = prepare_case(case, atlas, patient=left)
     placed = pc.patient.V
-    assert signed_volume(placed, case.F) > 0  # mirrored into a right ear
+    assert mesh_side(placed, case.F) == "right"  # mirrored into a right ear
     rms = np.sqrt(((placed - case.V) ** 2).sum(1).mean())
     assert 0.05 < rms < 1.0, rms  # the same anatomy, a different shape
     assert np.allclose(placed.mean(0), case.V.mean(0))

@@ -171,10 +171,3 @@ def load_anatomy(folder: str | Path, atlas_F: np.ndarray | None = None) -> Anato
     V, F = _read_ossicles(d, name, atlas_F, "patient")
     return Anatomy(name, d, V, F, _read_occluders(d, name, "patient"))
 
-
-def signed_volume(V: np.ndarray, F: np.ndarray) -> float:
-    """Volume enclosed by a closed mesh with its triangles' winding (mm³). On the atlas's shared
-    triangle list it is positive for right ears and negative for left ears, whose meshes were built
-    by a reflection (crates/infer/src/prior.rs, ``Side::of_atlas_mesh``)."""
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)

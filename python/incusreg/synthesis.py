@@ -28,9 +28,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from incusreg import geometry
+from incusreg import geometry, mesh_side
 from incusreg.atlas import CoordMap
-from incusreg.cases import Anatomy, Case, signed_volume
+from incusreg.cases import Anatomy, Case
 from incusreg.crop import CropWindow, bbox_of_mask, sample_affine, sample_bilinear
 
 
@@ -101,10 +101,10 @@ class Shape:
 
 def place_anatomy(anatomy: Anatomy, case: Case) -> Shape:
     """A patient's anatomy in a training case's CT frame, so that the case's ground-truth pose views it
-    as it views the case: mirrored through x when the two are different ears (the sign of the enclosed
-    volume), then the rigid motion that best maps its ossicles onto the case's, vertex to vertex
+    as it views the case: mirrored through x when the two are different ears (``incusreg.mesh_side``,
+    the sign of the enclosed volume), then the rigid motion that best maps its ossicles onto the case's, vertex to vertex
     (Kabsch; both meshes are in atlas correspondence). No scaling: the patient's size is its own."""
-    S = geometry.MIRROR if (signed_volume(anatomy.V, anatomy.F) > 0) != (signed_volume(case.V, case.F) > 0) else np.eye(3)
+    S = geometry.MIRROR if mesh_side(anatomy.V, anatomy.F) != mesh_side(case.V, case.F) else np.eye(3)
     P = anatomy.V @ S
     pc, qc = P.mean(axis=0), case.V.mean(axis=0)
     U, _, Wt = np.linalg.svd((P - pc).T @ (case.V - qc))
