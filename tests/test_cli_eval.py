@@ -38,6 +38,10 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
         assert 0.0 <= m["mask_iou"] <= 1.0 and m["true_pixels"] > 0
         # Without the render-and-compare score the amodal decoders are switched off.
         assert m["amodal_iou"] is None
+        # The hand mask placed the crop: its box is the true box.
+        b = f["incus_box"]
+        assert b["iou"] == 1.0 and b["centre_px"] == 0.0 and b["side_ratio"] == 1.0
+        assert 0.9 <= b["incus_in_crop"] <= 1.0
         if f["found"]:
             e = f["pose_errors"]
             assert 0.0 <= e["rotation_deg"] <= 180.0
@@ -48,6 +52,24 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
     real = r["summary"]["real"]
     assert real["frames"] == len(CASES) and real["found"] <= len(CASES)
     assert r["summary"]["views"]["frames"] == 2 * len(CASES)
+    assert "located box" not in p.stdout
+
+
+def test_end_to_end_the_located_box_is_measured_against_the_hand_mask(run_cli, shared_data, tmp_path):
+    # The shipped locator was trained on 5997: on its real frame the box must be on the incus.
+    report = tmp_path / "report.json"
+    p = run_cli("eval", shared_data / "cases" / "5997", *_model_args(), "--locator", MODELS / "locator.onnx",
+                "--views", "1", "-o", report)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(report.read_text())
+    assert r["meta"]["locator"] is not None
+    real = r["frames"][0]["incus_box"]
+    assert real["iou"] > 0.5 and real["centre_px"] < 50 and real["incus_in_crop"] > 0.9, real
+    view = r["frames"][1]["incus_box"]
+    assert 0.0 <= view["iou"] <= 1.0 and view["centre_px"] >= 0.0 and view["side_ratio"] > 0.0
+    assert r["summary"]["real"]["box_iou"]["median"] == real["iou"]
+    lines = [l for l in p.stdout.splitlines() if "located box IoU" in l]
+    assert len(lines) == 2 and lines[0].startswith("5997 real frame:") and "in 1/1" in lines[0], p.stdout
 
 
 def test_a_case_folder_missing_a_file_is_one_line_naming_it(run_cli, shared_data, tmp_path):

@@ -8,7 +8,7 @@
 
 use image::{GrayImage, RgbImage};
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::{Crop, Estimator, Hint, Mask, Patient, fnv1a64};
+use incusreg_infer::{BBox, Crop, Estimator, Hint, Mask, Patient, fnv1a64};
 use incusreg_pnp::{Pose, PoseErrors, metrics, pose_errors};
 use nalgebra::Point3;
 use serde_json::{Value, json};
@@ -86,6 +86,21 @@ pub struct MapErrors {
     pub amodal_iou: Option<f64>,
 }
 
+/// How well the box the crop was built from (the locator's blob, or the hand mask's) matches
+/// the visible incus: end to end, a crop off the incus is the error no later step can undo.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxErrors {
+    /// IoU of the box with the tight box of the hand mask's largest component (what
+    /// `--hint hand-mask` uses: 1 there by construction).
+    pub iou: f64,
+    /// Distance between the two boxes' centres (frame pixels).
+    pub centre_px: f64,
+    /// The box's larger side over the true box's: the crop's zoom against the hand mask's.
+    pub side_ratio: f64,
+    /// Fraction of the hand mask's pixels inside the crop.
+    pub incus_in_crop: f64,
+}
+
 /// Distances between an anatomy mesh placed by the estimate and by the truth (mm).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TargetError {
@@ -108,6 +123,8 @@ pub struct FrameReport {
     pub rmse_px: Option<f64>,
     pub pose: Option<PoseErrors>,
     pub map: Option<MapErrors>,
+    /// The crop's box against the hand mask (frames with a mask and a crop).
+    pub incus_box: Option<BoxErrors>,
     pub facial_nerve: Option<TargetError>,
     pub chorda: Option<TargetError>,
     pub total_ms: f64,
@@ -270,6 +287,10 @@ fn evaluate_frame(
         )?),
         _ => None,
     };
+    let incus_box = match (est.bbox, &est.crop, mask) {
+        (Some(b), Some(crop), Some(m)) => box_errors(&b, crop, m),
+        _ => None,
+    };
     let mut report = FrameReport {
         case: case.name.clone(),
         frame: label.to_string(),
@@ -281,6 +302,7 @@ fn evaluate_frame(
         rmse_px: None,
         pose: None,
         map: map_errors,
+        incus_box,
         facial_nerve: None,
         chorda: None,
         total_ms: est.timings.total,
@@ -315,6 +337,37 @@ fn evaluate_frame(
         Err(nf) => report.not_found = Some(nf.reason.clone()),
     }
     Ok(report)
+}
+
+/// [`BoxErrors`] of the box `b` (and the crop built from it) against the hand mask `mask`;
+/// `None` when the mask is empty.
+fn box_errors(b: &BBox, crop: &Crop, mask: &GrayImage) -> Option<BoxErrors> {
+    let (w, h) = mask.dimensions();
+    let (t, _) = Mask::from_luma(mask).bbox_in_frame(w, h)?;
+    let ix = (b.x + b.w).min(t.x + t.w) - b.x.max(t.x);
+    let iy = (b.y + b.h).min(t.y + t.h) - b.y.max(t.y);
+    let inter = ix.max(0.0) * iy.max(0.0);
+    let centre = |b: &BBox| (b.x + b.w / 2.0, b.y + b.h / 2.0);
+    let ((bx, by), (tx, ty)) = (centre(b), centre(&t));
+    let (mut inside, mut total) = (0usize, 0usize);
+    for (x, y, p) in mask.enumerate_pixels() {
+        if p.0[0] > 127 {
+            total += 1;
+            let (cx, cy) = (x as f64 + 0.5, y as f64 + 0.5);
+            inside += usize::from(
+                cx >= crop.x0
+                    && cx < crop.x0 + crop.side
+                    && cy >= crop.y0
+                    && cy < crop.y0 + crop.side,
+            );
+        }
+    }
+    Some(BoxErrors {
+        iou: inter / (b.w * b.h + t.w * t.h - inter),
+        centre_px: (bx - tx).hypot(by - ty),
+        side_ratio: b.w.max(b.h) / t.w.max(t.h),
+        incus_in_crop: inside as f64 / total.max(1) as f64,
+    })
 }
 
 /// The network's (mask, μ, ν) against the truth in the same crop: the map rendered at the true
@@ -477,6 +530,12 @@ pub fn frame_json(r: &FrameReport) -> Value {
             "predicted_pixels": m.predicted_pixels,
             "amodal_iou": m.amodal_iou.map(num),
         })),
+        "incus_box": r.incus_box.map(|b| json!({
+            "iou": num(b.iou),
+            "centre_px": num(b.centre_px),
+            "side_ratio": num(b.side_ratio),
+            "incus_in_crop": num(b.incus_in_crop),
+        })),
         "targets": {"facial_nerve": target(r.facial_nerve), "chorda": target(r.chorda)},
         "total_ms": num(r.total_ms),
         "hypothesis": r.refinement.as_ref().map(|f| f.to_json()),
@@ -496,7 +555,7 @@ fn rows(p: &Pose) -> Vec<Vec<f64>> {
 }
 
 /// The quantities summarised over a set of frames.
-pub const SUMMARY_COLUMNS: [&str; 13] = [
+pub const SUMMARY_COLUMNS: [&str; 16] = [
     "rotation_deg",
     "x_mm",
     "y_mm",
@@ -510,6 +569,9 @@ pub const SUMMARY_COLUMNS: [&str; 13] = [
     "nu_slope",
     "facial_nerve_mean_mm",
     "truth_start_deg",
+    "box_iou",
+    "box_centre_px",
+    "incus_in_crop",
 ];
 
 /// One value per frame of a summary column (`None` where the frame lacks it).
@@ -529,6 +591,9 @@ pub fn column(r: &FrameReport, name: &str) -> Option<f64> {
         "nu_slope" => r.map.map(|m| m.nu_slope),
         "facial_nerve_mean_mm" => r.facial_nerve.map(|t| t.mean_mm),
         "truth_start_deg" => r.truth_start.map(|t| t.rotation_deg),
+        "box_iou" => r.incus_box.map(|b| b.iou),
+        "box_centre_px" => r.incus_box.map(|b| b.centre_px),
+        "incus_in_crop" => r.incus_box.map(|b| b.incus_in_crop),
         _ => None,
     }
 }
@@ -556,7 +621,35 @@ pub fn summarise(frames: &[&FrameReport]) -> Value {
 
 #[cfg(test)]
 mod tests {
-    use super::SlopeFit;
+    use super::{SlopeFit, box_errors};
+    use image::{GrayImage, Luma};
+    use incusreg_infer::{BBox, Crop};
+
+    #[test]
+    fn a_box_half_off_the_incus_is_measured_against_the_hand_mask() {
+        // The hand mask: a 20 × 20 square at (20, 10), and a stray pixel (a smaller component)
+        // outside any crop below, which counts as incus missed but not in the true box.
+        let mut mask = GrayImage::new(100, 80);
+        for y in 10..30 {
+            for x in 20..40 {
+                mask.put_pixel(x, y, Luma([255]));
+            }
+        }
+        mask.put_pixel(95, 75, Luma([255]));
+        let b = BBox::new(30.0, 10.0, 20.0, 20.0).unwrap();
+        // Side 30 centred on (40, 20): columns 25..55 hold 15 of the square's 20.
+        let crop = Crop::from_bbox(&b, 1.5, 64);
+        let e = box_errors(&b, &crop, &mask).unwrap();
+        assert!((e.iou - 1.0 / 3.0).abs() < 1e-12, "{e:?}");
+        assert!((e.centre_px - 10.0).abs() < 1e-12);
+        assert!((e.side_ratio - 1.0).abs() < 1e-12);
+        assert!((e.incus_in_crop - 300.0 / 401.0).abs() < 1e-12);
+        // The hand mask's own box: exact.
+        let t = BBox::new(20.0, 10.0, 20.0, 20.0).unwrap();
+        let e = box_errors(&t, &Crop::from_bbox(&t, 1.5, 64), &mask).unwrap();
+        assert_eq!((e.iou, e.centre_px, e.side_ratio), (1.0, 0.0, 1.0));
+        assert!(box_errors(&t, &crop, &GrayImage::new(100, 80)).is_none());
+    }
 
     #[test]
     fn slope_of_a_flattened_map_is_its_factor() {

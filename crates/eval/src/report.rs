@@ -107,6 +107,32 @@ pub fn truth_start_lines(frames: &[FrameReport]) -> String {
     out
 }
 
+/// Where the located box put the crop, per case and frame group (frames with a hand mask): the
+/// median IoU with the hand mask's box and centre distance, and in how many frames the crop holds
+/// at least half the incus. Empty when every box is the hand mask's (`--hint hand-mask`), whose
+/// figures are exact by construction.
+pub fn locator_lines(frames: &[FrameReport]) -> String {
+    let mut out = String::new();
+    for (case, real, group) in case_groups(frames) {
+        let boxes: Vec<_> = group.iter().filter_map(|f| f.incus_box).collect();
+        if boxes.iter().all(|b| b.iou > 1.0 - 1e-9) {
+            continue;
+        }
+        let med = |v: Vec<f64>| Summary::of(&v).map(|s| s.median);
+        let iou = med(boxes.iter().map(|b| b.iou).collect());
+        let centre = med(boxes.iter().map(|b| b.centre_px).collect());
+        let held = boxes.iter().filter(|b| b.incus_in_crop >= 0.5).count();
+        out.push_str(&format!(
+            "{case} {}: located box IoU {} with the hand mask's, centre {} px off (medians); the crop holds at least half the incus in {held}/{}\n",
+            if real { "real frame" } else { "re-views" },
+            fmt(iou, 2),
+            fmt(centre, 0),
+            boxes.len(),
+        ));
+    }
+    out
+}
+
 /// Box-plot groups: each case's real frame, then all re-views together.
 pub fn error_groups(frames: &[FrameReport]) -> Vec<ErrorGroup> {
     let to_group = |label: String, group: Vec<&FrameReport>| ErrorGroup {

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 
 use incusreg_eval::evaluate::{EvalOptions, HintKind, MeasuredDepth, evaluate_case};
 use incusreg_eval::oracle::Oracle;
-use incusreg_eval::report::{error_groups, markdown_table, report_json, truth_start_lines};
+use incusreg_eval::report::{
+    error_groups, locator_lines, markdown_table, report_json, truth_start_lines,
+};
 use incusreg_eval::{Case, box_plot};
 use serde_json::json;
 
@@ -209,5 +211,6 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     print!("{}", markdown_table(&frames));
     print!("{}", truth_start_lines(&frames));
+    print!("{}", locator_lines(&frames));
     Ok(())
 }
