@@ -3,6 +3,7 @@ needed: a synthetic frame stands in for a case)."""
 
 from __future__ import annotations
 
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -149,3 +150,26 @@ def test_largest_component_uses_8_connectivity():
     m[1, 1] = m[2, 2] = m[3, 3] = True  # diagonal chain: one 8-connected component of 3
     m[7, 7:9] = True
     assert largest_component(m).sum() == 3
+
+
+def test_locator_members_are_seeded_apart_and_shipped_as_their_mean(shared_data, tmp_path):
+    ort = pytest.importorskip("onnxruntime")
+    from incusreg.locator import main
+
+    cases = [str(shared_data / "cases" / c) for c in ("6088", "6742")]
+    out = tmp_path / "loc"
+    assert main(["--cases", *cases, "--out", str(out), "--members", "2", "--max-steps", "2", "--samples", "8",
+                 "--threads", "1", "--p-black", "0.5"]) == 0
+    s = json.loads((out / "locator_summary.json").read_text())
+    assert s["seeds"] == [0, 1] and [m["steps"] for m in s["members"]] == [2, 2]
+    assert s["training_cases"] == ["6088", "6742"] and s["config"]["locator"]["p_black"] == 0.5
+    x = np.random.default_rng(0).normal(size=(1, 3, 144, 256)).astype(np.float32)
+    run = lambda p: ort.InferenceSession(str(p)).run(None, {"image": x})[0]  # noqa: E731
+    a, b = run(out / "members" / "locator_0.onnx"), run(out / "members" / "locator_1.onnx")
+    assert np.abs(a - b).max() > 1e-3  # two seeds, two networks
+    joined = ort.InferenceSession(str(out / "locator.onnx"))
+    assert joined.get_modelmeta().custom_metadata_map["incusreg.ensemble_members"] == "2"
+    np.testing.assert_allclose(joined.run(None, {"image": x})[0], (a + b) / 2, atol=1e-5)
+    with pytest.raises(SystemExit) as e:
+        main(["--cases", *cases, "--out", str(out), "--members", "0"])
+    assert e.value.code == 2

@@ -12,7 +12,7 @@ Two networks (``locator_net_config``): ``unet``, the small from-scratch UNet (ba
 ``effnet``, the ImageNet-pretrained, frozen EfficientNet-Lite0 encoder with a UNet decoder of
 ``incusreg.nets`` (the encoder that made the coordinate-map network generalise to an unseen patient).
 
-    python -m incusreg.locator --cases DIR [DIR...] --out DIR [--arch effnet] [--budget-min N]
+    python -m incusreg.locator --cases DIR [DIR...] --out DIR [--arch effnet] [--budget-min N] [--members N]
     python -m incusreg.locator --loo --cases DIR DIR DIR --out DIR ...   (leave-one-case-out)
 
 The leave-one-case-out mode trains on all cases but one (synthesis from those only), exports the
@@ -191,8 +191,8 @@ def score_onnx(path: Path, prepared: list[PreparedCase]) -> list[dict]:
     return rows
 
 
-def train_locator(prepared: list[PreparedCase], a, out: Path) -> dict:
-    """Synthesise, train, export; returns the summary."""
+def train_locator(prepared: list[PreparedCase], a, out: Path, name: str | None = None) -> dict:
+    """Synthesise, train, export OUT/NAME.onnx (NAME defaults to PREFIXlocator); returns the summary."""
     import torch
 
     from incusreg import trainer
@@ -215,16 +215,46 @@ def train_locator(prepared: list[PreparedCase], a, out: Path) -> dict:
     meta = {"net": net_cfg.to_dict(), "locator": cfg.to_dict(), "input_wh": [W, H], "onnx_metadata": md,
             "mean": list(mean), "std": list(std), "training_cases": names}
     loss = functools.partial(mask_loss, pos_weight=a.pos_weight)
-    res = trainer.fit(net, imgs, tgts, loss, mean, std, a.budget_min * 60, out, f"{a.prefix}locator",
+    name = name or f"{a.prefix}locator"
+    res = trainer.fit(net, imgs, tgts, loss, mean, std, a.budget_min * 60, out, name,
                       seed=a.seed, batch=a.batch, lr=a.lr, max_steps=a.max_steps, precision=a.precision, meta=meta)
-    path = out / f"{a.prefix}locator.onnx"
+    path = out / f"{name}.onnx"
     diff = export_onnx(net, path, (W, H), md)
     summary = {"training_cases": names, "arch": a.arch, "pretrained": bool(getattr(net, "pretrained_loaded", False)),
                "steps": res.steps, "seconds": round(res.seconds, 1), "synthesis_seconds": round(t_syn, 1),
                "samples": len(imgs), "parity_max_abs": diff, "final_loss": res.log[-1] if res.log else None,
                "config": meta, "total_seconds": round(time.monotonic() - t0, 1), "onnx": str(path)}
-    (out / f"{a.prefix}locator_summary.json").write_text(json.dumps(summary, indent=1))
+    (out / f"{name}_summary.json").write_text(json.dumps(summary, indent=1))
     print(f"{path}: {res.steps} steps in {res.seconds:.0f} s", file=sys.stderr)
+    return summary
+
+
+def train_locators(prepared: list[PreparedCase], a, out: Path) -> dict:
+    """``a.members`` locators with seeds ``a.seed``, ``a.seed + 1``, ... (OUT/members/locator_K.onnx),
+    joined by ``incusreg.ensemble`` into OUT/PREFIXlocator.onnx, whose probability is their mean; one
+    member is the plain locator. Held out, one locator run's box can be right or hundreds of pixels
+    off depending on its seed; the mean of two is steadier (docs/results.md, "Where the locator puts
+    the crop"). The frozen encoder is stored once, so each member adds only its decoder."""
+    if a.members == 1:
+        return train_locator(prepared, a, out)
+    from copy import copy
+
+    from incusreg.ensemble import write_ensemble
+
+    t0 = time.monotonic()
+    members = []
+    for k in range(a.members):
+        ak = copy(a)
+        ak.seed = a.seed + k
+        members.append(train_locator(prepared, ak, out / "members", name=f"{a.prefix}locator_{k}"))
+    path = out / f"{a.prefix}locator.onnx"
+    diff = write_ensemble([Path(m["onnx"]) for m in members], path)
+    summary = {"training_cases": members[0]["training_cases"], "arch": a.arch, "members": members,
+               "seeds": [a.seed + k for k in range(a.members)], "parity_max_abs": diff,
+               "total_seconds": round(time.monotonic() - t0, 1), "onnx": str(path),
+               "config": members[0]["config"]}
+    (out / f"{a.prefix}locator_summary.json").write_text(json.dumps(summary, indent=1))
+    print(f"{path}: {a.members} members, mean of their probabilities (max |diff| {diff:.1e})", file=sys.stderr)
     return summary
 
 
@@ -250,8 +280,13 @@ def parse_args(argv=None):
     ap.add_argument("--precision", choices=["auto", "bf16", "fp32"], default="auto")
     ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: the idle cores)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--members", type=int, default=1,
+                    help="train N locators (seeds SEED, SEED+1, ...) and ship their mean as one model")
     ap.add_argument("--prefix", default="")
-    return ap.parse_args(argv)
+    a = ap.parse_args(argv)
+    if a.members < 1:
+        ap.error(f"--members {a.members}: expected at least 1")
+    return a
 
 
 def main(argv=None) -> int:
@@ -270,7 +305,7 @@ def main(argv=None) -> int:
         print(f"incusreg.locator: error: {e}", file=sys.stderr)
         return 2
     if not a.loo:
-        train_locator(prepared, a, a.out)
+        train_locators(prepared, a, a.out)
         return 0
     if len(prepared) < 2:
         print("incusreg.locator: error: --loo needs at least two cases", file=sys.stderr)
@@ -279,10 +314,12 @@ def main(argv=None) -> int:
     for k, held in enumerate(prepared):
         train = [p for j, p in enumerate(prepared) if j != k]
         fold = a.out / f"holdout_{held.case.name}"
-        s = train_locator(train, a, fold)
+        s = train_locators(train, a, fold)
+        steps = s["steps"] if a.members == 1 else [m["steps"] for m in s["members"]]
+        seconds = s["seconds"] if a.members == 1 else s["total_seconds"]
         for r, role in zip(score_onnx(Path(s["onnx"]), [held, *train]), ["held_out"] + ["train"] * len(train)):
             r.update(role=role, fold=f"train {'+'.join(p.case.name for p in train)} / test {held.case.name}",
-                     steps=s["steps"], seconds=s["seconds"])
+                     steps=steps, seconds=seconds)
             rows.append(r)
             print(json.dumps({k: r[k] for k in ("fold", "role", "case", "iou", "centre_err_px", "centre_in_hand_box", "pred_px", "gt_px")}), flush=True)
     (a.out / "loo_results.json").write_text(json.dumps(rows, indent=1))
