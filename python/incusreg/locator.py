@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -229,6 +230,16 @@ def train_locator(prepared: list[PreparedCase], a, out: Path, name: str | None =
     return summary
 
 
+def _train_member(task) -> dict:
+    """One member of :func:`train_locators`, in this process or a worker's (same result for a
+    seed: the threads are set here)."""
+    import torch
+
+    prepared, a, out, name = task
+    torch.set_num_threads(a.threads)
+    return train_locator(prepared, a, out, name=name)
+
+
 def train_locators(prepared: list[PreparedCase], a, out: Path) -> dict:
     """``a.members`` locators with seeds ``a.seed``, ``a.seed + 1``, ... (OUT/members/locator_K.onnx),
     joined by ``incusreg.ensemble`` into OUT/PREFIXlocator.onnx, whose probability is their mean; one
@@ -242,11 +253,23 @@ def train_locators(prepared: list[PreparedCase], a, out: Path) -> dict:
     from incusreg.ensemble import write_ensemble
 
     t0 = time.monotonic()
-    members = []
+    jobs = max(1, min(a.members, a.jobs))
+    tasks = []
     for k in range(a.members):
         ak = copy(a)
         ak.seed = a.seed + k
-        members.append(train_locator(prepared, ak, out / "members", name=f"{a.prefix}locator_{k}"))
+        # each job gets its share of the threads: OpenMP threads spin-wait against each other
+        ak.threads = max(1, a.threads // jobs)
+        tasks.append((prepared, ak, out / "members", f"{a.prefix}locator_{k}"))
+    if jobs == 1:
+        members = [_train_member(t) for t in tasks]
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: a forked torch with OpenMP threads already started can hang
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+            members = list(pool.map(_train_member, tasks))
     path = out / f"{a.prefix}locator.onnx"
     diff = write_ensemble([Path(m["onnx"]) for m in members], path)
     summary = {"training_cases": members[0]["training_cases"], "arch": a.arch, "members": members,
@@ -282,6 +305,8 @@ def parse_args(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--members", type=int, default=1,
                     help="train N locators (seeds SEED, SEED+1, ...) and ship their mean as one model")
+    ap.add_argument("--jobs", type=int, default=0,
+                    help="members trained at once, one process each (0: one per core); the threads are shared out")
     ap.add_argument("--prefix", default="")
     a = ap.parse_args(argv)
     if a.members < 1:
@@ -297,7 +322,9 @@ def main(argv=None) -> int:
     from incusreg.train import auto_threads, load_inputs
 
     a = parse_args(argv)
-    torch.set_num_threads(a.threads or auto_threads())
+    a.threads = a.threads or auto_threads()
+    a.jobs = a.jobs or (os.cpu_count() or 1)
+    torch.set_num_threads(a.threads)
     try:
         cmap, cases = load_inputs(a.cases, None)
         prepared = [prepare_case(c, cmap, a.seed) for c in cases]

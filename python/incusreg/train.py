@@ -261,8 +261,11 @@ def run(a) -> dict:
         prepared = [prepare_case(c, cmap, a.seed) for c in cases]
         W, H = (int(x) for x in a.locator_size.split(","))
         # The locator that finds the incus on held-out cases (models/README.md): the frozen ImageNet
-        # encoder, copy-paste augmentation and a wide zoom range.
-        lcfg = LocatorConfig(width=W, height=H, seed=a.seed, p_paste=0.5, min_scale=0.25, max_scale=2.5)
+        # encoder, copy-paste augmentation, a wide zoom range and black beyond the frame in half the
+        # samples (better boxes on the held-out re-views, docs/results.md "Where the locator puts the
+        # crop"). The shipped locator is two such networks (`python -m incusreg.locator --members 2`).
+        lcfg = LocatorConfig(width=W, height=H, seed=a.seed, p_paste=0.5, min_scale=0.25, max_scale=2.5,
+                             p_black=0.5)
         li, lt = generate_locator(prepared, lcfg, max(1, a.locator_samples // dist.world), start=dist.rank * 10_000_000)
         lnet_cfg = locator_net_config("effnet", input_norm=a.input_norm)
         torch.manual_seed(a.seed)
