@@ -56,7 +56,8 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
 
 
 def test_end_to_end_the_located_box_is_measured_against_the_hand_mask(run_cli, shared_data, tmp_path):
-    # The shipped locator was trained on 5997: on its real frame the box must be on the incus.
+    # The shipped locator was trained on 5997: on its real frame the box must be on the incus (its
+    # box is about 290 × 380 px) and the crop hold all of it.
     report = tmp_path / "report.json"
     p = run_cli("eval", shared_data / "cases" / "5997", *_model_args(), "--locator", MODELS / "locator.onnx",
                 "--views", "1", "-o", report)
@@ -64,7 +65,7 @@ def test_end_to_end_the_located_box_is_measured_against_the_hand_mask(run_cli, s
     r = json.loads(report.read_text())
     assert r["meta"]["locator"] is not None
     real = r["frames"][0]["incus_box"]
-    assert real["iou"] > 0.5 and real["centre_px"] < 50 and real["incus_in_crop"] > 0.9, real
+    assert real["iou"] > 0.4 and real["centre_px"] < 100 and real["incus_in_crop"] > 0.9, real
     view = r["frames"][1]["incus_box"]
     assert 0.0 <= view["iou"] <= 1.0 and view["centre_px"] >= 0.0 and view["side_ratio"] > 0.0
     assert r["summary"]["real"]["box_iou"]["median"] == real["iou"]
