@@ -167,6 +167,11 @@ def test_locator_members_are_seeded_apart_and_shipped_as_their_mean(shared_data,
     run = lambda p: ort.InferenceSession(str(p)).run(None, {"image": x})[0]  # noqa: E731
     a, b = run(out / "members" / "locator_0.onnx"), run(out / "members" / "locator_1.onnx")
     assert np.abs(a - b).max() > 1e-3  # two seeds, two networks
+    # member k is the run `--seed k` would make on its own
+    alone = tmp_path / "alone"
+    assert main(["--cases", *cases, "--out", str(alone), "--max-steps", "2", "--samples", "8", "--threads", "1",
+                 "--p-black", "0.5", "--seed", "1"]) == 0
+    np.testing.assert_array_equal(run(alone / "locator.onnx"), b)
     joined = ort.InferenceSession(str(out / "locator.onnx"))
     assert joined.get_modelmeta().custom_metadata_map["incusreg.ensemble_members"] == "2"
     np.testing.assert_allclose(joined.run(None, {"image": x})[0], (a + b) / 2, atol=1e-5)
