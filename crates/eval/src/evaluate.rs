@@ -343,24 +343,20 @@ fn evaluate_frame(
 /// `None` when the mask is empty.
 fn box_errors(b: &BBox, crop: &Crop, mask: &GrayImage) -> Option<BoxErrors> {
     let (w, h) = mask.dimensions();
-    let (t, _) = Mask::from_luma(mask).bbox_in_frame(w, h)?;
+    let mask = Mask::from_luma(mask);
+    let (t, _) = mask.bbox_in_frame(w, h)?;
     let ix = (b.x + b.w).min(t.x + t.w) - b.x.max(t.x);
     let iy = (b.y + b.h).min(t.y + t.h) - b.y.max(t.y);
     let inter = ix.max(0.0) * iy.max(0.0);
     let centre = |b: &BBox| (b.x + b.w / 2.0, b.y + b.h / 2.0);
     let ((bx, by), (tx, ty)) = (centre(b), centre(&t));
     let (mut inside, mut total) = (0usize, 0usize);
-    for (x, y, p) in mask.enumerate_pixels() {
-        if p.0[0] > 127 {
-            total += 1;
-            let (cx, cy) = (x as f64 + 0.5, y as f64 + 0.5);
-            inside += usize::from(
-                cx >= crop.x0
-                    && cx < crop.x0 + crop.side
-                    && cy >= crop.y0
-                    && cy < crop.y0 + crop.side,
-            );
-        }
+    for (p, _) in mask.data.iter().enumerate().filter(|(_, set)| **set) {
+        total += 1;
+        let (cx, cy) = ((p % mask.width) as f64 + 0.5, (p / mask.width) as f64 + 0.5);
+        inside += usize::from(
+            cx >= crop.x0 && cx < crop.x0 + crop.side && cy >= crop.y0 && cy < crop.y0 + crop.side,
+        );
     }
     Some(BoxErrors {
         iou: inter / (b.w * b.h + t.w * t.h - inter),

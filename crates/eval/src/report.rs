@@ -118,15 +118,12 @@ pub fn locator_lines(frames: &[FrameReport]) -> String {
         if boxes.iter().all(|b| b.iou > 1.0 - 1e-9) {
             continue;
         }
-        let med = |v: Vec<f64>| Summary::of(&v).map(|s| s.median);
-        let iou = med(boxes.iter().map(|b| b.iou).collect());
-        let centre = med(boxes.iter().map(|b| b.centre_px).collect());
         let held = boxes.iter().filter(|b| b.incus_in_crop >= 0.5).count();
         out.push_str(&format!(
             "{case} {}: located box IoU {} with the hand mask's, centre {} px off (medians); the crop holds at least half the incus in {held}/{}\n",
             if real { "real frame" } else { "re-views" },
-            fmt(iou, 2),
-            fmt(centre, 0),
+            fmt(median(&group, "box_iou"), 2),
+            fmt(median(&group, "box_centre_px"), 0),
             boxes.len(),
         ));
     }
