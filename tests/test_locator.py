@@ -161,7 +161,7 @@ def test_locator_members_are_seeded_apart_and_shipped_as_their_mean(shared_data,
     assert main(["--cases", *cases, "--out", str(out), "--members", "2", "--max-steps", "2", "--samples", "8",
                  "--threads", "1", "--p-black", "0.5"]) == 0
     s = json.loads((out / "locator_summary.json").read_text())
-    assert s["seeds"] == [0, 1] and [m["steps"] for m in s["members"]] == [2, 2]
+    assert s["seeds"] == [0, 1] and [m["steps"] for m in s["members"]] == s["steps"] == [2, 2]
     assert s["training_cases"] == ["6088", "6742"] and s["config"]["locator"]["p_black"] == 0.5
     x = np.random.default_rng(0).normal(size=(1, 3, 144, 256)).astype(np.float32)
     run = lambda p: ort.InferenceSession(str(p)).run(None, {"image": x})[0]  # noqa: E731

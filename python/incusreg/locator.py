@@ -272,9 +272,11 @@ def train_locators(prepared: list[PreparedCase], a, out: Path) -> dict:
             members = list(pool.map(_train_member, tasks))
     path = out / f"{a.prefix}locator.onnx"
     diff = write_ensemble([Path(m["onnx"]) for m in members], path)
+    wall = round(time.monotonic() - t0, 1)
+    # "steps" and "seconds" as a single locator's summary has them (per member; wall time)
     summary = {"training_cases": members[0]["training_cases"], "arch": a.arch, "members": members,
-               "seeds": [a.seed + k for k in range(a.members)], "parity_max_abs": diff,
-               "total_seconds": round(time.monotonic() - t0, 1), "onnx": str(path),
+               "seeds": [a.seed + k for k in range(a.members)], "steps": [m["steps"] for m in members],
+               "seconds": wall, "parity_max_abs": diff, "total_seconds": wall, "onnx": str(path),
                "config": members[0]["config"]}
     (out / f"{a.prefix}locator_summary.json").write_text(json.dumps(summary, indent=1))
     print(f"{path}: {a.members} members, mean of their probabilities (max |diff| {diff:.1e})", file=sys.stderr)
@@ -342,11 +344,9 @@ def main(argv=None) -> int:
         train = [p for j, p in enumerate(prepared) if j != k]
         fold = a.out / f"holdout_{held.case.name}"
         s = train_locators(train, a, fold)
-        steps = s["steps"] if a.members == 1 else [m["steps"] for m in s["members"]]
-        seconds = s["seconds"] if a.members == 1 else s["total_seconds"]
         for r, role in zip(score_onnx(Path(s["onnx"]), [held, *train]), ["held_out"] + ["train"] * len(train)):
             r.update(role=role, fold=f"train {'+'.join(p.case.name for p in train)} / test {held.case.name}",
-                     steps=steps, seconds=seconds)
+                     steps=s["steps"], seconds=s["seconds"])
             rows.append(r)
             print(json.dumps({k: r[k] for k in ("fold", "role", "case", "iou", "centre_err_px", "centre_in_hand_box", "pred_px", "gt_px")}), flush=True)
     (a.out / "loo_results.json").write_text(json.dumps(rows, indent=1))
