@@ -13,7 +13,13 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("cv2")
 
 from incusreg import trainer  # noqa: E402
-from incusreg.locator import LocatorConfig, generate_locator, largest_component, locator_net_config, score_locator  # noqa: E402
+from incusreg.locator import (  # noqa: E402
+    LocatorConfig,
+    generate_locator,
+    locator_net_config,
+    most_confident_component,
+    score_locator,
+)
 from incusreg.losses import mask_loss  # noqa: E402
 from incusreg.nets import build_net  # noqa: E402
 
@@ -132,11 +138,14 @@ def test_score_of_a_perfect_and_an_empty_locator():
     W, H = 256, 144
     gt = cv2.resize(pc.gt_visible.astype(np.float32), (W, H), interpolation=cv2.INTER_AREA)
     prob = (gt > 0.35).astype(np.float32)
-    prob[5:8, 200:203] = 1  # a stray blob elsewhere must not move the box (largest component rule)
+    prob[5:8, 200:203] = 1  # a stray blob elsewhere, as sure, must not move the box (ties: the larger)
     s = score_locator(prob, pc)
     assert s["found"] and s["centre_in_hand_box"]
     assert s["centre_err_px"] < 8  # one W×H pixel is 7.5 frame pixels
     assert s["iou"] > 0.9
+    prob[100:130, 20:80] = 0.6  # nor a larger lukewarm one (it only lowers the mask's IoU)
+    lw = score_locator(prob, pc)
+    assert lw["centre_err_px"] == s["centre_err_px"] and lw["iou"] < 0.5
     e = score_locator(np.zeros((H, W), np.float32), pc)
     assert not e["found"] and e["iou"] == 0.0
     far = np.zeros((H, W), np.float32)
@@ -145,11 +154,22 @@ def test_score_of_a_perfect_and_an_empty_locator():
     assert f["found"] and not f["centre_in_hand_box"] and f["centre_err_px"] > 500
 
 
-def test_largest_component_uses_8_connectivity():
-    m = np.zeros((10, 10), bool)
-    m[1, 1] = m[2, 2] = m[3, 3] = True  # diagonal chain: one 8-connected component of 3
-    m[7, 7:9] = True
-    assert largest_component(m).sum() == 3
+def test_locator_components_use_8_connectivity():
+    m = np.zeros((10, 10), np.float32)
+    m[1, 1] = m[2, 2] = m[3, 3] = 0.9  # diagonal chain: one 8-connected component of 3
+    m[7, 7:9] = 0.9
+    assert most_confident_component(m).sum() == 3
+
+
+def test_most_confident_component_beats_a_larger_lukewarm_one():
+    p = np.zeros((20, 20), np.float32)
+    p[0:6, 0:6] = 0.6  # 36 pixels, lukewarm
+    p[10:12, 10:13] = 0.95  # 6 pixels, sure
+    p[15, 15] = 0.55  # a fringe pixel
+    assert most_confident_component(p).sum() == 6 and most_confident_component(p)[10, 10]
+    p[10:12, 10:13] = 0.6  # equal means: the larger
+    assert most_confident_component(p).sum() == 36
+    assert not most_confident_component(np.zeros((4, 4), np.float32)).any()
 
 
 def test_locator_members_are_seeded_apart_and_shipped_as_their_mean(shared_data, tmp_path):

@@ -17,7 +17,8 @@ Two networks (``locator_net_config``): ``unet``, the small from-scratch UNet (ba
 
 The leave-one-case-out mode trains on all cases but one (synthesis from those only), exports the
 ONNX model and scores it on the held-out frame through onnxruntime, the way inference sees it: mask IoU
-on the W×H grid, and the box of the largest 8-connected component of prob > 0.5 (docs/model_contract.md)
+on the W×H grid, and the box of the most confident 8-connected component of prob > 0.5 (the highest mean
+probability, docs/model_contract.md)
 scaled to the full frame: its centre's distance to the centre of the visible incus's box, and whether
 it lies inside the hand mask's box.
 """
@@ -147,14 +148,19 @@ def generate_locator(prepared: list[PreparedCase], cfg: LocatorConfig, n: int, s
     return imgs, tgts
 
 
-def largest_component(mask: np.ndarray) -> np.ndarray:
-    """The largest 8-connected component (the contract's rule: a stray blob must not widen the box)."""
+def most_confident_component(prob: np.ndarray, threshold: float = 0.5) -> np.ndarray:
+    """The 8-connected component of ``prob > threshold`` with the highest mean probability (ties: the
+    larger), the contract's rule for the locator's blobs (Rust: ``Mask::components_by_confidence``). On
+    an unseen patient a bone surface can come out larger than the incus but lukewarm."""
     import cv2
 
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats((prob > threshold).astype(np.uint8), connectivity=8)
     if n <= 1:
-        return np.zeros(mask.shape, bool)
-    return lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        return np.zeros(prob.shape, bool)
+    area = stats[1:, cv2.CC_STAT_AREA]
+    mean = np.bincount(lab.ravel(), weights=prob.astype(np.float64).ravel(), minlength=n)[1:] / area
+    # lexsort sorts by its last key first: mean, then area
+    return lab == 1 + int(np.lexsort((area, mean))[-1])
 
 
 def score_locator(prob: np.ndarray, pc: PreparedCase) -> dict:
@@ -167,7 +173,7 @@ def score_locator(prob: np.ndarray, pc: PreparedCase) -> dict:
     pm = prob > 0.5
     out = {"case": case.name, "iou": float((pm & gt_small).sum() / max((pm | gt_small).sum(), 1)),
            "pred_px": int(pm.sum()), "gt_px": int(gt_small.sum())}
-    bb = bbox_of_mask(largest_component(pm))
+    bb = bbox_of_mask(most_confident_component(prob))
     if bb is None:
         out.update(found=False, centre_err_px=None, centre_in_hand_box=False)
         return out

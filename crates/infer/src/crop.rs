@@ -302,15 +302,53 @@ impl Mask {
 
     /// All 8-connected components, largest first (ties: the first in raster order).
     pub fn components(&self) -> Vec<Component> {
+        let (mut found, _) = self.labelled();
+        // A stable sort keeps raster order among equals.
+        found.sort_by_key(|c| std::cmp::Reverse(c.pixels));
+        found
+    }
+
+    /// The 8-connected components of a mask thresholded from the probability map `p` (same grid),
+    /// each with the mean of `p` over its pixels, most confident first (ties: the larger, then the
+    /// first in raster order).
+    ///
+    /// This is how the locator's blobs are ranked. On an unseen patient a bone surface can come
+    /// out larger than the incus but lukewarm, while the network is sure of the incus itself:
+    /// over 61 re-views of each held-out case the most confident blob was the incus wherever a
+    /// blob was, and the largest one in only 20–34 of 6088's (docs/results.md, "Which of the
+    /// locator's blobs"). Stray blobs of a few pixels, the fringes of a weak response, stay near
+    /// the threshold and sort last.
+    pub fn components_by_confidence(&self, p: &[f32]) -> Vec<(Component, f32)> {
+        assert_eq!(p.len(), self.data.len(), "one probability per mask pixel");
+        let (found, labels) = self.labelled();
+        let mut sums = vec![0.0f64; found.len()];
+        for (&l, &v) in labels.iter().zip(p) {
+            if l != u32::MAX {
+                sums[l as usize] += v as f64;
+            }
+        }
+        let mut ranked: Vec<(Component, f32)> = found
+            .into_iter()
+            .zip(sums)
+            .map(|(c, sum)| (c, (sum / c.pixels as f64) as f32))
+            .collect();
+        ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(b.0.pixels.cmp(&a.0.pixels)));
+        ranked
+    }
+
+    /// The components in raster order of their first pixel, and each pixel's component index
+    /// (`u32::MAX` outside the mask).
+    fn labelled(&self) -> (Vec<Component>, Vec<u32>) {
         let (w, h) = (self.width, self.height);
-        let mut seen = vec![false; w * h];
+        let mut labels = vec![u32::MAX; w * h];
         let mut found: Vec<Component> = Vec::new();
         let mut stack = Vec::new();
         for start in 0..w * h {
-            if !self.data[start] || seen[start] {
+            if !self.data[start] || labels[start] != u32::MAX {
                 continue;
             }
-            seen[start] = true;
+            let label = found.len() as u32;
+            labels[start] = label;
             stack.push(start);
             let mut comp = Component {
                 pixels: 0,
@@ -333,8 +371,8 @@ impl Mask {
                             continue;
                         }
                         let q = nr as usize * w + nc as usize;
-                        if self.data[q] && !seen[q] {
-                            seen[q] = true;
+                        if self.data[q] && labels[q] == u32::MAX {
+                            labels[q] = label;
                             stack.push(q);
                         }
                     }
@@ -342,9 +380,7 @@ impl Mask {
             }
             found.push(comp);
         }
-        // A stable sort keeps raster order among equals.
-        found.sort_by_key(|c| std::cmp::Reverse(c.pixels));
-        found
+        (found, labels)
     }
 
     /// A component's tight bbox (pixel squares) in the coordinates of a frame of
@@ -542,6 +578,48 @@ mod tests {
             data: vec![false; 9],
         };
         assert!(empty.largest_component().is_none());
+    }
+
+    #[test]
+    fn blobs_rank_by_mean_probability_not_size() {
+        // A large lukewarm blob (9 pixels at 0.6), a smaller confident one (4 at 0.95), a single
+        // pixel at 0.7 and one confident pixel at the threshold's fringe of nothing.
+        let (w, h) = (12, 5);
+        let mut p = vec![0.1f32; w * h];
+        for r in 0..3 {
+            for c in 0..3 {
+                p[r * w + c] = 0.6;
+            }
+        }
+        for r in 1..3 {
+            for c in 6..8 {
+                p[r * w + c] = 0.95;
+            }
+        }
+        p[4 * w + 11] = 0.7;
+        let m = Mask::from_probabilities(w, h, &p, 0.5);
+        let ranked = m.components_by_confidence(&p);
+        let got: Vec<(usize, usize, f32)> = ranked
+            .iter()
+            .map(|(c, mean)| (c.pixels, c.col_min, *mean))
+            .collect();
+        assert_eq!(got.len(), 3);
+        assert_eq!((got[0].0, got[0].1), (4, 6));
+        assert_abs_diff_eq!(got[0].2, 0.95, epsilon = 1e-6);
+        assert_eq!((got[1].0, got[1].1), (1, 11));
+        assert_eq!((got[2].0, got[2].1), (9, 0));
+        assert_abs_diff_eq!(got[2].2, 0.6, epsilon = 1e-6);
+        // The size order is unchanged.
+        let by_size: Vec<usize> = m.components().iter().map(|c| c.pixels).collect();
+        assert_eq!(by_size, vec![9, 4, 1]);
+        // Equal means: the larger first.
+        let q: Vec<f32> = m.data.iter().map(|&b| if b { 0.8 } else { 0.0 }).collect();
+        let sizes: Vec<usize> = m
+            .components_by_confidence(&q)
+            .iter()
+            .map(|(c, _)| c.pixels)
+            .collect();
+        assert_eq!(sizes, vec![9, 4, 1]);
     }
 
     #[test]

@@ -45,8 +45,9 @@ pub struct EstimatorOptions {
     /// crop and average its outputs, each mapped back onto the crop's pixels (8 network runs in
     /// one batch).
     pub tta: bool,
-    /// With the locator: how many of its largest blobs may be tried, largest first, until the
-    /// coordinate-map network sees an incus in the crop (1: the largest blob only).
+    /// With the locator: how many of its blobs may be tried, most confident first (the highest
+    /// mean probability, [`Mask::components_by_confidence`]), until the coordinate-map network
+    /// sees an incus in the crop (1: the most confident blob only).
     pub locate_candidates: usize,
     /// With a mask hint: take the mask as the visible incus (the network's visibility is replaced
     /// by it, inside the crop) instead of intersecting it with the network's. For masks that
@@ -127,7 +128,7 @@ impl Patient {
 /// Per-stage wall-clock times of one frame, milliseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Timings {
-    /// Finding the incus: downscale + locator network + largest component, or the mask's bbox
+    /// Finding the incus: downscale + locator network + its blobs, or the mask's bbox
     /// (≈ 0 with a bbox given).
     pub locate: f64,
     /// Crop sampling + coordinate-map network.
@@ -526,10 +527,10 @@ impl Estimator {
                 let p = loc.run(&input, 1)?;
                 let mask = Mask::from_probabilities(w, h, &p, self.options.mask_threshold);
                 located = mask
-                    .components()
+                    .components_by_confidence(&p)
                     .iter()
                     .take(self.options.locate_candidates.max(1))
-                    .map(|c| mask.component_bbox(c, fw, fh))
+                    .map(|(c, _)| mask.component_bbox(c, fw, fh))
                     .collect();
                 located.first().copied()
             }
@@ -548,16 +549,16 @@ impl Estimator {
             return not_found(est, reason.into(), start);
         };
 
-        // 2. Zoomed crop of the full-resolution frame → UNet. The locator's largest blob is not
-        // always the incus (on unseen patients a bright bone edge can win): when the coordinate-map
-        // network sees no incus in its crop, the next largest blobs are tried in turn.
+        // 2. Zoomed crop of the full-resolution frame → UNet. The locator's most confident blob is
+        // not always the incus (on unseen patients a bright bone edge can win): when the
+        // coordinate-map network sees no incus in its crop, the next blobs are tried in turn.
         let t = Instant::now();
         let s = self.coordmap.meta.input_width;
         let thr = self.options.mask_threshold;
         if located.is_empty() {
             located.push(bbox);
         }
-        // The first candidate where the network sees an incus, else the first (the largest).
+        // The first candidate where the network sees an incus, else the first (the most confident).
         let mut kept: Option<(BBox, Crop, Vec<f32>)> = None;
         for b in located {
             let (crop, out) = self.run_crop(frame, &b)?;
@@ -1078,8 +1079,9 @@ mod tests {
         assert!(j["std_rot_deg"].as_f64().unwrap() > 0.0);
     }
 
-    /// The locator's largest blob is a bright patch the coordinate-map network sees nothing in
-    /// (blue: no visibility channel); the next blob is the incus, and it is the one kept.
+    /// The locator's first blob (larger, and as confident) is a bright patch the coordinate-map
+    /// network sees nothing in (blue: no visibility channel); the next blob is the incus, and it
+    /// is the one kept.
     #[test]
     fn a_larger_false_blob_of_the_locator_gives_way_to_the_incus() {
         let Some(mut fx) = fixture() else { return };
@@ -1104,7 +1106,7 @@ mod tests {
         let b = est.bbox.unwrap();
         assert!((b.x + b.w / 2.0 - 556.7).abs() < 15.0, "{b:?}");
         check_pose(&est, &gt);
-        // With the largest blob only: the patch, where nothing is seen.
+        // With the first blob only: the patch, where nothing is seen.
         fx.estimator.options.locate_candidates = 1;
         let est = fx
             .estimator
@@ -1113,6 +1115,32 @@ mod tests {
         let b = est.bbox.unwrap();
         assert!((b.x + b.w / 2.0 - 1050.0).abs() < 25.0, "{b:?}");
         assert!(est.outcome.unwrap_err().reason.contains("sees no incus"));
+    }
+
+    /// A larger blob the locator is lukewarm about (grey: 0.59 in every channel) ranks below the
+    /// incus it is sure of, so the incus is the first candidate, even with one candidate only.
+    #[test]
+    fn the_locator_s_most_confident_blob_comes_first_not_its_largest() {
+        let Some(mut fx) = fixture() else { return };
+        let k = Intrinsics::new(50_000.0, 50_000.0, 640.0, 240.0, 1280, 480).unwrap();
+        let gt = Pose::new(
+            Rotation3::from_euler_angles(0.6, -0.3, 0.4),
+            Vector3::new(-1.0, 0.0, 600.0),
+        );
+        let mut frame = coded_frame(&k, &gt);
+        for row in 90..390 {
+            for col in 900..1200 {
+                frame.put_pixel(col, row, image::Rgb([150, 150, 150]));
+            }
+        }
+        fx.estimator.options.locate_candidates = 1;
+        let est = fx
+            .estimator
+            .estimate(&frame, &fx.patient, &k, Hint::Locate)
+            .unwrap();
+        let b = est.bbox.unwrap();
+        assert!((b.x + b.w / 2.0 - 556.7).abs() < 15.0, "{b:?}");
+        check_pose(&est, &gt);
     }
 
     #[test]

@@ -135,8 +135,9 @@ pub struct NetworkArgs {
     /// flips of the crop (8 network runs per frame).
     #[arg(long)]
     pub tta: bool,
-    /// Without --mask / --bbox: try up to N of the locator's blobs, largest first, until the
-    /// coordinate-map network sees an incus in the crop (1: the largest blob only).
+    /// Without --mask / --bbox: try up to N of the locator's blobs, most confident (highest mean
+    /// probability) first, until the coordinate-map network sees an incus in the crop (1: the
+    /// most confident blob only).
     #[arg(long, value_parser = parse_count, default_value_t = 3)]
     pub locate_candidates: usize,
     /// With --mask: the mask is the visible incus itself (it replaces the network's visibility
