@@ -130,6 +130,8 @@ pub struct FrameReport {
     pub total_ms: f64,
     /// The render-and-compare selection's outcome, with refinement on.
     pub refinement: Option<incusreg_infer::Refinement>,
+    /// The locator's blobs and the one chosen (with `--hint locate`).
+    pub located: Option<incusreg_infer::Located>,
     /// With `--oracle truth-start`: where a refinement started at the truth ended.
     pub truth_start: Option<TruthStart>,
 }
@@ -307,6 +309,7 @@ fn evaluate_frame(
         chorda: None,
         total_ms: est.timings.total,
         refinement: est.refinement.clone(),
+        located: est.located,
         truth_start,
     };
     match &est.outcome {
@@ -535,6 +538,7 @@ pub fn frame_json(r: &FrameReport) -> Value {
         "targets": {"facial_nerve": target(r.facial_nerve), "chorda": target(r.chorda)},
         "total_ms": num(r.total_ms),
         "hypothesis": r.refinement.as_ref().map(|f| f.to_json()),
+        "locator": r.located.map(|l| l.to_json()),
         "truth_start": r.truth_start.map(|t| json!({
             "rotation_deg": num(t.rotation_deg),
             "cost": num(t.cost),

@@ -34,8 +34,8 @@ pub use image::RgbImage;
 pub use invert::{Hit, UvInverter};
 pub use model::{ModelKind, ModelMeta, ModelSource, Network, SessionOptions, builtin};
 pub use pipeline::{
-    Correspondences, Estimator, EstimatorOptions, FrameEstimate, FrameProbe, Hint, NotFound,
-    Patient, PriorSource, Refinement, Timings, pose_json,
+    Correspondences, Estimator, EstimatorOptions, FrameEstimate, FrameProbe, Hint, Located,
+    NotFound, Patient, PriorSource, Refinement, Timings, pose_json,
 };
 pub use runtime::{environment, find_library, library_available};
 pub use smooth::PoseSmoother;

@@ -174,7 +174,35 @@ pub struct FrameEstimate {
     pub outcome: Result<PnpResult, NotFound>,
     /// Which hypothesis won the render-and-compare selection, when refinement is on.
     pub refinement: Option<Refinement>,
+    /// What the locator saw, when it placed the crop.
+    pub located: Option<Located>,
     pub timings: Timings,
+}
+
+/// The locator's blobs on a frame and which one the crop was built from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Located {
+    /// Blobs above the threshold (8-connected components).
+    pub blobs: usize,
+    /// The rank of the blob the crop was built from, most confident first (0 unless the
+    /// coordinate-map network saw no incus in the crops of the blobs before it).
+    pub chosen: usize,
+    /// The chosen blob's mean probability.
+    pub mean_probability: f32,
+    /// The most confident other blob's mean probability: how clearly the locator preferred its
+    /// choice.
+    pub runner_up_mean_probability: Option<f32>,
+}
+
+impl Located {
+    pub fn to_json(&self) -> serde_json::Value {
+        json!({
+            "blobs": self.blobs,
+            "chosen": self.chosen,
+            "mean_probability": self.mean_probability,
+            "runner_up_mean_probability": self.runner_up_mean_probability,
+        })
+    }
 }
 
 /// The outcome of the render-and-compare selection of a frame.
@@ -504,6 +532,7 @@ impl Estimator {
                 reason: String::new(),
             }),
             refinement: None,
+            located: None,
             timings: Timings::default(),
         };
         let not_found = |mut est: FrameEstimate, reason: String, start: Instant| {
@@ -514,7 +543,8 @@ impl Estimator {
 
         // 1. Where is the incus?
         let t = Instant::now();
-        let mut located: Vec<BBox> = Vec::new();
+        // The locator's blobs, most confident first: (bbox, mean probability).
+        let mut located: Vec<(BBox, f32)> = Vec::new();
         let bbox = match hint {
             Hint::BBox(b) => Some(b),
             Hint::Mask(m) => m.bbox_in_frame(fw, fh).map(|(b, _)| b),
@@ -526,13 +556,21 @@ impl Estimator {
                 let input = downscale_area(frame, w, h, loc.meta.mean, loc.meta.std);
                 let p = loc.run(&input, 1)?;
                 let mask = Mask::from_probabilities(w, h, &p, self.options.mask_threshold);
-                located = mask
-                    .components_by_confidence(&p)
+                let ranked = mask.components_by_confidence(&p);
+                located = ranked
                     .iter()
                     .take(self.options.locate_candidates.max(1))
-                    .map(|(c, _)| mask.component_bbox(c, fw, fh))
+                    .map(|(c, mean)| (mask.component_bbox(c, fw, fh), *mean))
                     .collect();
-                located.first().copied()
+                // The runner-up of a choice is the most confident blob not chosen, tried or not.
+                let second = ranked.get(1).map(|(_, m)| *m);
+                est.located = located.first().map(|&(_, mean)| Located {
+                    blobs: ranked.len(),
+                    chosen: 0,
+                    mean_probability: mean,
+                    runner_up_mean_probability: second,
+                });
+                located.first().map(|&(b, _)| b)
             }
         };
         est.timings.locate = if matches!(hint, Hint::Locate) {
@@ -556,21 +594,29 @@ impl Estimator {
         let s = self.coordmap.meta.input_width;
         let thr = self.options.mask_threshold;
         if located.is_empty() {
-            located.push(bbox);
+            located.push((bbox, f32::NAN));
         }
         // The first candidate where the network sees an incus, else the first (the most confident).
-        let mut kept: Option<(BBox, Crop, Vec<f32>)> = None;
-        for b in located {
+        let mut kept: Option<(usize, BBox, Crop, Vec<f32>)> = None;
+        for (rank, &(b, _)) in located.iter().enumerate() {
             let (crop, out) = self.run_crop(frame, &b)?;
             let sees = network_sees_incus(&out, s, thr);
             if sees || kept.is_none() {
-                kept = Some((b, crop, out));
+                kept = Some((rank, b, crop, out));
             }
             if sees {
                 break;
             }
         }
-        let (bbox, crop, mut out) = kept.expect("at least one candidate");
+        let (rank, bbox, crop, mut out) = kept.expect("at least one candidate");
+        if rank > 0
+            && let Some(l) = est.located.as_mut()
+        {
+            // A later blob was chosen: the most confident other one is the first.
+            l.chosen = rank;
+            l.runner_up_mean_probability = Some(l.mean_probability);
+            l.mean_probability = located[rank].1;
+        }
         probe.network_output(&crop, &mut out)?;
         est.bbox = Some(bbox);
         est.crop = Some(crop);
@@ -799,6 +845,7 @@ impl FrameEstimate {
             "found": self.outcome.is_ok(),
             "bbox": self.bbox.map(|b| vec![b.x, b.y, b.w, b.h]),
             "visible_pixels": self.mask_pixels,
+            "locator": self.located.map(|l| l.to_json()),
             "correspondences": self.correspondences.image.len(),
             "timings_ms": {
                 "locate": t.locate,
@@ -1106,6 +1153,12 @@ mod tests {
         let b = est.bbox.unwrap();
         assert!((b.x + b.w / 2.0 - 556.7).abs() < 15.0, "{b:?}");
         check_pose(&est, &gt);
+        // The report names the second blob, and the patch (all 1) as the runner-up.
+        let l = est.located.unwrap();
+        assert_eq!((l.blobs, l.chosen), (2, 1));
+        assert!(l.mean_probability < 1.0 && l.mean_probability > 0.5, "{l:?}");
+        assert_eq!(l.runner_up_mean_probability, Some(1.0));
+        assert_eq!(est.to_json()["locator"]["chosen"], 1);
         // With the first blob only: the patch, where nothing is seen.
         fx.estimator.options.locate_candidates = 1;
         let est = fx
@@ -1141,6 +1194,11 @@ mod tests {
         let b = est.bbox.unwrap();
         assert!((b.x + b.w / 2.0 - 556.7).abs() < 15.0, "{b:?}");
         check_pose(&est, &gt);
+        let l = est.located.unwrap();
+        assert_eq!((l.blobs, l.chosen), (2, 0));
+        let runner_up = l.runner_up_mean_probability.unwrap();
+        assert!((runner_up - 150.0 / 255.0).abs() < 1e-3, "{l:?}");
+        assert!(l.mean_probability > runner_up);
     }
 
     #[test]
@@ -1155,6 +1213,7 @@ mod tests {
             .unwrap();
         assert!(est.timings.locate < 1.0);
         check_pose(&est, &gt);
+        assert!(est.located.is_none() && est.to_json()["locator"].is_null());
         let mask = Mask {
             width: 640,
             height: 480,
