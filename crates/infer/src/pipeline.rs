@@ -195,12 +195,23 @@ pub struct Located {
 }
 
 impl Located {
+    /// Below this mean probability the chosen blob is flagged as unsure. Over 987 held-out frames
+    /// (11 fold locators, the three cases' real frames and re-views) the flag caught 143 of the
+    /// 304 crops that held less than half the incus, and 39 of the 683 that held more
+    /// (docs/results.md, "Which of the locator's blobs").
+    pub const UNSURE_BELOW: f32 = 0.75;
+
+    pub fn unsure(&self) -> bool {
+        self.mean_probability < Self::UNSURE_BELOW
+    }
+
     pub fn to_json(&self) -> serde_json::Value {
         json!({
             "blobs": self.blobs,
             "chosen": self.chosen,
             "mean_probability": self.mean_probability,
             "runner_up_mean_probability": self.runner_up_mean_probability,
+            "unsure": self.unsure(),
         })
     }
 }
@@ -1156,9 +1167,16 @@ mod tests {
         // The report names the second blob, and the patch (all 1) as the runner-up.
         let l = est.located.unwrap();
         assert_eq!((l.blobs, l.chosen), (2, 1));
-        assert!(l.mean_probability < 1.0 && l.mean_probability > 0.5, "{l:?}");
+        assert!(
+            l.mean_probability < 1.0 && l.mean_probability > 0.5,
+            "{l:?}"
+        );
         assert_eq!(l.runner_up_mean_probability, Some(1.0));
         assert_eq!(est.to_json()["locator"]["chosen"], 1);
+        assert_eq!(
+            est.to_json()["locator"]["unsure"],
+            l.mean_probability < 0.75
+        );
         // With the first blob only: the patch, where nothing is seen.
         fx.estimator.options.locate_candidates = 1;
         let est = fx
@@ -1199,6 +1217,13 @@ mod tests {
         let runner_up = l.runner_up_mean_probability.unwrap();
         assert!((runner_up - 150.0 / 255.0).abs() < 1e-3, "{l:?}");
         assert!(l.mean_probability > runner_up);
+        // The lukewarm patch alone would be flagged; the incus is not.
+        assert!(!l.unsure());
+        let patch = Located {
+            mean_probability: runner_up,
+            ..l
+        };
+        assert!(patch.unsure());
     }
 
     #[test]
