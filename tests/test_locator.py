@@ -143,7 +143,7 @@ def test_score_of_a_perfect_and_an_empty_locator():
     assert s["found"] and s["centre_in_hand_box"]
     assert s["centre_err_px"] < 8  # one W×H pixel is 7.5 frame pixels
     assert s["iou"] > 0.9
-    prob[100:130, 20:80] = 0.6  # nor a larger lukewarm one (it only lowers the mask's IoU)
+    prob[100:130, 20:50] = 0.6  # nor a larger lukewarm one (it only lowers the mask's IoU)
     lw = score_locator(prob, pc)
     assert lw["centre_err_px"] == s["centre_err_px"] and lw["iou"] < 0.5
     e = score_locator(np.zeros((H, W), np.float32), pc)
@@ -167,6 +167,8 @@ def test_most_confident_component_beats_a_larger_lukewarm_one():
     p[10:12, 10:13] = 0.95  # 6 pixels, sure
     p[15, 15] = 0.55  # a fringe pixel
     assert most_confident_component(p).sum() == 6 and most_confident_component(p)[10, 10]
+    p[18, 18] = 0.99  # a sure speck, a 36th of the largest: too few pixels for its mean to count
+    assert most_confident_component(p).sum() == 6
     p[10:12, 10:13] = 0.6  # equal means: the larger
     assert most_confident_component(p).sum() == 36
     assert not most_confident_component(np.zeros((4, 4), np.float32)).any()

@@ -148,10 +148,14 @@ def generate_locator(prepared: list[PreparedCase], cfg: LocatorConfig, n: int, s
     return imgs, tgts
 
 
+MIN_SHARE_OF_LARGEST = 0.15  # Rust: Mask::MIN_SHARE_OF_LARGEST
+
+
 def most_confident_component(prob: np.ndarray, threshold: float = 0.5) -> np.ndarray:
     """The 8-connected component of ``prob > threshold`` with the highest mean probability (ties: the
-    larger), the contract's rule for the locator's blobs (Rust: ``Mask::components_by_confidence``). On
-    an unseen patient a bone surface can come out larger than the incus but lukewarm."""
+    larger) among those of at least MIN_SHARE_OF_LARGEST of the largest's area, the contract's rule
+    for the locator's blobs (Rust: ``Mask::components_by_confidence``). On an unseen patient a bone
+    surface can come out larger than the incus but lukewarm; a speck's mean is too noisy to count."""
     import cv2
 
     n, lab, stats, _ = cv2.connectedComponentsWithStats((prob > threshold).astype(np.uint8), connectivity=8)
@@ -159,8 +163,9 @@ def most_confident_component(prob: np.ndarray, threshold: float = 0.5) -> np.nda
         return np.zeros(prob.shape, bool)
     area = stats[1:, cv2.CC_STAT_AREA]
     mean = np.bincount(lab.ravel(), weights=prob.astype(np.float64).ravel(), minlength=n)[1:] / area
-    # lexsort sorts by its last key first: mean, then area
-    return lab == 1 + int(np.lexsort((area, mean))[-1])
+    substantial = area >= MIN_SHARE_OF_LARGEST * area.max()
+    # lexsort sorts by its last key first: size class, then mean, then area
+    return lab == 1 + int(np.lexsort((area, mean, substantial))[-1])
 
 
 def score_locator(prob: np.ndarray, pc: PreparedCase) -> dict:

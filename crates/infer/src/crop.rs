@@ -310,14 +310,16 @@ impl Mask {
 
     /// The 8-connected components of a mask thresholded from the probability map `p` (same grid),
     /// each with the mean of `p` over its pixels, most confident first (ties: the larger, then the
-    /// first in raster order).
+    /// first in raster order); blobs smaller than [`Mask::MIN_SHARE_OF_LARGEST`] of the largest
+    /// come after all the others, in the same order.
     ///
     /// This is how the locator's blobs are ranked. On an unseen patient a bone surface can come
     /// out larger than the incus but lukewarm, while the network is sure of the incus itself:
     /// over 61 re-views of each held-out case the most confident blob was the incus wherever a
     /// blob was, and the largest one in only 20–34 of 6088's (docs/results.md, "Which of the
-    /// locator's blobs"). Stray blobs of a few pixels, the fringes of a weak response, stay near
-    /// the threshold and sort last.
+    /// locator's blobs"). The mean of a small blob is a noisy figure, though: a weak locator's
+    /// flat response (the phantom demo's, all under 0.8) leaves specks whose few pixels average
+    /// higher than the object's.
     pub fn components_by_confidence(&self, p: &[f32]) -> Vec<(Component, f32)> {
         assert_eq!(p.len(), self.data.len(), "one probability per mask pixel");
         let (found, labels) = self.labelled();
@@ -332,9 +334,23 @@ impl Mask {
             .zip(sums)
             .map(|(c, sum)| (c, (sum / c.pixels as f64) as f32))
             .collect();
-        ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(b.0.pixels.cmp(&a.0.pixels)));
+        let largest = ranked.iter().map(|(c, _)| c.pixels).max().unwrap_or(0);
+        let substantial =
+            |c: &Component| c.pixels as f64 >= Self::MIN_SHARE_OF_LARGEST * largest as f64;
+        ranked.sort_by(|a, b| {
+            substantial(&b.0)
+                .cmp(&substantial(&a.0))
+                .then(b.1.total_cmp(&a.1))
+                .then(b.0.pixels.cmp(&a.0.pixels))
+        });
         ranked
     }
+
+    /// In [`Mask::components_by_confidence`], a blob under this share of the largest one's area
+    /// competes only with the others as small. On the held-out frames the incus's blob was at
+    /// least 0.25 of the largest wherever it was the most confident; the phantom demo's wrong
+    /// speck is 0.10.
+    pub const MIN_SHARE_OF_LARGEST: f64 = 0.15;
 
     /// The components in raster order of their first pixel, and each pixel's component index
     /// (`u32::MAX` outside the mask).
@@ -582,8 +598,8 @@ mod tests {
 
     #[test]
     fn blobs_rank_by_mean_probability_not_size() {
-        // A large lukewarm blob (9 pixels at 0.6), a smaller confident one (4 at 0.95), a single
-        // pixel at 0.7 and one confident pixel at the threshold's fringe of nothing.
+        // A large lukewarm blob (9 pixels at 0.6), a smaller confident one (4 at 0.95) and a
+        // single pixel at 0.7.
         let (w, h) = (12, 5);
         let mut p = vec![0.1f32; w * h];
         for r in 0..3 {
@@ -606,9 +622,10 @@ mod tests {
         assert_eq!(got.len(), 3);
         assert_eq!((got[0].0, got[0].1), (4, 6));
         assert_abs_diff_eq!(got[0].2, 0.95, epsilon = 1e-6);
-        assert_eq!((got[1].0, got[1].1), (1, 11));
-        assert_eq!((got[2].0, got[2].1), (9, 0));
-        assert_abs_diff_eq!(got[2].2, 0.6, epsilon = 1e-6);
+        // The single pixel is surer than the lukewarm blob, but a ninth of its size: after it.
+        assert_eq!((got[1].0, got[1].1), (9, 0));
+        assert_abs_diff_eq!(got[1].2, 0.6, epsilon = 1e-6);
+        assert_eq!((got[2].0, got[2].1), (1, 11));
         // The size order is unchanged.
         let by_size: Vec<usize> = m.components().iter().map(|c| c.pixels).collect();
         assert_eq!(by_size, vec![9, 4, 1]);

@@ -197,7 +197,7 @@ pub struct Located {
 impl Located {
     /// Below this mean probability the chosen blob is flagged as unsure. Over 987 held-out frames
     /// (11 fold locators, the three cases' real frames and re-views) the flag caught 143 of the
-    /// 304 crops that held less than half the incus, and 39 of the 683 that held more
+    /// 302 crops that held less than half the incus, and 42 of the 685 that held more
     /// (docs/results.md, "Which of the locator's blobs").
     pub const UNSURE_BELOW: f32 = 0.75;
 
