@@ -189,8 +189,9 @@ pub struct Located {
     pub chosen: usize,
     /// The chosen blob's mean probability.
     pub mean_probability: f32,
-    /// The most confident other blob's mean probability: how clearly the locator preferred its
-    /// choice.
+    /// The mean probability of the blob ranked next (of the first, when a later one was chosen):
+    /// how clearly the locator preferred its choice. It can be the higher one when the next blob
+    /// is a speck too small to rank on its mean ([`Mask::components_by_confidence`]).
     pub runner_up_mean_probability: Option<f32>,
 }
 
@@ -573,7 +574,7 @@ impl Estimator {
                     .take(self.options.locate_candidates.max(1))
                     .map(|(c, mean)| (mask.component_bbox(c, fw, fh), *mean))
                     .collect();
-                // The runner-up of a choice is the most confident blob not chosen, tried or not.
+                // The runner-up is the blob ranked next, tried or not.
                 let second = ranked.get(1).map(|(_, m)| *m);
                 est.located = located.first().map(|&(_, mean)| Located {
                     blobs: ranked.len(),
@@ -623,7 +624,7 @@ impl Estimator {
         if rank > 0
             && let Some(l) = est.located.as_mut()
         {
-            // A later blob was chosen: the most confident other one is the first.
+            // A later blob was chosen: the runner-up is the first.
             l.chosen = rank;
             l.runner_up_mean_probability = Some(l.mean_probability);
             l.mean_probability = located[rank].1;

@@ -112,6 +112,18 @@ fn errors_json(e: &PoseErrors) -> Value {
 
 fn print_estimate(est: &FrameEstimate) {
     let t = &est.timings;
+    if let Some(l) = &est.located {
+        let runner_up = l
+            .runner_up_mean_probability
+            .map_or("none".to_string(), |p| format!("{p:.2}"));
+        println!(
+            "  locator: blob {} of {} by confidence, mean probability {:.2}, runner-up {runner_up}{}",
+            l.chosen + 1,
+            l.blobs,
+            l.mean_probability,
+            if l.unsure() { " (unsure)" } else { "" }
+        );
+    }
     match &est.outcome {
         Ok(r) => {
             let p = &r.pose;
