@@ -71,6 +71,11 @@ def test_end_to_end_the_located_box_is_measured_against_the_hand_mask(run_cli, s
     assert r["summary"]["real"]["box_iou"]["median"] == real["iou"]
     lines = [l for l in p.stdout.splitlines() if "located box IoU" in l]
     assert len(lines) == 2 and lines[0].startswith("5997 real frame:") and "in 1/1" in lines[0], p.stdout
+    # the locator's choice: on its own training frame it is sure of the incus
+    loc = r["frames"][0]["locator"]
+    assert loc["chosen"] == 0 and loc["mean_probability"] > 0.75 and not loc["unsure"], loc
+    assert r["summary"]["real"]["locator_probability"]["median"] == loc["mean_probability"]
+    assert "the locator unsure in 0/1" in lines[0], lines[0]
 
 
 def test_a_case_folder_missing_a_file_is_one_line_naming_it(run_cli, shared_data, tmp_path):

@@ -555,7 +555,7 @@ fn rows(p: &Pose) -> Vec<Vec<f64>> {
 }
 
 /// The quantities summarised over a set of frames.
-pub const SUMMARY_COLUMNS: [&str; 16] = [
+pub const SUMMARY_COLUMNS: [&str; 17] = [
     "rotation_deg",
     "x_mm",
     "y_mm",
@@ -572,6 +572,7 @@ pub const SUMMARY_COLUMNS: [&str; 16] = [
     "box_iou",
     "box_centre_px",
     "incus_in_crop",
+    "locator_probability",
 ];
 
 /// One value per frame of a summary column (`None` where the frame lacks it).
@@ -594,6 +595,7 @@ pub fn column(r: &FrameReport, name: &str) -> Option<f64> {
         "box_iou" => r.incus_box.map(|b| b.iou),
         "box_centre_px" => r.incus_box.map(|b| b.centre_px),
         "incus_in_crop" => r.incus_box.map(|b| b.incus_in_crop),
+        "locator_probability" => r.located.map(|l| l.mean_probability as f64),
         _ => None,
     }
 }

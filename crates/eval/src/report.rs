@@ -108,9 +108,9 @@ pub fn truth_start_lines(frames: &[FrameReport]) -> String {
 }
 
 /// Where the located box put the crop, per case and frame group (frames with a hand mask): the
-/// median IoU with the hand mask's box and centre distance, and in how many frames the crop holds
-/// at least half the incus. Empty when every box is the hand mask's (`--hint hand-mask`), whose
-/// figures are exact by construction.
+/// median IoU with the hand mask's box and centre distance, in how many frames the crop holds at
+/// least half the incus, and in how many the locator was unsure of its blob. Empty when every box
+/// is the hand mask's (`--hint hand-mask`), whose figures are exact by construction.
 pub fn locator_lines(frames: &[FrameReport]) -> String {
     let mut out = String::new();
     for (case, real, group) in case_groups(frames) {
@@ -119,12 +119,15 @@ pub fn locator_lines(frames: &[FrameReport]) -> String {
             continue;
         }
         let held = boxes.iter().filter(|b| b.incus_in_crop >= 0.5).count();
+        let located: Vec<_> = group.iter().filter_map(|f| f.located).collect();
+        let unsure = located.iter().filter(|l| l.unsure()).count();
         out.push_str(&format!(
-            "{case} {}: located box IoU {} with the hand mask's, centre {} px off (medians); the crop holds at least half the incus in {held}/{}\n",
+            "{case} {}: located box IoU {} with the hand mask's, centre {} px off (medians); the crop holds at least half the incus in {held}/{}; the locator unsure in {unsure}/{}\n",
             if real { "real frame" } else { "re-views" },
             fmt(median(&group, "box_iou"), 2),
             fmt(median(&group, "box_centre_px"), 0),
             boxes.len(),
+            located.len(),
         ));
     }
     out
