@@ -154,6 +154,47 @@ def test_score_of_a_perfect_and_an_empty_locator():
     assert f["found"] and not f["centre_in_hand_box"] and f["centre_err_px"] > 500
 
 
+def test_python_evaluation_crops_at_the_most_confident_blob():
+    """incusreg.evaluate's locator figures place the crop as the Rust pipeline does: at the most
+    confident blob's box, not at the box of everything above 0.5."""
+    import cv2
+
+    from incusreg.evaluate import evaluate_locator
+
+    pc = _fake_case()
+    W, H = 256, 144
+    gt = cv2.resize(pc.gt_visible.astype(np.float32), (W, H), interpolation=cv2.INTER_AREA) > 0.35
+    prob = np.where(gt, 0.95, 0.0).astype(np.float32)
+    prob[100:130, 180:220] = 0.6  # a larger lukewarm blob far from the incus
+    seen = {}
+
+    def run_locator(imgs):
+        return prob[None, None]
+
+    def run_model(imgs):
+        seen["crop"] = imgs.shape
+        return np.zeros((imgs.shape[0], 3, 64, 64), np.float32)  # sees nothing: no pose
+
+    locator = SimpleNamespace(wh=(W, H))
+    model = SimpleNamespace(wh=(64, 64), md={"incusreg.crop_scale": "1.5"})
+    pc.case.K = np.array([[50000.0, 0, 960], [0, 50000.0, 540], [0, 0, 1]])
+    pc.case.V = np.zeros((4, 3))
+    out = evaluate_locator(_Callable(locator, run_locator), _Callable(model, run_model), pc, None, None, False)
+    assert out["locator_found"] and out["locator_centre_err_px"] < 8, out
+    assert seen["crop"][0] == 1 and "pipeline_rot_deg" not in out
+
+
+class _Callable:
+    """A stand-in for incusreg.evaluate.OnnxModel: attributes of ``ns``, called through ``fn``."""
+
+    def __init__(self, ns, fn):
+        self.__dict__.update(vars(ns))
+        self._fn = fn
+
+    def __call__(self, imgs):
+        return self._fn(imgs)
+
+
 def test_locator_components_use_8_connectivity():
     m = np.zeros((10, 10), np.float32)
     m[1, 1] = m[2, 2] = m[3, 3] = 0.9  # diagonal chain: one 8-connected component of 3

@@ -134,7 +134,7 @@ def map_metrics(pred, mask, mu, nu) -> dict:
 
 def evaluate_locator(locator: OnnxModel, model: OnnxModel, pc, cmap, dec, tta) -> dict:
     from incusreg.crop import crop_image
-    from incusreg.locator import downscale
+    from incusreg.locator import downscale, most_confident_component
 
     case = pc.case
     W, H = locator.wh
@@ -142,7 +142,8 @@ def evaluate_locator(locator: OnnxModel, model: OnnxModel, pc, cmap, dec, tta) -
     gt_small = downscale(pc.gt_visible.astype(np.float32), (W, H)) > 0.35
     pm = prob > 0.5
     out = {"locator_iou": float((pm & gt_small).sum() / max((pm | gt_small).sum(), 1))}
-    bb = bbox_of_mask(pm)
+    # the contract's box: the most confident blob's, as the Rust pipeline places the crop
+    bb = bbox_of_mask(most_confident_component(prob))
     if bb is None:
         out["locator_found"] = False
         return out
