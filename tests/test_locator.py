@@ -215,6 +215,27 @@ def test_most_confident_component_beats_a_larger_lukewarm_one():
     assert not most_confident_component(np.zeros((4, 4), np.float32)).any()
 
 
+def test_locator_input_norm_makes_it_blind_to_each_channel_s_gain_and_offset(shared_data, tmp_path):
+    """--input-norm (as train's): the locator standardises each channel of its input in the graph,
+    so a change of exposure or white balance (a gain and an offset per channel) does not move it."""
+    ort = pytest.importorskip("onnxruntime")
+    from incusreg.locator import main
+
+    cases = [str(shared_data / "cases" / c) for c in ("6088", "6742")]
+    out = tmp_path / "loc"
+    assert main(["--cases", *cases, "--out", str(out), "--max-steps", "2", "--samples", "8", "--threads", "1",
+                 "--input-norm"]) == 0
+    s = json.loads((out / "locator_summary.json").read_text())
+    assert s["config"]["net"]["input_norm"] is True
+    x = np.random.default_rng(0).normal(size=(1, 3, 144, 256)).astype(np.float32)
+    gain = np.array([1.5, 0.7, 1.2], np.float32)[None, :, None, None]
+    offset = np.array([0.3, -0.2, 0.1], np.float32)[None, :, None, None]
+    sess = ort.InferenceSession(str(out / "locator.onnx"))
+    a = sess.run(None, {"image": x})[0]
+    b = sess.run(None, {"image": x * gain + offset})[0]
+    np.testing.assert_allclose(a, b, atol=1e-4)
+
+
 def test_locator_members_are_seeded_apart_and_shipped_as_their_mean(shared_data, tmp_path):
     ort = pytest.importorskip("onnxruntime")
     from incusreg.locator import main

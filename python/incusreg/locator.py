@@ -219,7 +219,7 @@ def train_locator(prepared: list[PreparedCase], a, out: Path, name: str | None =
                         p_black=a.p_black)
     imgs, tgts = generate_locator(prepared, cfg, a.samples)
     t_syn = time.monotonic() - t0
-    net_cfg = locator_net_config(a.arch, a.base)
+    net_cfg = locator_net_config(a.arch, a.base, input_norm=a.input_norm)
     torch.manual_seed(a.seed)  # the decoder's initial weights: reproducible runs need them seeded too
     net = build_net(net_cfg)
     mean, std = default_normalisation(net_cfg)
@@ -311,6 +311,8 @@ def parse_args(argv=None):
     ap.add_argument("--p-black", type=float, default=0.0,
                     help="share of samples whose area beyond the frame is black (a vignette, a warped view) instead of reflected")
     ap.add_argument("--pos-weight", type=float, default=10.0, help="BCE weight of incus pixels")
+    ap.add_argument("--input-norm", action="store_true",
+                    help="per-image channel standardisation inside the graph (colour constancy), as train's --input-norm")
     ap.add_argument("--batch", type=int, default=8)
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--precision", choices=["auto", "bf16", "fp32"], default="auto")
