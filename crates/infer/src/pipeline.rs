@@ -555,8 +555,9 @@ impl Estimator {
 
         // 1. Where is the incus?
         let t = Instant::now();
-        // The locator's blobs, most confident first: (bbox, mean probability).
-        let mut located: Vec<(BBox, f32)> = Vec::new();
+        // The locator's candidate boxes, and every blob's mean probability, most confident first.
+        let mut located: Vec<BBox> = Vec::new();
+        let mut blob_means: Vec<f32> = Vec::new();
         let bbox = match hint {
             Hint::BBox(b) => Some(b),
             Hint::Mask(m) => m.bbox_in_frame(fw, fh).map(|(b, _)| b),
@@ -572,17 +573,10 @@ impl Estimator {
                 located = ranked
                     .iter()
                     .take(self.options.locate_candidates.max(1))
-                    .map(|(c, mean)| (mask.component_bbox(c, fw, fh), *mean))
+                    .map(|(c, _)| mask.component_bbox(c, fw, fh))
                     .collect();
-                // The runner-up is the blob ranked next, tried or not.
-                let second = ranked.get(1).map(|(_, m)| *m);
-                est.located = located.first().map(|&(_, mean)| Located {
-                    blobs: ranked.len(),
-                    chosen: 0,
-                    mean_probability: mean,
-                    runner_up_mean_probability: second,
-                });
-                located.first().map(|&(b, _)| b)
+                blob_means = ranked.iter().map(|&(_, mean)| mean).collect();
+                located.first().copied()
             }
         };
         est.timings.locate = if matches!(hint, Hint::Locate) {
@@ -606,11 +600,11 @@ impl Estimator {
         let s = self.coordmap.meta.input_width;
         let thr = self.options.mask_threshold;
         if located.is_empty() {
-            located.push((bbox, f32::NAN));
+            located.push(bbox);
         }
         // The first candidate where the network sees an incus, else the first (the most confident).
         let mut kept: Option<(usize, BBox, Crop, Vec<f32>)> = None;
-        for (rank, &(b, _)) in located.iter().enumerate() {
+        for (rank, &b) in located.iter().enumerate() {
             let (crop, out) = self.run_crop(frame, &b)?;
             let sees = network_sees_incus(&out, s, thr);
             if sees || kept.is_none() {
@@ -621,14 +615,13 @@ impl Estimator {
             }
         }
         let (rank, bbox, crop, mut out) = kept.expect("at least one candidate");
-        if rank > 0
-            && let Some(l) = est.located.as_mut()
-        {
-            // A later blob was chosen: the runner-up is the first.
-            l.chosen = rank;
-            l.runner_up_mean_probability = Some(l.mean_probability);
-            l.mean_probability = located[rank].1;
-        }
+        // The runner-up is the blob ranked next, tried or not, or the first when a later one won.
+        est.located = blob_means.get(rank).map(|&mean| Located {
+            blobs: blob_means.len(),
+            chosen: rank,
+            mean_probability: mean,
+            runner_up_mean_probability: blob_means.get(if rank == 0 { 1 } else { 0 }).copied(),
+        });
         probe.network_output(&crop, &mut out)?;
         est.bbox = Some(bbox);
         est.crop = Some(crop);
@@ -1138,26 +1131,32 @@ mod tests {
         assert!(j["std_rot_deg"].as_f64().unwrap() > 0.0);
     }
 
-    /// The locator's first blob (larger, and as confident) is a bright patch the coordinate-map
-    /// network sees nothing in (blue: no visibility channel); the next blob is the incus, and it
-    /// is the one kept.
-    #[test]
-    fn a_larger_false_blob_of_the_locator_gives_way_to_the_incus() {
-        let Some(mut fx) = fixture() else { return };
-        // A wider frame, so that the patch's crop does not reach the sphere.
+    /// A wider frame than the fixture's with the coded sphere and, right of it, a 300 × 300 patch
+    /// of one colour: (camera, true pose, frame). The sphere is a disc of radius ≈ 125 px around
+    /// (556.7, 240); the patch is larger, and its crop (1.3 × 300 px around x = 1050) stays right
+    /// of x = 855, so it does not reach the sphere.
+    fn sphere_beside_a_patch(colour: [u8; 3]) -> (Intrinsics, Pose, RgbImage) {
         let k = Intrinsics::new(50_000.0, 50_000.0, 640.0, 240.0, 1280, 480).unwrap();
         let gt = Pose::new(
             Rotation3::from_euler_angles(0.6, -0.3, 0.4),
             Vector3::new(-1.0, 0.0, 600.0),
         );
         let mut frame = coded_frame(&k, &gt);
-        // The sphere is a disc of radius ≈ 125 px around (556.7, 240); the patch is larger, and
-        // its crop (1.3 × 300 px around x = 1050) stays right of x = 855.
         for row in 90..390 {
             for col in 900..1200 {
-                frame.put_pixel(col, row, image::Rgb([0, 0, 255]));
+                frame.put_pixel(col, row, image::Rgb(colour));
             }
         }
+        (k, gt, frame)
+    }
+
+    /// The locator's first blob (larger, and as confident) is a bright patch the coordinate-map
+    /// network sees nothing in (blue: no visibility channel); the next blob is the incus, and it
+    /// is the one kept.
+    #[test]
+    fn a_larger_false_blob_of_the_locator_gives_way_to_the_incus() {
+        let Some(mut fx) = fixture() else { return };
+        let (k, gt, frame) = sphere_beside_a_patch([0, 0, 255]);
         let est = fx
             .estimator
             .estimate(&frame, &fx.patient, &k, Hint::Locate)
@@ -1194,17 +1193,7 @@ mod tests {
     #[test]
     fn the_locator_s_most_confident_blob_comes_first_not_its_largest() {
         let Some(mut fx) = fixture() else { return };
-        let k = Intrinsics::new(50_000.0, 50_000.0, 640.0, 240.0, 1280, 480).unwrap();
-        let gt = Pose::new(
-            Rotation3::from_euler_angles(0.6, -0.3, 0.4),
-            Vector3::new(-1.0, 0.0, 600.0),
-        );
-        let mut frame = coded_frame(&k, &gt);
-        for row in 90..390 {
-            for col in 900..1200 {
-                frame.put_pixel(col, row, image::Rgb([150, 150, 150]));
-            }
-        }
+        let (k, gt, frame) = sphere_beside_a_patch([150, 150, 150]);
         fx.estimator.options.locate_candidates = 1;
         let est = fx
             .estimator
