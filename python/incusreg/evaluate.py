@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from incusreg.atlas import CoordMap
-from incusreg.crop import CropWindow, bbox_of_mask
+from incusreg.crop import CropWindow
 from incusreg.decode import MapDecoder
 from incusreg.geometry import rotation_angle_deg
 
@@ -134,24 +134,17 @@ def map_metrics(pred, mask, mu, nu) -> dict:
 
 def evaluate_locator(locator: OnnxModel, model: OnnxModel, pc, cmap, dec, tta) -> dict:
     from incusreg.crop import crop_image
-    from incusreg.locator import downscale, most_confident_component
+    from incusreg.locator import downscale, locator_box, score_locator
 
     case = pc.case
-    W, H = locator.wh
-    prob = locator(downscale(case.frame, (W, H))[None])[0, 0]
-    gt_small = downscale(pc.gt_visible.astype(np.float32), (W, H)) > 0.35
-    pm = prob > 0.5
-    out = {"locator_iou": float((pm & gt_small).sum() / max((pm | gt_small).sum(), 1))}
-    # the contract's box: the most confident blob's, as the Rust pipeline places the crop
-    bb = bbox_of_mask(most_confident_component(prob))
-    if bb is None:
-        out["locator_found"] = False
+    prob = locator(downscale(case.frame, locator.wh)[None])[0, 0]
+    # the locator's own scores (mask IoU, centre error) and the crop where the Rust pipeline puts it
+    s = score_locator(prob, pc)
+    out = {"locator_iou": s["iou"], "locator_found": s["found"]}
+    bb_full = locator_box(prob, case.frame.shape)
+    if bb_full is None:
         return out
-    sx, sy = case.frame.shape[1] / W, case.frame.shape[0] / H
-    bb_full = (bb[0] * sx, bb[1] * sy, bb[2] * sx, bb[3] * sy)
-    gbb = bbox_of_mask(pc.gt_visible)
-    out["locator_found"] = True
-    out["locator_centre_err_px"] = float(np.hypot(bb_full[0] + bb_full[2] / 2 - gbb[0] - gbb[2] / 2, bb_full[1] + bb_full[3] / 2 - gbb[1] - gbb[3] / 2))
+    out["locator_centre_err_px"] = s["centre_err_px"]
     S = model.wh[0]
     win = CropWindow.from_bbox(bb_full, float(model.md.get("incusreg.crop_scale", "1.5")))
     img = (crop_image(case.frame, win, S) + 0.5).clip(0, 255).astype(np.uint8)

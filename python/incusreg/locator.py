@@ -168,6 +168,19 @@ def most_confident_component(prob: np.ndarray, threshold: float = 0.5) -> np.nda
     return lab == 1 + int(np.lexsort((area, mean, substantial))[-1])
 
 
+def locator_box(prob: np.ndarray, frame_shape) -> tuple[float, float, float, float] | None:
+    """The contract's box of a W×H probability map in the pixels of a frame of ``frame_shape``
+    (H, W, ...): the most confident blob's box, scaled; None without a blob. Where the crop goes."""
+    from incusreg.crop import bbox_of_mask
+
+    H, W = prob.shape
+    bb = bbox_of_mask(most_confident_component(prob))
+    if bb is None:
+        return None
+    sx, sy = frame_shape[1] / W, frame_shape[0] / H
+    return bb[0] * sx, bb[1] * sy, bb[2] * sx, bb[3] * sy
+
+
 def score_locator(prob: np.ndarray, pc: PreparedCase) -> dict:
     """Scores of one W×H probability map against a case's ground truth (see the module docstring)."""
     from incusreg.crop import bbox_of_mask
@@ -178,15 +191,14 @@ def score_locator(prob: np.ndarray, pc: PreparedCase) -> dict:
     pm = prob > 0.5
     out = {"case": case.name, "iou": float((pm & gt_small).sum() / max((pm | gt_small).sum(), 1)),
            "pred_px": int(pm.sum()), "gt_px": int(gt_small.sum())}
-    bb = bbox_of_mask(most_confident_component(prob))
-    if bb is None:
+    box = locator_box(prob, case.frame.shape)
+    if box is None:
         out.update(found=False, centre_err_px=None, centre_in_hand_box=False)
         return out
-    sx, sy = case.frame.shape[1] / W, case.frame.shape[0] / H
-    cx, cy = (bb[0] + bb[2] / 2) * sx, (bb[1] + bb[3] / 2) * sy
+    cx, cy = box[0] + box[2] / 2, box[1] + box[3] / 2
     gx, gy, gw, gh = bbox_of_mask(pc.gt_visible)
     hx, hy, hw, hh = bbox_of_mask(case.hand_mask)
-    out.update(found=True, box_full=[round(v, 1) for v in (bb[0] * sx, bb[1] * sy, bb[2] * sx, bb[3] * sy)],
+    out.update(found=True, box_full=[round(v, 1) for v in box],
                centre_err_px=float(np.hypot(cx - gx - gw / 2, cy - gy - gh / 2)),
                centre_in_hand_box=bool(hx <= cx <= hx + hw and hy <= cy <= hy + hh))
     return out
