@@ -109,30 +109,33 @@ _LITE0_STAGES = [
     (4, 5, 2, 6, 112, 192),
     (1, 3, 1, 6, 192, 320),
 ]
-# Lite1 (depth ×1.1) and Lite2 (width ×1.1, depth ×1.2) scale the middle five stages only (the
-# Lite variant fixes the first and last stage with the stem and head); read off the wheels' state
-# dicts, whose shapes `EfficientNetLiteEncoder` must fit exactly.
-_LITE_STAGES = {
-    "lite0": _LITE0_STAGES,
-    "lite1": [
-        (1, 3, 1, 1, 32, 16),
-        (3, 3, 2, 6, 16, 24),
-        (3, 5, 2, 6, 24, 40),
-        (4, 3, 2, 6, 40, 80),
-        (4, 5, 1, 6, 80, 112),
-        (5, 5, 2, 6, 112, 192),
-        (1, 3, 1, 6, 192, 320),
-    ],
-    "lite2": [
-        (1, 3, 1, 1, 32, 16),
-        (3, 3, 2, 6, 16, 24),
-        (3, 5, 2, 6, 24, 48),
-        (4, 3, 2, 6, 48, 88),
-        (4, 5, 1, 6, 88, 120),
-        (5, 5, 2, 6, 120, 208),
-        (1, 3, 1, 6, 208, 352),
-    ],
-}
+# (width, depth) coefficients of EfficientNet-Lite0/1/2 (those of B0–B2, Tan & Le 2019). Lite scales
+# every stage's channels but keeps the stem (32 channels in), the head and the repeats of the first
+# and last stage fixed; the result must fit the wheels' state dicts exactly (tests).
+_LITE_SCALING = {"lite0": (1.0, 1.0), "lite1": (1.0, 1.1), "lite2": (1.1, 1.2)}
+
+
+def _round_filters(channels: int, width: float) -> int:
+    """TensorFlow's ``round_filters``: the scaled channel count to a multiple of 8, never more than
+    10 % below the exact product."""
+    if width == 1.0:
+        return channels
+    exact = channels * width
+    rounded = max(8, int(exact + 4) // 8 * 8)
+    return rounded + 8 if rounded < 0.9 * exact else rounded
+
+
+def _lite_stages(variant: str) -> list[tuple[int, int, int, int, int, int]]:
+    width, depth = _LITE_SCALING[variant]
+    last = len(_LITE0_STAGES) - 1
+    return [
+        (repeats if i in (0, last) else math.ceil(depth * repeats), k, s, e,
+         cin if i == 0 else _round_filters(cin, width), _round_filters(cout, width))
+        for i, (repeats, k, s, e, cin, cout) in enumerate(_LITE0_STAGES)
+    ]
+
+
+_LITE_STAGES = {variant: _lite_stages(variant) for variant in _LITE_SCALING}
 ENCODERS = tuple(_LITE_STAGES)
 _BN_EPS = 1e-3  # TensorFlow's batch-norm epsilon, which the ported weights were trained with
 _BN_MOMENTUM = 0.01
