@@ -20,6 +20,7 @@ from incusreg.nets import (  # noqa: E402
     build_net,
     pretrained_lite_state_dict,
 )
+from incusreg.randconv import random_convolution  # noqa: E402
 
 K = np.array([[50000.0, 0, 960], [0, 50000.0, 540], [0, 0, 1]])
 
@@ -192,6 +193,32 @@ def test_two_training_steps_lower_the_loss(tmp_path):
     assert [r["step"] for r in log["log"]] == [1, 2] and {"bce", "mse", "ssim", "loss"} <= set(log["log"][0])
     ck = torch.load(tmp_path / "checkpoints" / "tiny.pt", weights_only=False)
     assert ck["step"] == 2 and ck["meta"] == {"note": "test"}
+
+
+def test_random_convolution_is_seeded_and_changes_only_the_chosen_images():
+    x = torch.rand(16, 3, 32, 32, generator=torch.Generator().manual_seed(1))
+    a = random_convolution(x, 0.5, torch.Generator().manual_seed(7))
+    b = random_convolution(x, 0.5, torch.Generator().manual_seed(7))
+    assert torch.equal(a, b)
+    assert a.shape == x.shape and float(a.min()) >= 0 and float(a.max()) <= 1
+    changed = (a - x).abs().amax(dim=(1, 2, 3)) > 1e-6
+    assert 0 < int(changed.sum()) < 16
+    assert torch.equal(a[~changed], x[~changed])
+    assert torch.equal(random_convolution(x, 0.0, torch.Generator().manual_seed(7)), x)
+
+
+def test_random_convolution_moves_no_pixel():
+    # A bright square on black: whatever colours the convolution gives, it responds only within
+    # its kernel's reach (2 pixels) of the square's edges, so the image keeps its shapes where the
+    # mask and map (which the convolution never sees) say they are.
+    x = torch.zeros(8, 3, 32, 32)
+    x[:, :, 10:20, 12:22] = 1
+    y = random_convolution(x, 1.0, torch.Generator().manual_seed(3))
+    assert not torch.equal(y, x)
+    for region in (y[:, :, :7, :], y[:, :, 23:, :], y[:, :, 13:17, 15:19]):
+        assert float(region.std(dim=(2, 3)).max()) < 1e-5
+    edge = y[:, :, 8:12, 10:24]
+    assert float(edge.std(dim=(2, 3)).max()) > 1e-3
 
 
 def test_locator_loss_rewards_overlap():

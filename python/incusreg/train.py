@@ -66,6 +66,8 @@ def parse_args(argv=None):
                          "the median) in a re-rendered view")
     ap.add_argument("--p-blob", type=float, default=0.6,
                     help="probability of tissue-like occluder blobs over a re-rendered view (half of it over a real crop)")
+    ap.add_argument("--randconv", type=float, default=0.0,
+                    help="share of each batch's images passed through a random convolution (appearance randomisation per step)")
     ap.add_argument("--amodal", action="store_true",
                     help="a fourth output: the mapped region hidden by tissue or not (the amodal silhouette)")
     ap.add_argument("--amodal-weight", type=float, default=1.0,
@@ -200,14 +202,14 @@ def train_coordmap(a, cases, cmap, seed: int, end: float, out: Path, name: str, 
     md.update(prior_metadata(cases))
     if patient is not None:
         md["incusreg.patient_anatomy"] = patient.name
-    meta = {"net": net_cfg.to_dict(), "synth": cfg.to_dict(), "amodal_weight": a.amodal_weight if amodal else None,
+    meta = {"net": net_cfg.to_dict(), "synth": cfg.to_dict(), "amodal_weight": a.amodal_weight if amodal else None, "randconv": a.randconv,
             "input_wh": [a.size, a.size], "onnx_metadata": md,
             "mean": list(mean), "std": list(std), "training_cases": names,
             "patient_anatomy": str(patient.path) if patient is not None else None}
     loss = functools.partial(coordmap_loss, amodal_weight=a.amodal_weight)
     res = trainer.fit(net, imgs, tgts, loss, mean, std, max(end - time.monotonic(), 10.0), out, name, seed=seed,
                       batch=a.batch, lr=a.lr, max_steps=a.max_steps, precision=a.precision, meta=meta, dist=dist,
-                      encoder_lr_scale=a.encoder_lr_scale if a.arch == "effnet" else 1.0)
+                      encoder_lr_scale=a.encoder_lr_scale if a.arch == "effnet" else 1.0, randconv_p=a.randconv)
     entry = {"seed": seed, "steps": res.steps, "seconds": round(res.seconds, 1), "samples": int(len(imgs)) * dist.world,
              "final_loss": res.log[-1] if res.log else None, "config": meta}
     if dist.main:

@@ -16,6 +16,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from incusreg.randconv import random_convolution
+
 
 @dataclass
 class Dist:
@@ -114,13 +116,17 @@ def fit(
     meta: dict | None = None,
     dist: Dist | None = None,
     encoder_lr_scale: float = 1.0,
+    randconv_p: float = 0.0,
 ) -> FitResult:
     """Train ``net`` on the in-memory data set until the time budget (or max_steps) is spent.
-    Under DDP each rank draws its own batches (seed + rank) and gradients are averaged."""
+    Under DDP each rank draws its own batches (seed + rank) and gradients are averaged.
+    ``randconv_p`` > 0 passes that share of each batch's images through random convolutions
+    (``incusreg.randconv``) before normalisation."""
     dist = dist or Dist()
     device = pick_device(dist)
     torch.manual_seed(seed + dist.rank)
     rng = np.random.default_rng([seed, dist.rank])
+    aug_gen = torch.Generator().manual_seed(seed * 1009 + dist.rank)
     net.to(device)
     model = net
     if dist.world > 1:
@@ -155,7 +161,10 @@ def fit(
         for g, b in zip(opt.param_groups, base_lrs):
             g["lr"] = b * warm * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0)))
         idx = torch.from_numpy(rng.integers(0, n, min(batch, n)))
-        x = imgs_t[idx].to(device).permute(0, 3, 1, 2).float().div_(255).sub_(m).div_(s)
+        x = imgs_t[idx].to(device).permute(0, 3, 1, 2).float().div_(255)
+        if randconv_p > 0:
+            x = random_convolution(x, randconv_p, aug_gen)
+        x = x.sub_(m).div_(s)
         y = tgts_t[idx].to(device).float()
         with torch.autocast(device.type, dtype=amp, enabled=amp is not None):
             pred = model(x)
