@@ -1,8 +1,8 @@
 """Random convolutions of the training batch (Xu et al., "Robust and Generalizable Visual
-Representation Learning via Random Convolutions", ICLR 2021): each chosen image passes through a
-freshly drawn k×k convolution (3 → 3 channels, Kaiming-normal weights), which keeps the shapes and
-scrambles colour and local texture, and is mixed with the original, α x + (1 − α) conv(x),
-α ~ U(0, 1) (the paper's mixing variant).
+Representation Learning via Random Convolutions", ICLR 2021): each chosen image passes
+through a freshly drawn k×k convolution (3 → 3 channels, normal weights of variance 1 / (3k²)),
+which keeps the shapes and scrambles colour and local texture, and is mixed with the original,
+α x + (1 − α) conv(x), α ~ U(0, 1) (the paper's mixing variant).
 
 Applied on the fly to every batch, not at synthesis: the synthesised set is a fixed 1,500 samples
 seen some 37 times each in a 3,500-step run, so an appearance drawn per step gives every sample a
