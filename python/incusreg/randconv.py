@@ -30,9 +30,9 @@ def random_convolution(x: torch.Tensor, p: float, gen: torch.Generator) -> torch
     if not bool(pick.any()):
         return x
     k = KERNEL_SIZES[int(torch.randint(len(KERNEL_SIZES), (1,), generator=gen))]
-    idx = torch.nonzero(pick).squeeze(1)
+    idx = torch.nonzero(pick).squeeze(1).to(dev)
     n = len(idx)
-    xs = x[idx.to(dev)]
+    xs = x[idx]
     w = torch.randn(n * C, C, k, k, generator=gen) / (C * k * k) ** 0.5
     src = xs.reshape(1, n * C, H, W)
     if k > 1:
@@ -44,5 +44,5 @@ def random_convolution(x: torch.Tensor, p: float, gen: torch.Generator) -> torch
     y = (y - mean_y) / (std_y + 1e-6) * std_x + mean_x
     alpha = torch.rand(n, 1, 1, 1, generator=gen).to(dev, x.dtype)
     out = x.clone()
-    out[idx.to(dev)] = (alpha * xs + (1 - alpha) * y).clamp_(0, 1)
+    out[idx] = (alpha * xs + (1 - alpha) * y).clamp_(0, 1)
     return out

@@ -162,9 +162,7 @@ def fit(
             g["lr"] = b * warm * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0)))
         idx = torch.from_numpy(rng.integers(0, n, min(batch, n)))
         x = imgs_t[idx].to(device).permute(0, 3, 1, 2).float().div_(255)
-        if randconv_p > 0:
-            x = random_convolution(x, randconv_p, aug_gen)
-        x = x.sub_(m).div_(s)
+        x = random_convolution(x, randconv_p, aug_gen).sub_(m).div_(s)
         y = tgts_t[idx].to(device).float()
         with torch.autocast(device.type, dtype=amp, enabled=amp is not None):
             pred = model(x)
