@@ -262,3 +262,23 @@ def test_locator_members_are_seeded_apart_and_shipped_as_their_mean(shared_data,
     with pytest.raises(SystemExit) as e:
         main(["--cases", *cases, "--out", str(out), "--members", "0"])
     assert e.value.code == 2
+
+
+def test_locator_randconv_reaches_training_and_is_seeded(shared_data, tmp_path):
+    """--randconv (as train's): the option changes what the locator learns, is recorded in its
+    summary, and two runs with the same seed give the same network."""
+    ort = pytest.importorskip("onnxruntime")
+    from incusreg.locator import main
+
+    cases = [str(shared_data / "cases" / c) for c in ("6088", "6742")]
+    common = ["--cases", *cases, "--max-steps", "2", "--samples", "8", "--threads", "1"]
+    x = np.random.default_rng(0).normal(size=(1, 3, 144, 256)).astype(np.float32)
+    outs = {}
+    for tag, extra in (("plain", []), ("rc", ["--randconv", "1"]), ("rc_again", ["--randconv", "1"])):
+        out = tmp_path / tag
+        assert main([*common, "--out", str(out), *extra]) == 0
+        outs[tag] = ort.InferenceSession(str(out / "locator.onnx")).run(None, {"image": x})[0]
+    s = json.loads((tmp_path / "rc" / "locator_summary.json").read_text())
+    assert s["config"]["randconv"] == 1.0
+    np.testing.assert_array_equal(outs["rc"], outs["rc_again"])
+    assert np.abs(outs["rc"] - outs["plain"]).max() > 1e-4

@@ -237,11 +237,12 @@ def train_locator(prepared: list[PreparedCase], a, out: Path, name: str | None =
     mean, std = default_normalisation(net_cfg)
     md = contract_metadata("locator", (W, H), mean, std, names)
     meta = {"net": net_cfg.to_dict(), "locator": cfg.to_dict(), "input_wh": [W, H], "onnx_metadata": md,
-            "mean": list(mean), "std": list(std), "training_cases": names}
+            "mean": list(mean), "std": list(std), "training_cases": names, "randconv": a.randconv}
     loss = functools.partial(mask_loss, pos_weight=a.pos_weight)
     name = name or f"{a.prefix}locator"
     res = trainer.fit(net, imgs, tgts, loss, mean, std, a.budget_min * 60, out, name,
-                      seed=a.seed, batch=a.batch, lr=a.lr, max_steps=a.max_steps, precision=a.precision, meta=meta)
+                      seed=a.seed, batch=a.batch, lr=a.lr, max_steps=a.max_steps, precision=a.precision, meta=meta,
+                      randconv_p=a.randconv)
     path = out / f"{name}.onnx"
     diff = export_onnx(net, path, (W, H), md)
     summary = {"training_cases": names, "arch": a.arch, "pretrained": bool(getattr(net, "pretrained_loaded", False)),
@@ -322,6 +323,8 @@ def parse_args(argv=None):
     ap.add_argument("--p-paste", type=float, default=0.0, help="share of samples with a pasted extra incus")
     ap.add_argument("--p-black", type=float, default=0.0,
                     help="share of samples whose area beyond the frame is black (a vignette, a warped view) instead of reflected")
+    ap.add_argument("--randconv", type=float, default=0.0,
+                    help="share of each batch's frames passed through a random convolution (appearance randomisation per step)")
     ap.add_argument("--pos-weight", type=float, default=10.0, help="BCE weight of incus pixels")
     ap.add_argument("--input-norm", action="store_true",
                     help="per-image channel standardisation inside the graph (colour constancy), as train's --input-norm")
