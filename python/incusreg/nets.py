@@ -35,6 +35,7 @@ class NetConfig:
     out_channels: int = 3
     input_norm: bool = False  # per-image channel standardisation inside the graph (colour constancy)
     freeze_encoder: bool = False  # keep a pretrained encoder fixed (eval-mode BN, no gradients)
+    tune_encoder_stages: int = 0  # with freeze_encoder: the last N resolution stages train (BN kept in eval mode)
     encoder: str = "lite0"  # effnet: which EfficientNet-Lite (lite0 | lite1 | lite2)
 
     def to_dict(self) -> dict:
@@ -205,11 +206,21 @@ class EfficientNetLiteEncoder(nn.Module):
         self.skip_blocks = tuple(skips)
         self.skip_channels = tuple(channels)
 
-    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
-        x = F.relu6(self._bn0(self._conv_stem(x)))
+    def first_block_of_last(self, stages: int) -> int:
+        """The index of the first block of the last ``stages`` resolution stages."""
+        if not 0 < stages <= len(self.skip_blocks):
+            raise ValueError(f"the encoder has {len(self.skip_blocks)} resolution stages, not {stages}")
+        return 0 if stages == len(self.skip_blocks) else self.skip_blocks[-stages - 1] + 1
+
+    def forward(self, x: torch.Tensor, grad_from: int | None = None) -> list[torch.Tensor]:
+        """The skip features. With ``grad_from``, the stem and the blocks before it run without
+        gradients (they are frozen, and their backward pass is most of a CPU step's cost)."""
         feats = []
+        with torch.set_grad_enabled(torch.is_grad_enabled() and grad_from is None):
+            x = F.relu6(self._bn0(self._conv_stem(x)))
         for i, block in enumerate(self._blocks):
-            x = block(x)
+            with torch.set_grad_enabled(torch.is_grad_enabled() and (grad_from is None or i >= grad_from)):
+                x = block(x)
             if i in self.skip_blocks:
                 feats.append(x)
         return feats
@@ -255,9 +266,16 @@ class EffUNet(nn.Module):
                 if unexpected or missing:
                     raise RuntimeError(f"EfficientNet-{cfg.encoder} weights do not fit: missing {missing[:3]}, unexpected {unexpected[:3]}")
                 self.pretrained_loaded = True
+        self.grad_from = None  # the first encoder block that trains, if only the last stages do
         if cfg.freeze_encoder:
             for p in self.encoder.parameters():
                 p.requires_grad_(False)
+            if cfg.tune_encoder_stages > 0:
+                self.grad_from = self.encoder.first_block_of_last(cfg.tune_encoder_stages)
+                for p in self.encoder._blocks[self.grad_from:].parameters():
+                    p.requires_grad_(True)
+        elif cfg.tune_encoder_stages > 0:
+            raise ValueError("tune_encoder_stages needs freeze_encoder (an unfrozen encoder trains every stage)")
         b = cfg.base
         enc = self.encoder.skip_channels
         dec = (b, b, 2 * b, 3 * b, 4 * b)  # decoder widths at strides 2, 4, 8, 16 (and 32 in)
@@ -278,7 +296,9 @@ class EffUNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.pre(x)
-        if self.cfg.freeze_encoder:
+        if self.grad_from is not None:
+            feats = self.encoder(x, grad_from=self.grad_from)
+        elif self.cfg.freeze_encoder:
             # the authors' later model also freezes its ImageNet encoder; it also saves the backward
             # pass through the encoder, most of the cost on a CPU
             with torch.no_grad():
