@@ -270,16 +270,18 @@ def test_tuning_the_last_encoder_stage_trains_only_that_stage_and_keeps_the_stat
     assert not any(k.endswith(("running_mean", "running_var")) for k in moved)
     with pytest.raises(ValueError, match="needs freeze_encoder"):
         build_net(NetConfig(arch="effnet", base=8, tune_encoder_stages=1), pretrained=False)
-    with pytest.raises(ValueError, match="5 resolution stages, not 6"):
-        build_net(NetConfig(arch="effnet", base=8, freeze_encoder=True, tune_encoder_stages=6), pretrained=False)
+    for stages in (5, 6):
+        with pytest.raises(ValueError, match=f"last 1 to 4 of the encoder's 5 resolution stages, not {stages}"):
+            build_net(NetConfig(arch="effnet", base=8, freeze_encoder=True, tune_encoder_stages=stages), pretrained=False)
 
 
 def test_train_refuses_encoder_tuning_without_a_frozen_pretrained_encoder(capsys):
     from incusreg import train
 
-    for extra in (["--arch", "effnet"], ["--arch", "unet", "--freeze-encoder"]):
+    for n, extra in (("1", ["--arch", "effnet"]), ("1", ["--arch", "unet", "--freeze-encoder"]),
+                     ("5", ["--arch", "effnet", "--freeze-encoder"])):
         with pytest.raises(SystemExit) as e:
-            train.parse_args(["--cases", "x", "--out", "y", "--tune-encoder-stages", "1", *extra])
+            train.parse_args(["--cases", "x", "--out", "y", "--tune-encoder-stages", n, *extra])
         assert e.value.code == 2
         assert "--tune-encoder-stages" in capsys.readouterr().err
     a = train.parse_args(["--cases", "x", "--out", "y", "--arch", "effnet", "--freeze-encoder", "--tune-encoder-stages", "2"])

@@ -207,10 +207,13 @@ class EfficientNetLiteEncoder(nn.Module):
         self.skip_channels = tuple(channels)
 
     def first_block_of_last(self, stages: int) -> int:
-        """The index of the first block of the last ``stages`` resolution stages."""
-        if not 0 < stages <= len(self.skip_blocks):
-            raise ValueError(f"the encoder has {len(self.skip_blocks)} resolution stages, not {stages}")
-        return 0 if stages == len(self.skip_blocks) else self.skip_blocks[-stages - 1] + 1
+        """The index of the first block of the last ``stages`` resolution stages. All of them would
+        include the stem: that is the unfrozen encoder (``freeze_encoder=False``)."""
+        n = len(self.skip_blocks)
+        if not 0 < stages < n:
+            raise ValueError(f"can tune the last 1 to {n - 1} of the encoder's {n} resolution stages, not {stages} "
+                             "(all of them: leave the encoder unfrozen)")
+        return self.skip_blocks[-stages - 1] + 1
 
     def forward(self, x: torch.Tensor, grad_from: int | None = None) -> list[torch.Tensor]:
         """The skip features. With ``grad_from``, the stem and the blocks before it run without

@@ -96,8 +96,9 @@ def parse_args(argv=None):
     a = ap.parse_args(argv)
     if a.members < 1:
         ap.error(f"--members {a.members}: need at least 1")
-    if a.tune_encoder_stages < 0 or a.tune_encoder_stages > 5:
-        ap.error(f"--tune-encoder-stages {a.tune_encoder_stages}: expected 0 to 5 (the encoder's resolution stages)")
+    if a.tune_encoder_stages < 0 or a.tune_encoder_stages > 4:
+        ap.error(f"--tune-encoder-stages {a.tune_encoder_stages}: expected 0 to 4 of the encoder's 5 resolution stages "
+                 "(all 5: leave out --freeze-encoder)")
     if a.tune_encoder_stages and not (a.arch == "effnet" and a.freeze_encoder):
         ap.error("--tune-encoder-stages trains the last stages of a frozen pretrained encoder: it needs --arch effnet --freeze-encoder")
     if not (np.isfinite(a.amodal_weight) and a.amodal_weight >= 0):
