@@ -17,14 +17,10 @@ import numpy as np
 import incusreg._incusreg as ir
 from incusreg.atlas import atlas_map
 from incusreg.cases import load_case
+from incusreg.geometry import rotation_angle_deg
 
 CASES = Path(__file__).resolve().parents[2] / "../shared/data/ossicles/cases"
 RIGID = "cam_T_obj_rigid (R orthonormal, t/scale; identical projections)"
-
-
-def rotation_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
 def main() -> None:
@@ -56,7 +52,7 @@ def main() -> None:
             R, t = M[:3, :3], M[:3, 3]
             c = R @ case.V.mean(0) + t
             oss, mapped = render(R, t)
-            print(f"  version {v['id']:>2} ({v['regime']}): rotation {rotation_deg(R, case.R):5.1f} deg, "
+            print(f"  version {v['id']:>2} ({v['regime']}): rotation {rotation_angle_deg(R, case.R):5.1f} deg, "
                   f"centroid x {c[0] - c_gt[0]:+6.2f} y {c[1] - c_gt[1]:+6.2f} mm, "
                   f"depth {100 * (c[2] - c_gt[2]) / c_gt[2]:+5.1f} %; IoU ossicles {iou(oss, oss_gt):.3f}, "
                   f"mapped region {iou(mapped, map_gt):.3f}; hand mask covered {hand[mapped].sum() / hand.sum():.3f} "

@@ -269,10 +269,14 @@ class EffUNet(nn.Module):
                 if unexpected or missing:
                     raise RuntimeError(f"EfficientNet-{cfg.encoder} weights do not fit: missing {missing[:3]}, unexpected {unexpected[:3]}")
                 self.pretrained_loaded = True
-        self.grad_from = None  # the first encoder block that trains, if only the last stages do
+        # The first encoder block that trains (None: all of them). A frozen encoder runs without
+        # gradients, as the authors' later model does; that also saves the backward pass through
+        # it, most of a CPU step's cost.
+        self.grad_from = None
         if cfg.freeze_encoder:
             for p in self.encoder.parameters():
                 p.requires_grad_(False)
+            self.grad_from = len(self.encoder._blocks)
             if cfg.tune_encoder_stages > 0:
                 self.grad_from = self.encoder.first_block_of_last(cfg.tune_encoder_stages)
                 for p in self.encoder._blocks[self.grad_from:].parameters():
@@ -299,15 +303,7 @@ class EffUNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.pre(x)
-        if self.grad_from is not None:
-            feats = self.encoder(x, grad_from=self.grad_from)
-        elif self.cfg.freeze_encoder:
-            # the authors' later model also freezes its ImageNet encoder; it also saves the backward
-            # pass through the encoder, most of the cost on a CPU
-            with torch.no_grad():
-                feats = self.encoder(x)
-        else:
-            feats = self.encoder(x)
+        feats = self.encoder(x, grad_from=self.grad_from)
         y = feats[4]
         for block, skip in zip(self.dec, (feats[3], feats[2], feats[1], feats[0])):
             y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
