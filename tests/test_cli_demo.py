@@ -13,6 +13,7 @@ tightly. Margins: rotation 35°, lateral 2 mm, depth 15 %, RMSE 12 px.
 from __future__ import annotations
 
 import json
+import math
 
 from conftest import REPO
 
@@ -32,8 +33,11 @@ def test_demo_runs_the_pipeline_on_the_builtin_phantom(run_cli, tmp_path):
     assert ph["seed"] == 4
     err = ph["errors"]
     assert err["rotation_deg"] < 35.0, err
-    assert abs(err["centroid_x_mm"]) < 2.0 and abs(err["centroid_y_mm"]) < 2.0, err
-    assert abs(err["depth_error_pct"]) < 15.0, err
+    assert abs(err["dx_mm"]) < 2.0 and abs(err["dy_mm"]) < 2.0, err
+    assert abs(err["dz_percent"]) < 15.0, err
+    assert abs(err["translation_norm_mm"] - math.hypot(err["dx_mm"], err["dy_mm"], err["dz_mm"])) < 1e-9, err
+    # The truth is written the way every pose is.
+    assert set(ph["truth"]) == {"cam_R_m2c", "cam_t_m2c", "cam_T_obj"}
     assert ph["reprojection_rmse_px"] < 12.0, ph
     for line in ("map check: ok", "error vs truth: rotation", "timings:", "overlay:"):
         assert line in proc.stdout, proc.stdout

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 
 import pytest
@@ -46,11 +47,17 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
             e = f["pose_errors"]
             assert 0.0 <= e["rotation_deg"] <= 180.0
             assert e["add_mm"] >= 0 and e["mssd_mm"] >= e["add_mm"]
+            # Signed per-axis errors at the centroid, and their length.
+            assert abs(e["translation_norm_mm"] - math.hypot(e["dx_mm"], e["dy_mm"], e["dz_mm"])) < 1e-9, e
             assert f["targets"]["facial_nerve"]["max_mm"] >= f["targets"]["facial_nerve"]["mean_mm"] >= 0
         else:
             assert f["not_found_reason"]
     real = r["summary"]["real"]
     assert real["frames"] == len(CASES) and real["found"] <= len(CASES)
+    # The summaries are of the absolute errors.
+    dx = sorted(abs(f["pose_errors"]["dx_mm"]) for f in r["frames"] if f["frame"] == "real" and f["found"])
+    if dx:
+        assert real["abs_dx_mm"]["max"] == dx[-1], real["abs_dx_mm"]
     assert r["summary"]["views"]["frames"] == 2 * len(CASES)
     assert "located box" not in p.stdout
 
@@ -139,7 +146,7 @@ def test_a_simulated_measured_depth_is_followed_and_reported(run_cli, shared_dat
     assert r["meta"]["pipeline"]["silhouette"] == "visible"
     (f,) = r["frames"]
     # The measurement is 5 % too far and known to ±2 %: the pose follows it.
-    assert 3.0 < f["pose_errors"]["z_percent"] < 7.0, f["pose_errors"]
+    assert 3.0 < f["pose_errors"]["dz_percent"] < 7.0, f["pose_errors"]
     p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--measured-depth", "0.1")
     assert_one_line_error(p, 2, mention="--measured-depth needs --refine")
     p = run_cli("eval", case, *_model_args(), "--refine", "fast", "--measured-depth", "0")

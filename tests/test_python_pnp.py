@@ -107,9 +107,10 @@ def test_pose_errors():
     assert abs(e["add_mm"] - np.linalg.norm(d)) < 1e-12
     assert abs(e["mssd_mm"] - np.linalg.norm(d)) < 1e-12
     assert e["adds_mm"] <= e["add_mm"] + 1e-12
-    np.testing.assert_allclose(e["translation_mm"], d, atol=1e-12)
+    np.testing.assert_allclose([e["dx_mm"], e["dy_mm"], e["dz_mm"]], d, atol=1e-12)
+    np.testing.assert_allclose(e["centroid"], pts.mean(0), atol=1e-12)
     assert e["mspd_px"] > 0
-    assert abs(e["depth_error_pct"] - 100 * 1.2 / (R_gt @ pts.mean(0) + t_gt)[2]) < 1e-9
+    assert abs(e["dz_percent"] - 100 * 1.2 / (R_gt @ pts.mean(0) + t_gt)[2]) < 1e-9
 
 
 @pytest.mark.parametrize(

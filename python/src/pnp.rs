@@ -184,27 +184,14 @@ fn pose_errors<'py>(
     let e = py
         .detach(|| incusreg_pnp::pose_errors(&est, &gt, pts.as_deref(), k.as_ref()))
         .map_err(value_error)?;
-    let d = PyDict::new(py);
-    d.set_item("rotation_deg", e.rotation_deg)?;
-    d.set_item(
-        "translation_mm",
-        PyArray1::from_vec(py, e.translation_mm.to_vec()),
-    )?;
-    d.set_item("translation_norm_mm", e.translation_norm_mm)?;
-    d.set_item("depth_error_pct", e.depth_error_pct)?;
-    d.set_item(
-        "raw_translation_mm",
-        PyArray1::from_vec(py, e.raw_translation_mm.to_vec()),
-    )?;
-    d.set_item("raw_translation_norm_mm", e.raw_translation_norm_mm)?;
+    let d = py
+        .import("json")?
+        .call_method1("loads", (e.to_json().to_string(),))?
+        .cast_into::<PyDict>()?;
     d.set_item(
         "centroid",
         PyArray1::from_vec(py, e.centroid.coords.as_slice().to_vec()),
     )?;
-    d.set_item("add_mm", e.add_mm)?;
-    d.set_item("adds_mm", e.adds_mm)?;
-    d.set_item("mssd_mm", e.mssd_mm)?;
-    d.set_item("mspd_px", e.mspd_px)?;
     Ok(d)
 }
 

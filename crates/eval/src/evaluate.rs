@@ -490,21 +490,7 @@ fn mask_centroid(mask: &GrayImage) -> Option<nalgebra::Point2<f64>> {
 /// JSON of one frame's report (NaN and missing values as null).
 pub fn frame_json(r: &FrameReport) -> Value {
     let num = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
-    let pose = r.pose.map(|e| {
-        json!({
-            "rotation_deg": num(e.rotation_deg),
-            "x_mm": num(e.translation_mm[0].abs()),
-            "y_mm": num(e.translation_mm[1].abs()),
-            "z_mm": num(e.translation_mm[2].abs()),
-            "z_percent": num(e.depth_error_pct.abs()),
-            "translation_norm_mm": num(e.translation_norm_mm),
-            "raw_t_error_mm": num(e.raw_translation_norm_mm),
-            "add_mm": e.add_mm.map(num),
-            "adds_mm": e.adds_mm.map(num),
-            "mssd_mm": e.mssd_mm.map(num),
-            "mspd_px": e.mspd_px.map(num),
-        })
-    });
+    let pose = r.pose.map(|e| e.to_json());
     let target = |t: Option<TargetError>| {
         t.map(|t| json!({"mean_mm": num(t.mean_mm), "max_mm": num(t.max_mm)}))
     };
@@ -513,8 +499,8 @@ pub fn frame_json(r: &FrameReport) -> Value {
         "frame": r.frame,
         "found": r.estimate.is_some(),
         "not_found_reason": r.not_found,
-        "cam_T_obj": r.estimate.map(|p| rows(&p)),
-        "gt_cam_T_obj": rows(&r.gt),
+        "cam_T_obj": r.estimate.map(|p| p.homogeneous_rows()),
+        "gt_cam_T_obj": r.gt.homogeneous_rows(),
         "inliers": r.inliers,
         "correspondences": r.correspondences,
         "reprojection_rmse_px": r.rmse_px.map(num),
@@ -547,19 +533,13 @@ pub fn frame_json(r: &FrameReport) -> Value {
     })
 }
 
-fn rows(p: &Pose) -> Vec<Vec<f64>> {
-    let m = p.to_homogeneous();
-    (0..4)
-        .map(|i| (0..4).map(|j| m[(i, j)]).collect())
-        .collect()
-}
-
-/// The quantities summarised over a set of frames.
+/// The quantities summarised over a set of frames. The pose errors' summaries are of their
+/// absolute values (`abs_dx_mm` = |dx_mm|, ...; [`PoseErrors::to_json`] keeps the signs).
 pub const SUMMARY_COLUMNS: [&str; 17] = [
     "rotation_deg",
-    "x_mm",
-    "y_mm",
-    "z_percent",
+    "abs_dx_mm",
+    "abs_dy_mm",
+    "abs_dz_percent",
     "add_mm",
     "mask_iou",
     "amodal_iou",
@@ -580,9 +560,9 @@ pub fn column(r: &FrameReport, name: &str) -> Option<f64> {
     let pose = r.pose.as_ref();
     match name {
         "rotation_deg" => pose.map(|e| e.rotation_deg),
-        "x_mm" => pose.map(|e| e.translation_mm[0].abs()),
-        "y_mm" => pose.map(|e| e.translation_mm[1].abs()),
-        "z_percent" => pose.map(|e| e.depth_error_pct.abs()),
+        "abs_dx_mm" => pose.map(|e| e.translation_mm[0].abs()),
+        "abs_dy_mm" => pose.map(|e| e.translation_mm[1].abs()),
+        "abs_dz_percent" => pose.map(|e| e.depth_error_pct.abs()),
         "add_mm" => pose.and_then(|e| e.add_mm),
         "mask_iou" => r.map.map(|m| m.iou),
         "amodal_iou" => r.map.and_then(|m| m.amodal_iou),

@@ -71,9 +71,9 @@ pub fn markdown_table(frames: &[FrameReport]) -> String {
             "| {case} | {label} | {found}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             group.len(),
             m("rotation_deg", 1),
-            m("x_mm", 2),
-            m("y_mm", 2),
-            m("z_percent", 2),
+            m("abs_dx_mm", 2),
+            m("abs_dy_mm", 2),
+            m("abs_dz_percent", 2),
             m("add_mm", 2),
             m("facial_nerve_mean_mm", 2),
             m("mask_iou", 2),
@@ -141,11 +141,17 @@ pub fn error_groups(frames: &[FrameReport]) -> Vec<ErrorGroup> {
             .iter()
             .filter_map(|f| column(f, "rotation_deg"))
             .collect(),
-        x_mm: group.iter().filter_map(|f| column(f, "x_mm")).collect(),
-        y_mm: group.iter().filter_map(|f| column(f, "y_mm")).collect(),
+        x_mm: group
+            .iter()
+            .filter_map(|f| column(f, "abs_dx_mm"))
+            .collect(),
+        y_mm: group
+            .iter()
+            .filter_map(|f| column(f, "abs_dy_mm"))
+            .collect(),
         z_percent: group
             .iter()
-            .filter_map(|f| column(f, "z_percent"))
+            .filter_map(|f| column(f, "abs_dz_percent"))
             .collect(),
     };
     let mut groups = vec![to_group(

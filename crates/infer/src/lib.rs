@@ -35,7 +35,7 @@ pub use invert::{Hit, UvInverter};
 pub use model::{ModelKind, ModelMeta, ModelSource, Network, SessionOptions, builtin};
 pub use pipeline::{
     Correspondences, Estimator, EstimatorOptions, FrameEstimate, FrameProbe, Hint, Located,
-    NotFound, Patient, PriorSource, Refinement, Timings, pose_json,
+    NotFound, Patient, PriorSource, Refinement, Timings,
 };
 pub use runtime::{environment, find_library, library_available};
 pub use smooth::PoseSmoother;

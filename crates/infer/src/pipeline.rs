@@ -818,28 +818,6 @@ fn network_sees_incus(out: &[f32], s: usize, threshold: f32) -> bool {
     100 * visible >= s * s
 }
 
-/// `cam_R_m2c` (9, row-major), `cam_t_m2c` (3, mm) and `cam_T_obj` (4×4 rows) of a pose.
-pub fn pose_json(pose: &Pose) -> [(&'static str, serde_json::Value); 3] {
-    let r = pose.rotation.matrix();
-    let t = pose.translation;
-    let m = pose.to_homogeneous();
-    [
-        (
-            "cam_R_m2c",
-            json!((0..9).map(|i| r[(i / 3, i % 3)]).collect::<Vec<_>>()),
-        ),
-        ("cam_t_m2c", json!([t.x, t.y, t.z])),
-        (
-            "cam_T_obj",
-            json!(
-                (0..4)
-                    .map(|i| (0..4).map(|j| m[(i, j)]).collect::<Vec<_>>())
-                    .collect::<Vec<_>>()
-            ),
-        ),
-    ]
-}
-
 impl FrameEstimate {
     /// The frame's entry of the `incusreg pose` JSON (without the frame's name and decoding
     /// time, which the caller knows): the pose with its quality figures, or `found: false` and
@@ -863,8 +841,8 @@ impl FrameEstimate {
         match &self.outcome {
             Err(nf) => e["reason"] = json!(nf.reason),
             Ok(r) => {
-                for (k, v) in pose_json(&r.pose) {
-                    e[k] = v;
+                if let serde_json::Value::Object(pose) = r.pose.to_bop_json() {
+                    e.as_object_mut().expect("an object").extend(pose);
                 }
                 e["inliers"] = json!(r.inlier_count);
                 e["reprojection_rmse_px"] = json!(r.rmse_px);

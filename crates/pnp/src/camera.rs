@@ -116,6 +116,16 @@ impl Intrinsics {
         };
         let v: Value =
             serde_json::from_str(text).map_err(|e| parse_err(format!("not valid JSON: {e}")))?;
+        Self::from_json_value(&v, path)
+    }
+
+    /// Intrinsics from a parsed JSON value (one of the layouts above); `path` is only used to
+    /// name the source in errors.
+    pub fn from_json_value(v: &Value, path: &Path) -> Result<Self, PnpError> {
+        let parse_err = |message: String| PnpError::Parse {
+            path: path.to_path_buf(),
+            message,
+        };
         let obj = v
             .as_object()
             .ok_or_else(|| parse_err("expected a JSON object with camera intrinsics".into()))?;

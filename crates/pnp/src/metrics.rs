@@ -13,6 +13,7 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Point3, Vector3};
+use serde_json::{Value, json};
 
 use crate::{Intrinsics, PnpError, Pose};
 
@@ -35,6 +36,31 @@ pub struct PoseErrors {
     pub adds_mm: Option<f64>,
     pub mssd_mm: Option<f64>,
     pub mspd_px: Option<f64>,
+}
+
+impl PoseErrors {
+    /// The errors as the reports write them (`incusreg pose`'s demo, `incusreg eval`; keys in
+    /// docs/model_contract.md, "Pose errors"): `rotation_deg`; the signed camera-frame error of the
+    /// centroid, estimate − truth, `dx_mm`, `dy_mm`, `dz_mm` and `dz_percent` (of its true depth);
+    /// `translation_norm_mm` (its length) and `raw_translation_norm_mm` (|t − t_gt|); `add_mm`,
+    /// `adds_mm`, `mssd_mm`, `mspd_px` (null when not computed). Non-finite numbers are null.
+    pub fn to_json(&self) -> Value {
+        let num = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+        let [dx, dy, dz] = self.translation_mm;
+        json!({
+            "rotation_deg": num(self.rotation_deg),
+            "dx_mm": num(dx),
+            "dy_mm": num(dy),
+            "dz_mm": num(dz),
+            "dz_percent": num(self.depth_error_pct),
+            "translation_norm_mm": num(self.translation_norm_mm),
+            "raw_translation_norm_mm": num(self.raw_translation_norm_mm),
+            "add_mm": self.add_mm.map(num),
+            "adds_mm": self.adds_mm.map(num),
+            "mssd_mm": self.mssd_mm.map(num),
+            "mspd_px": self.mspd_px.map(num),
+        })
+    }
 }
 
 /// The angle (degrees) of the rotation taking `b` to `a`, accurate near 0 and near 180°:

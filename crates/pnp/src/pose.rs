@@ -192,13 +192,25 @@ impl Pose {
         write_text_file(path.as_ref(), &self.to_text())
     }
 
-    /// The BOP object `{"cam_R_m2c": [9, row-major], "cam_t_m2c": [3, mm]}`.
+    /// The rows of the homogeneous 4×4 matrix `[R t; 0 0 0 1]`.
+    pub fn homogeneous_rows(&self) -> [[f64; 4]; 4] {
+        let m = self.to_homogeneous();
+        std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+    }
+
+    /// The pose as every output of the project writes it: the BOP object `{"cam_R_m2c": [9,
+    /// row-major], "cam_t_m2c": [3, mm]}` plus `"cam_T_obj"`, the same pose as 4×4 rows
+    /// ([`Pose::homogeneous_rows`]). Readers of BOP files ignore the extra key.
     pub fn to_bop_json(&self) -> Value {
         let r = self.rotation.matrix();
         let rv: Vec<f64> = (0..3)
             .flat_map(|i| (0..3).map(move |j| r[(i, j)]))
             .collect();
-        serde_json::json!({ "cam_R_m2c": rv, "cam_t_m2c": [self.translation.x, self.translation.y, self.translation.z] })
+        serde_json::json!({
+            "cam_R_m2c": rv,
+            "cam_t_m2c": [self.translation.x, self.translation.y, self.translation.z],
+            "cam_T_obj": self.homogeneous_rows(),
+        })
     }
 
     /// Write the BOP JSON object.

@@ -10,7 +10,7 @@ use incusreg_infer::{
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose, PoseErrors, pose_errors};
-use nalgebra::{Matrix3, Point3, Vector3};
+use nalgebra::Point3;
 use serde_json::{Value, json};
 
 use super::common::{RefineArg, infer_err};
@@ -49,40 +49,11 @@ struct DemoTruth {
 }
 
 fn parse_truth(bytes: &[u8]) -> Result<DemoTruth, CliError> {
-    let bad = |m: &str| CliError::runtime(format!("built-in phantom_demo.json: {m}"));
+    let name = Path::new("built-in phantom_demo.json");
+    let bad = |m: &str| CliError::runtime(format!("{}: {m}", name.display()));
     let v: Value = serde_json::from_slice(bytes).map_err(|e| bad(&format!("not JSON ({e})")))?;
-    let nums = |key: &str, n: usize| -> Result<Vec<f64>, CliError> {
-        let a: Vec<f64> = v[key]
-            .as_array()
-            .map(|a| a.iter().filter_map(Value::as_f64).collect())
-            .unwrap_or_default();
-        if a.len() != n {
-            return Err(bad(&format!("\"{key}\" must hold {n} numbers")));
-        }
-        Ok(a)
-    };
-    let r = nums("cam_R_m2c", 9)?;
-    let t = nums("cam_t_m2c", 3)?;
-    let pose = Pose::from_matrix_parts(
-        &Matrix3::from_row_slice(&r),
-        &Vector3::new(t[0], t[1], t[2]),
-    )
-    .map_err(|e| bad(&e.to_string()))?;
-    let c = &v["camera"];
-    let f = |key: &str| {
-        c[key]
-            .as_f64()
-            .ok_or_else(|| bad(&format!("camera.{key} missing")))
-    };
-    let k = Intrinsics::new(
-        f("fx")?,
-        f("fy")?,
-        f("cx")?,
-        f("cy")?,
-        f("width")? as u32,
-        f("height")? as u32,
-    )
-    .map_err(|e| bad(&e.to_string()))?;
+    let pose = Pose::from_bop_value(&v, None, name).map_err(CliError::runtime)?;
+    let k = Intrinsics::from_json_value(&v["camera"], name).map_err(CliError::runtime)?;
     let region_bbox = v["region_bbox"].as_array().and_then(|a| {
         let b: Vec<f64> = a.iter().filter_map(Value::as_f64).collect();
         (b.len() == 4)
@@ -94,19 +65,6 @@ fn parse_truth(bytes: &[u8]) -> Result<DemoTruth, CliError> {
         k,
         region_bbox,
         seed: v["seed"].as_i64().unwrap_or(-1),
-    })
-}
-
-fn errors_json(e: &PoseErrors) -> Value {
-    json!({
-        "rotation_deg": e.rotation_deg,
-        "centroid_x_mm": e.translation_mm[0],
-        "centroid_y_mm": e.translation_mm[1],
-        "centroid_depth_mm": e.translation_mm[2],
-        "centroid_norm_mm": e.translation_norm_mm,
-        "depth_error_pct": e.depth_error_pct,
-        "add_mm": e.add_mm,
-        "mspd_px": e.mspd_px,
     })
 }
 
@@ -199,7 +157,7 @@ fn finish(
         let errs = pose_errors(&r.pose, truth, Some(&vertices(&scene.ossicles)), Some(k))
             .map_err(CliError::runtime)?;
         print_errors(&errs);
-        e["errors"] = errors_json(&errs);
+        e["errors"] = errs.to_json();
         draw(&mut frame, scene, &r.pose, k)?;
     }
     save_overlay(&frame, overlay)?;
@@ -302,10 +260,7 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
         e["locator_attempt"] = locator_attempt;
     }
     e["seed"] = json!(truth.seed);
-    e["truth"] = json!({
-        "cam_R_m2c": truth.pose.rotation.matrix().transpose().as_slice(),
-        "cam_t_m2c": truth.pose.translation.as_slice(),
-    });
+    e["truth"] = truth.pose.to_bop_json();
     Ok(e)
 }
 

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::{BBox, Hint, Mask, Patient, PoseSmoother, pose_json};
+use incusreg_infer::{BBox, Hint, Mask, Patient, PoseSmoother};
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose};
 use incusreg_render::SceneMesh;
@@ -349,11 +349,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
                         let pose = match smoother.as_mut() {
                             Some(s) => {
                                 let smoothed = s.update(&r.pose);
-                                for (key, v) in pose_json(&r.pose) {
-                                    e[format!("raw_{key}")] = v;
-                                }
-                                for (key, v) in pose_json(&smoothed) {
-                                    e[key] = v;
+                                for (pose, prefix) in [(&r.pose, "raw_"), (&smoothed, "")] {
+                                    if let Value::Object(fields) = pose.to_bop_json() {
+                                        for (key, v) in fields {
+                                            e[format!("{prefix}{key}")] = v;
+                                        }
+                                    }
                                 }
                                 smoothed
                             }
