@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use incusreg_infer::PriorSource;
 use incusreg_infer::prior::{Side, ViewingPrior};
-use incusreg_infer::refine::{Mode, SelectOptions};
 use incusreg_infer::score::DepthPrior;
+use incusreg_infer::select::{Mode, SelectOptions};
 use incusreg_infer::{
     AtlasMap, BBox, Estimator as CoreEstimator, EstimatorOptions, Hint, InferError, Mask,
     ModelSource, Patient, RgbImage, SessionOptions,

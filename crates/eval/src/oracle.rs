@@ -14,8 +14,8 @@
 //! These numbers bound what a better network would give; they are never a result on their own.
 
 use image::GrayImage;
-use incusreg_infer::refine::{RefineInputs, RefineResult, refine_from};
 use incusreg_infer::score::crop_camera;
+use incusreg_infer::select::{SelectInputs, SelectResult, refine_from};
 use incusreg_infer::{AtlasMap, Crop, FrameProbe, InferError};
 use incusreg_mesh::Mesh;
 use incusreg_pnp::Pose;
@@ -165,8 +165,8 @@ impl FrameProbe for OracleProbe<'_> {
 
     fn selected(
         &mut self,
-        inputs: &RefineInputs<'_>,
-        result: &RefineResult,
+        inputs: &SelectInputs<'_>,
+        result: &SelectResult,
     ) -> Result<(), InferError> {
         if !self.oracle.truth_start {
             return Ok(());

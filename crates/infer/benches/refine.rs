@@ -9,8 +9,9 @@ mod refine_common;
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use incusreg_infer::refine::{Mode, RefineOptions, SelectOptions, refine_pose};
+use incusreg_infer::refine::{RefineOptions, refine_pose};
 use incusreg_infer::score::Observation;
+use incusreg_infer::select::{Mode, SelectOptions};
 use nalgebra::Vector3;
 
 fn bench(c: &mut Criterion) {

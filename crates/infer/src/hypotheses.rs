@@ -1,4 +1,4 @@
-//! Candidate poses of one frame, for render-and-compare selection (`crate::refine`).
+//! Candidate poses of one frame, for render-and-compare selection (`crate::select`).
 //!
 //! A correspondence-only pose of the small, nearly orthographic incus patch is fragile: smooth
 //! (μ, ν) errors of 0.02 already flip it (issue 9). So instead of trusting one RANSAC answer the
@@ -23,9 +23,8 @@ use incusreg_pnp::{
 use nalgebra::{Matrix3, Point2, Point3, Rotation3, SymmetricEigen, Vector2, Vector3};
 
 use crate::InferError;
-use crate::prior::{Side, rotation_angle};
-use crate::refine::RefineInputs;
-use crate::score::{Scorer, centroid_and_radius};
+use crate::prior::{Side, ViewingPrior, rotation_angle};
+use crate::score::{MappedScene, Scorer, centroid_and_radius};
 
 /// 2D–3D correspondences of a frame (the pipeline's `Correspondences`, borrowed).
 #[derive(Debug, Clone, Copy)]
@@ -36,6 +35,18 @@ pub struct CorrespondenceView<'a> {
     pub object: &'a [Point3<f64>],
     /// Crop pixel index `j · S + i` each came from.
     pub pixel: &'a [u32],
+}
+
+/// What the hypotheses of a frame are made from (borrowed from the selection's inputs).
+#[derive(Debug, Clone, Copy)]
+pub struct HypothesisInputs<'a> {
+    pub scene: &'a MappedScene,
+    /// The frame camera.
+    pub camera: &'a Intrinsics,
+    pub correspondences: Option<CorrespondenceView<'a>>,
+    /// Poses already found (e.g. the robust PnP result).
+    pub candidates: &'a [Pose],
+    pub prior: Option<&'a ViewingPrior>,
 }
 
 /// Where a hypothesis came from.
@@ -121,7 +132,7 @@ impl Default for HypothesisOptions {
 /// All hypotheses of a frame, near-duplicates (< 1° and < 0.2 mm at the region's centroid) removed.
 pub(crate) fn generate(
     sc: &mut Scorer<'_>,
-    inputs: &RefineInputs<'_>,
+    inputs: &HypothesisInputs<'_>,
     opts: &HypothesisOptions,
 ) -> Result<Vec<Hypothesis>, InferError> {
     let mut out: Vec<Hypothesis> = inputs

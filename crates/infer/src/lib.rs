@@ -22,6 +22,7 @@ pub mod recess;
 pub mod refine;
 mod runtime;
 pub mod score;
+pub mod select;
 mod silhouette;
 mod smooth;
 pub mod synthetic;

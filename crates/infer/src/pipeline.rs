@@ -13,8 +13,8 @@ use crate::hypotheses::CorrespondenceView;
 use crate::model::builtin;
 use crate::prior::{Side, ViewingPrior};
 use crate::recess::{RecessAnatomy, RecessCue, Structure};
-use crate::refine::{RefineInputs, RefineResult, SelectOptions, select_and_refine};
 use crate::score::MappedScene;
+use crate::select::{SelectInputs, SelectOptions, SelectResult, select_and_refine};
 use crate::{
     AtlasMap, BBox, Crop, InferError, Mask, ModelKind, ModelSource, Network, SessionOptions,
     UvInverter, coordmap_id, downscale_area,
@@ -36,7 +36,7 @@ pub struct EstimatorOptions {
     /// The robust PnP (RANSAC + LM + mirror disambiguation) settings.
     pub pnp: PnpOptions,
     /// Render-and-compare selection among pose hypotheses and refinement of the winner
-    /// (`crate::refine`); `None` keeps the PnP pose.
+    /// (`crate::select`); `None` keeps the PnP pose.
     pub refine: Option<SelectOptions>,
     /// The viewing prior used to rank hypotheses (only with `refine`). It must come from the
     /// training cases only: a prior that saw the evaluated case leaks its pose.
@@ -746,7 +746,7 @@ impl Estimator {
                 Some(a) => Some(RecessCue::new(frame, a)?),
                 None => None,
             };
-            let inputs = RefineInputs {
+            let inputs = SelectInputs {
                 scene,
                 crop: &crop,
                 network_output: &est.network_output,
@@ -801,8 +801,8 @@ pub trait FrameProbe {
     /// The render-and-compare selection's result (with `refine` only).
     fn selected(
         &mut self,
-        _inputs: &RefineInputs<'_>,
-        _result: &RefineResult,
+        _inputs: &SelectInputs<'_>,
+        _result: &SelectResult,
     ) -> Result<(), InferError> {
         Ok(())
     }

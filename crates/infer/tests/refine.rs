@@ -4,10 +4,9 @@
 mod refine_common;
 
 use incusreg_infer::hypotheses::{HypothesisSource, mirror_pose};
-use incusreg_infer::refine::{
-    Mode, RefineInputs, RefineOptions, SelectOptions, refine_from, refine_pose, select_and_refine,
-};
+use incusreg_infer::refine::{RefineOptions, refine_pose};
 use incusreg_infer::score::{DepthPrior, Observation, ScoreOptions, Scorer};
+use incusreg_infer::select::{Mode, SelectInputs, SelectOptions, refine_from, select_and_refine};
 use nalgebra::Vector3;
 use refine_common::{
     correspondences, errors, fixture, fixture_inputs, perturb, scorer, scorer_with,
@@ -269,7 +268,7 @@ fn refine_from_a_given_start_is_the_selection_s_refinement() {
     assert_eq!(got.pose, want.pose);
     assert!(errors(&got.pose, &fx.truth, &c).0 < 1.0);
     let empty = vec![0.0f32; fx.output.len()];
-    let none = RefineInputs {
+    let none = SelectInputs {
         network_output: &empty,
         ..inputs
     };
@@ -449,7 +448,7 @@ fn bad_input_is_an_error_not_a_panic() {
     // An empty network output: no pose, no error.
     let empty = vec![0f32; 3 * 64 * 64];
     let opts = SelectOptions::default();
-    let r = select_and_refine(&RefineInputs {
+    let r = select_and_refine(&SelectInputs {
         network_output: &empty,
         ..fixture_inputs(&fx, &[fx.truth], &opts)
     })

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use incusreg_infer::refine::{Mode, SelectOptions};
+use incusreg_infer::select::{Mode, SelectOptions};
 use incusreg_infer::{
     AtlasMap, Estimator, EstimatorOptions, InferError, ModelSource, PriorSource, SessionOptions,
 };

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use incusreg_geodesic::{Region, coordinate_map};
 use incusreg_infer::hypotheses::CorrespondenceView;
 use incusreg_infer::prior::{Side, ViewingPrior};
-use incusreg_infer::refine::{RefineInputs, RefineResult, SelectOptions, select_and_refine};
 use incusreg_infer::score::{MappedScene, Observation, ScoreOptions, Scorer, crop_camera};
+use incusreg_infer::select::{SelectInputs, SelectOptions, SelectResult, select_and_refine};
 use incusreg_infer::{AtlasMap, BBox, Crop, UvInverter};
 use incusreg_mesh::{Mesh, read_mesh};
 use incusreg_pnp::{Intrinsics, Pose};
@@ -244,8 +244,8 @@ pub fn select_on_fixture(
     candidates: &[Pose],
     prior: Option<&ViewingPrior>,
     options: &SelectOptions,
-) -> Option<RefineResult> {
-    select_and_refine(&RefineInputs {
+) -> Option<SelectResult> {
+    select_and_refine(&SelectInputs {
         correspondences: Some(CorrespondenceView {
             image: &corr.0,
             object: &corr.1,
@@ -263,8 +263,8 @@ pub fn fixture_inputs<'a>(
     fx: &'a Fixture,
     candidates: &'a [Pose],
     options: &'a SelectOptions,
-) -> RefineInputs<'a> {
-    RefineInputs {
+) -> SelectInputs<'a> {
+    SelectInputs {
         scene: &fx.scene,
         crop: &fx.crop,
         network_output: &fx.output,
