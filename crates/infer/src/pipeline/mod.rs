@@ -1,0 +1,330 @@
+//! The pose pipeline: frame → (locator | mask | bbox) → zoomed crop → UNet → per-pixel
+//! (visibility, μ, ν) → 3D points on the patient's mesh → robust PnP → (render-and-compare
+//! selection and refinement) → pose with quality figures. One stage per file, run in order by
+//! [`Estimator::estimate`]:
+//!
+//! 1. `locate`: where the incus is (the locator's blobs, a mask's largest component, a box);
+//! 2. `network` (with `tta`): the zoomed crop and the coordinate-map network on it;
+//! 3. `correspond`: visible pixels → (μ, ν) → 3D points;
+//! 4. `solve`: robust PnP;
+//! 5. `refinement`: hypotheses scored by render-and-compare, the best refined.
+//!
+//! `patient` prepares a patient's mesh once, `frame` holds what a frame gives, `json` writes it,
+//! `options` holds the settings.
+
+mod correspond;
+mod frame;
+mod json;
+mod locate;
+mod network;
+mod options;
+mod patient;
+mod refinement;
+mod solve;
+#[cfg(test)]
+mod tests;
+mod tta;
+
+use std::time::Instant;
+
+use image::RgbImage;
+use incusreg_pnp::Intrinsics;
+
+pub use frame::{Correspondences, FrameEstimate, NotFound, Timings};
+pub use locate::{Hint, Located};
+pub use options::{EstimatorOptions, PriorSource};
+pub use patient::Patient;
+pub use refinement::Refinement;
+
+use crate::model::builtin;
+use crate::prior::ViewingPrior;
+use crate::select::{SelectInputs, SelectOptions, SelectResult};
+use crate::{AtlasMap, Crop, InferError, ModelKind, ModelSource, Network};
+
+/// The loaded networks and atlas map, reused over frames.
+pub struct Estimator {
+    coordmap: Network,
+    locator: Option<Network>,
+    locator_source: Option<ModelSource>,
+    map: AtlasMap,
+    map_origin: String,
+    options: EstimatorOptions,
+}
+
+fn builtin_or(
+    name: &str,
+    bytes: Option<&'static [u8]>,
+    flag: &str,
+) -> Result<ModelSource, InferError> {
+    bytes
+        .map(|bytes| ModelSource::Bytes {
+            name: format!("built-in {name}"),
+            bytes,
+        })
+        .ok_or_else(|| {
+            InferError::model(
+                &format!("built-in {name}"),
+                format!("no built-in {name} in this build; pass {flag}"),
+            )
+        })
+}
+
+impl Estimator {
+    /// The built-in coordinate-map model (models/coordmap.onnx at build time), or an error
+    /// saying to pass `--model`.
+    pub fn builtin_coordmap() -> Result<ModelSource, InferError> {
+        builtin_or("coordmap model", builtin::COORDMAP_ONNX, "--model")
+    }
+
+    pub fn builtin_locator() -> Result<ModelSource, InferError> {
+        builtin_or("locator model", builtin::LOCATOR_ONNX, "--locator")
+    }
+
+    /// The built-in atlas map (models/atlas_map.json at build time).
+    pub fn builtin_map() -> Result<(AtlasMap, String), InferError> {
+        let origin = "built-in atlas map".to_string();
+        let bytes = builtin::ATLAS_MAP_JSON.ok_or_else(|| {
+            InferError::map(&origin, "no built-in atlas map in this build; pass --map")
+        })?;
+        Ok((AtlasMap::from_json(&origin, bytes)?, origin))
+    }
+
+    /// Load the coordinate-map network now; the locator is loaded on first use (a mask or bbox
+    /// hint never needs it). `map` is the atlas map the network was trained on, with the name
+    /// errors use for it.
+    pub fn new(
+        coordmap: &ModelSource,
+        locator: Option<ModelSource>,
+        map: (AtlasMap, String),
+        options: EstimatorOptions,
+    ) -> Result<Estimator, InferError> {
+        let coordmap = Network::load(coordmap, ModelKind::CoordMap, &options.session)?;
+        let (map, map_origin) = map;
+        // The model's coordmap_id covers the mesh triangles too, so it is checked against each
+        // patient's mesh in [`Estimator::prepare`].
+        Ok(Estimator {
+            coordmap,
+            locator: None,
+            locator_source: locator,
+            map,
+            map_origin,
+            options,
+        })
+    }
+
+    /// Load the locator now (to fail early, before a sequence starts).
+    pub fn load_locator(&mut self) -> Result<(), InferError> {
+        if self.locator.is_none() {
+            let source = match &self.locator_source {
+                Some(s) => s.clone(),
+                None => Self::builtin_locator()?,
+            };
+            self.locator = Some(Network::load(
+                &source,
+                ModelKind::Locator,
+                &self.options.session,
+            )?);
+        }
+        Ok(())
+    }
+
+    /// Run the coordinate-map network on `n` normalised crops `[n, 3, S, S]`.
+    pub fn run_coordmap(&mut self, input: &[f32], n: usize) -> Result<Vec<f32>, InferError> {
+        self.coordmap.run(input, n)
+    }
+
+    pub fn coordmap_meta(&self) -> &crate::ModelMeta {
+        &self.coordmap.meta
+    }
+
+    /// Where the locator came from (a file, or the built-in model), once it has been loaded: the
+    /// locator runs only on frames without a mask or bbox.
+    pub fn locator_origin(&self) -> Option<&str> {
+        self.locator.as_ref().map(|l| l.origin())
+    }
+
+    pub fn map(&self) -> &AtlasMap {
+        &self.map
+    }
+
+    pub fn options(&self) -> &EstimatorOptions {
+        &self.options
+    }
+
+    /// The render-and-compare settings, to adjust after loading (`None` with refinement off).
+    pub fn refine_options_mut(&mut self) -> Option<&mut SelectOptions> {
+        self.options.refine.as_mut()
+    }
+
+    /// The viewing prior the pipeline ranks hypotheses with (see [`PriorSource`]).
+    pub fn prior(&self) -> Option<ViewingPrior> {
+        match self.options.prior {
+            PriorSource::Model => self.coordmap.meta.viewing_prior,
+            PriorSource::Given(p) => Some(p),
+            PriorSource::Off => None,
+        }
+    }
+
+    /// Estimate the incus pose in one frame.
+    ///
+    /// Errors are bad input (a frame of another size than the camera's or too small, a mask of
+    /// another size); a frame where the incus is not found is an `Ok` with `outcome` `Err`.
+    pub fn estimate(
+        &mut self,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        hint: Hint<'_>,
+    ) -> Result<FrameEstimate, InferError> {
+        self.estimate_probed(frame, patient, k, hint, &mut ())
+    }
+
+    /// [`Estimator::estimate`] with diagnostic hooks (see [`FrameProbe`]).
+    pub fn estimate_probed(
+        &mut self,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        hint: Hint<'_>,
+        probe: &mut dyn FrameProbe,
+    ) -> Result<FrameEstimate, InferError> {
+        check_frame(frame, k, &hint)?;
+        let (fw, fh) = frame.dimensions();
+        let start = Instant::now();
+        let mut est = FrameEstimate::empty();
+        let not_found = |mut est: FrameEstimate, reason: String| {
+            est.outcome = Err(NotFound { reason });
+            est.timings.total = ms(start);
+            Ok(est)
+        };
+
+        // 1. Where is the incus?
+        let t = Instant::now();
+        let candidates = self.locate(frame, hint)?;
+        est.timings.locate = if matches!(hint, Hint::Locate) {
+            ms(t)
+        } else {
+            0.0
+        };
+        if !candidates.boxes.first().is_some_and(|b| b.overlaps(fw, fh)) {
+            return not_found(est, hint.nothing_found().into());
+        }
+
+        // 2. Zoomed crop of the full-resolution frame → UNet, on the first candidate the network
+        // sees an incus in.
+        let t = Instant::now();
+        let mut kept = self.crop_first_seen(frame, &candidates.boxes)?;
+        est.located = Located::of_rank(&candidates.blob_means, kept.rank);
+        probe.network_output(&kept.crop, &mut kept.output)?;
+        let crop = kept.crop;
+        est.bbox = Some(kept.bbox);
+        est.crop = Some(crop);
+        est.timings.unet = ms(t);
+
+        // 3. Per pixel: visible → (μ, ν) → 3D point; the pixel's centre → frame coordinates.
+        let t = Instant::now();
+        let allowed = correspond::allowed_pixels(&hint, &crop, crop.size);
+        if let (true, Some(a)) = (self.options.mask_is_silhouette, &allowed) {
+            correspond::impose_silhouette(&mut kept.output, a);
+        }
+        let seen = correspond::correspond(
+            &kept.output,
+            &crop,
+            self.options.mask_threshold,
+            allowed.as_deref(),
+            patient,
+        );
+        est.mask_pixels = seen.mask_pixels;
+        est.visible_bbox = seen.visible_bbox;
+        est.correspondences = seen.correspondences;
+        est.network_output = kept.output;
+        est.timings.correspond = ms(t);
+        if est.mask_pixels == 0 {
+            return not_found(est, "the network sees no incus in the crop".into());
+        }
+        let n = est.correspondences.image.len();
+        if n < 4 {
+            let reason = format!(
+                "only {n} usable correspondences ({} visible pixels; need at least 4)",
+                est.mask_pixels
+            );
+            return not_found(est, reason);
+        }
+
+        // 4. Robust PnP.
+        let t = Instant::now();
+        est.outcome = solve::robust_pnp(&self.options, &est.correspondences, k, &crop)?;
+        est.timings.pnp = ms(t);
+        est.timings.total = ms(start);
+
+        // 5. Render-and-compare selection and refinement.
+        let t = Instant::now();
+        if self.refine_frame(
+            frame,
+            patient,
+            k,
+            &crop,
+            allowed.as_deref(),
+            &mut est,
+            probe,
+        )? {
+            est.timings.refine = ms(t);
+            est.timings.total = ms(start);
+        }
+        Ok(est)
+    }
+}
+
+/// Errors unless the frame is usable with the camera and the hint's mask: a valid camera of
+/// the frame's size, at least 2 × 2 pixels, a mask of the frame's size.
+fn check_frame(frame: &RgbImage, k: &Intrinsics, hint: &Hint<'_>) -> Result<(), InferError> {
+    k.validate()
+        .map_err(|e| InferError::InvalidInput(e.to_string()))?;
+    let (fw, fh) = frame.dimensions();
+    if fw < 2 || fh < 2 {
+        return Err(InferError::InvalidInput(format!(
+            "the frame is {fw}×{fh} pixels, too small"
+        )));
+    }
+    if (fw, fh) != (k.width, k.height) {
+        return Err(InferError::InvalidInput(format!(
+            "the frame is {fw}×{fh} but the camera is for {}×{}",
+            k.width, k.height
+        )));
+    }
+    if let Some(m) = hint.mask()
+        && (m.width, m.height) != (fw as usize, fh as usize)
+    {
+        return Err(InferError::InvalidInput(format!(
+            "the mask is {}×{} but the frame is {fw}×{fh}",
+            m.width, m.height
+        )));
+    }
+    Ok(())
+}
+
+/// Hooks into [`Estimator::estimate_probed`] for diagnostics that know the truth (`incusreg eval
+/// --oracle`): they may replace what the network saw, and see the render-and-compare selection with
+/// its inputs. `()` is the probe that does nothing.
+pub trait FrameProbe {
+    /// The coordinate-map network's output on the crop it was run on (`[C, S, S]`: visibility, μ,
+    /// ν, and the amodal silhouette when the score uses it), before anything uses it.
+    fn network_output(&mut self, _crop: &Crop, _output: &mut [f32]) -> Result<(), InferError> {
+        Ok(())
+    }
+
+    /// The render-and-compare selection's result (with `refine` only).
+    fn selected(
+        &mut self,
+        _inputs: &SelectInputs<'_>,
+        _result: &SelectResult,
+    ) -> Result<(), InferError> {
+        Ok(())
+    }
+}
+
+impl FrameProbe for () {}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}

@@ -1,0 +1,84 @@
+//! A patient's mesh, checked against the model and the atlas map and indexed once for every
+//! frame.
+
+use incusreg_mesh::Mesh;
+
+use super::Estimator;
+use crate::prior::Side;
+use crate::recess::{RecessAnatomy, Structure};
+use crate::score::MappedScene;
+use crate::{InferError, UvInverter, coordmap_id};
+
+/// A patient's mesh prepared for the (μ, ν) → 3D inversion.
+#[derive(Debug, Clone)]
+pub struct Patient {
+    pub vertices: Vec<[f64; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+    pub inverter: UvInverter,
+    /// The mapped mesh for render-and-compare (built when refinement is on).
+    pub scene: Option<MappedScene>,
+    /// The patient's facial nerve and chorda, for the facial-recess cue of the refinement.
+    pub recess: Option<RecessAnatomy>,
+}
+
+impl Patient {
+    /// Add the facial nerve and chorda tympani (same CT frame) for the facial-recess cue
+    /// (`crate::recess`), used with refinement.
+    pub fn with_recess(mut self, nerve: &Mesh, chorda: &Mesh) -> Patient {
+        let s = |m: &Mesh| Structure {
+            vertices: m.vertices.clone(),
+            triangles: m.triangles.clone(),
+        };
+        self.recess = Some(RecessAnatomy {
+            nerve: s(nerve),
+            chorda: s(chorda),
+        });
+        self
+    }
+}
+
+impl Estimator {
+    /// Check a patient's mesh against the map and the model (same vertex count as the atlas, same
+    /// coordinate-map identity) and index it for the inversion.
+    pub fn prepare(&self, mesh: &Mesh, origin: &str) -> Result<Patient, InferError> {
+        let n = self.map.num_vertices();
+        if mesh.vertices.len() != n {
+            return Err(InferError::InvalidInput(format!(
+                "{origin}: the mesh has {} vertices, but the atlas map ({}) has {n}: it is not in atlas correspondence",
+                mesh.vertices.len(),
+                self.map_origin
+            )));
+        }
+        let id = coordmap_id(
+            &mesh.triangles,
+            self.map.north,
+            self.map.south,
+            &self.map.region(),
+        );
+        let model_id = self.coordmap.meta.coordmap_id.as_deref().unwrap_or("");
+        if id != model_id {
+            return Err(InferError::InvalidInput(format!(
+                "{origin}: coordinate-map id {id} (mesh triangles + {}) does not match the model's {model_id} ({})",
+                self.map_origin,
+                self.coordmap.origin()
+            )));
+        }
+        let inverter = UvInverter::new(&self.map, &mesh.triangles, self.options.uv_tolerance)
+            .map_err(|e| InferError::InvalidInput(format!("{origin}: {e}")))?;
+        let scene = match self.options.refine {
+            Some(_) => Some(
+                MappedScene::new(&mesh.vertices, &mesh.triangles, &self.map)
+                    .map_err(|e| InferError::InvalidInput(format!("{origin}: {e}")))?
+                    .with_side(Side::of_atlas_mesh(&mesh.vertices, &mesh.triangles)),
+            ),
+            None => None,
+        };
+        Ok(Patient {
+            vertices: mesh.vertices.clone(),
+            triangles: mesh.triangles.clone(),
+            inverter,
+            scene,
+            recess: None,
+        })
+    }
+}
