@@ -6,11 +6,14 @@
 //! figures. The geometry of the crop and the model metadata follow docs/model_contract.md.
 
 mod atlas_map;
+mod bbox;
 mod crop;
 mod distance;
+mod downscale;
 mod error;
 pub mod hypotheses;
 mod invert;
+mod mask;
 mod model;
 #[cfg(test)]
 mod onnx_fixture;
@@ -28,11 +31,14 @@ mod smooth;
 pub mod synthetic;
 
 pub use atlas_map::{AtlasMap, coordmap_id, fnv1a64};
-pub use crop::{BBox, Component, Crop, Mask, downscale_area};
+pub use bbox::BBox;
+pub use crop::Crop;
+pub use downscale::downscale_area;
 pub use error::InferError;
 /// The frame type of the pipeline (8-bit RGB), re-exported for the bindings.
 pub use image::RgbImage;
 pub use invert::{Hit, UvInverter};
+pub use mask::{Component, Mask};
 pub use model::{ModelKind, ModelMeta, ModelSource, Network, SessionOptions, builtin};
 pub use pipeline::{
     Correspondences, Estimator, EstimatorOptions, FrameEstimate, FrameProbe, Hint, Located,
