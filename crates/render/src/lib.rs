@@ -7,11 +7,14 @@
 //! - [`coordmap`]: the (μ, ν) latitude / longitude image of a mapped mesh (the paper's "GT colour
 //!   mask") and its lossless 16-bit PNG / `.npy` encodings and 8-bit preview.
 //! - [`overlay`]: shaded meshes and 3D polylines drawn over a microscope frame.
+//! - [`ar`]: the AR overlay of a registered frame (ossicles, anatomy, trajectory) in the project's
+//!   one style.
 //!
 //! Pixel convention (as in `incusreg_pnp`): pixel (column i, row j) covers `[i, i+1) × [j, j+1)` in
 //! continuous coordinates `u = fx x/z + cx`, so its centre, where coverage is sampled, is at
 //! `(i + 0.5, j + 0.5)`.
 
+pub mod ar;
 pub mod coordmap;
 mod error;
 mod facing;

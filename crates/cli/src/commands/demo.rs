@@ -10,11 +10,12 @@ use incusreg_infer::{
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose, PoseErrors, pose_errors};
+use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use nalgebra::Point3;
 use serde_json::{Value, json};
 
 use super::common::{RefineArg, infer_err};
-use super::pose::{Scene, draw, save_overlay};
+use super::pose::save_overlay;
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -147,18 +148,19 @@ fn finish(
     mut frame: RgbImage,
     est: &FrameEstimate,
     truth: &Pose,
-    scene: &Scene,
+    scene: &ArScene<'_>,
     k: &Intrinsics,
     overlay: &Path,
 ) -> Result<Value, CliError> {
     let mut e = est.to_json();
     print_estimate(est);
     if let Ok(r) = &est.outcome {
-        let errs = pose_errors(&r.pose, truth, Some(&vertices(&scene.ossicles)), Some(k))
+        let errs = pose_errors(&r.pose, truth, Some(&vertices(scene.ossicles)), Some(k))
             .map_err(CliError::runtime)?;
         print_errors(&errs);
         e["errors"] = errs.to_json();
-        draw(&mut frame, scene, &r.pose, k)?;
+        draw_ar(&mut frame, scene, &ArStyle::REGISTRATION, &r.pose, k)
+            .map_err(CliError::runtime)?;
     }
     save_overlay(&frame, overlay)?;
     println!("  overlay: {}", overlay.display());
@@ -242,9 +244,9 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
             .map_err(infer_err)?;
         bbox_from = "truth (no pose with the locator)";
     }
-    let scene = Scene {
-        ossicles: mesh,
-        anatomy: Vec::new(),
+    let scene = ArScene {
+        ossicles: &mesh,
+        anatomy: &[],
         trajectory: None,
     };
     let mut e = finish(
@@ -314,9 +316,9 @@ fn run_real(args: &Args, dir: &Path) -> Result<Value, CliError> {
     let est = estimator
         .estimate(&frame, &patient, &k, Hint::Locate)
         .map_err(infer_err)?;
-    let scene = Scene {
-        ossicles,
-        anatomy,
+    let scene = ArScene {
+        ossicles: &ossicles,
+        anatomy: &anatomy,
         trajectory: None,
     };
     let mut e = finish(

@@ -8,10 +8,8 @@ use std::time::Instant;
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{BBox, Hint, Mask, Patient, PoseSmoother};
-use incusreg_mesh::Mesh;
-use incusreg_pnp::{Intrinsics, Pose};
-use incusreg_render::SceneMesh;
-use incusreg_render::overlay::{MeshStyle, Polyline, default_color, draw_overlay};
+use incusreg_pnp::Intrinsics;
+use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use serde_json::{Value, json};
 
 use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator, parse_numbers};
@@ -139,46 +137,6 @@ enum FrameFailure {
     Runtime(String),
 }
 
-pub(crate) struct Scene {
-    pub(crate) ossicles: Mesh,
-    pub(crate) anatomy: Vec<Mesh>,
-    pub(crate) trajectory: Option<[[f64; 3]; 2]>,
-}
-
-pub(crate) fn draw(
-    frame: &mut RgbImage,
-    scene: &Scene,
-    pose: &Pose,
-    k: &Intrinsics,
-) -> Result<(), CliError> {
-    let mut meshes = vec![SceneMesh::new(&scene.ossicles, *pose)];
-    let mut styles = vec![MeshStyle {
-        color: default_color(0),
-        opacity: 0.55,
-        outline: Some([255, 255, 255]),
-    }];
-    for (i, m) in scene.anatomy.iter().enumerate() {
-        meshes.push(SceneMesh::new(m, *pose));
-        styles.push(MeshStyle {
-            color: default_color(i + 1),
-            opacity: 0.5,
-            outline: None,
-        });
-    }
-    let lines: Vec<Polyline> = scene
-        .trajectory
-        .iter()
-        .map(|t| Polyline {
-            points: t.to_vec(),
-            pose: *pose,
-            color: [255, 60, 60],
-            width: 3.0,
-        })
-        .collect();
-    draw_overlay(frame, &meshes, &styles, &lines, k).map_err(CliError::runtime)?;
-    Ok(())
-}
-
 pub fn run(args: Args) -> Result<(), CliError> {
     // Everything that can be checked before the first frame is, so a long sequence does not fail
     // late on a typo.
@@ -252,10 +210,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
         estimator.load_locator().map_err(infer_err)?;
         "locator"
     };
-    let scene = Scene {
-        ossicles,
-        anatomy,
-        trajectory,
+    let scene = ArScene {
+        ossicles: &ossicles,
+        anatomy: &anatomy,
+        trajectory: trajectory.as_ref().map(|t| &t[..]),
     };
 
     // One mask for the whole sequence: its bbox once.
@@ -361,7 +319,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
                             None => r.pose,
                         };
                         if let Some(out) = &args.overlay {
-                            draw(&mut frame, &scene, &pose, &k)?;
+                            draw_ar(&mut frame, &scene, &ArStyle::REGISTRATION, &pose, &k)
+                                .map_err(CliError::runtime)?;
                             save_overlay(&frame, &overlay_path(out, index, count))?;
                         }
                     }

@@ -5,8 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use incusreg_pnp::{Intrinsics, read_pose};
+use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use incusreg_render::coordmap::render_coordinate_map;
-use incusreg_render::overlay::{MeshStyle, Polyline, default_color, draw_overlay, save_png};
+use incusreg_render::overlay::save_png;
 use incusreg_render::{RenderError, Roi, SceneMesh};
 
 use crate::CliError;
@@ -124,23 +125,18 @@ pub fn run(args: Args) -> Result<(), CliError> {
             args.opacity
         )));
     }
-    let styles: Vec<MeshStyle> = (0..meshes.len())
-        .map(|i| MeshStyle {
-            color: default_color(i),
-            opacity: args.opacity,
-            outline: args.outline.then_some([255, 255, 255]),
-        })
-        .collect();
-    let polylines = match &args.trajectory {
-        Some(t) => vec![Polyline {
-            points: parse_trajectory(t)?,
-            pose,
-            color: [40, 255, 80],
-            width: 3.0,
-        }],
-        None => Vec::new(),
+    let trajectory = args
+        .trajectory
+        .as_deref()
+        .map(parse_trajectory)
+        .transpose()?;
+    let ar = ArScene {
+        ossicles: &meshes[0],
+        anatomy: &meshes[1..],
+        trajectory: trajectory.as_deref(),
     };
-    let r = draw_overlay(&mut frame, &scene, &styles, &polylines, &camera).map_err(in_scene)?;
+    let style = ArStyle::uniform(args.opacity, args.outline);
+    let r = draw_ar(&mut frame, &ar, &style, &pose, &camera).map_err(in_scene)?;
     save_png(&frame, &args.output).map_err(write_error)?;
     let counts = r.pixels_per_mesh();
     let parts: Vec<String> = args

@@ -1,0 +1,105 @@
+//! The AR overlay of a registered frame: the patient's ossicles, further anatomy in the same CT
+//! frame (facial nerve, chorda, ...) and a planned trajectory, drawn at one pose in one place, so
+//! that `incusreg pose`, `incusreg demo`, `incusreg render` and the README's pictures
+//! (`examples/overlay_cases.rs`) draw alike. [`crate::overlay`] does the drawing; this module
+//! holds what is drawn and its colours.
+
+use image::RgbImage;
+use incusreg_mesh::Mesh;
+use incusreg_pnp::{Intrinsics, Pose};
+
+use crate::overlay::{MeshStyle, Polyline, default_color, draw_overlay};
+use crate::{Render, RenderError, SceneMesh};
+
+/// The white of the outlines.
+pub const OUTLINE: [u8; 3] = [255, 255, 255];
+
+/// What an AR overlay shows, in the CT frame (mm).
+#[derive(Debug, Clone, Copy)]
+pub struct ArScene<'a> {
+    /// The registered ossicles: mesh 0, drawn in [`default_color`]`(0)`.
+    pub ossicles: &'a Mesh,
+    /// Further meshes in the same frame, meshes 1, 2, ... in the next default colours.
+    pub anatomy: &'a [Mesh],
+    /// A planned path, at least two points (e.g. the electrode's entry and target).
+    pub trajectory: Option<&'a [[f64; 3]]>,
+}
+
+/// How an AR overlay draws its parts; colours of the meshes come from [`default_color`] by
+/// their index in the scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArStyle {
+    /// The ossicles' opacity (0..1) and outline.
+    pub ossicles_opacity: f32,
+    pub ossicles_outline: Option<[u8; 3]>,
+    /// Every further mesh's.
+    pub anatomy_opacity: f32,
+    pub anatomy_outline: Option<[u8; 3]>,
+    pub trajectory_color: [u8; 3],
+    /// Line width of the trajectory (pixels).
+    pub trajectory_width: f32,
+}
+
+impl ArStyle {
+    /// A registered frame (`incusreg pose --overlay`, the demo): the ossicles outlined over a
+    /// lighter, unoutlined anatomy, so the registered incus stands out; the trajectory red.
+    pub const REGISTRATION: ArStyle = ArStyle {
+        ossicles_opacity: 0.55,
+        ossicles_outline: Some(OUTLINE),
+        anatomy_opacity: 0.5,
+        anatomy_outline: None,
+        trajectory_color: [255, 60, 60],
+        trajectory_width: 3.0,
+    };
+
+    /// Every mesh alike, at `opacity`, outlined or not (`incusreg render`, the README's
+    /// ground-truth pictures); the trajectory green.
+    pub fn uniform(opacity: f32, outline: bool) -> ArStyle {
+        let outline = outline.then_some(OUTLINE);
+        ArStyle {
+            ossicles_opacity: opacity,
+            ossicles_outline: outline,
+            anatomy_opacity: opacity,
+            anatomy_outline: outline,
+            trajectory_color: [40, 255, 80],
+            trajectory_width: 3.0,
+        }
+    }
+}
+
+/// Draw `scene` at `pose` over `frame` (of the camera's image size) in `style`. Returns the
+/// render used (mesh `i` of its statistics is the scene's mesh `i`: the ossicles, then the
+/// anatomy in order).
+pub fn draw_ar(
+    frame: &mut RgbImage,
+    scene: &ArScene<'_>,
+    style: &ArStyle,
+    pose: &Pose,
+    camera: &Intrinsics,
+) -> Result<Render, RenderError> {
+    let mut meshes = vec![SceneMesh::new(scene.ossicles, *pose)];
+    let mut styles = vec![MeshStyle {
+        color: default_color(0),
+        opacity: style.ossicles_opacity,
+        outline: style.ossicles_outline,
+    }];
+    for (i, m) in scene.anatomy.iter().enumerate() {
+        meshes.push(SceneMesh::new(m, *pose));
+        styles.push(MeshStyle {
+            color: default_color(i + 1),
+            opacity: style.anatomy_opacity,
+            outline: style.anatomy_outline,
+        });
+    }
+    let lines: Vec<Polyline> = scene
+        .trajectory
+        .iter()
+        .map(|t| Polyline {
+            points: t.to_vec(),
+            pose: *pose,
+            color: style.trajectory_color,
+            width: style.trajectory_width,
+        })
+        .collect();
+    draw_overlay(frame, &meshes, &styles, &lines, camera)
+}
