@@ -24,6 +24,14 @@ pub enum InferError {
     /// An argument (frame, mask, bbox, mesh, camera) is unusable.
     #[error("{0}")]
     InvalidInput(String),
+    /// An option's value lies outside its range. `option` is its name as the Python binding's
+    /// keyword; the CLI's flag is the same name with dashes.
+    #[error("{option} {value}: expected {expected}")]
+    InvalidOption {
+        option: &'static str,
+        value: String,
+        expected: &'static str,
+    },
     /// ONNX Runtime failed while running a valid model.
     #[error("onnxruntime: {0}")]
     Inference(String),
@@ -38,6 +46,7 @@ impl InferError {
                 | InferError::Model { .. }
                 | InferError::Map { .. }
                 | InferError::InvalidInput(_)
+                | InferError::InvalidOption { .. }
         )
     }
 

@@ -26,6 +26,7 @@ pub mod refine;
 mod runtime;
 pub mod score;
 pub mod select;
+mod sequence;
 mod silhouette;
 mod smooth;
 pub mod synthetic;
@@ -45,4 +46,5 @@ pub use pipeline::{
     NotFound, Patient, PriorSource, Refinement, Timings,
 };
 pub use runtime::{environment, find_library, library_available};
+pub use sequence::{BoxFrom, BoxTracker, Sequence, SequenceFrame};
 pub use smooth::PoseSmoother;

@@ -9,6 +9,8 @@
 use incusreg_pnp::Pose;
 use nalgebra::UnitQuaternion;
 
+use crate::InferError;
+
 #[derive(Debug, Clone)]
 pub struct PoseSmoother {
     alpha: f64,
@@ -16,12 +18,16 @@ pub struct PoseSmoother {
 }
 
 impl PoseSmoother {
-    /// `alpha` in (0, 1].
-    pub fn new(alpha: f64) -> PoseSmoother {
-        PoseSmoother {
-            alpha: alpha.clamp(1e-6, 1.0),
-            state: None,
+    /// Errors unless `alpha` lies in (0, 1].
+    pub fn new(alpha: f64) -> Result<PoseSmoother, InferError> {
+        if !(alpha > 0.0 && alpha <= 1.0) {
+            return Err(InferError::InvalidOption {
+                option: "smooth_alpha",
+                value: alpha.to_string(),
+                expected: "a fraction in (0, 1]",
+            });
         }
+        Ok(PoseSmoother { alpha, state: None })
     }
 
     /// Feed the next frame's estimate; returns the smoothed pose.
@@ -56,7 +62,7 @@ mod tests {
             Rotation3::from_axis_angle(&Vector3::z_axis(), 0.2),
             Vector3::new(2.0, 0.0, 100.0),
         );
-        let mut s = PoseSmoother::new(0.5);
+        let mut s = PoseSmoother::new(0.5).unwrap();
         assert_eq!(s.update(&a), a);
         let m = s.update(&b);
         assert!((m.rotation.angle() - 0.1).abs() < 1e-12);
@@ -68,6 +74,9 @@ mod tests {
         assert!(
             (end.rotation.angle() - 0.2).abs() < 1e-9 && (end.translation.x - 2.0).abs() < 1e-9
         );
-        assert_eq!(PoseSmoother::new(1.0).update(&b), b);
+        assert_eq!(PoseSmoother::new(1.0).unwrap().update(&b), b);
+        for bad in [0.0, -0.5, 1.5, f64::NAN] {
+            assert!(PoseSmoother::new(bad).is_err());
+        }
     }
 }

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::{BBox, Hint, Mask, Patient, PoseSmoother};
+use incusreg_infer::{BBox, Mask, Sequence};
 use incusreg_pnp::Intrinsics;
 use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use serde_json::{Value, json};
@@ -80,9 +80,6 @@ fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
     DepthPrior::new(mm, sigma, 1.0).map_err(|e| bad(&e.to_string()))
 }
 
-/// Frames tracked from the previous one before the locator runs again regardless.
-const TRACK_REFRESH: usize = 9;
-
 fn read_frame(path: &Path) -> Result<RgbImage, String> {
     let img = image::ImageReader::open(path)
         .map_err(|e| format!("{}: {e}", path.display()))?
@@ -99,6 +96,23 @@ fn read_frame(path: &Path) -> Result<RgbImage, String> {
         ));
     }
     Ok(img.to_rgb8())
+}
+
+fn read_mask(path: &Path) -> Result<Mask, CliError> {
+    let img = image::open(path).map_err(|e| {
+        CliError::input(format!(
+            "{}: not a readable mask image ({e})",
+            path.display()
+        ))
+    })?;
+    let m = Mask::from_luma(&img.to_luma8());
+    if m.count() == 0 {
+        return Err(CliError::input(format!(
+            "{}: the mask is empty (no pixel > 127)",
+            path.display()
+        )));
+    }
+    Ok(m)
 }
 
 fn parse_trajectory(s: &str) -> Result<[[f64; 3]; 2], CliError> {
@@ -128,13 +142,6 @@ fn overlay_path(base: &Path, index: usize, count: usize) -> PathBuf {
 
 fn timings_json(decode: f64) -> Value {
     json!({"decode": decode, "locate": 0.0, "unet": 0.0, "correspond": 0.0, "pnp": 0.0, "total": 0.0})
-}
-
-/// Why a frame gave no estimate: its own bad input (a "not found" entry in a sequence) or a
-/// failure at run time (which stops the run).
-enum FrameFailure {
-    Input(String),
-    Runtime(String),
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
@@ -173,54 +180,35 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "--depth needs --refine (the depth is a term of the refinement's score)",
         ));
     }
-    if !(args.smooth_alpha > 0.0 && args.smooth_alpha <= 1.0) {
-        return Err(CliError::input(format!(
-            "--smooth-alpha {} must lie in (0, 1]",
-            args.smooth_alpha
-        )));
-    }
-    let mask = match &args.mask {
-        Some(p) => {
-            let img = image::open(p).map_err(|e| {
-                CliError::input(format!("{}: not a readable mask image ({e})", p.display()))
-            })?;
-            let m = Mask::from_luma(&img.to_luma8());
-            if m.count() == 0 {
-                return Err(CliError::input(format!(
-                    "{}: the mask is empty (no pixel > 127)",
-                    p.display()
-                )));
-            }
-            Some(m)
-        }
-        None => None,
-    };
+    let mask = args.mask.as_deref().map(read_mask).transpose()?;
+    let mut sequence = Sequence::new(
+        mask.as_ref(),
+        bbox,
+        !args.no_track,
+        args.smooth.then_some(args.smooth_alpha),
+    )
+    .map_err(|e| match e {
+        incusreg_infer::InferError::InvalidOption {
+            value, expected, ..
+        } => CliError::input(format!("--smooth-alpha {value}: expected {expected}")),
+        e => infer_err(e),
+    })?;
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
     if let Some(r) = estimator.refine_options_mut() {
         r.score.depth = depth;
     }
-    let patient: Patient = estimator
+    let patient = estimator
         .prepare(&ossicles, &args.mesh.display().to_string())
         .map_err(infer_err)?;
-    let hint_kind = if mask.is_some() {
-        "mask"
-    } else if bbox.is_some() {
-        "bbox"
-    } else {
+    if sequence.uses_locator() {
         estimator.load_locator().map_err(infer_err)?;
-        "locator"
-    };
+    }
     let scene = ArScene {
         ossicles: &ossicles,
         anatomy: &anatomy,
         trajectory: trajectory.as_ref().map(|t| &t[..]),
     };
 
-    // One mask for the whole sequence: its bbox once.
-    let mask_bbox = mask.as_ref().and_then(|m| {
-        m.bbox_in_frame(m.width as u32, m.height as u32)
-            .map(|(b, _)| b)
-    });
     let count = args.frames.len();
     let progress = (count > 1 && std::io::stderr().is_terminal()).then(|| {
         let bar = indicatif::ProgressBar::new(count as u64);
@@ -232,98 +220,52 @@ pub fn run(args: Args) -> Result<(), CliError> {
         );
         bar
     });
-    let mut smoother = args.smooth.then(|| PoseSmoother::new(args.smooth_alpha));
     let mut entries = Vec::with_capacity(count);
     let mut single_failure: Option<CliError> = None;
-    // Video tracking: the previous frame's visible-incus box places the next crop, and the locator
-    // runs again only after a miss or every TRACK_REFRESH frames.
-    let tracking = hint_kind == "locator" && count > 1 && !args.no_track;
-    let mut track: Option<BBox> = None;
-    let mut tracked_frames = 0usize;
     for (index, path) in args.frames.iter().enumerate() {
+        let name = path.display().to_string();
         let t = Instant::now();
         let decoded = read_frame(path);
         let decode_ms = t.elapsed().as_secs_f64() * 1e3;
-        let name = path.display().to_string();
-        let tracked = match track {
-            Some(b) if tracking && tracked_frames < TRACK_REFRESH => {
-                tracked_frames += 1;
-                Some(b)
+        // A frame that is bad input is an entry with its reason in a sequence, the error of a
+        // single frame; a failure at run time stops the run.
+        let outcome = match decoded {
+            Err(msg) => {
+                sequence.skip();
+                Err(msg)
             }
-            _ => {
-                tracked_frames = 0;
-                None
+            Ok(frame) => {
+                let k =
+                    camera.unwrap_or_else(|| Intrinsics::microscope(frame.width(), frame.height()));
+                match sequence.estimate(&mut estimator, &frame, &patient, &k) {
+                    Ok(f) => Ok((frame, k, f)),
+                    Err(e) if e.is_input() => Err(format!("{name}: {e}")),
+                    Err(e) => return Err(CliError::runtime(e)),
+                }
             }
         };
-        let outcome = decoded.map_err(FrameFailure::Input).and_then(|frame| {
-            let k = camera.unwrap_or_else(|| Intrinsics::microscope(frame.width(), frame.height()));
-            let hint = match (&mask, bbox) {
-                (Some(m), _) => match mask_bbox {
-                    Some(b) => Hint::MaskWithBBox(m, b),
-                    None => Hint::Mask(m),
-                },
-                (None, Some(b)) => Hint::BBox(b),
-                (None, None) => tracked.map_or(Hint::Locate, Hint::BBox),
-            };
-            match estimator.estimate(&frame, &patient, &k, hint) {
-                Ok(est) => Ok((frame, k, est)),
-                Err(e) if e.is_input() => Err(FrameFailure::Input(format!("{name}: {e}"))),
-                Err(e) => Err(FrameFailure::Runtime(e.to_string())),
-            }
-        });
         let entry = match outcome {
-            Err(FrameFailure::Runtime(msg)) => return Err(CliError::runtime(msg)),
-            Err(FrameFailure::Input(msg)) => {
-                track = None;
-                if count == 1 {
-                    return Err(CliError::input(msg));
-                }
+            Err(msg) if count == 1 => return Err(CliError::input(msg)),
+            Err(msg) => {
                 json!({"frame": name, "found": false, "reason": msg, "timings_ms": timings_json(decode_ms)})
             }
-            Ok((mut frame, k, est)) => {
-                let mut e = est.to_json();
+            Ok((mut frame, k, f)) => {
+                let mut e = f.to_json();
                 e["frame"] = json!(name);
-                e["bbox_from"] = json!(if tracked.is_some() {
-                    "track"
-                } else {
-                    hint_kind
-                });
-                track = est.outcome.is_ok().then_some(est.visible_bbox).flatten();
                 e["timings_ms"]["decode"] = json!(decode_ms);
-                match &est.outcome {
-                    Err(nf) => {
-                        if count == 1 {
-                            single_failure = Some(CliError::input(format!(
-                                "{name}: incus not found: {}",
-                                nf.reason
-                            )));
-                        }
-                        if let Some(out) = &args.overlay {
-                            // The frame as it is: nothing registered to draw.
-                            save_overlay(&frame, &overlay_path(out, index, count))?;
-                        }
+                if let (Err(nf), 1) = (&f.estimate.outcome, count) {
+                    single_failure = Some(CliError::input(format!(
+                        "{name}: incus not found: {}",
+                        nf.reason
+                    )));
+                }
+                if let Some(out) = &args.overlay {
+                    // Without a pose, the frame as it is: nothing registered to draw.
+                    if let Some(pose) = f.pose() {
+                        draw_ar(&mut frame, &scene, &ArStyle::REGISTRATION, &pose, &k)
+                            .map_err(CliError::runtime)?;
                     }
-                    Ok(r) => {
-                        let pose = match smoother.as_mut() {
-                            Some(s) => {
-                                let smoothed = s.update(&r.pose);
-                                for (pose, prefix) in [(&r.pose, "raw_"), (&smoothed, "")] {
-                                    if let Value::Object(fields) = pose.to_bop_json() {
-                                        for (key, v) in fields {
-                                            e[format!("{prefix}{key}")] = v;
-                                        }
-                                    }
-                                }
-                                smoothed
-                            }
-                            None => r.pose,
-                        };
-                        if let Some(out) = &args.overlay {
-                            draw_ar(&mut frame, &scene, &ArStyle::REGISTRATION, &pose, &k)
-                                .map_err(CliError::runtime)?;
-                            save_overlay(&frame, &overlay_path(out, index, count))?;
-                        }
-                    }
+                    save_overlay(&frame, &overlay_path(out, index, count))?;
                 }
                 e
             }
