@@ -167,8 +167,45 @@ def test_refinement_and_tta_from_python(phantom, tmp_path):
     for bad in ({"refine": "slow"}, {"prior": "shared"}, {"locate_candidates": 0}):
         with pytest.raises(ValueError, match="expected"):
             incusreg.Estimator(model=str(model), map=str(phantom.map), **bad)
-    with pytest.raises(ValueError, match="silhouette_weight"):
-        incusreg.Estimator(model=str(model), map=str(phantom.map), silhouette_weight=-1.0)
+    # Every option's range is checked, as `incusreg pose` checks it, and the error names the
+    # keyword and the range.
+    for kw, message in (
+        ({"silhouette_weight": -1.0}, "silhouette_weight -1: expected a finite number ≥ 0"),
+        ({"mask_threshold": 1.0}, r"mask_threshold 1: expected a probability in \[0, 1\)"),
+        ({"uv_tolerance": float("nan")}, "uv_tolerance NaN"),
+        ({"prior_weight": -0.5}, "prior_weight -0.5"),
+        ({"refine_top": 0, "refine": "fast"}, "refine_top 0: expected a count ≥ 1"),
+        ({"rendered_beyond_weight": float("inf")}, "rendered_beyond_weight inf"),
+        ({"threads": 0}, "threads 0"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            incusreg.Estimator(model=str(model), map=str(phantom.map), **kw)
+
+
+def test_the_estimator_takes_the_options_of_incusreg_pose_with_its_defaults(phantom, run_cli):
+    """Every option of `incusreg pose` that sets the pipeline is a keyword of the Estimator (the
+    flag with underscores), and the keywords' defaults are the pipeline's own, as it reports them."""
+    import inspect
+    import re
+
+    keywords = inspect.signature(incusreg.Estimator).parameters
+    help_text = run_cli("pose", "--help").stdout
+    flags = set(re.findall(r"--([a-z][a-z-]+)", help_text))
+    # The pose command's own options (frames and outputs, sequences, the measured depth passed
+    # to estimate()) are not the estimator's.
+    own = {"mesh", "camera", "mask", "bbox", "overlay", "anatomy", "trajectory", "smooth", "smooth-alpha",
+           "no-track", "depth", "output", "help", "refine", "mask-is-silhouette", "visible-silhouette",
+           "locator", "model", "map"}
+    for flag in flags - own:
+        assert flag.replace("-", "_") in keywords, flag
+    for name in ("model", "locator", "map", "refine", "mask_is_silhouette", "visible_silhouette"):
+        assert name in keywords, name
+    est = incusreg.Estimator(model=str(phantom.model), map=str(phantom.map), refine="fast")
+    reported = est.pipeline
+    for name in ("mask_threshold", "uv_tolerance", "tta", "locate_candidates", "mask_is_silhouette",
+                 "prior_weight", "refine_top", "silhouette_weight", "rendered_beyond_weight"):
+        assert reported[name] == pytest.approx(keywords[name].default), name
+    assert reported["refine"] == "fast" and keywords["refine"].default == "off"
 
 
 def test_the_contour_term_and_a_mask_as_silhouette_from_python(phantom, tmp_path):

@@ -2,13 +2,11 @@
 
 use std::path::PathBuf;
 
-use incusreg_infer::PriorSource;
 use incusreg_infer::prior::{Side, ViewingPrior};
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::select::{Mode, SelectOptions};
 use incusreg_infer::{
-    AtlasMap, BBox, Estimator as CoreEstimator, EstimatorOptions, Hint, InferError, Mask,
-    ModelSource, Patient, RgbImage, SessionOptions,
+    AtlasMap, BBox, Estimator as CoreEstimator, EstimatorSettings, Hint, InferError, Mask,
+    ModelSource, Patient, PriorSource, RefineMode, RgbImage, SessionOptions,
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::Intrinsics;
@@ -22,11 +20,27 @@ use pyo3::prelude::*;
 
 use crate::convert;
 
+/// ValueError for bad input, RuntimeError for a failure at run time; errors about an option
+/// name its keyword.
 fn to_py(e: InferError) -> PyErr {
-    if e.is_input() {
-        PyValueError::new_err(e.to_string())
-    } else {
-        PyRuntimeError::new_err(e.to_string())
+    match &e {
+        InferError::MissingBuiltin { option, .. } => {
+            PyValueError::new_err(format!("{e}; pass {option}=PATH"))
+        }
+        InferError::NeedsRefinement { option, why } => PyValueError::new_err(format!(
+            "{} needs refine=\"fast\" or \"thorough\" ({why})",
+            keyword(option)
+        )),
+        _ if e.is_input() => PyValueError::new_err(e.to_string()),
+        _ => PyRuntimeError::new_err(e.to_string()),
+    }
+}
+
+/// The keyword of a library option where the binding names it otherwise.
+fn keyword(option: &str) -> &str {
+    match option {
+        "depth" => "depth_mm",
+        other => other,
     }
 }
 
@@ -47,19 +61,22 @@ struct Estimator {
 #[pymethods]
 impl Estimator {
     /// `model` / `locator` / `map`: paths overriding the built-in coordinate-map network, locator
-    /// network and atlas map; `threads`: ONNX Runtime threads per operator; `tta`: average the
-    /// coordinate-map network over the 8 rotations and flips of the crop; `refine`: "off", "fast"
-    /// or "thorough" render-and-compare selection among pose hypotheses (the result then has a
-    /// `hypothesis` entry); `prior`: "model" (the viewing prior in the model's metadata) or "off";
+    /// network and atlas map; `threads`: ONNX Runtime threads per operator. The other options are
+    /// those of `incusreg pose` (`--mask-threshold` is `mask_threshold`; `incusreg pose --help`
+    /// says what each does), with the same defaults: `tta`: average the coordinate-map network
+    /// over the 8 rotations and flips of the crop; `refine`: "off", "fast" or "thorough"
+    /// render-and-compare selection among pose hypotheses (the result then has a `hypothesis`
+    /// entry); `prior`: "model" (the viewing prior in the model's metadata) or "off";
     /// `locate_candidates`: without a mask or bbox, how many of the locator's blobs may be tried,
-    /// largest first, until the coordinate-map network sees an incus in the crop;
-    /// `silhouette_weight`: weight of the refinement's contour term (rendered outline onto the
-    /// predicted silhouette; 0 refines on (μ, ν) alone); `mask_is_silhouette`: with a `mask`, take
-    /// it as the visible incus instead of only restricting the network's pixels to it;
-    /// `visible_silhouette`: with a model that predicts the amodal silhouette (the incus hidden by
-    /// tissue or not), compare the render with its visibility instead.
+    /// most confident first, until the coordinate-map network sees an incus in the crop;
+    /// `mask_is_silhouette`: with a `mask`, take it as the visible incus instead of only
+    /// restricting the network's pixels to it; `visible_silhouette`: with a model that predicts
+    /// the amodal silhouette (the incus hidden by tissue or not), compare the render with its
+    /// visibility instead. Tuning: `silhouette_weight` (the refinement's contour term; 0 refines
+    /// on (μ, ν) alone), `prior_weight`, `refine_top`, `rendered_beyond_weight`,
+    /// `mask_threshold`, `uv_tolerance`. ValueError names an option out of its range.
     #[new]
-    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false, visible_silhouette=false))]
+    #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false, visible_silhouette=false, prior_weight=0.05, refine_top=1, rendered_beyond_weight=1.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -76,55 +93,33 @@ impl Estimator {
         silhouette_weight: f64,
         mask_is_silhouette: bool,
         visible_silhouette: bool,
+        prior_weight: f64,
+        refine_top: usize,
+        rendered_beyond_weight: f64,
     ) -> PyResult<Self> {
-        if locate_candidates == 0 {
-            return Err(PyValueError::new_err(
-                "locate_candidates is 0, expected at least 1",
-            ));
-        }
-        if !(silhouette_weight.is_finite() && silhouette_weight >= 0.0) {
-            return Err(PyValueError::new_err(format!(
-                "silhouette_weight {silhouette_weight} must be finite and ≥ 0"
-            )));
-        }
-        let mut refine = match refine {
-            "off" => None,
-            "fast" => Some(SelectOptions::default()),
-            "thorough" => Some(SelectOptions {
-                mode: Mode::Thorough,
-                ..SelectOptions::default()
-            }),
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "refine is {other:?}, expected \"off\", \"fast\" or \"thorough\""
-                )));
-            }
+        let settings = EstimatorSettings {
+            threads,
+            mask_threshold,
+            uv_tolerance,
+            tta,
+            refine: refine.parse::<RefineMode>().map_err(to_py)?,
+            prior: prior.parse::<PriorSource>().map_err(to_py)?,
+            prior_weight,
+            refine_top,
+            silhouette_weight,
+            rendered_beyond_weight,
+            visible_silhouette,
+            locate_candidates,
+            mask_is_silhouette,
         };
-        if let Some(r) = refine.as_mut() {
-            r.refine.silhouette_weight = silhouette_weight;
-            r.score.amodal = !visible_silhouette;
-        }
-        let prior = match prior {
-            "model" => PriorSource::Model,
-            "off" => PriorSource::Off,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "prior is {other:?}, expected \"model\" or \"off\""
-                )));
-            }
-        };
-        if !(0.0..1.0).contains(&mask_threshold) {
-            return Err(PyValueError::new_err(format!(
-                "mask_threshold {mask_threshold} must lie in [0, 1)"
-            )));
-        }
-        if !(uv_tolerance.is_finite() && uv_tolerance >= 0.0) {
-            return Err(PyValueError::new_err(format!(
-                "uv_tolerance {uv_tolerance} must be finite and ≥ 0"
-            )));
-        }
         // The running interpreter's environment holds the onnxruntime wheel's library.
         let prefix: String = py.import("sys")?.getattr("prefix")?.extract()?;
+        let options = settings
+            .options(SessionOptions {
+                intra_threads: None,
+                python_prefixes: vec![PathBuf::from(prefix)],
+            })
+            .map_err(to_py)?;
         let coordmap = match model {
             Some(p) => ModelSource::File(p),
             None => CoreEstimator::builtin_coordmap().map_err(to_py)?,
@@ -132,20 +127,6 @@ impl Estimator {
         let map = match map {
             Some(p) => (AtlasMap::read(&p).map_err(to_py)?, p.display().to_string()),
             None => CoreEstimator::builtin_map().map_err(to_py)?,
-        };
-        let options = EstimatorOptions {
-            session: SessionOptions {
-                intra_threads: threads,
-                python_prefixes: vec![PathBuf::from(prefix)],
-            },
-            mask_threshold,
-            uv_tolerance,
-            tta,
-            refine,
-            prior,
-            locate_candidates,
-            mask_is_silhouette,
-            ..EstimatorOptions::default()
         };
         let core = py
             .detach(|| CoreEstimator::new(&coordmap, locator.map(ModelSource::File), map, options))
@@ -180,15 +161,7 @@ impl Estimator {
             .map(|mm| DepthPrior::new(mm, depth_sigma, 1.0))
             .transpose()
             .map_err(to_py)?;
-        match (self.core.refine_options_mut(), depth) {
-            (Some(r), depth) => r.score.depth = depth,
-            (None, Some(_)) => {
-                return Err(PyValueError::new_err(
-                    "depth_mm needs refine=\"fast\" or \"thorough\" (the depth is a term of the refinement's score)",
-                ));
-            }
-            (None, None) => {}
-        }
+        self.core.set_depth(depth).map_err(to_py)?;
         let f = frame.as_array();
         let (h, w, c) = f.dim();
         if c != 3 {
@@ -290,6 +263,12 @@ impl Estimator {
             .reshape([n, channels, s, s])?
             .into_any()
             .unbind())
+    }
+
+    /// The pipeline's settings as `incusreg pose` reports them (its JSON's `pipeline`).
+    #[getter]
+    fn pipeline(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        json_to_py(py, self.core.settings_json(false).to_string())
     }
 
     /// The coordinate-map model's `incusreg.*` metadata as a dict.

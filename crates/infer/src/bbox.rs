@@ -26,21 +26,25 @@ impl BBox {
         Ok(BBox { x, y, w, h })
     }
 
-    /// Parse `x,y,w,h`.
+    /// Parse `x,y,w,h`; the error quotes the text (the caller names where it came from).
     pub fn parse(s: &str) -> Result<BBox, InferError> {
         let v: Vec<f64> = s
             .split(',')
             .map(|p| p.trim().parse::<f64>())
             .collect::<Result<_, _>>()
             .map_err(|_| {
-                InferError::InvalidInput(format!("--bbox {s:?}: expected four numbers x,y,w,h"))
+                InferError::InvalidInput(format!("{s:?}: expected four numbers x,y,w,h"))
             })?;
         if v.len() != 4 {
             return Err(InferError::InvalidInput(format!(
-                "--bbox {s:?}: expected four numbers x,y,w,h"
+                "{s:?}: expected four numbers x,y,w,h"
             )));
         }
-        BBox::new(v[0], v[1], v[2], v[3])
+        BBox::new(v[0], v[1], v[2], v[3]).map_err(|_| {
+            InferError::InvalidInput(format!(
+                "{s:?}: expected a finite box with positive width and height"
+            ))
+        })
     }
 
     /// Whether the box overlaps the frame `[0, width) × [0, height)`.
@@ -67,7 +71,8 @@ mod tests {
                 h: 4.0
             }
         );
-        assert!(BBox::parse("1,2,3").is_err());
+        let e = BBox::parse("1,2,3").unwrap_err().to_string();
+        assert_eq!(e, "\"1,2,3\": expected four numbers x,y,w,h");
         assert!(BBox::parse("1,2,0,4").is_err());
         assert!(BBox::parse("a,b,c,d").is_err());
         assert!(BBox::parse("1,2,nan,4").is_err());

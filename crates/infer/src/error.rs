@@ -32,6 +32,20 @@ pub enum InferError {
         value: String,
         expected: &'static str,
     },
+    /// An option that only the refinement uses was given with refinement off (`option`: as in
+    /// [`InferError::InvalidOption`]).
+    #[error("{option} needs refinement ({why})")]
+    NeedsRefinement {
+        option: &'static str,
+        why: &'static str,
+    },
+    /// The build has no built-in model or map of this kind; the option `option` (as in
+    /// [`InferError::InvalidOption`]) gives a file instead.
+    #[error("no built-in {what} in this build")]
+    MissingBuiltin {
+        what: &'static str,
+        option: &'static str,
+    },
     /// ONNX Runtime failed while running a valid model.
     #[error("onnxruntime: {0}")]
     Inference(String),
@@ -47,6 +61,8 @@ impl InferError {
                 | InferError::Map { .. }
                 | InferError::InvalidInput(_)
                 | InferError::InvalidOption { .. }
+                | InferError::NeedsRefinement { .. }
+                | InferError::MissingBuiltin { .. }
         )
     }
 

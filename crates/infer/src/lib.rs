@@ -42,8 +42,8 @@ pub use invert::{Hit, UvInverter};
 pub use mask::{Component, Mask};
 pub use model::{ModelKind, ModelMeta, ModelSource, Network, SessionOptions, builtin};
 pub use pipeline::{
-    Correspondences, Estimator, EstimatorOptions, FrameEstimate, FrameProbe, Hint, Located,
-    NotFound, Patient, PriorSource, Refinement, Timings,
+    Correspondences, Estimator, EstimatorOptions, EstimatorSettings, FrameEstimate, FrameProbe,
+    Hint, Located, NotFound, Patient, PriorSource, RefineMode, Refinement, Timings,
 };
 pub use runtime::{environment, find_library, library_available};
 pub use sequence::{BoxFrom, BoxTracker, Sequence, SequenceFrame};

@@ -298,6 +298,9 @@ pub struct DepthPrior {
 }
 
 impl DepthPrior {
+    /// The uncertainty of a measured depth when none is given: ±10 %.
+    pub const DEFAULT_SIGMA: f64 = 0.1;
+
     /// Errors unless the depth and σ are positive and finite and the weight finite and ≥ 0.
     pub fn new(depth_mm: f64, sigma: f64, weight: f64) -> Result<DepthPrior, InferError> {
         if !(depth_mm.is_finite() && depth_mm > 0.0) {

@@ -1,71 +1,15 @@
 //! Argument conversions shared by the subcommands that run the networks (`pose`, `eval`, `demo`).
 
 use std::path::PathBuf;
+use std::str::FromStr;
 
-use incusreg_infer::select::{Mode, SelectOptions};
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use incusreg_infer::{
-    AtlasMap, Estimator, EstimatorOptions, InferError, ModelSource, PriorSource, SessionOptions,
+    AtlasMap, Estimator, EstimatorSettings, InferError, ModelSource, PriorSource, RefineMode,
+    SessionOptions,
 };
-use serde_json::json;
 
 use crate::CliError;
-
-/// `--refine`: render-and-compare selection among pose hypotheses and refinement of the winner.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum RefineArg {
-    /// Keep the robust PnP pose.
-    Off,
-    /// Score every hypothesis, refine the best (a few tens of ms).
-    Fast,
-    /// Also perturbations; refine every hypothesis (slower).
-    Thorough,
-}
-
-impl RefineArg {
-    /// The selection settings, with the prior's weight and the number of hypotheses refined in
-    /// the fast mode when given (else the defaults).
-    pub fn select_options(
-        self,
-        prior_weight: Option<f64>,
-        refine_top: Option<usize>,
-        silhouette_weight: Option<f64>,
-        rendered_beyond_weight: Option<f64>,
-        visible_silhouette: bool,
-    ) -> Option<SelectOptions> {
-        let mode = match self {
-            RefineArg::Off => return None,
-            RefineArg::Fast => Mode::Fast,
-            RefineArg::Thorough => Mode::Thorough,
-        };
-        let mut o = SelectOptions {
-            mode,
-            ..SelectOptions::default()
-        };
-        if let Some(w) = prior_weight {
-            o.score.prior_weight = w;
-        }
-        if let Some(n) = refine_top {
-            o.refine_top = n;
-        }
-        if let Some(w) = silhouette_weight {
-            o.refine.silhouette_weight = w;
-        }
-        if let Some(w) = rendered_beyond_weight {
-            o.score.rendered_beyond_weight = w;
-        }
-        o.score.amodal = !visible_silhouette;
-        Some(o)
-    }
-}
-
-/// `--prior`: the viewing prior that ranks pose hypotheses (with `--refine`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum PriorArg {
-    /// The prior of the model's training cases, stored in its metadata (none if it has none).
-    Model,
-    /// No prior: hypotheses are ranked by the images alone.
-    Off,
-}
 
 /// Write a mesh: a failure to write is a run-time error (exit 1), an unwritable mesh or format
 /// bad input (exit 2).
@@ -79,77 +23,140 @@ pub fn write_mesh(path: &std::path::Path, mesh: &incusreg_mesh::Mesh) -> Result<
     })
 }
 
-/// Bad input (exit 2) or a failure at run time (exit 1), as the inference crate classifies it.
+/// The flag of a library option: its name with dashes.
+fn flag(option: &str) -> String {
+    format!("--{}", option.replace('_', "-"))
+}
+
+/// Bad input (exit 2) or a failure at run time (exit 1), as the inference crate classifies it;
+/// errors about an option name its flag.
 pub fn infer_err(e: InferError) -> CliError {
-    if e.is_input() {
-        CliError::input(e)
-    } else {
-        CliError::runtime(e)
+    match &e {
+        InferError::InvalidOption {
+            option,
+            value,
+            expected,
+        } => CliError::input(format!("{} {value}: expected {expected}", flag(option))),
+        InferError::NeedsRefinement { option, why } => {
+            CliError::input(format!("{} needs --refine ({why})", flag(option)))
+        }
+        InferError::MissingBuiltin { option, .. } => {
+            CliError::input(format!("{e}; pass {} FILE", flag(option)))
+        }
+        _ if e.is_input() => CliError::input(e),
+        _ => CliError::runtime(e),
     }
 }
 
-/// The networks, map, threads and pose refinement of the subcommands that run the pipeline.
+/// A clap parser of one of the library's named choices (`CHOICES`: name, help), through its
+/// `FromStr`.
+pub fn choices<T>(
+    choices: &'static [(&'static str, &'static str)],
+) -> impl TypedValueParser<Value = T>
+where
+    T: FromStr + Clone + Send + Sync + 'static,
+{
+    PossibleValuesParser::new(
+        choices
+            .iter()
+            .map(|&(name, help)| PossibleValue::new(name).help(help)),
+    )
+    .map(|s| {
+        s.parse::<T>()
+            .unwrap_or_else(|_| unreachable!("{s:?} is one of the choices"))
+    })
+}
+
+/// The help section of the tuning weights: options a user rarely sets.
+pub const TUNING: &str = "Tuning (the defaults are the measured choices)";
+
+/// The help section of options that hand the pipeline parts of the truth.
+pub const DIAGNOSTICS: &str = "Diagnostics (from the truth: bounds, not results)";
+
+/// The networks, map, threads and pose refinement of the subcommands that run the pipeline: the
+/// options of [`EstimatorSettings`], named alike (`--prior-weight` ↔ `prior_weight`).
 #[derive(clap::Args, Debug, Clone)]
 pub struct NetworkArgs {
     /// Coordinate-map network (ONNX) instead of the built-in one.
-    #[arg(long)]
+    #[arg(long, help_heading = "Network")]
     pub model: Option<PathBuf>,
     /// Locator network (ONNX) instead of the built-in one.
-    #[arg(long)]
+    #[arg(long, help_heading = "Network")]
     pub locator: Option<PathBuf>,
     /// The atlas map (`map-mesh` JSON) the coordinate-map network was trained on, instead of the
     /// built-in one.
-    #[arg(long)]
+    #[arg(long, help_heading = "Network")]
     pub map: Option<PathBuf>,
     /// ONNX Runtime threads per operator (default: one per core).
-    #[arg(long)]
+    #[arg(long, help_heading = "Network")]
     pub threads: Option<usize>,
-    /// Render-and-compare selection among pose hypotheses and refinement of the winner (the
-    /// output then names the winning hypothesis, its score and the runner-up's margin).
-    #[arg(long, value_enum, default_value_t = RefineArg::Off)]
-    pub refine: RefineArg,
-    /// The viewing prior (used with --refine).
-    #[arg(long, value_enum, default_value_t = PriorArg::Model)]
-    pub prior: PriorArg,
-    /// Weight of the prior's MAP term against the images' (default 0.05: a hypothesis one σ
-    /// from the mean axis pays as much as a 2.5 % worse silhouette IoU).
-    #[arg(long, value_parser = parse_weight)]
-    pub prior_weight: Option<f64>,
-    /// With --refine fast: refine the best N hypotheses instead of the best one (each ≈ one LM
-    /// refinement more; thorough refines all).
-    #[arg(long, value_parser = parse_count)]
-    pub refine_top: Option<usize>,
-    /// Weight of the refinement's contour term (rendered outline onto the predicted silhouette)
-    /// against its (μ, ν) term (default 1; 0 refines on (μ, ν) alone).
-    #[arg(long, value_parser = parse_weight)]
-    pub silhouette_weight: Option<f64>,
-    /// Weight, in the silhouette score, of rendered incus pixels the network did not see (1: the
-    /// IoU; below 1 the render may extend beyond the silhouette, where tissue can hide the incus).
-    #[arg(long, value_parser = parse_weight)]
-    pub rendered_beyond_weight: Option<f64>,
-    /// With a model that predicts the amodal silhouette (the incus hidden by tissue or not):
-    /// compare the render with its visibility instead.
-    #[arg(long)]
-    pub visible_silhouette: bool,
     /// Test-time augmentation: average the coordinate-map network over the 8 rotations and
     /// flips of the crop (8 network runs per frame).
-    #[arg(long)]
+    #[arg(long, help_heading = "Network")]
     pub tta: bool,
     /// Without --mask / --bbox: try up to N of the locator's blobs, most confident (highest mean
     /// probability) first, until the coordinate-map network sees an incus in the crop (1: the
     /// most confident blob only).
-    #[arg(long, value_parser = parse_count, default_value_t = 3)]
+    #[arg(long, value_name = "N", default_value_t = EstimatorSettings::default().locate_candidates, help_heading = "Network")]
     pub locate_candidates: usize,
     /// With --mask: the mask is the visible incus itself (it replaces the network's visibility
     /// instead of only restricting it).
-    #[arg(long)]
+    #[arg(long, help_heading = "Network")]
     pub mask_is_silhouette: bool,
+    /// Render-and-compare selection among pose hypotheses and refinement of the winner (the
+    /// output then names the winning hypothesis, its score and the runner-up's margin).
+    #[arg(long, default_value = "off", value_parser = choices::<RefineMode>(&RefineMode::CHOICES), help_heading = "Refinement")]
+    pub refine: RefineMode,
+    /// The viewing prior that ranks the hypotheses (with --refine).
+    #[arg(long, default_value = "model", value_parser = choices::<PriorSource>(&PriorSource::CHOICES), help_heading = "Refinement")]
+    pub prior: PriorSource,
+    /// With a model that predicts the amodal silhouette (the incus hidden by tissue or not):
+    /// compare the render with its visibility instead.
+    #[arg(long, help_heading = "Refinement")]
+    pub visible_silhouette: bool,
+    /// With --refine: weight of the prior's MAP term against the images' (the default:
+    /// a hypothesis one σ from the mean axis pays as much as a 2.5 % worse silhouette IoU).
+    #[arg(long, value_name = "W", default_value_t = EstimatorSettings::default().prior_weight, help_heading = TUNING)]
+    pub prior_weight: f64,
+    /// With --refine fast: refine the best N hypotheses instead of the best one (each
+    /// ≈ one LM refinement more; thorough refines all).
+    #[arg(long, value_name = "N", default_value_t = EstimatorSettings::default().refine_top, help_heading = TUNING)]
+    pub refine_top: usize,
+    /// With --refine: weight of the refinement's contour term (rendered outline onto
+    /// the predicted silhouette) against its (μ, ν) term (0 refines on (μ, ν) alone).
+    #[arg(long, value_name = "W", default_value_t = EstimatorSettings::default().silhouette_weight, help_heading = TUNING)]
+    pub silhouette_weight: f64,
+    /// With --refine: weight, in the silhouette score, of rendered incus pixels the
+    /// network did not see (1: the IoU; below 1 the render may extend beyond the silhouette,
+    /// where tissue can hide the incus).
+    #[arg(long, value_name = "W", default_value_t = EstimatorSettings::default().rendered_beyond_weight, help_heading = TUNING)]
+    pub rendered_beyond_weight: f64,
+    /// A pixel is the incus where the network's (and the locator's) probability exceeds this.
+    #[arg(long, value_name = "P", default_value_t = EstimatorSettings::default().mask_threshold, help_heading = TUNING)]
+    pub mask_threshold: f32,
+    /// How far ((μ, ν) units) a prediction may lie outside the mapped region and still be
+    /// snapped onto it.
+    #[arg(long, value_name = "D", default_value_t = EstimatorSettings::default().uv_tolerance, help_heading = TUNING)]
+    pub uv_tolerance: f64,
 }
 
-fn parse_count(s: &str) -> Result<usize, String> {
-    match s.parse::<usize>() {
-        Ok(n) if n >= 1 => Ok(n),
-        _ => Err(format!("{s:?} is not a count ≥ 1")),
+impl NetworkArgs {
+    pub fn settings(&self) -> EstimatorSettings {
+        EstimatorSettings {
+            threads: self.threads,
+            mask_threshold: self.mask_threshold,
+            uv_tolerance: self.uv_tolerance,
+            tta: self.tta,
+            refine: self.refine,
+            prior: self.prior,
+            prior_weight: self.prior_weight,
+            refine_top: self.refine_top,
+            silhouette_weight: self.silhouette_weight,
+            rendered_beyond_weight: self.rendered_beyond_weight,
+            visible_silhouette: self.visible_silhouette,
+            locate_candidates: self.locate_candidates,
+            mask_is_silhouette: self.mask_is_silhouette,
+        }
     }
 }
 
@@ -158,43 +165,12 @@ pub fn parse_numbers(s: &str) -> Option<Vec<f64>> {
     s.split(',').map(|p| p.trim().parse::<f64>().ok()).collect()
 }
 
-pub fn parse_weight(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(w) if w.is_finite() && w >= 0.0 => Ok(w),
-        _ => Err(format!("{s:?} is not a finite weight ≥ 0")),
-    }
-}
-
-/// The pose step's settings as the reports state them. `per_frame_depth`: every frame had its own
-/// measured depth (`eval --measured-depth`), which the report states apart.
-pub fn pipeline_json(estimator: &Estimator, per_frame_depth: bool) -> serde_json::Value {
-    let o = estimator.options();
-    let measured = |r: &SelectOptions| per_frame_depth || r.score.depth.is_some();
-    json!({
-        "refine": o.refine.as_ref().map(|r| format!("{:?}", r.mode).to_lowercase()).unwrap_or_else(|| "off".into()),
-        "tta": o.tta,
-        "locate_candidates": o.locate_candidates,
-        "mask_is_silhouette": o.mask_is_silhouette,
-        "prior_weight": o.refine.as_ref().map(|r| r.score.prior_weight),
-        "refine_top": o.refine.as_ref().map(|r| r.refine_top),
-        "silhouette_weight": o.refine.as_ref().map(|r| r.refine.silhouette_weight),
-        "rendered_beyond_weight": o.refine.as_ref().map(|r| r.score.rendered_beyond_weight),
-        "silhouette": o.refine.as_ref().map(|r| if r.score.uses_amodal_with(measured(r)) && estimator.coordmap_meta().amodal { "amodal" } else { "visible" }),
-        "depth": o.refine.as_ref().and_then(|r| r.score.depth).filter(|_| !per_frame_depth).map(|d| json!({"mm": d.depth_mm, "sigma": d.sigma})),
-        "prior": estimator.prior().filter(|_| o.refine.is_some()).map(|p| {
-            let mut j = p.to_json();
-            j["source"] = json!(match o.prior {
-                PriorSource::Model => "model",
-                PriorSource::Given(_) => "given",
-                PriorSource::Off => "off",
-            });
-            j
-        }),
-    })
-}
-
 /// Load the estimator; returns it with the coordinate-map model's source (for reports).
 pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), CliError> {
+    let options = args
+        .settings()
+        .options(SessionOptions::default())
+        .map_err(infer_err)?;
     let coordmap = match &args.model {
         Some(p) => ModelSource::File(p.clone()),
         None => Estimator::builtin_coordmap().map_err(infer_err)?,
@@ -205,27 +181,6 @@ pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), Cl
             p.display().to_string(),
         ),
         None => Estimator::builtin_map().map_err(infer_err)?,
-    };
-    let options = EstimatorOptions {
-        session: SessionOptions {
-            intra_threads: args.threads,
-            python_prefixes: Vec::new(),
-        },
-        refine: args.refine.select_options(
-            args.prior_weight,
-            args.refine_top,
-            args.silhouette_weight,
-            args.rendered_beyond_weight,
-            args.visible_silhouette,
-        ),
-        prior: match args.prior {
-            PriorArg::Model => PriorSource::Model,
-            PriorArg::Off => PriorSource::Off,
-        },
-        tta: args.tta,
-        locate_candidates: args.locate_candidates,
-        mask_is_silhouette: args.mask_is_silhouette,
-        ..EstimatorOptions::default()
     };
     let estimator = Estimator::new(
         &coordmap,

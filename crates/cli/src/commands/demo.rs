@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use image::RgbImage;
 use incusreg_infer::{
-    AtlasMap, BBox, Estimator, EstimatorOptions, FrameEstimate, Hint, ModelSource, builtin,
+    AtlasMap, BBox, Estimator, EstimatorOptions, EstimatorSettings, FrameEstimate, Hint,
+    ModelSource, RefineMode, SessionOptions, builtin,
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose, PoseErrors, pose_errors};
@@ -14,7 +15,7 @@ use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use nalgebra::Point3;
 use serde_json::{Value, json};
 
-use super::common::{RefineArg, infer_err};
+use super::common::{choices, infer_err};
 use super::pose::save_overlay;
 use crate::CliError;
 
@@ -27,8 +28,8 @@ pub struct Args {
     #[arg(long)]
     pub threads: Option<usize>,
     /// Render-and-compare selection among pose hypotheses and refinement of the winner.
-    #[arg(long, value_enum, default_value = "off")]
-    pub refine: RefineArg,
+    #[arg(long, default_value = "off", value_parser = choices::<RefineMode>(&RefineMode::CHOICES))]
+    pub refine: RefineMode,
 }
 
 /// The shared case the shipped real models were trained on.
@@ -134,13 +135,14 @@ fn vertices(mesh: &Mesh) -> Vec<Point3<f64>> {
         .collect()
 }
 
-fn options(args: &Args) -> EstimatorOptions {
-    let mut o = EstimatorOptions {
-        refine: args.refine.select_options(None, None, None, None, false),
-        ..EstimatorOptions::default()
-    };
-    o.session.intra_threads = args.threads;
-    o
+fn options(args: &Args) -> Result<EstimatorOptions, CliError> {
+    EstimatorSettings {
+        threads: args.threads,
+        refine: args.refine,
+        ..EstimatorSettings::default()
+    }
+    .options(SessionOptions::default())
+    .map_err(infer_err)
 }
 
 /// Overlay + JSON entry of one estimate against its truth.
@@ -200,7 +202,7 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
             bytes: locator,
         }),
         (map, map_origin),
-        options(args),
+        options(args)?,
     )
     .map_err(infer_err)?;
     // The map check: same vertex count as the phantom mesh built here, and the model's
@@ -306,7 +308,7 @@ fn run_real(args: &Args, dir: &Path) -> Result<Value, CliError> {
         &Estimator::builtin_coordmap().map_err(infer_err)?,
         None,
         Estimator::builtin_map().map_err(infer_err)?,
-        options(args),
+        options(args)?,
     )
     .map_err(infer_err)?;
     let patient = estimator

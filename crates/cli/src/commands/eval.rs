@@ -10,9 +10,11 @@ use incusreg_eval::report::{
     error_groups, locator_lines, markdown_table, report_json, truth_start_lines,
 };
 use incusreg_eval::{Case, box_plot};
+use incusreg_infer::RefineMode;
+use incusreg_infer::select::SelectOptions;
 use serde_json::json;
 
-use super::common::{NetworkArgs, infer_err, load_estimator};
+use super::common::{DIAGNOSTICS, NetworkArgs, TUNING, infer_err, load_estimator};
 use crate::CliError;
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -41,42 +43,42 @@ pub enum OracleArg {
 pub struct Args {
     /// Case folders: frame.png, ossicles.obj, gt_cam_T_obj.txt; optional camera.json (here or
     /// up to two folders above), hand_mask.png, facial_nerve.obj, chorda.obj.
-    #[arg(required = true)]
+    #[arg(required = true, help_heading = "Input")]
     pub cases: Vec<PathBuf>,
     #[command(flatten)]
     pub network: NetworkArgs,
     /// Also evaluate N exact synthetic re-views per case (camera roll and pans: the frame warped by
     /// K R K⁻¹, the truth R·R_gt, R·t_gt), reported separately from the real frame.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, help_heading = "Input")]
     pub views: usize,
     /// Seed of the re-views.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, help_heading = "Input")]
     pub seed: u64,
     /// How the incus is found in each frame.
-    #[arg(long, value_enum, default_value_t = HintArg::Locate)]
+    #[arg(long, value_enum, default_value_t = HintArg::Locate, help_heading = "Input")]
     pub hint: HintArg,
     /// Write the JSON report here.
-    #[arg(short = 'o', long)]
+    #[arg(short = 'o', long, help_heading = "Output")]
     pub output: Option<PathBuf>,
     /// Write the box plot (rotation, x, y, depth) here (PNG).
-    #[arg(long)]
+    #[arg(long, help_heading = "Output")]
     pub plot: Option<PathBuf>,
     /// With --refine: also score hypotheses by the facial recess between each case's facial nerve
     /// and chorda (facial_nerve.obj, chorda.obj in the case folder).
-    #[arg(long)]
+    #[arg(long, help_heading = "Refinement")]
     pub recess: bool,
-    /// Weight of the recess cue against the image score (with --recess).
-    #[arg(long, default_value_t = 0.2, value_parser = super::common::parse_weight)]
+    /// Weight of the recess cue against the image score (with --recess; tuning).
+    #[arg(long, default_value_t = SelectOptions::default().recess_weight, help_heading = TUNING)]
     pub recess_weight: f64,
     /// With --refine: simulate a measured depth of the ossicles (a microscope's focus distance) in
     /// every frame, SIGMA[,BIAS]: the truth's depth times 1 + BIAS (default 0), known to ±SIGMA
-    /// (a fraction, e.g. 0.1).
-    #[arg(long, value_name = "SIGMA[,BIAS]", value_parser = parse_measured_depth)]
+    /// (a fraction, e.g. 0.1). A diagnostic: the depth comes from the truth.
+    #[arg(long, value_name = "SIGMA[,BIAS]", value_parser = parse_measured_depth, help_heading = DIAGNOSTICS)]
     pub measured_depth: Option<(f64, f64)>,
     /// Diagnostics, comma-separated: hand the pose step parts of the truth in place of what the
     /// networks saw, to measure which input limits the pose (docs/results.md, "What limits the
     /// pose"). These numbers bound what better networks would give; they are not results.
-    #[arg(long, value_enum, value_delimiter = ',')]
+    #[arg(long, value_enum, value_delimiter = ',', help_heading = DIAGNOSTICS)]
     pub oracle: Vec<OracleArg>,
 }
 
@@ -95,7 +97,7 @@ fn parse_measured_depth(s: &str) -> Result<(f64, f64), String> {
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
-    if args.measured_depth.is_some() && args.network.refine == super::common::RefineArg::Off {
+    if args.measured_depth.is_some() && args.network.refine == RefineMode::Off {
         return Err(CliError::input(
             "--measured-depth needs --refine (the depth is a term of the refinement's score)",
         ));
@@ -106,13 +108,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
         ));
     }
     let has = |o: OracleArg| args.oracle.contains(&o);
-    if has(OracleArg::TruthStart) && args.network.refine == super::common::RefineArg::Off {
+    if has(OracleArg::TruthStart) && args.network.refine == RefineMode::Off {
         return Err(CliError::input(
             "--oracle truth-start needs --refine (it refines a start at the truth)",
         ));
     }
     if has(OracleArg::Amodal)
-        && (args.network.refine == super::common::RefineArg::Off
+        && (args.network.refine == RefineMode::Off
             || args.network.visible_silhouette
             || args.measured_depth.is_some())
     {
@@ -135,6 +137,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     if let Some(r) = estimator.refine_options_mut() {
         r.recess_weight = args.recess_weight;
     }
+    estimator.options().validate().map_err(infer_err)?;
     let hint = match args.hint {
         HintArg::Locate => {
             estimator.load_locator().map_err(infer_err)?;
@@ -182,7 +185,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         bar.finish_and_clear();
     }
     // The simulated measurement changed per frame; the report states it as `measured_depth`.
-    let pipeline = super::common::pipeline_json(&estimator, args.measured_depth.is_some());
+    let pipeline = estimator.settings_json(args.measured_depth.is_some());
     let meta = estimator.coordmap_meta();
     let report = report_json(
         &frames,

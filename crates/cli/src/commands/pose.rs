@@ -12,60 +12,65 @@ use incusreg_pnp::Intrinsics;
 use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use serde_json::{Value, json};
 
-use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator, parse_numbers};
+use super::common::{NetworkArgs, infer_err, load_estimator, parse_numbers};
 use crate::CliError;
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Microscope frames (PNG, JPEG, TIFF, BMP); several = a video as an image sequence.
-    #[arg(required = true)]
+    #[arg(required = true, help_heading = "Input")]
     pub frames: Vec<PathBuf>,
     /// The patient's ossicles mesh (CT frame, mm), in correspondence with the atlas (same vertices
     /// and triangles).
-    #[arg(long)]
+    #[arg(long, help_heading = "Input")]
     pub mesh: PathBuf,
     /// Camera intrinsics JSON (BOP camera.json or the shared cases' camera.json); default: the
     /// microscope's f = 50,000 px with the principal point at the frame's centre.
-    #[arg(long)]
+    #[arg(long, help_heading = "Input")]
     pub camera: Option<PathBuf>,
     /// A mask of the visible incus (grey PNG, > 127 = inside, frame size) instead of the locator;
     /// only pixels inside it are used.
-    #[arg(long, conflicts_with = "bbox")]
+    #[arg(long, conflicts_with = "bbox", help_heading = "Input")]
     pub mask: Option<PathBuf>,
     /// The incus bbox `x,y,w,h` in frame pixels instead of the locator.
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, help_heading = "Input")]
     pub bbox: Option<String>,
-    #[command(flatten)]
-    pub network: NetworkArgs,
-    /// Write the registered ossicles, the --anatomy meshes and the --trajectory over the frame
-    /// (PNG). With several frames, `NAME_0000.png`, `NAME_0001.png`, ... beside it.
-    #[arg(long)]
-    pub overlay: Option<PathBuf>,
-    /// Further meshes in the same CT frame to draw in the overlay (facial nerve, chorda, ...).
-    #[arg(long, num_args = 1..)]
-    pub anatomy: Vec<PathBuf>,
-    /// The planned trajectory `x,y,z,x,y,z` (CT frame, mm) to draw in the overlay.
-    #[arg(long, allow_hyphen_values = true)]
-    pub trajectory: Option<String>,
-    /// Smooth the pose over the sequence (exponential smoothing on SE(3)); raw poses are kept as
-    /// `raw_cam_R_m2c` / `raw_cam_t_m2c`.
-    #[arg(long)]
-    pub smooth: bool,
-    /// The smoothing factor: the fraction of each new pose taken (1 = none).
-    #[arg(long, default_value_t = 0.5, requires = "smooth")]
-    pub smooth_alpha: f64,
     /// In a sequence, run the locator on every frame instead of tracking the incus from the
     /// previous frame (the locator then runs only after a miss and every 10th frame).
-    #[arg(long)]
+    #[arg(long, help_heading = "Input")]
     pub no_track: bool,
+    #[command(flatten)]
+    pub network: NetworkArgs,
     /// With --refine: the measured distance (mm) of the ossicles from the camera, MM[,SIGMA] —
     /// e.g. the microscope's focus distance — known to ±SIGMA (a fraction, default 0.1). On a
     /// nearly orthographic view the image alone fixes depth poorly.
-    #[arg(long, value_name = "MM[,SIGMA]")]
+    #[arg(long, value_name = "MM[,SIGMA]", help_heading = "Refinement")]
     pub depth: Option<String>,
     /// Write the JSON here instead of standard output.
-    #[arg(short = 'o', long)]
+    #[arg(short = 'o', long, help_heading = "Output")]
     pub output: Option<PathBuf>,
+    /// Write the registered ossicles, the --anatomy meshes and the --trajectory over the frame
+    /// (PNG). With several frames, `NAME_0000.png`, `NAME_0001.png`, ... beside it.
+    #[arg(long, help_heading = "Output")]
+    pub overlay: Option<PathBuf>,
+    /// Further meshes in the same CT frame to draw in the overlay (facial nerve, chorda, ...).
+    #[arg(long, num_args = 1.., help_heading = "Output")]
+    pub anatomy: Vec<PathBuf>,
+    /// The planned trajectory `x,y,z,x,y,z` (CT frame, mm) to draw in the overlay.
+    #[arg(long, allow_hyphen_values = true, help_heading = "Output")]
+    pub trajectory: Option<String>,
+    /// Smooth the pose over the sequence (exponential smoothing on SE(3)); raw poses are kept as
+    /// `raw_cam_R_m2c` / `raw_cam_t_m2c`.
+    #[arg(long, help_heading = "Output")]
+    pub smooth: bool,
+    /// The smoothing factor: the fraction of each new pose taken (1 = none).
+    #[arg(
+        long,
+        default_value_t = 0.5,
+        requires = "smooth",
+        help_heading = "Output"
+    )]
+    pub smooth_alpha: f64,
 }
 
 fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
@@ -73,7 +78,7 @@ fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
     let v =
         parse_numbers(s).ok_or_else(|| bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)"))?;
     let (mm, sigma) = match v[..] {
-        [mm] => (mm, 0.1),
+        [mm] => (mm, DepthPrior::DEFAULT_SIGMA),
         [mm, sigma] => (mm, sigma),
         _ => return Err(bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)")),
     };
@@ -161,9 +166,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let bbox = args
         .bbox
         .as_deref()
-        .map(BBox::parse)
-        .transpose()
-        .map_err(CliError::input)?;
+        .map(|s| BBox::parse(s).map_err(|e| CliError::input(format!("--bbox {e}"))))
+        .transpose()?;
     let camera = args
         .camera
         .as_ref()
@@ -175,11 +179,6 @@ pub fn run(args: Args) -> Result<(), CliError> {
         ));
     }
     let depth = args.depth.as_deref().map(parse_depth).transpose()?;
-    if depth.is_some() && args.network.refine == RefineArg::Off {
-        return Err(CliError::input(
-            "--depth needs --refine (the depth is a term of the refinement's score)",
-        ));
-    }
     let mask = args.mask.as_deref().map(read_mask).transpose()?;
     let mut sequence = Sequence::new(
         mask.as_ref(),
@@ -187,16 +186,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
         !args.no_track,
         args.smooth.then_some(args.smooth_alpha),
     )
-    .map_err(|e| match e {
-        incusreg_infer::InferError::InvalidOption {
-            value, expected, ..
-        } => CliError::input(format!("--smooth-alpha {value}: expected {expected}")),
-        e => infer_err(e),
-    })?;
+    .map_err(infer_err)?;
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
-    if let Some(r) = estimator.refine_options_mut() {
-        r.score.depth = depth;
-    }
+    estimator.set_depth(depth).map_err(infer_err)?;
     let patient = estimator
         .prepare(&ossicles, &args.mesh.display().to_string())
         .map_err(infer_err)?;
@@ -288,7 +280,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "version": meta.version,
             "locator": estimator.locator_origin(),
         },
-        "pipeline": super::common::pipeline_json(&estimator, false),
+        "pipeline": estimator.settings_json(false),
     });
     let text = serde_json::to_string_pretty(&doc).expect("JSON values serialise");
     match &args.output {

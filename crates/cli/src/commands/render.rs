@@ -16,37 +16,37 @@ use crate::CliError;
 pub struct Args {
     /// Meshes (.obj, .ply or .mesh) in the CT frame; with --map the first is the mapped one and
     /// the others only occlude it.
-    #[arg(required = true)]
+    #[arg(required = true, help_heading = "Input")]
     pub meshes: Vec<PathBuf>,
     /// Camera-from-object pose: a 4×4 text matrix or BOP JSON (cam_R_m2c, cam_t_m2c).
-    #[arg(long)]
+    #[arg(long, help_heading = "Input")]
     pub pose: PathBuf,
     /// Camera intrinsics and image size (BOP camera.json or the shared cases' camera.json).
-    #[arg(long)]
+    #[arg(long, help_heading = "Input")]
     pub camera: PathBuf,
     /// Per-vertex coordinate map of the first mesh (`incusreg map-mesh` JSON: "latitude" and
     /// "longitude" lists, null where undefined). Writes OUT (8-bit preview, μ red, ν green),
     /// OUT_STEM.coords16.png (16-bit: R = round(μ·65535), G = round(ν·65535), B = 65535 inside the
     /// mask, all 0 outside) and OUT_STEM.coords.npy (float32 H×W×3: μ, ν, mask).
-    #[arg(long)]
+    #[arg(long, help_heading = "Coordinate maps")]
     pub map: Option<PathBuf>,
     /// Frame to draw the overlay on (default: black), of the camera's image size.
-    #[arg(long)]
+    #[arg(long, help_heading = "Overlay")]
     pub frame: Option<PathBuf>,
     /// Polyline to draw, in the CT frame (mm): x,y,z,x,y,z,... (at least two points).
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, help_heading = "Overlay")]
     pub trajectory: Option<String>,
     /// Crop window x,y,width,height in pixels of the full image (coordinate maps only).
-    #[arg(long)]
+    #[arg(long, help_heading = "Coordinate maps")]
     pub roi: Option<String>,
     /// Opacity of the shaded meshes over the frame, 0..1.
-    #[arg(long, default_value_t = 0.55)]
+    #[arg(long, default_value_t = 0.55, help_heading = "Overlay")]
     pub opacity: f32,
     /// Draw a white outline around each mesh's visible region.
-    #[arg(long)]
+    #[arg(long, help_heading = "Overlay")]
     pub outline: bool,
     /// Output PNG.
-    #[arg(short, long, default_value = "render.png")]
+    #[arg(short, long, default_value = "render.png", help_heading = "Output")]
     pub output: PathBuf,
 }
 

@@ -1,9 +1,11 @@
 //! The JSON of a frame's estimate (the entries of `incusreg pose`'s `frames`, the Python
-//! `Estimator.estimate` dict): keys in docs/model_contract.md, "Outputs".
+//! `Estimator.estimate` dict; keys in docs/model_contract.md, "Outputs") and of the pipeline's
+//! settings (`pipeline` in the reports).
 
 use serde_json::json;
 
-use super::{FrameEstimate, Located, Refinement};
+use super::{Estimator, FrameEstimate, Located, Refinement};
+use crate::select::SelectOptions;
 
 impl Located {
     /// The `locator` entry of the pose JSON.
@@ -84,5 +86,34 @@ impl FrameEstimate {
             e["hypothesis"] = f.to_json();
         }
         e
+    }
+}
+
+impl Estimator {
+    /// The pipeline's settings as the reports state them (`pipeline` in `incusreg pose` and
+    /// `eval` JSON, the Python `Estimator.pipeline`). `per_frame_depth`: every frame had its own
+    /// measured depth (`eval --measured-depth`), which the report states apart.
+    pub fn settings_json(&self, per_frame_depth: bool) -> serde_json::Value {
+        let o = &self.options;
+        let measured = |r: &SelectOptions| per_frame_depth || r.score.depth.is_some();
+        json!({
+            "refine": o.refine.as_ref().map(|r| format!("{:?}", r.mode).to_lowercase()).unwrap_or_else(|| "off".into()),
+            "tta": o.tta,
+            "locate_candidates": o.locate_candidates,
+            "mask_is_silhouette": o.mask_is_silhouette,
+            "mask_threshold": o.mask_threshold,
+            "uv_tolerance": o.uv_tolerance,
+            "prior_weight": o.refine.as_ref().map(|r| r.score.prior_weight),
+            "refine_top": o.refine.as_ref().map(|r| r.refine_top),
+            "silhouette_weight": o.refine.as_ref().map(|r| r.refine.silhouette_weight),
+            "rendered_beyond_weight": o.refine.as_ref().map(|r| r.score.rendered_beyond_weight),
+            "silhouette": o.refine.as_ref().map(|r| if r.score.uses_amodal_with(measured(r)) && self.coordmap.meta.amodal { "amodal" } else { "visible" }),
+            "depth": o.refine.as_ref().and_then(|r| r.score.depth).filter(|_| !per_frame_depth).map(|d| json!({"mm": d.depth_mm, "sigma": d.sigma})),
+            "prior": self.prior().filter(|_| o.refine.is_some()).map(|p| {
+                let mut j = p.to_json();
+                j["source"] = json!(o.prior.name());
+                j
+            }),
+        })
     }
 }

@@ -32,12 +32,13 @@ use incusreg_pnp::Intrinsics;
 
 pub use frame::{Correspondences, FrameEstimate, NotFound, Timings};
 pub use locate::{Hint, Located};
-pub use options::{EstimatorOptions, PriorSource};
+pub use options::{EstimatorOptions, EstimatorSettings, PriorSource, RefineMode};
 pub use patient::Patient;
 pub use refinement::Refinement;
 
 use crate::model::builtin;
 use crate::prior::ViewingPrior;
+use crate::score::DepthPrior;
 use crate::select::{SelectInputs, SelectOptions, SelectResult};
 use crate::{AtlasMap, Crop, InferError, ModelKind, ModelSource, Network};
 
@@ -52,39 +53,35 @@ pub struct Estimator {
 }
 
 fn builtin_or(
-    name: &str,
+    what: &'static str,
     bytes: Option<&'static [u8]>,
-    flag: &str,
+    option: &'static str,
 ) -> Result<ModelSource, InferError> {
     bytes
         .map(|bytes| ModelSource::Bytes {
-            name: format!("built-in {name}"),
+            name: format!("built-in {what}"),
             bytes,
         })
-        .ok_or_else(|| {
-            InferError::model(
-                &format!("built-in {name}"),
-                format!("no built-in {name} in this build; pass {flag}"),
-            )
-        })
+        .ok_or(InferError::MissingBuiltin { what, option })
 }
 
 impl Estimator {
     /// The built-in coordinate-map model (models/coordmap.onnx at build time), or an error
-    /// saying to pass `--model`.
+    /// naming the option (`model`) that gives one.
     pub fn builtin_coordmap() -> Result<ModelSource, InferError> {
-        builtin_or("coordmap model", builtin::COORDMAP_ONNX, "--model")
+        builtin_or("coordmap model", builtin::COORDMAP_ONNX, "model")
     }
 
     pub fn builtin_locator() -> Result<ModelSource, InferError> {
-        builtin_or("locator model", builtin::LOCATOR_ONNX, "--locator")
+        builtin_or("locator model", builtin::LOCATOR_ONNX, "locator")
     }
 
     /// The built-in atlas map (models/atlas_map.json at build time).
     pub fn builtin_map() -> Result<(AtlasMap, String), InferError> {
         let origin = "built-in atlas map".to_string();
-        let bytes = builtin::ATLAS_MAP_JSON.ok_or_else(|| {
-            InferError::map(&origin, "no built-in atlas map in this build; pass --map")
+        let bytes = builtin::ATLAS_MAP_JSON.ok_or(InferError::MissingBuiltin {
+            what: "atlas map",
+            option: "map",
         })?;
         Ok((AtlasMap::from_json(&origin, bytes)?, origin))
     }
@@ -149,6 +146,22 @@ impl Estimator {
 
     pub fn options(&self) -> &EstimatorOptions {
         &self.options
+    }
+
+    /// Give the refinement a measured depth of the ossicles (or none); an error with refinement
+    /// off, whose score the depth is a term of.
+    pub fn set_depth(&mut self, depth: Option<DepthPrior>) -> Result<(), InferError> {
+        match (self.options.refine.as_mut(), depth) {
+            (Some(r), depth) => r.score.depth = depth,
+            (None, Some(_)) => {
+                return Err(InferError::NeedsRefinement {
+                    option: "depth",
+                    why: "the depth is a term of the refinement's score",
+                });
+            }
+            (None, None) => {}
+        }
+        Ok(())
     }
 
     /// The render-and-compare settings, to adjust after loading (`None` with refinement off).
