@@ -45,8 +45,8 @@ def geodesic_distance(
     numeric dtypes in. Raises ValueError on bad input. The GIL is released while computing."""
 
 class GeodesicSolver:
-    """A fast-marching solver prepared once for (V, F) (corner geometry and the obtuse-angle
-    unfolding), for many solves. Raises ValueError on an invalid mesh."""
+    """A fast-marching solver prepared once for a mesh (`GeodesicSolver(V, F)`), for many solves:
+    `solver.distance(sources, *, triangles=None, barycentric=None)` as `geodesic_distance`."""
 
     def __init__(self, V: npt.ArrayLike, F: npt.ArrayLike) -> None: ...
     @property
@@ -103,8 +103,7 @@ def solve_pnp(
     Returns a dict: ``R`` (3, 3), ``t`` (3,), ``inliers`` (n,) bool, ``inlier_count``,
     ``inlier_ratio``, ``rmse_px`` (over inliers), ``std_rot_deg``, ``std_t_mm`` (3,),
     ``std_centroid_mm`` (3,), ``iterations`` (RANSAC hypotheses, 0 without RANSAC),
-    ``lm_iterations``, ``mirror_chosen``. Raises ValueError on bad input or when no pose is found.
-    """
+    ``lm_iterations``, ``mirror_chosen``. Raises ValueError on bad input or when no pose is found."""
 
 def pose_errors(
     R: npt.ArrayLike,
@@ -132,13 +131,13 @@ def render(
     attributes: npt.ArrayLike | None = None,
     roi: tuple[int, int, int, int] | None = None,
 ) -> dict[str, object]:
-    """Rasterize one mesh (V (n, 3) mm, F (m, 3)) at pose X_cam = R X + t with intrinsics K into
-    an image of size = (width, height), or its window roi = (x, y, w, h). Pixel (i, j) is sampled
-    at its centre (i + 0.5, j + 0.5). Returns arrays over the window: "mask" bool (h, w),
-    "depth" float32 camera z (0 outside), "face_id" int32 (-1 outside), "barycentric" float32
-    (h, w, 3), perspective-correct, "attributes" float32 (h, w, c) from per-vertex attributes
-    (n,) or (n, c) (NaN outside; None without attributes), "roi". Winding is irrelevant; a mesh
-    behind the camera gives an empty mask. Raises ValueError on bad input. Releases the GIL."""
+    """Render one mesh `(V, F)` at pose `(R, t)` (X_cam = R X + t, mm) with intrinsics `K` into an
+    image of `size = (width, height)`, or into the window `roi = (x, y, w, h)` of it.
+
+    Returns a dict of arrays over the window: `mask` (bool), `depth` (float32 camera z, 0 outside),
+    `face_id` (int32, −1 outside), `barycentric` (float32 (h, w, 3), perspective-correct),
+    `attributes` (float32 (h, w, c) interpolated from per-vertex `attributes` of shape (n,) or
+    (n, c), NaN outside; None without attributes) and `roi`."""
 
 def render_scene(
     meshes: list[tuple[npt.ArrayLike, npt.ArrayLike, npt.ArrayLike, npt.ArrayLike, npt.ArrayLike | None]],
@@ -146,9 +145,10 @@ def render_scene(
     size: tuple[int, int],
     roi: tuple[int, int, int, int] | None = None,
 ) -> dict[str, object]:
-    """Rasterize several meshes (V, F, R, t, attributes_or_None), z-buffered against each other;
-    the dict of render() plus "mesh_id" int32 (-1 outside). Attributes, where given, must share
-    one channel count; pixels of meshes without attributes are NaN."""
+    """Render several meshes, z-buffered against each other: `meshes` is a list of tuples
+    `(V, F, R, t, attributes_or_None)`; attributes, where given, must have the same channel count
+    (pixels of meshes without them are NaN). Returns the dict of `render` plus `mesh_id` (int32,
+    index into `meshes`, −1 outside)."""
 
 # --- infer ---
 
@@ -163,14 +163,32 @@ def map_to_points(
     nu: npt.ArrayLike,
     tolerance: float = 0.01,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
-    """Invert a per-vertex (μ, ν) map (NaN outside its region): the point on mesh V of each
-    (μ, ν), and whether it lies in (or within `tolerance` of) the map's image."""
+    """The inverse of a per-vertex (μ, ν) map: each (μ, ν) located in the mapped triangle whose
+    (μ, ν) image contains it (snapped onto the nearest within `tolerance`), and its barycentric point
+    on the mesh `V`. The same index the pipeline uses (`incusreg_infer::UvInverter`). Returns the
+    points (n, 3) and a validity flag per query (False: outside the map's image)."""
     ...
 
 
 class Estimator:
-    """Frame → incus pose: the coordinate-map network, the locator (loaded on first use) and the
-    atlas map, loaded once. ``model`` / ``locator`` / ``map`` override the built-in files."""
+    """The frame → pose estimator: the coordinate-map network, the locator (loaded on first use) and
+    the atlas map, loaded once and reused.
+
+    `model` / `locator` / `map`: paths overriding the built-in coordinate-map network, locator
+    network and atlas map; `threads`: ONNX Runtime threads per operator. The other options are
+    those of `incusreg pose` (`--mask-threshold` is `mask_threshold`; `incusreg pose --help`
+    says what each does), with the same defaults: `tta`: average the coordinate-map network
+    over the 8 rotations and flips of the crop; `refine`: "off", "fast" or "thorough"
+    render-and-compare selection among pose hypotheses (the result then has a `hypothesis`
+    entry); `prior`: "model" (the viewing prior in the model's metadata) or "off";
+    `locate_candidates`: without a mask or bbox, how many of the locator's blobs may be tried,
+    most confident first, until the coordinate-map network sees an incus in the crop;
+    `mask_is_silhouette`: with a `mask`, take it as the visible incus instead of only
+    restricting the network's pixels to it; `visible_silhouette`: with a model that predicts
+    the amodal silhouette (the incus hidden by tissue or not), compare the render with its
+    visibility instead. Tuning: `silhouette_weight` (the refinement's contour term; 0 refines
+    on (μ, ν) alone), `prior_weight`, `refine_top`, `rendered_beyond_weight`,
+    `mask_threshold`, `uv_tolerance`. ValueError names an option out of its range."""
 
     def __init__(
         self,
@@ -199,19 +217,20 @@ class Estimator:
         depth_mm: float | None = None,
         depth_sigma: float = 0.1,
     ) -> dict:
-        """The fields of ``incusreg pose``'s JSON entry (``found``, ``cam_R_m2c``, ``cam_t_m2c``,
-        ``cam_T_obj``, ``inliers``, ``correspondences``, ``reprojection_rmse_px``, ``std_rot_deg``,
-        ``std_t_mm``, ``timings_ms``, or ``reason``), plus ``image_points`` (n, 2),
-        ``object_points`` (n, 3) and ``inlier_mask`` (n,). ``depth_mm`` (with refinement): the
-        measured distance of the ossicles from the camera (e.g. the microscope's focus distance),
-        known to ±``depth_sigma`` (a fraction); ValueError without refinement."""
+        """Estimate the incus pose in `frame` ((H, W, 3) uint8 RGB) for the patient mesh (V, F) and
+        camera matrix K. `mask` ((H, W), nonzero = incus) or `bbox` (x, y, w, h) replace the locator.
+        Returns the fields of `incusreg pose`'s JSON entry, plus `image_points` / `object_points`
+        (the 2D–3D correspondences, (n, 2) and (n, 3)) and `inlier_mask`. `depth_mm`: with
+        refinement, the measured distance of the ossicles from the camera (e.g. the microscope's
+        focus distance), known to ±`depth_sigma` (a fraction)."""
         ...
     def run_coordmap(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-        """The coordinate-map network on a normalised (N, 3, S, S) batch → (N, C, S, S): C = 3 (mask, μ, ν),
-        or 4 with the amodal silhouette (``metadata["amodal"]``)."""
+        """Run the coordinate-map network on a normalised (N, 3, S, S) float32 batch; returns
+        (N, C, S, S): visibility, μ, ν, and the amodal silhouette when the model has one."""
         ...
     @property
-    def metadata(self) -> dict: ...
+    def metadata(self) -> dict:
+        """The coordinate-map model's `incusreg.*` metadata as a dict."""
 
 def mesh_side(V: npt.ArrayLike, F: npt.ArrayLike) -> str | None:
     """Which ear an ossicles mesh in atlas correspondence shows ("right" / "left"), from the sign of
@@ -220,10 +239,11 @@ def mesh_side(V: npt.ArrayLike, F: npt.ArrayLike) -> str | None:
 
 def viewing_prior(rotations: list[npt.NDArray[np.float64]], sides: list[str]) -> tuple[npt.NDArray[np.float64], float]:
     """The viewing prior of training cases: the chordal mean of their camera-from-CT rotations in
-    the right-ear convention (left ears mirrored, R → S R S, S = diag(−1, 1, 1)) and the RMS angle
-    (degrees) of the rotations to it."""
+    the right-ear convention (left ears mirrored, `R → S R S`) and the RMS angle to it.
+    Returns `(mean (3, 3), spread_deg)`."""
     ...
 
 def coordmap_id(F: npt.ArrayLike, north: int, south: int, region: list[int]) -> str:
-    """FNV-1a 64 identity of a coordinate map (docs/model_contract.md), 16 hex digits."""
+    """The identity hash of a coordinate map (docs/model_contract.md): FNV-1a 64 over north, south,
+    the sorted region and the triangles, as 16 lowercase hex digits."""
     ...

@@ -82,9 +82,10 @@ fn sources_from(
     Ok(srcs)
 }
 
-/// Geodesic distance from `sources` (vertex indices: an int or a sequence) to every vertex, by
-/// fast marching; float64, one per vertex, inf where unreachable. Points inside triangles can be
-/// added as sources with `triangles` (m,) and `barycentric` (m, 3).
+/// Geodesic distance (fast marching, Kimmel & Sethian 1998 with the obtuse-angle unfolding)
+/// from the source vertices (an int or a sequence) and/or points inside triangles (`triangles`
+/// (m,) with `barycentric` (m, 3)) to every vertex: float64 (n,), inf where unreachable. Any
+/// numeric dtypes in. Raises ValueError on bad input. The GIL is released while computing.
 #[pyfunction]
 #[pyo3(signature = (V, F, sources=None, *, triangles=None, barycentric=None))]
 #[allow(non_snake_case)]
@@ -125,6 +126,7 @@ impl GeodesicSolver {
         Ok(GeodesicSolver { fm })
     }
 
+    /// As `geodesic_distance`, on the prepared mesh; the GIL is released while solving.
     #[pyo3(signature = (sources=None, *, triangles=None, barycentric=None))]
     fn distance<'py>(
         &self,
@@ -138,6 +140,7 @@ impl GeodesicSolver {
         Ok(PyArray1::from_slice(py, d.as_slice_inf()))
     }
 
+    /// The number of vertices of the prepared mesh.
     #[getter]
     fn num_vertices(&self) -> usize {
         self.fm.num_vertices()
@@ -146,10 +149,12 @@ impl GeodesicSolver {
 
 type LatLon<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
-/// The geodesic coordinate map (latitude μ, longitude ν), float64 per vertex, NaN where
-/// undefined. `north`/`south` default to the ends of the geodesic diameter; `region` is a
-/// sequence of vertex indices, or use `disk=(centre, radius_mm)`. Conventions:
-/// docs/coordinate_map.md.
+/// The geodesic coordinate map (latitude mu, longitude nu), float64 (n,) each, NaN where
+/// undefined. mu = d_north / (d_north + d_south); nu = dl / (dl + dr) to the left/right sides
+/// of the prime meridian (or, on a region with a boundary, to the two boundary arcs between the
+/// points nearest the poles). Poles default to the ends of the geodesic diameter; `region` is a
+/// sequence of vertex indices, `disk=(centre, radius_mm)` a geodesic disk. Raises ValueError on
+/// bad input (see docs/coordinate_map.md). The GIL is released while computing.
 #[pyfunction]
 #[pyo3(signature = (V, F, north=None, south=None, region=None, *, disk=None))]
 #[allow(non_snake_case)]

@@ -51,6 +51,22 @@ fn json_to_py(py: Python<'_>, text: String) -> PyResult<Py<PyAny>> {
 
 /// The frame → pose estimator: the coordinate-map network, the locator (loaded on first use) and
 /// the atlas map, loaded once and reused.
+///
+/// `model` / `locator` / `map`: paths overriding the built-in coordinate-map network, locator
+/// network and atlas map; `threads`: ONNX Runtime threads per operator. The other options are
+/// those of `incusreg pose` (`--mask-threshold` is `mask_threshold`; `incusreg pose --help`
+/// says what each does), with the same defaults: `tta`: average the coordinate-map network
+/// over the 8 rotations and flips of the crop; `refine`: "off", "fast" or "thorough"
+/// render-and-compare selection among pose hypotheses (the result then has a `hypothesis`
+/// entry); `prior`: "model" (the viewing prior in the model's metadata) or "off";
+/// `locate_candidates`: without a mask or bbox, how many of the locator's blobs may be tried,
+/// most confident first, until the coordinate-map network sees an incus in the crop;
+/// `mask_is_silhouette`: with a `mask`, take it as the visible incus instead of only
+/// restricting the network's pixels to it; `visible_silhouette`: with a model that predicts
+/// the amodal silhouette (the incus hidden by tissue or not), compare the render with its
+/// visibility instead. Tuning: `silhouette_weight` (the refinement's contour term; 0 refines
+/// on (μ, ν) alone), `prior_weight`, `refine_top`, `rendered_beyond_weight`,
+/// `mask_threshold`, `uv_tolerance`. ValueError names an option out of its range.
 #[pyclass(module = "incusreg._incusreg")]
 struct Estimator {
     core: CoreEstimator,
@@ -60,21 +76,6 @@ struct Estimator {
 
 #[pymethods]
 impl Estimator {
-    /// `model` / `locator` / `map`: paths overriding the built-in coordinate-map network, locator
-    /// network and atlas map; `threads`: ONNX Runtime threads per operator. The other options are
-    /// those of `incusreg pose` (`--mask-threshold` is `mask_threshold`; `incusreg pose --help`
-    /// says what each does), with the same defaults: `tta`: average the coordinate-map network
-    /// over the 8 rotations and flips of the crop; `refine`: "off", "fast" or "thorough"
-    /// render-and-compare selection among pose hypotheses (the result then has a `hypothesis`
-    /// entry); `prior`: "model" (the viewing prior in the model's metadata) or "off";
-    /// `locate_candidates`: without a mask or bbox, how many of the locator's blobs may be tried,
-    /// most confident first, until the coordinate-map network sees an incus in the crop;
-    /// `mask_is_silhouette`: with a `mask`, take it as the visible incus instead of only
-    /// restricting the network's pixels to it; `visible_silhouette`: with a model that predicts
-    /// the amodal silhouette (the incus hidden by tissue or not), compare the render with its
-    /// visibility instead. Tuning: `silhouette_weight` (the refinement's contour term; 0 refines
-    /// on (μ, ν) alone), `prior_weight`, `refine_top`, `rendered_beyond_weight`,
-    /// `mask_threshold`, `uv_tolerance`. ValueError names an option out of its range.
     #[new]
     #[pyo3(signature = (model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false, visible_silhouette=false, prior_weight=0.05, refine_top=1, rendered_beyond_weight=1.0))]
     #[allow(clippy::too_many_arguments)]
@@ -139,10 +140,13 @@ impl Estimator {
 
     /// Estimate the incus pose in `frame` ((H, W, 3) uint8 RGB) for the patient mesh (V, F) and
     /// camera matrix K. `mask` ((H, W), nonzero = incus) or `bbox` (x, y, w, h) replace the locator.
-    /// Returns the fields of `incusreg pose`'s JSON entry, plus `image_points` / `object_points`
-    /// (the 2D–3D correspondences, (n, 2) and (n, 3)) and `inlier_mask`. `depth_mm`: with
-    /// refinement, the measured distance of the ossicles from the camera (e.g. the microscope's
-    /// focus distance), known to ±`depth_sigma` (a fraction).
+    /// Returns the fields of `incusreg pose`'s JSON entry (`found`, `cam_R_m2c`, `cam_t_m2c`,
+    /// `cam_T_obj`, `inliers`, `correspondences`, `reprojection_rmse_px`, `std_rot_deg`,
+    /// `std_t_mm`, `std_centroid_mm`, `locator`, `hypothesis`, `timings_ms`, or `reason`), plus
+    /// `image_points` / `object_points` (the 2D–3D correspondences, (n, 2) and (n, 3)) and
+    /// `inlier_mask` (n,). `depth_mm`: with refinement, the measured distance of the ossicles from
+    /// the camera (e.g. the microscope's focus distance), known to ±`depth_sigma` (a fraction);
+    /// ValueError without refinement.
     #[pyo3(signature = (frame, V, F, K, mask=None, bbox=None, depth_mm=None, depth_sigma=0.1))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
@@ -367,8 +371,8 @@ fn map_to_points<'py>(
     Ok((convert::points3_array(py, &points), ok.into_pyarray(py)))
 }
 
-/// Which ear an ossicles mesh in atlas correspondence shows: "right", "left", or None for a mesh
-/// enclosing no volume (see `incusreg_infer::prior::Side::of_atlas_mesh`).
+/// Which ear an ossicles mesh in atlas correspondence shows ("right" / "left"), from the sign of
+/// the volume its shared triangle list encloses; None for a mesh enclosing no volume.
 #[pyfunction]
 #[allow(non_snake_case)]
 fn mesh_side(

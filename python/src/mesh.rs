@@ -40,8 +40,9 @@ fn mesh_from(
     Mesh::new(vertices, triangles).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
-/// Read a mesh (.obj, .ply or .mesh, by extension) as (V float64 (n, 3), F int64 (m, 3)),
-/// vertices in the file's order and units (mm).
+/// Read a mesh (.obj, .ply or .mesh, by extension, any case) as (V (n, 3) float64, F (m, 3)
+/// int64), vertices in the file's order and units (mm). Raises FileNotFoundError / OSError when
+/// the file cannot be read and ValueError when its content is invalid; the message names the file.
 #[pyfunction]
 fn load_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Arrays<'py>> {
     let mesh = py
@@ -50,7 +51,8 @@ fn load_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Arrays<'py>> {
     Ok(arrays(py, &mesh))
 }
 
-/// Write a mesh as .obj or .ply (by extension). `colors`: optional (n, 3) integers in 0..=255.
+/// Write (V, F) as .obj or .ply (binary little-endian, with per-vertex colours (n, 3) in
+/// 0..=255 when given). Raises ValueError on invalid arrays, OSError when writing fails.
 #[pyfunction]
 #[pyo3(signature = (path, V, F, colors=None))]
 #[allow(non_snake_case)]
@@ -91,14 +93,16 @@ fn save_mesh(
         .map_err(to_py_err)
 }
 
-/// The procedural ossicles phantom (closed, manifold, one component, mm) as (V, F).
+/// The procedural ossicles phantom: one closed, manifold, genus-0 surface of ossicle size (mm).
 #[pyfunction]
 fn ossicles_phantom(py: Python<'_>) -> Arrays<'_> {
     let mesh = py.detach(incusreg_mesh::shapes::ossicles_phantom);
     arrays(py, &mesh)
 }
 
-/// The figures of `incusreg mesh-info` for (V, F), as a dict.
+/// What `incusreg mesh-info` reports for (V, F): vertices, triangles, edges, components, genus,
+/// boundary_loops, closed, manifold, orientable, bbox_min_mm / bbox_max_mm, obtuse_fraction,
+/// degenerate_triangles, ...
 #[pyfunction]
 #[allow(non_snake_case)]
 fn mesh_summary<'py>(

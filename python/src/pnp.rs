@@ -73,7 +73,18 @@ fn rotation_array<'py>(py: Python<'py>, p: &Pose) -> Bound<'py, PyArray2<f64>> {
     PyArray2::from_vec2(py, &v).expect("3 rows of 3")
 }
 
-/// Pose from 2D–3D correspondences: EPnP + Levenberg–Marquardt, optionally inside RANSAC.
+/// Pose ``X_cam = R X_obj + t`` (mm) from (n, 3) object points and (n, 2) pixel coordinates.
+///
+/// EPnP (Lepetit et al. 2009) then Levenberg-Marquardt on SO(3) x R^3; with ``ransac`` inside
+/// RANSAC (MSAC scoring, adaptive iterations, LO, seeded PCG64). The mirrored pose of the
+/// near-orthographic microscope is refined too and the lower cost kept. ``loss`` ("squared",
+/// "huber", "cauchy"; scale ``loss_scale_px``, default threshold/2) applies to the final fit.
+/// The GIL is released while solving.
+///
+/// Returns a dict: ``R`` (3, 3), ``t`` (3,), ``inliers`` (n,) bool, ``inlier_count``,
+/// ``inlier_ratio``, ``rmse_px`` (over inliers), ``std_rot_deg``, ``std_t_mm`` (3,),
+/// ``std_centroid_mm`` (3,), ``iterations`` (RANSAC hypotheses, 0 without RANSAC),
+/// ``lm_iterations``, ``mirror_chosen``. Raises ValueError on bad input or when no pose is found.
 #[pyfunction]
 #[pyo3(signature = (object_points, image_points, K, ransac=true, threshold_px=8.0, confidence=0.999,
                     max_iterations=1000, seed=0, loss="squared", loss_scale_px=None, sample_size=6,
@@ -153,7 +164,12 @@ fn solve_pnp<'py>(
     Ok(d)
 }
 
-/// Errors of an estimated pose (R, t) against ground truth (R_gt, t_gt).
+/// Errors of (R, t) against (R_gt, t_gt), the keys of ``incusreg eval``'s ``pose_errors``
+/// (docs/model_contract.md, "Outputs"): ``rotation_deg``; at the centroid of ``points`` (the
+/// origin without them) the signed camera-frame errors ``dx_mm``, ``dy_mm``, ``dz_mm`` and
+/// ``dz_percent`` (of the true depth), ``translation_norm_mm``; ``raw_translation_norm_mm``
+/// = |t - t_gt|; with ``points`` ``add_mm``, ``adds_mm``, ``mssd_mm`` (else None), with ``points``
+/// and ``K`` also ``mspd_px``; and ``centroid`` (3,). Raises ValueError on bad input.
 #[pyfunction]
 #[pyo3(signature = (R, t, R_gt, t_gt, points=None, K=None))]
 #[allow(non_snake_case)]

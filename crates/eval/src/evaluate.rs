@@ -26,6 +26,42 @@ pub enum HintKind {
     HandMask,
 }
 
+impl HintKind {
+    /// The hints a user names (`eval --hint`), with what each does.
+    pub const CHOICES: [(&'static str, &'static str); 2] = [
+        (
+            "locate",
+            "The locator network finds the incus (the fully automatic pipeline).",
+        ),
+        (
+            "hand-mask",
+            "The case's hand_mask.png gives the incus region.",
+        ),
+    ];
+
+    /// How reports name it.
+    pub fn name(self) -> &'static str {
+        match self {
+            HintKind::Locate => "locate",
+            HintKind::HandMask => "hand-mask",
+        }
+    }
+}
+
+impl std::str::FromStr for HintKind {
+    type Err = EvalError;
+
+    fn from_str(s: &str) -> Result<Self, EvalError> {
+        match s {
+            "locate" => Ok(HintKind::Locate),
+            "hand-mask" => Ok(HintKind::HandMask),
+            _ => Err(EvalError::Invalid(format!(
+                "hint {s:?}: expected \"locate\" or \"hand-mask\""
+            ))),
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct EvalOptions {
     /// Synthetic re-views per case besides the real frame.
@@ -173,7 +209,7 @@ pub fn evaluate_case(
         (None, false) => None,
         (None, true) => {
             return Err(err(format!(
-                "{} is missing (needed for --hint hand-mask and for re-views)",
+                "{} is missing (needed by the hand-mask hint and by re-views)",
                 case.dir.join("hand_mask.png").display()
             )));
         }

@@ -21,6 +21,7 @@ use incusreg_mesh::Mesh;
 use incusreg_pnp::Pose;
 use incusreg_render::{Attributes, RenderOptions, SceneMesh, render};
 
+use crate::EvalError;
 use incusreg_infer::prior::rotation_angle;
 
 /// What `incusreg eval --oracle` replaces with the truth.
@@ -32,7 +33,74 @@ pub struct Oracle {
     pub map: bool,
 }
 
+/// One part of the truth an [`Oracle`] hands over, by name (`eval --oracle`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OraclePart {
+    TruthStart,
+    Amodal,
+    Visibility,
+    Map,
+}
+
+impl OraclePart {
+    /// The parts a user names, with what each does.
+    pub const CHOICES: [(&'static str, &'static str); 4] = [
+        (
+            "truth-start",
+            "Also refine a start at the true pose (the reported pose is unchanged): where the score's own minimum lies, i.e. whether the search or the score limits the pose.",
+        ),
+        (
+            "amodal",
+            "The network's amodal silhouette becomes the mapped region rendered at the true pose.",
+        ),
+        (
+            "visibility",
+            "The network's visibility becomes that region ∩ the hand mask.",
+        ),
+        (
+            "map",
+            "The network's (μ, ν) become the true ones wherever the region is rendered.",
+        ),
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            OraclePart::TruthStart => "truth-start",
+            OraclePart::Amodal => "amodal",
+            OraclePart::Visibility => "visibility",
+            OraclePart::Map => "map",
+        }
+    }
+}
+
+impl std::str::FromStr for OraclePart {
+    type Err = EvalError;
+
+    fn from_str(s: &str) -> Result<Self, EvalError> {
+        match s {
+            "truth-start" => Ok(OraclePart::TruthStart),
+            "amodal" => Ok(OraclePart::Amodal),
+            "visibility" => Ok(OraclePart::Visibility),
+            "map" => Ok(OraclePart::Map),
+            _ => Err(EvalError::Invalid(format!(
+                "oracle {s:?}: expected \"truth-start\", \"amodal\", \"visibility\" or \"map\""
+            ))),
+        }
+    }
+}
+
 impl Oracle {
+    /// The oracle handing over `parts`.
+    pub fn of(parts: &[OraclePart]) -> Oracle {
+        let has = |p: OraclePart| parts.contains(&p);
+        Oracle {
+            truth_start: has(OraclePart::TruthStart),
+            amodal: has(OraclePart::Amodal),
+            visibility: has(OraclePart::Visibility),
+            map: has(OraclePart::Map),
+        }
+    }
+
     /// Whether any of the network's output is replaced.
     pub fn replaces_output(&self) -> bool {
         self.amodal || self.visibility || self.map
@@ -41,13 +109,13 @@ impl Oracle {
     /// The names of what is replaced, for reports.
     pub fn names(&self) -> Vec<&'static str> {
         [
-            (self.truth_start, "truth-start"),
-            (self.amodal, "amodal"),
-            (self.visibility, "visibility"),
-            (self.map, "map"),
+            (self.truth_start, OraclePart::TruthStart),
+            (self.amodal, OraclePart::Amodal),
+            (self.visibility, OraclePart::Visibility),
+            (self.map, OraclePart::Map),
         ]
         .into_iter()
-        .filter_map(|(on, name)| on.then_some(name))
+        .filter_map(|(on, part)| on.then_some(part.name()))
         .collect()
     }
 }

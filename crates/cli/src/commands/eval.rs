@@ -5,7 +5,7 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 use incusreg_eval::evaluate::{EvalOptions, HintKind, MeasuredDepth, evaluate_case};
-use incusreg_eval::oracle::Oracle;
+use incusreg_eval::oracle::{Oracle, OraclePart};
 use incusreg_eval::report::{
     error_groups, locator_lines, markdown_table, report_json, truth_start_lines,
 };
@@ -14,30 +14,8 @@ use incusreg_infer::RefineMode;
 use incusreg_infer::select::SelectOptions;
 use serde_json::json;
 
-use super::common::{DIAGNOSTICS, NetworkArgs, TUNING, infer_err, load_estimator};
+use super::common::{DIAGNOSTICS, NetworkArgs, TUNING, choices, infer_err, load_estimator};
 use crate::CliError;
-
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum HintArg {
-    /// The locator network finds the incus (the fully automatic pipeline).
-    Locate,
-    /// The case's hand_mask.png gives the incus region.
-    HandMask,
-}
-
-/// What `--oracle` hands the pose step from the truth.
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum OracleArg {
-    /// Also refine a start at the true pose (the reported pose is unchanged): where the score's
-    /// own minimum lies, i.e. whether the search or the score limits the pose.
-    TruthStart,
-    /// The network's amodal silhouette becomes the mapped region rendered at the true pose.
-    Amodal,
-    /// The network's visibility becomes that region ∩ the hand mask.
-    Visibility,
-    /// The network's (μ, ν) become the true ones wherever the region is rendered.
-    Map,
-}
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -55,8 +33,8 @@ pub struct Args {
     #[arg(long, default_value_t = 0, help_heading = "Input")]
     pub seed: u64,
     /// How the incus is found in each frame.
-    #[arg(long, value_enum, default_value_t = HintArg::Locate, help_heading = "Input")]
-    pub hint: HintArg,
+    #[arg(long, default_value = "locate", value_parser = choices::<HintKind>(&HintKind::CHOICES), help_heading = "Input")]
+    pub hint: HintKind,
     /// Write the JSON report here.
     #[arg(short = 'o', long, help_heading = "Output")]
     pub output: Option<PathBuf>,
@@ -78,8 +56,8 @@ pub struct Args {
     /// Diagnostics, comma-separated: hand the pose step parts of the truth in place of what the
     /// networks saw, to measure which input limits the pose (docs/results.md, "What limits the
     /// pose"). These numbers bound what better networks would give; they are not results.
-    #[arg(long, value_enum, value_delimiter = ',', help_heading = DIAGNOSTICS)]
-    pub oracle: Vec<OracleArg>,
+    #[arg(long, value_delimiter = ',', value_parser = choices::<OraclePart>(&OraclePart::CHOICES), help_heading = DIAGNOSTICS)]
+    pub oracle: Vec<OraclePart>,
 }
 
 fn parse_measured_depth(s: &str) -> Result<(f64, f64), String> {
@@ -102,18 +80,18 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "--measured-depth needs --refine (the depth is a term of the refinement's score)",
         ));
     }
-    if args.network.mask_is_silhouette && args.hint != HintArg::HandMask {
+    if args.network.mask_is_silhouette && args.hint != HintKind::HandMask {
         return Err(CliError::input(
             "--mask-is-silhouette needs --hint hand-mask (the mask it declares the silhouette)",
         ));
     }
-    let has = |o: OracleArg| args.oracle.contains(&o);
-    if has(OracleArg::TruthStart) && args.network.refine == RefineMode::Off {
+    let has = |o: OraclePart| args.oracle.contains(&o);
+    if has(OraclePart::TruthStart) && args.network.refine == RefineMode::Off {
         return Err(CliError::input(
             "--oracle truth-start needs --refine (it refines a start at the truth)",
         ));
     }
-    if has(OracleArg::Amodal)
+    if has(OraclePart::Amodal)
         && (args.network.refine == RefineMode::Off
             || args.network.visible_silhouette
             || args.measured_depth.is_some())
@@ -128,7 +106,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         .map(|d| Case::load(d).map_err(CliError::input))
         .collect::<Result<Vec<_>, _>>()?;
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
-    if has(OracleArg::Amodal) && !estimator.coordmap_meta().amodal {
+    if has(OraclePart::Amodal) && !estimator.coordmap_meta().amodal {
         return Err(CliError::input(format!(
             "--oracle amodal needs a model with the amodal silhouette (layout mask,mu,nu,amodal); {} has none",
             coordmap.origin()
@@ -138,13 +116,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
         r.recess_weight = args.recess_weight;
     }
     estimator.options().validate().map_err(infer_err)?;
-    let hint = match args.hint {
-        HintArg::Locate => {
-            estimator.load_locator().map_err(infer_err)?;
-            HintKind::Locate
-        }
-        HintArg::HandMask => HintKind::HandMask,
-    };
+    let hint = args.hint;
+    if hint == HintKind::Locate {
+        estimator.load_locator().map_err(infer_err)?;
+    }
     let eval_options = EvalOptions {
         views: args.views,
         seed: args.seed,
@@ -155,12 +130,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             bias,
             weight: 1.0,
         }),
-        oracle: Oracle {
-            truth_start: has(OracleArg::TruthStart),
-            amodal: has(OracleArg::Amodal),
-            visibility: has(OracleArg::Visibility),
-            map: has(OracleArg::Map),
-        },
+        oracle: Oracle::of(&args.oracle),
         ..EvalOptions::default()
     };
     let progress = (std::io::stderr().is_terminal()).then(|| {
@@ -194,7 +164,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "coordmap_id": meta.coordmap_id,
             "training_cases": meta.training_cases,
             "locator": estimator.locator_origin(),
-            "hint": match hint { HintKind::Locate => "locate", HintKind::HandMask => "hand-mask" },
+            "hint": hint.name(),
             "views_per_case": args.views,
             "pipeline": pipeline,
             "recess": args.recess.then_some(args.recess_weight),
