@@ -5,7 +5,7 @@
 //! crosses the surface an even number of times, entering and leaving alternately, and the first
 //! crossing enters: a triangle facing away from the camera is never the nearest surface at any
 //! pixel, so it can be skipped before it is set up. That holds at the pixel level too, not only
-//! for exact rays: the rasterizer's tie rule (top-left, see `raster::setup_piece`) decides a
+//! for exact rays: the rasterizer's tie rule (top-left, see `raster::setup::setup_piece`) decides a
 //! centre on an edge as if it were displaced by an infinitesimal (1, δ), the same for every
 //! triangle, and shared edges are evaluated identically by both neighbours, so every pixel
 //! centre is covered as often by front-facing as by back-facing triangles of a closed surface
