@@ -20,8 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from incusreg.data.shared import data_root
+
 REPO = Path(__file__).resolve().parents[1]
-DATA = REPO.parent / "shared" / "data" / "ossicles"
+DATA = data_root()
 CASES = ("5997", "6088", "6742")
 
 

@@ -25,18 +25,22 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+import incusreg
+from incusreg.data.shared import data_root
+
 REPO = Path(__file__).resolve().parents[1]
-DATA = REPO.parent / "shared" / "data" / "ossicles"
+DATA = data_root()
 
 
 def export_untrained(tmp: Path, case: Path) -> tuple[str, str, str]:
     """Default-architecture networks with random weights, and the authors' incus-patch map as the atlas
     map they are declared to regress (so the binary's coordmap-id check passes)."""
+    # torch and the training code only for --untrained: the timing itself needs neither
     import torch
 
-    import incusreg
-    from incusreg.export import contract_metadata, export_onnx
-    from incusreg.nets import NetConfig, build_net
+    from incusreg.export.metadata import contract_metadata
+    from incusreg.export.to_onnx import export_onnx
+    from incusreg.training.nets import NetConfig, build_net
 
     torch.manual_seed(0)
     v2 = json.loads((DATA / "coordmap" / "ossiclesCoordinateMapping_v2.json").read_text())

@@ -27,9 +27,10 @@ import cv2
 import numpy as np
 
 import incusreg
+from incusreg.data.shared import data_root
 
 REPO = Path(__file__).resolve().parents[1]
-COORDMAP = REPO.parent / "shared" / "data" / "ossicles" / "coordmap" / "ossiclesCoordinateMapping_v2.json"
+COORDMAP = data_root() / "coordmap" / "ossiclesCoordinateMapping_v2.json"
 K_MICRO = np.array([[50000.0, 0.0, 960.0], [0.0, 50000.0, 540.0], [0.0, 0.0, 1.0]])
 SAME_MINIMUM_DEG = 1e-4
 K_ORD = np.array([[600.0, 0.0, 320.0], [0.0, 600.0, 240.0], [0.0, 0.0, 1.0]])

@@ -23,8 +23,9 @@ import cv2
 import numpy as np
 
 import incusreg
+from incusreg.data.shared import data_root
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ossicles"
+DATA = data_root()
 
 
 def read_obj(path: Path):

@@ -12,17 +12,17 @@ fold model was trained without the case (leave one case out).
 """
 
 import sys
-from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
 from PIL import Image
 
-from incusreg.atlas import atlas_map
-from incusreg.cases import load_case
-from incusreg.synthesis import prepare_case, real_eval_crop, render_map
+from incusreg.data.atlas import atlas_map
+from incusreg.data.cases import load_case
+from incusreg.data.shared import cases_dir
+from incusreg.synthesis.ground_truth import prepare_case, real_eval_crop, render_map
 
-CASES = Path(__file__).resolve().parents[2] / "../shared/data/ossicles/cases"
+CASES = cases_dir()
 
 
 def grey(a: np.ndarray) -> np.ndarray:

@@ -10,16 +10,16 @@ exact the ground truth is".
 """
 
 import json
-from pathlib import Path
 
 import numpy as np
 
 import incusreg._incusreg as ir
-from incusreg.atlas import atlas_map
-from incusreg.cases import load_case
-from incusreg.geometry import rotation_angle_deg
+from incusreg.data.atlas import atlas_map
+from incusreg.data.cases import load_case
+from incusreg.data.geometry import rotation_angle_deg
+from incusreg.data.shared import cases_dir
 
-CASES = Path(__file__).resolve().parents[2] / "../shared/data/ossicles/cases"
+CASES = cases_dir()
 RIGID = "cam_T_obj_rigid (R orthonormal, t/scale; identical projections)"
 
 

@@ -13,17 +13,17 @@ truth correlate better than most of them.
 """
 
 import sys
-from pathlib import Path
 
 import numpy as np
 from scipy import ndimage as ndi
 from scipy.spatial.transform import Rotation
 
 import incusreg._incusreg as ir
-from incusreg.cases import load_case
-from incusreg.crop import CropWindow, bbox_of_mask, crop_image
+from incusreg.data.cases import load_case
+from incusreg.data.crop import CropWindow, bbox_of_mask, crop_image
+from incusreg.data.shared import cases_dir
 
-CASES = Path(__file__).resolve().parents[2] / "../shared/data/ossicles/cases"
+CASES = cases_dir()
 
 
 def main(size: int, sigma: float) -> None:

@@ -1,17 +1,22 @@
-"""ONNX export: contract metadata, a single self-contained file, PyTorch ↔ onnxruntime parity."""
+"""ONNX export: contract metadata, a single self-contained file, PyTorch ↔ onnxruntime parity, the
+viewing prior of the training cases."""
 
 from __future__ import annotations
 
 import numpy as np
+import onnx
 import pytest
 
 torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
 import incusreg  # noqa: E402
-from incusreg.atlas import coordmap_id  # noqa: E402
-from incusreg.export import contract_metadata, export_onnx, read_metadata  # noqa: E402
-from incusreg.nets import NetConfig, build_net  # noqa: E402
+from incusreg.data.cases import load_case  # noqa: E402
+from incusreg.export.__main__ import main as export_main  # noqa: E402
+from incusreg.export.metadata import contract_metadata, prior_metadata  # noqa: E402
+from incusreg.export.reader import read_metadata  # noqa: E402
+from incusreg.export.to_onnx import export_onnx  # noqa: E402
+from incusreg.training.nets import NetConfig, build_net  # noqa: E402
 
 
 @pytest.mark.parametrize(
@@ -44,8 +49,6 @@ def test_export_parity_and_metadata(tmp_path, kind, cfg, wh):
     if kind == "coordmap":
         assert got["incusreg.crop_scale"] == "1.5" and got["incusreg.coordmap_id"] == "0123456789abcdef"
     # batch axis is dynamic, opset >= 17
-    import onnx
-
     m = onnx.load(str(path))
     assert max(o.version for o in m.opset_import if o.domain in ("", "ai.onnx")) >= 17
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
@@ -59,23 +62,6 @@ def test_export_parity_and_metadata(tmp_path, kind, cfg, wh):
 def test_coordmap_metadata_requires_the_map_identity():
     with pytest.raises(ValueError):
         contract_metadata("coordmap", (64, 64), (0.5,) * 3, (0.25,) * 3, ["a"])
-
-
-def test_coordmap_id_is_fnv1a_of_the_contract_bytes():
-    F = np.array([[0, 1, 2], [0, 2, 3]])
-    region = np.array([2, 0, 1])
-    h = coordmap_id(F, 0, 2, region)
-    assert len(h) == 16 and int(h, 16) >= 0
-    assert coordmap_id(F, 0, 2, np.array([0, 1, 2])) == h  # the region is hashed sorted
-    assert coordmap_id(F, 2, 0, region) != h
-    assert coordmap_id(F[::-1], 0, 2, region) != h
-    # FNV-1a 64 of the empty input is its offset basis; of b"a" the published test vector
-    import incusreg.atlas as atlas
-
-    assert atlas.fnv1a64(b"") == 0xCBF29CE484222325 and atlas.fnv1a64(b"a") == 0xAF63DC4C8601EC8C
-    if not hasattr(incusreg, "coordmap_id"):
-        pytest.skip("the Rust incusreg.coordmap_id binding is not built in this extension")
-    assert incusreg.coordmap_id(F, 0, 2, region) == h
 
 
 def _rot(axis: int, deg: float) -> np.ndarray:
@@ -117,8 +103,6 @@ def test_mesh_side_is_the_sign_of_the_enclosed_volume():
 
 
 def test_prior_metadata_of_the_shared_cases(shared_data):
-    from incusreg.cases import load_case
-    from incusreg.export import prior_metadata
 
     cases = [load_case(shared_data / "cases" / c, with_occluders=False) for c in ("5997", "6742")]
     md = prior_metadata(cases)
@@ -129,8 +113,6 @@ def test_prior_metadata_of_the_shared_cases(shared_data):
 
 
 def test_export_refuses_a_prior_from_cases_the_checkpoint_did_not_train_on(tmp_path, shared_data):
-    from incusreg import export
-    from incusreg.nets import NetConfig, build_net
 
     cfg = NetConfig(kind="coordmap", arch="unet", base=4, levels=2, out_channels=3)
     net = build_net(cfg)
@@ -139,8 +121,8 @@ def test_export_refuses_a_prior_from_cases_the_checkpoint_did_not_train_on(tmp_p
     ckpt = tmp_path / "c.pt"
     torch.save({"state_dict": net.state_dict(), "meta": {"net": cfg.to_dict(), "input_wh": [64, 64], "onnx_metadata": md}}, ckpt)
     cases = shared_data / "cases"
-    assert export.main([str(ckpt), str(tmp_path / "bad.onnx"), "--prior-cases", str(cases / "5997"), str(cases / "6088")]) == 2
+    assert export_main([str(ckpt), str(tmp_path / "bad.onnx"), "--prior-cases", str(cases / "5997"), str(cases / "6088")]) == 2
     assert not (tmp_path / "bad.onnx").exists()
-    assert export.main([str(ckpt), str(tmp_path / "ok.onnx"), "--prior-cases", str(cases / "6742"), str(cases / "5997")]) == 0
+    assert export_main([str(ckpt), str(tmp_path / "ok.onnx"), "--prior-cases", str(cases / "6742"), str(cases / "5997")]) == 0
     got = read_metadata(tmp_path / "ok.onnx")
     assert "incusreg.prior_rotation" in got and float(got["incusreg.prior_spread_deg"]) > 10

@@ -14,9 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.distributed as tdist
 from torch import nn
 
-from incusreg.randconv import random_convolution
+from incusreg.training.nets import NetConfig, build_net
+from incusreg.training.randconv import random_convolution
 
 
 @dataclass
@@ -35,15 +37,36 @@ def init_distributed() -> Dist:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1:
         return Dist()
-    import torch.distributed as dist
-
     backend = "nccl" if torch.cuda.is_available() else "gloo"
-    if not dist.is_initialized():
-        dist.init_process_group(backend)
+    if not tdist.is_initialized():
+        tdist.init_process_group(backend)
     local = int(os.environ.get("LOCAL_RANK", "0"))
     if torch.cuda.is_available():
         torch.cuda.set_device(local)
-    return Dist(dist.get_rank(), dist.get_world_size(), local)
+    return Dist(tdist.get_rank(), tdist.get_world_size(), local)
+
+
+def close_distributed() -> None:
+    """End the process group ``init_distributed`` started under torchrun, if any."""
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 and tdist.is_initialized():
+        tdist.destroy_process_group()
+
+
+def auto_threads() -> int:
+    """Torch CPU threads: the cores not already busy. OpenMP threads spin-wait, so on a loaded machine
+    two threads are several times slower than one (measured: 7.3 s vs 0.93 s per step)."""
+    n = os.cpu_count() or 1
+    try:
+        busy = os.getloadavg()[0]
+    except OSError:
+        busy = 0.0
+    return max(1, min(n, int(n - busy + 0.5)))
+
+
+def log(msg: str, dist: Dist | None = None) -> None:
+    """A progress line on stderr, from the main rank only."""
+    if dist is None or dist.main:
+        print(msg, file=sys.stderr, flush=True)
 
 
 def pick_device(d: Dist) -> torch.device:
@@ -194,3 +217,12 @@ def save_checkpoint(net: nn.Module, path: Path, step: int, meta: dict | None) ->
     tmp = path.with_suffix(".tmp")
     torch.save({"state_dict": net.state_dict(), "step": step, "meta": meta or {}}, tmp)
     os.replace(tmp, path)
+
+
+def net_from_checkpoint(path: Path) -> tuple[nn.Module, dict]:
+    """The network a checkpoint holds (rebuilt from its ``meta["net"]``, in eval mode) and its meta."""
+    ck = torch.load(str(path), map_location="cpu", weights_only=False)
+    meta = ck["meta"]
+    net = build_net(NetConfig(**meta["net"]), pretrained=False)
+    net.load_state_dict(ck["state_dict"])
+    return net.eval(), meta

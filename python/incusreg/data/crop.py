@@ -5,14 +5,23 @@ centred on the box centre; crop pixel (i, j) samples the frame at (x0 + (i + ½)
 by bilinear interpolation of pixel centres (frame pixel (c, r) is centred at (c + ½, r + ½)); pixels
 outside the frame count as 0, so samples beyond the frame are black. Rendering a crop directly uses the
 crop camera K' = diag(S/s, S/s, 1)·[[1, 0, −x0], [0, 1, −y0], [0, 0, 1]]·K, whose pixel centres are
-exactly those sampling points.
+exactly those sampling points. The locator's input is the whole frame downscaled by area averaging
+(``downscale``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
+
+# The crop side over the larger side of the incus's box: the shipped models' ``incusreg.crop_scale``
+# and the training default (``SynthConfig.crop_scale``, ``train --crop-scale``).
+CROP_SCALE = 1.5
+# ``crop_mode="paper"``: the paper's fixed window, 64 px in its 192×108 downscaled frame = 640 px at
+# 1920×1080.
+PAPER_WINDOW_PX = 640.0
 
 
 @dataclass(frozen=True)
@@ -97,3 +106,8 @@ def sample_affine(img: np.ndarray, A: np.ndarray, size: int) -> np.ndarray:
     pc = np.stack([i + 0.5, j + 0.5, np.ones_like(i)], axis=-1)
     uv = pc @ np.asarray(A, dtype=np.float64).T
     return sample_bilinear(img, uv[..., 0], uv[..., 1])
+
+
+def downscale(frame: np.ndarray, wh) -> np.ndarray:
+    """The contract's locator input: the whole frame resized to W×H by area averaging."""
+    return cv2.resize(frame, (int(wh[0]), int(wh[1])), interpolation=cv2.INTER_AREA)

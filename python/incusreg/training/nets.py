@@ -16,6 +16,7 @@ Both end in a sigmoid, so the ONNX graphs emit probabilities / normalised coordi
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import asdict, dataclass
 
@@ -237,8 +238,6 @@ def lite_wheel(variant: str) -> str:
 def pretrained_lite_state_dict(variant: str = "lite0") -> dict[str, torch.Tensor] | None:
     """The ImageNet weights from ``variant``'s wheel (``lite_wheel``), or None if it is not installed
     (the network then trains from scratch, and says so)."""
-    import importlib
-
     try:
         mod = importlib.import_module(lite_wheel(variant).replace("-", "_"))
     except ImportError:

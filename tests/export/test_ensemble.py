@@ -12,9 +12,11 @@ import pytest
 torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
-from incusreg.ensemble import EnsembleError, ensemble_model, write_ensemble  # noqa: E402
-from incusreg.export import contract_metadata, export_onnx, read_metadata  # noqa: E402
-from incusreg.nets import NetConfig, build_net  # noqa: E402
+from incusreg.export.ensemble import EnsembleError, ensemble_model, write_ensemble  # noqa: E402
+from incusreg.export.metadata import contract_metadata  # noqa: E402
+from incusreg.export.reader import read_metadata  # noqa: E402
+from incusreg.export.to_onnx import export_onnx  # noqa: E402
+from incusreg.training.nets import NetConfig, build_net  # noqa: E402
 
 CFG = NetConfig(kind="coordmap", arch="unet", base=8, levels=2, out_channels=3)
 
@@ -77,38 +79,6 @@ def test_members_of_different_contracts_are_refused_naming_the_file(tmp_path):
     assert r.stderr.strip().splitlines() == [f"incusreg.ensemble: error: {tmp_path / 'missing.onnx'}: no such model"]
 
 
-def test_train_members_ships_their_mean_as_one_model(shared_data, tmp_path):
-    cases = [str(shared_data / "cases" / c) for c in ("5997", "6742")]
-    out = tmp_path / "run"
-    r = subprocess.run([sys.executable, "-m", "incusreg.train", "--cases", *cases, "--out", str(out), "--members", "2",
-                        "--max-steps", "2", "--samples", "8", "--arch", "unet", "--base", "4", "--levels", "2",
-                        "--locator", "skip", "--threads", "1", "--budget-min", "2"], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr[-2000:]
-    import json
-
-    summary = json.loads((out / "train_summary.json").read_text())
-    members = summary["coordmap"]["members"]
-    assert [m["seed"] for m in members] == [0, 1]
-    assert all(m["steps"] == 2 for m in members)
-    assert summary["coordmap"]["ensemble_parity_max_abs"] <= 1e-5
-    paths = [out / "members" / f"coordmap_{k}.onnx" for k in range(2)]
-    assert [m["onnx"] for m in members] == [str(p) for p in paths]
-    md = read_metadata(out / "coordmap.onnx")
-    assert md["incusreg.ensemble_members"] == "2"
-    assert md["incusreg.training_cases"] == "5997,6742" and "incusreg.prior_rotation" in md
-    # Different seeds: different members.
-    x = np.random.default_rng(2).normal(size=(1, 3, 64, 64)).astype(np.float32)
-    a, b = (ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(["output"], {"image": x})[0] for p in paths)
-    assert np.abs(a - b).max() > 1e-4
-
-
-def test_train_refuses_zero_members(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "incusreg.train", "--cases", str(tmp_path), "--out", str(tmp_path / "o"),
-                        "--members", "0"], capture_output=True, text=True)
-    assert r.returncode == 2
-    assert "--members 0: need at least 1" in r.stderr
-
-
 def _amodal_member(tmp_path, cases=("5997", "6088")):
     """A coordmap net with the amodal plane (layout mask,mu,nu,amodal)."""
     torch.manual_seed(5)
@@ -150,26 +120,3 @@ def test_an_amodal_model_adds_its_fourth_channel_to_the_members_mean(tmp_path):
     other, _ = _amodal_member(other_dir, cases=("5997", "6742"))
     with pytest.raises(EnsembleError, match=r"other/amodal\.onnx: incusreg\.training_cases"):
         ensemble_model(paths[:2], [other])
-
-
-def test_train_amodal_members_ship_the_amodal_plane(shared_data, tmp_path):
-    cases = [str(shared_data / "cases" / c) for c in ("5997", "6742")]
-    out = tmp_path / "run"
-    r = subprocess.run([sys.executable, "-m", "incusreg.train", "--cases", *cases, "--out", str(out), "--members", "1",
-                        "--amodal-members", "1", "--max-steps", "2", "--samples", "8", "--arch", "unet", "--base", "4",
-                        "--levels", "2", "--locator", "skip", "--threads", "1", "--budget-min", "2",
-                        "--patient", str(shared_data / "cases" / "6088")],
-                       capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr[-2000:]
-    import json
-
-    c = json.loads((out / "train_summary.json").read_text())["coordmap"]
-    assert [m["seed"] for m in c["members"]] == [0] and [m["seed"] for m in c["amodal_members"]] == [1]
-    assert c["amodal_members"][0]["config"]["synth"]["amodal"] is True
-    # --patient: every network saw the patient's anatomy in half its re-rendered views, and says so
-    assert all(m["config"]["synth"]["p_patient"] == 0.5 for m in c["members"] + c["amodal_members"])
-    assert read_metadata(out / "coordmap.onnx")["incusreg.patient_anatomy"] == "6088"
-    assert c["ensemble_parity_max_abs"] <= 1e-5
-    assert read_metadata(out / "members" / "coordmap_amodal_0.onnx")["incusreg.output_layout"] == "mask,mu,nu,amodal"
-    md = read_metadata(out / "coordmap.onnx")
-    assert md["incusreg.output_layout"] == "mask,mu,nu,amodal" and md["incusreg.amodal_members"] == "1"

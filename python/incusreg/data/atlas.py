@@ -16,9 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
+from incusreg._incusreg import coordinate_map, map_to_points
+from incusreg.data import shared
+
 NORTH = 2315
 SOUTH = 1084
 V2_NAME = "ossiclesCoordinateMapping_v2.json"
+# How far outside the map's image, in map units, a (μ, ν) still decodes (Rust:
+# EstimatorOptions::default().uv_tolerance, the `uv_tolerance` of incusreg.Estimator).
+UV_TOLERANCE = 0.01
 
 
 @dataclass
@@ -41,6 +47,16 @@ class CoordMap:
     @property
     def id(self) -> str:
         return coordmap_id(self.F, self.north, self.south, self.region)
+
+    def points(self, V: np.ndarray, mu: np.ndarray, nu: np.ndarray, tolerance: float = UV_TOLERANCE):
+        """The inverse of the map on a patient's mesh ``V`` (atlas triangles): the 3D point of each
+        (μ, ν) and whether it lies in the map's image (or within ``tolerance`` of it). The work is
+        the pipeline's own index (``incusreg.map_to_points``), so Python and ``incusreg pose``
+        decode identically."""
+        return map_to_points(
+            V, self.F, self.lat, self.lon, self.north, self.south,
+            np.asarray(mu, float).ravel(), np.asarray(nu, float).ravel(), tolerance=tolerance,
+        )
 
     def to_json(self, path: Path, meridian: np.ndarray | None = None) -> None:
         """The `map-mesh` JSON format (docs/model_contract.md)."""
@@ -88,8 +104,7 @@ def find_v2(data_root: Path | None = None) -> Path:
     cands = []
     if data_root is not None:
         cands += [Path(data_root) / "coordmap" / V2_NAME, Path(data_root) / V2_NAME]
-    here = Path(__file__).resolve()
-    cands.append(here.parents[2].parent / "shared" / "data" / "ossicles" / "coordmap" / V2_NAME)
+    cands.append(shared.data_root() / "coordmap" / V2_NAME)
     for c in cands:
         if c.is_file():
             return c
@@ -109,9 +124,7 @@ def load_v2(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 def atlas_map(v2_path: Path | None = None) -> tuple[CoordMap, np.ndarray]:
     """The project's atlas map on the v2 region; returns (map, atlas vertices)."""
-    import incusreg
-
     V, F, lat2, _ = load_v2(v2_path or find_v2())
     region = np.flatnonzero(lat2 >= 0)
-    lat, lon = incusreg.coordinate_map(V, F, NORTH, SOUTH, region=region)
+    lat, lon = coordinate_map(V, F, NORTH, SOUTH, region=region)
     return CoordMap(NORTH, SOUTH, np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64), F), V

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from incusreg import _incusreg
+
 
 def rot_z(theta: float) -> np.ndarray:
     c, s = np.cos(theta), np.sin(theta)
@@ -68,10 +70,8 @@ def project(K: np.ndarray, R: np.ndarray, t: np.ndarray, X: np.ndarray) -> tuple
 def render_scene(meshes, K: np.ndarray, size: int | tuple[int, int]):
     """Render [(V, F, R, t, attrs N×k)] at size (S or (W, H)) with the Rust rasteriser.
     Returns (mesh_id H×W int, −1 background; face_id H×W int; attrs H×W×k float; depth H×W)."""
-    import incusreg
-
     wh = (size, size) if np.isscalar(size) else tuple(size)
-    out = incusreg.render_scene(
+    out = _incusreg.render_scene(
         meshes=[(np.ascontiguousarray(V, np.float64), np.ascontiguousarray(F, np.int64), np.asarray(R, np.float64),
                  np.asarray(t, np.float64), None if a is None else np.ascontiguousarray(a, np.float64))
                 for V, F, R, t, a in meshes],

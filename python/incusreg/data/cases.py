@@ -12,6 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
+
+from incusreg._incusreg import load_mesh
+from incusreg.data.atlas import CoordMap, atlas_map
 
 REQUIRED = ("frame.png", "ossicles.obj", "gt_cam_T_obj.txt", "hand_mask.png")
 ATLAS_VERTICES = 2454
@@ -78,8 +82,6 @@ def read_camera(path: Path, case: str) -> tuple[np.ndarray, tuple[int, int]]:
 
 
 def read_image(path: Path, case: str, mode: str) -> np.ndarray:
-    from PIL import Image
-
     try:
         with Image.open(path) as im:
             return np.asarray(im.convert(mode))
@@ -88,10 +90,8 @@ def read_image(path: Path, case: str, mode: str) -> np.ndarray:
 
 
 def read_mesh(path: Path, case: str, kind: str = "case") -> tuple[np.ndarray, np.ndarray]:
-    import incusreg
-
     try:
-        V, F = incusreg.load_mesh(str(path))
+        V, F = load_mesh(str(path))
     except Exception as e:  # the binding raises ValueError/OSError naming the problem
         raise _err(case, path, f"cannot load the mesh ({e})", kind) from None
     return np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
@@ -171,3 +171,14 @@ def load_anatomy(folder: str | Path, atlas_F: np.ndarray | None = None) -> Anato
     V, F = _read_ossicles(d, name, atlas_F, "patient")
     return Anatomy(name, d, V, F, _read_occluders(d, name, "patient"))
 
+
+def load_inputs(case_dirs, map_path: Path | None) -> tuple[CoordMap, list[Case]]:
+    """The atlas map (``map_path``, a map-mesh JSON, or the project's atlas map) and the validated
+    cases, each in atlas correspondence with the map."""
+    if map_path is not None:
+        first = load_case(case_dirs[0], with_occluders=False)
+        cmap = CoordMap.from_json(map_path, first.F)
+    else:
+        cmap, _ = atlas_map()
+    cases = [load_case(d, atlas_F=cmap.F) for d in case_dirs]
+    return cmap, cases

@@ -1,0 +1,170 @@
+"""The phantom demo models: a coordinate map on the procedural ossicles phantom, synthetic frames with
+procedural textures, and two small networks trained in a few minutes (``python -m incusreg.phantom``).
+
+The phantom's canonical view is R = I (camera axes = object axes, the camera looking along the
+object's +z at the incus body's −z face); training views are within ``max_tilt_deg`` (40°) of it with a
+roll of at most ``max_roll_deg`` (30°) about the optical axis, never mirrored, at 400–950 mm depth
+through the microscope's camera (``incusreg.data.camera``: f = 50,000 px, 1920×1080).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from incusreg._incusreg import coordinate_map, ossicles_phantom
+from incusreg.data import geometry
+from incusreg.data.atlas import CoordMap
+from incusreg.data.camera import FRAME_WH, microscope_K
+from incusreg.data.cases import Case
+from incusreg.export.metadata import contract_metadata
+from incusreg.export.to_onnx import export_onnx
+from incusreg.synthesis.appearance import procedural_albedo, randomise_appearance, shade, tissue_texture
+from incusreg.synthesis.crops import SynthConfig, generate, random_pose
+from incusreg.synthesis.ground_truth import PreparedCase
+from incusreg.training import trainer
+from incusreg.training.losses import coordmap_loss, mask_loss
+from incusreg.training.nets import NetConfig, build_net, default_normalisation
+
+K_DEMO = microscope_K(*FRAME_WH)
+INCUS_BODY_CENTRE = np.array([0.0, 0.0, -1.3])  # the −z face of the incus-body ellipsoid (mesh crate)
+DISK_RADIUS_MM = 2.2
+
+
+@dataclass
+class PhantomConfig:
+    """What ``python -m incusreg.phantom`` is told (its options; the defaults are its)."""
+
+    out: Path = Path("models")
+    budget_min: float = 3.0  # training time of both networks (synthesis comes first)
+    max_steps: int | None = None  # stop each network after this many steps (reproducible runs)
+    samples: int = 800
+    locator_samples: int = 96
+    seed: int = 0
+    size: int = 64
+    locator_size: tuple[int, int] = (256, 144)
+    max_tilt_deg: float = 40.0
+    max_roll_deg: float = 30.0
+    threads: int = 0  # torch CPU threads (0: the idle cores)
+
+
+def phantom_map():
+    """(V, F, CoordMap): region = the geodesic disk of radius DISK_RADIUS_MM around the phantom vertex
+    nearest the incus body's front face; poles = the ends of the region's geodesic diameter (the Rust
+    default when no poles are given), so the map spans the disk's longest extent."""
+    V, F = ossicles_phantom()
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    centre = int(np.argmin(np.linalg.norm(V - INCUS_BODY_CENTRE, axis=1)))
+    lat, lon = coordinate_map(V, F, None, None, disk=(centre, DISK_RADIUS_MM))
+    lat = np.asarray(lat, np.float64)
+    lon = np.asarray(lon, np.float64)
+    north = int(np.nanargmin(lat))
+    south = int(np.nanargmax(lat))
+    return V, F, CoordMap(north, south, lat, lon, F)
+
+
+def phantom_case(V, F, seed: int) -> Case:
+    """The phantom as a "case": a procedural background frame, the canonical pose at 600 mm."""
+    rng = np.random.default_rng([seed, 424242])
+    W, H = FRAME_WH
+    small = tissue_texture(270, rng, None)
+    frame = cv2.resize((small * 255).astype(np.uint8), (W, H), interpolation=cv2.INTER_CUBIC)
+    c = V.mean(axis=0)
+    R = np.eye(3)
+    t = np.array([0.0, 0.0, 600.0]) - c
+    return Case("phantom", Path("."), frame, np.zeros((H, W), bool), V, F, K_DEMO.copy(), R, t, [])
+
+
+def prepare_phantom(case: Case, cmap: CoordMap, seed: int) -> PreparedCase:
+    uv, _ = geometry.project(case.K, case.R, case.t, case.V[cmap.region])
+    rng = np.random.default_rng([seed, 31337])
+    return PreparedCase(case, uv, None, geometry.vertex_normals(case.V, case.F), procedural_albedo(case.V, rng),
+                        np.zeros(len(case.V), bool), [])
+
+
+def locator_data(pc: PreparedCase, cmap: CoordMap, wh, n: int, seed: int, max_tilt_deg: float, max_roll_deg: float):
+    """Whole synthetic frames at the locator's resolution: the phantom (procedural albedo, shading) at a
+    random pose and place over procedural tissue; target = the visible mapped region."""
+    W, H = wh
+    Ks = np.diag([W / FRAME_WH[0], H / FRAME_WH[1], 1.0]) @ K_DEMO
+    imgs = np.zeros((n, H, W, 3), np.uint8)
+    tgts = np.zeros((n, 1, H, W), np.float16)
+    cfg = SynthConfig(max_tilt_deg=max_tilt_deg, max_roll_deg=max_roll_deg)
+    lat = np.nan_to_num(cmap.lat, nan=-1.0)
+    for k in range(n):
+        rng = np.random.default_rng([seed, 77, k])
+        D = np.eye(3)
+        R0, t0 = random_pose(pc.case, cfg, rng)
+        # anywhere in the middle 80 % of the frame
+        z = (R0 @ pc.case.V.mean(0) + t0)[2]
+        off = np.array([(rng.uniform(0.1, 0.9) * FRAME_WH[0] - K_DEMO[0, 2]) * z / K_DEMO[0, 0],
+                        (rng.uniform(0.1, 0.9) * FRAME_WH[1] - K_DEMO[1, 2]) * z / K_DEMO[1, 1], 0.0])
+        t0 = t0 + off
+        Rv, tv = D @ R0 @ D, D @ t0
+        attrs = np.concatenate([lat[:, None], pc.normals @ D, procedural_albedo(pc.case.V, rng)], 1)
+        mesh_id, face_id, a, _ = geometry.render_scene([(pc.case.V @ D, pc.case.F, Rv, tv, attrs)], Ks, (W, H))
+        fg = mesh_id >= 0
+        region = np.zeros((H, W), bool)
+        region[fg] = cmap.face_in_region[face_id[fg]]
+        img = np.where(fg[..., None], shade(a[..., 4:7], a[..., 1:4] @ Rv.T, rng), tissue_texture(max(W, H), rng, None)[:H, :W])
+        imgs[k] = (randomise_appearance(img, rng, region, "strong") * 255 + 0.5).astype(np.uint8)
+        tgts[k, 0] = region
+    return imgs, tgts
+
+def train_phantom(cfg: PhantomConfig) -> dict:
+    """Synthesise, train and export both phantom networks and write the phantom's map
+    (OUT/phantom_coordmap.onnx, OUT/phantom_locator.onnx, OUT/phantom_map.json); returns the summary,
+    also written to OUT/phantom_train_summary.json."""
+    torch.set_num_threads(cfg.threads or trainer.auto_threads())
+    t0 = time.monotonic()
+    budget = cfg.budget_min * 60  # training only
+    V, F, cmap = phantom_map()
+    case = phantom_case(V, F, cfg.seed)
+    pc = prepare_phantom(case, cmap, cfg.seed)
+    # a limited roll and no mirroring: the demo shows one phantom in one orientation range, and a
+    # smooth, nearly symmetric patch cannot be told apart from its rotated / mirrored self
+    synth = SynthConfig(size=cfg.size, p_real=0.0, p_transfer=0.0, max_tilt_deg=cfg.max_tilt_deg,
+                        max_roll_deg=cfg.max_roll_deg, p_mirror=0.0, seed=cfg.seed, p_blob=0.4)
+    imgs, tgts = generate([pc], cmap, synth, cfg.samples)
+    n = len(imgs)
+    print(f"phantom: {n} coordinate-map samples in {time.monotonic() - t0:.0f} s", file=sys.stderr)
+    W, H = cfg.locator_size
+    li, lt = locator_data(pc, cmap, (W, H), cfg.locator_samples, cfg.seed, cfg.max_tilt_deg, cfg.max_roll_deg)
+    t_data = time.monotonic() - t0
+    net_cfg = NetConfig(kind="coordmap", arch="unet", base=16, levels=3, out_channels=3)
+    net = build_net(net_cfg)
+    mean, std = default_normalisation(net_cfg)
+    md = contract_metadata("coordmap", (cfg.size, cfg.size), mean, std, ["phantom"], crop_scale=synth.crop_scale,
+                           coordmap_id=cmap.id)
+    out = Path(cfg.out)
+    meta = {"net": net_cfg.to_dict(), "synth": synth.to_dict(), "input_wh": [cfg.size, cfg.size], "onnx_metadata": md}
+    res = trainer.fit(net, imgs, tgts, coordmap_loss, mean, std, 0.7 * budget, out, "phantom_coordmap", seed=cfg.seed,
+                      batch=16, max_steps=cfg.max_steps, meta=meta)
+    d1 = export_onnx(net, out / "phantom_coordmap.onnx", (cfg.size, cfg.size), md)
+    lcfg = NetConfig(kind="locator", arch="unet", base=8, levels=4, out_channels=1)
+    lnet = build_net(lcfg)
+    lmd = contract_metadata("locator", (W, H), mean, std, ["phantom"])
+    lres = trainer.fit(lnet, li, lt, mask_loss, mean, std, 0.3 * budget, out, "phantom_locator", seed=cfg.seed,
+                       batch=8, max_steps=cfg.max_steps,
+                       meta={"net": lcfg.to_dict(), "input_wh": [W, H], "onnx_metadata": lmd})
+    d2 = export_onnx(lnet, out / "phantom_locator.onnx", (W, H), lmd)
+    cmap.to_json(out / "phantom_map.json")
+    summary = {"coordmap": {"steps": res.steps, "seconds": round(res.seconds, 1), "samples": n, "parity": d1,
+                            "final": res.log[-1] if res.log else None},
+               "locator": {"steps": lres.steps, "seconds": round(lres.seconds, 1), "samples": len(li), "parity": d2,
+                           "final": lres.log[-1] if lres.log else None},
+               "map": {"north": cmap.north, "south": cmap.south, "region_vertices": int(len(cmap.region)), "id": cmap.id,
+                       "disk_radius_mm": DISK_RADIUS_MM},
+               "data_seconds": round(t_data, 1), "total_seconds": round(time.monotonic() - t0, 1)}
+    (out / "phantom_train_summary.json").write_text(json.dumps(summary, indent=1))
+    print(f"phantom models in {out} ({summary['total_seconds']:.0f} s)", file=sys.stderr)
+    return summary
+
