@@ -8,7 +8,7 @@ STAMPS := .stamps
 RUST_SOURCES := $(shell find crates python/src -name '*.rs' 2>/dev/null) Cargo.toml Cargo.lock $(wildcard crates/*/Cargo.toml) python/Cargo.toml python/pyproject.toml
 MODELS := $(wildcard models/*.onnx)
 
-.PHONY: setup demo test test-rust test-python bench lint fmt clean
+.PHONY: setup demo test test-rust test-python bench lint lint-python fmt clean
 
 setup: $(STAMPS)/venv $(BIN) $(STAMPS)/python-package
 
@@ -44,6 +44,10 @@ bench: setup
 lint:
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets --locked -- -D warnings
+
+# The Python package, its tests, the benchmarks and the docs' scripts (rules in ruff.toml).
+lint-python: $(STAMPS)/venv
+	$(VENV)/bin/ruff check python tests benchmarks docs
 
 fmt:
 	cargo fmt --all

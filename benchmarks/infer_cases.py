@@ -28,12 +28,12 @@ CASES = ("5997", "6088", "6742")
 
 
 def read_pose(path: Path) -> np.ndarray:
-    rows = [l.split() for l in path.read_text().splitlines() if l.strip() and not l.lstrip().startswith("#")]
+    rows = [ln.split() for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     return np.array(rows, dtype=float)
 
 
 def read_obj_vertices(path: Path) -> np.ndarray:
-    return np.array([l.split()[1:4] for l in path.read_text().splitlines() if l.startswith("v ")], dtype=float)
+    return np.array([ln.split()[1:4] for ln in path.read_text().splitlines() if ln.startswith("v ")], dtype=float)
 
 
 def main() -> int:
@@ -50,11 +50,13 @@ def main() -> int:
         return 2
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"{'case':<6}{'found':>6}{'rot °':>8}{'x mm':>8}{'y mm':>8}{'z mm':>9}{'inliers':>9}{'corr':>6}{'total ms':>10}")
+    print(f"{'case':<6}{'found':>6}{'rot °':>8}{'x mm':>8}{'y mm':>8}{'z mm':>9}{'inliers':>9}{'corr':>6}"
+          f"{'total ms':>10}")
     for case in CASES:
         d = DATA / "cases" / case
-        cmd = [a.bin, "pose", str(d / "frame.png"), "--mesh", str(d / "ossicles.obj"), "--camera", str(DATA / "camera.json"),
-               "--overlay", str(out / f"{case}_overlay.png"), "--anatomy", str(d / "facial_nerve.obj"), str(d / "chorda.obj")]
+        cmd = [a.bin, "pose", str(d / "frame.png"), "--mesh", str(d / "ossicles.obj"),
+               "--camera", str(DATA / "camera.json"), "--overlay", str(out / f"{case}_overlay.png"),
+               "--anatomy", str(d / "facial_nerve.obj"), str(d / "chorda.obj")]
         for flag in ("model", "locator", "map"):
             v = getattr(a, flag)
             if v is not None:

@@ -26,6 +26,7 @@ import numpy as np
 from PIL import Image
 
 import incusreg
+from incusreg.data.crop import CROP_SCALE
 from incusreg.data.shared import data_root
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,7 +55,8 @@ def export_untrained(tmp: Path, case: Path) -> tuple[str, str, str]:
     amap = tmp / "map.json"
     amap.write_text(json.dumps({"north": 2315, "south": 1084, "latitude": lat, "longitude": lon, "meridian": []}))
     cnet = build_net(NetConfig(kind="coordmap", arch="unet", base=16, levels=3, out_channels=3), pretrained=False)
-    cmd = contract_metadata("coordmap", (64, 64), (0.5,) * 3, (0.25,) * 3, ["untrained"], crop_scale=1.5, coordmap_id=cid)
+    cmd = contract_metadata("coordmap", (64, 64), (0.5,) * 3, (0.25,) * 3, ["untrained"], crop_scale=CROP_SCALE,
+                            coordmap_id=cid)
     export_onnx(cnet, tmp / "coordmap.onnx", (64, 64), cmd, check=False)
     lnet = build_net(NetConfig(kind="locator", arch="unet", base=8, levels=4, out_channels=1), pretrained=False)
     lmd = contract_metadata("locator", (256, 144), (0.5,) * 3, (0.25,) * 3, ["untrained"])
@@ -91,7 +93,8 @@ def main() -> int:
             p = Path(tmp) / f"f{i:04d}.png"
             Image.fromarray(np.roll(frame, (i % 5, i % 7), axis=(0, 1))).save(p)
             paths.append(p)
-        cmd = [a.bin, "pose", *map(str, paths), "--mesh", str(case / "ossicles.obj"), "--camera", str(DATA / "camera.json")]
+        cmd = [a.bin, "pose", *map(str, paths), "--mesh", str(case / "ossicles.obj"),
+               "--camera", str(DATA / "camera.json")]
         for flag in ("model", "locator", "map", "threads", "silhouette_weight", "depth"):
             if getattr(a, flag) is not None:
                 cmd += [f"--{flag.replace('_', '-')}", str(getattr(a, flag))]

@@ -27,11 +27,12 @@ import cv2
 import numpy as np
 
 import incusreg
+from incusreg.data.camera import microscope_K
 from incusreg.data.shared import data_root
 
 REPO = Path(__file__).resolve().parents[1]
 COORDMAP = data_root() / "coordmap" / "ossiclesCoordinateMapping_v2.json"
-K_MICRO = np.array([[50000.0, 0.0, 960.0], [0.0, 50000.0, 540.0], [0.0, 0.0, 1.0]])
+K_MICRO = microscope_K(1920, 1080)
 SAME_MINIMUM_DEG = 1e-4
 K_ORD = np.array([[600.0, 0.0, 320.0], [0.0, 600.0, 240.0], [0.0, 0.0, 1.0]])
 
@@ -282,13 +283,15 @@ def main() -> int:
         ("OpenCV EPNP + RefineLM", cv_plain(cv2.SOLVEPNP_EPNP, refine_lm=True)),
         ("OpenCV ITERATIVE", cv_plain(cv2.SOLVEPNP_ITERATIVE)),
     ]
-    s3 = run_scenario("ordinary camera f = 600 px, n = 1000, 2 px noise, no outliers", m3, args.trials, lambda r: make_ordinary(r, 0.0), rng)
+    s3 = run_scenario("ordinary camera f = 600 px, n = 1000, 2 px noise, no outliers", m3, args.trials,
+                      lambda r: make_ordinary(r, 0.0), rng)
     m4 = [
         ("incusreg RANSAC", lambda o, u, K: ours(o, u, K, True)),
         ("OpenCV RANSAC EPNP", cv_ransac(cv2.SOLVEPNP_EPNP)),
         ("OpenCV RANSAC ITERATIVE", cv_ransac(cv2.SOLVEPNP_ITERATIVE)),
     ]
-    s4 = run_scenario("ordinary camera f = 600 px, n = 1000, 2 px noise, 30 % outliers", m4, args.trials, lambda r: make_ordinary(r, 0.3), rng)
+    s4 = run_scenario("ordinary camera f = 600 px, n = 1000, 2 px noise, 30 % outliers", m4, args.trials,
+                      lambda r: make_ordinary(r, 0.3), rng)
     print()
     best3 = min(s3["OpenCV EPNP + RefineLM"]["rot"], s3["OpenCV ITERATIVE"]["rot"])
     ok &= check("ordinary, outlier-free: parity (within 5 %)", s3["incusreg (no RANSAC)"]["rot"] <= 1.05 * best3,

@@ -60,7 +60,7 @@ def run_cli(incusreg_bin):
 def assert_one_line_error(proc, code: int = 2, mention: str | None = None) -> None:
     """The bad-input contract: the given exit code, one line on stderr, no panic or backtrace."""
     assert proc.returncode == code, (proc.returncode, proc.stderr)
-    lines = [l for l in proc.stderr.splitlines() if l.strip()]
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, proc.stderr
     assert "panicked" not in proc.stderr and "RUST_BACKTRACE" not in proc.stderr
     if mention is not None:

@@ -19,6 +19,7 @@ from PIL import Image
 
 from incusreg.data.atlas import atlas_map
 from incusreg.data.cases import load_case
+from incusreg.data.crop import CROP_SCALE
 from incusreg.data.shared import cases_dir
 from incusreg.synthesis.ground_truth import prepare_case, real_eval_crop, render_map
 
@@ -31,7 +32,7 @@ def grey(a: np.ndarray) -> np.ndarray:
 
 def row(case_name: str, prefix: str, cmap) -> np.ndarray:
     case = load_case(CASES / case_name, atlas_F=cmap.F)
-    img, visible, _, _, win = real_eval_crop(prepare_case(case, cmap), cmap, 64, 1.5)
+    img, visible, _, _, win = real_eval_crop(prepare_case(case, cmap), cmap, 64, CROP_SCALE)
     region, _, _, _ = render_map(case.V, case.F, win.camera(case.K, 64), case.R, case.t, cmap, 64,
                                  extra=case.occluders)
     so = ort.SessionOptions()

@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 import incusreg._incusreg as ir
 from incusreg.data.cases import load_case
-from incusreg.data.crop import CropWindow, bbox_of_mask, crop_image
+from incusreg.data.crop import CROP_SCALE, CropWindow, bbox_of_mask, crop_image
 from incusreg.data.shared import cases_dir
 
 CASES = cases_dir()
@@ -56,7 +56,7 @@ def main(size: int) -> None:
     rng = np.random.default_rng(0)
     for name in ("5997", "6088", "6742"):
         case = load_case(CASES / name)
-        win = CropWindow.from_bbox(bbox_of_mask(case.hand_mask), 1.5)
+        win = CropWindow.from_bbox(bbox_of_mask(case.hand_mask), CROP_SCALE)
         K = win.camera(case.K, size)
         gray = crop_image(case.frame, win, size).astype(np.float64).mean(-1)
         jj, ii = np.mgrid[0:size, 0:size]

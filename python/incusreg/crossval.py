@@ -45,7 +45,8 @@ def run(cmd: list, log) -> None:
     print("$", shlex.join(map(str, cmd)), file=log, flush=True)
     proc = subprocess.run([str(c) for c in cmd], stdout=log, stderr=subprocess.STDOUT)
     if proc.returncode != 0:
-        raise SystemExit(f"incusreg.crossval: `{shlex.join(map(str, cmd))}` failed (exit {proc.returncode}); see {log.name}")
+        raise SystemExit(f"incusreg.crossval: `{shlex.join(map(str, cmd))}` failed (exit {proc.returncode}); "
+                         f"see {log.name}")
 
 
 def fold(case: Path, others: list[Path], out: Path, args, train_extra: list[str], binary: Path) -> dict:
@@ -54,7 +55,8 @@ def fold(case: Path, others: list[Path], out: Path, args, train_extra: list[str]
     with open(fold_dir / "log.txt", "a") as log:
         if not (fold_dir / "coordmap.onnx").exists() or args.retrain:
             run([sys.executable, "-m", "incusreg.train", "--cases", *others, "--out", fold_dir,
-                 "--budget-min", args.budget_min, "--seed", args.seed, "--locator", "skip" if args.hint == "hand-mask" else "train",
+                 "--budget-min", args.budget_min, "--seed", args.seed,
+                 "--locator", "skip" if args.hint == "hand-mask" else "train",
                  *train_extra], log)
         cmd = [binary, "eval", case, "--model", fold_dir / "coordmap.onnx", "--map", fold_dir / "atlas_map.json",
                "--views", args.views, "--hint", args.hint, "--refine", args.refine, "--seed", args.seed,
@@ -117,9 +119,11 @@ def main(argv=None) -> int:
     text = table(reports)
     print(text, end="")
     if args.results:
-        command = "python -m incusreg.crossval " + shlex.join(map(str, argv + (["--", *train_extra] if train_extra else [])))
+        typed = argv + (["--", *train_extra] if train_extra else [])
+        command = "python -m incusreg.crossval " + shlex.join(map(str, typed))
         args.results.write_text(
-            f"# Leave-one-case-out results\n\nMeasured {datetime.date.today().isoformat()} with\n\n```\n{command}\n```\n\n{text}"
+            f"# Leave-one-case-out results\n\nMeasured {datetime.date.today().isoformat()} with\n\n"
+            f"```\n{command}\n```\n\n{text}"
         )
     return 0
 

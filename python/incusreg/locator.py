@@ -39,10 +39,12 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, LocatorTrainConfig]:
     ap = argparse.ArgumentParser(prog="python -m incusreg.locator", description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="+", type=Path, required=True)
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--loo", action="store_true", help="leave-one-case-out: train on the others, score each held-out case")
+    ap.add_argument("--loo", action="store_true",
+                    help="leave-one-case-out: train on the others, score each held-out case")
     ap.add_argument("--arch", choices=["unet", "effnet"], default=d.arch)
     ap.add_argument("--base", type=int, default=d.base, help="network width (unet 8, effnet 16)")
-    ap.add_argument("--budget-min", type=float, default=d.budget_min, help="training time per model (synthesis comes first)")
+    ap.add_argument("--budget-min", type=float, default=d.budget_min,
+                    help="training time per model (synthesis comes first)")
     ap.add_argument("--max-steps", type=int, default=d.max_steps, help="stop after this many steps (reproducible runs)")
     ap.add_argument("--samples", type=int, default=d.samples)
     ap.add_argument("--size", type=size_wh, default=d.size, help="input W,H")
@@ -50,12 +52,15 @@ def parse_args(argv=None) -> tuple[argparse.Namespace, LocatorTrainConfig]:
     ap.add_argument("--max-scale", type=float, default=d.max_scale, help="largest zoom of the downscaled frame")
     ap.add_argument("--p-paste", type=float, default=d.p_paste, help="share of samples with a pasted extra incus")
     ap.add_argument("--p-black", type=float, default=d.p_black,
-                    help="share of samples whose area beyond the frame is black (a vignette, a warped view) instead of reflected")
+                    help="share of samples whose area beyond the frame is black (a vignette, a warped view) "
+                         "instead of reflected")
     ap.add_argument("--randconv", type=float, default=d.randconv,
-                    help="share of each batch's frames passed through a random convolution (appearance randomisation per step)")
+                    help="share of each batch's frames passed through a random convolution (appearance "
+                         "randomisation per step)")
     ap.add_argument("--pos-weight", type=float, default=d.pos_weight, help="BCE weight of incus pixels")
     ap.add_argument("--input-norm", action="store_true",
-                    help="per-image channel standardisation inside the graph (colour constancy), as train's --input-norm")
+                    help="per-image channel standardisation inside the graph (colour constancy), as train's "
+                         "--input-norm")
     ap.add_argument("--batch", type=int, default=d.batch)
     ap.add_argument("--lr", type=float, default=d.lr)
     ap.add_argument("--precision", choices=["auto", "bf16", "fp32"], default=d.precision)

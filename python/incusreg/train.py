@@ -50,7 +50,8 @@ def parse_args(argv=None) -> TrainConfig:
     ap.add_argument("--centre-jitter", type=float, default=d.centre_jitter,
                     help="crop centre offset, uniform in ± this × the crop side (a locator's box is off-centre)")
     ap.add_argument("--scale-jitter", type=float, default=d.scale_jitter, help="crop side × exp(U(−j, j))")
-    ap.add_argument("--samples", type=int, default=d.samples, help="synthetic samples (0: as many as a fifth of the budget allows)")
+    ap.add_argument("--samples", type=int, default=d.samples,
+                    help="synthetic samples (0: as many as a fifth of the budget allows)")
     ap.add_argument("--p-real", type=float, default=d.p_real)
     ap.add_argument("--p-transfer", type=float, default=d.p_transfer)
     ap.add_argument("--max-tilt-deg", type=float, default=d.max_tilt_deg)
@@ -58,18 +59,21 @@ def parse_args(argv=None) -> TrainConfig:
     ap.add_argument("--shape-jitter", type=float, default=d.shape_jitter,
                     help="re-rendered views stretch the anatomy along random axes by exp(U(-j, j))")
     ap.add_argument("--patient", type=Path, default=d.patient,
-                    help="a folder with the patient's CT meshes (ossicles.obj in atlas correspondence, facial_nerve.obj and "
-                         "chorda.obj where present; nothing else is read): re-rendered views show this anatomy in a share "
-                         "--p-patient of them (patient-specific training before surgery)")
+                    help="a folder with the patient's CT meshes (ossicles.obj in atlas correspondence, "
+                         "facial_nerve.obj and chorda.obj where present; nothing else is read): re-rendered views "
+                         "show this anatomy in a share --p-patient of them (patient-specific training before "
+                         "surgery)")
     ap.add_argument("--p-patient", type=float, default=d.p_patient,
                     help="share of re-rendered views that show the --patient's anatomy instead of the training case's")
     ap.add_argument("--p-wall", type=float, default=d.p_wall,
-                    help="probability of a canal-wall-like occluder (a nearly straight edge across the incus, hiding 43 %% of it in "
-                         "the median) in a re-rendered view")
+                    help="probability of a canal-wall-like occluder (a nearly straight edge across the incus, "
+                         "hiding 43 %% of it in the median) in a re-rendered view")
     ap.add_argument("--p-blob", type=float, default=d.p_blob,
-                    help="probability of tissue-like occluder blobs over a re-rendered view (half of it over a real crop)")
+                    help="probability of tissue-like occluder blobs over a re-rendered view (half of it over a "
+                         "real crop)")
     ap.add_argument("--randconv", type=float, default=d.randconv,
-                    help="share of each batch's images passed through a random convolution (appearance randomisation per step)")
+                    help="share of each batch's images passed through a random convolution (appearance "
+                         "randomisation per step)")
     ap.add_argument("--amodal", action="store_true",
                     help="a fourth output: the mapped region hidden by tissue or not (the amodal silhouette)")
     ap.add_argument("--amodal-weight", type=float, default=d.amodal_weight,
@@ -82,7 +86,8 @@ def parse_args(argv=None) -> TrainConfig:
                          "their mean as one model (python -m incusreg.ensemble)")
     ap.add_argument("--batch", type=int, default=d.batch)
     ap.add_argument("--lr", type=float, default=d.lr)
-    ap.add_argument("--encoder-lr-scale", type=float, default=d.encoder_lr_scale, help="learning-rate factor of a pretrained encoder")
+    ap.add_argument("--encoder-lr-scale", type=float, default=d.encoder_lr_scale,
+                    help="learning-rate factor of a pretrained encoder")
     ap.add_argument("--precision", choices=["auto", "bf16", "fp32"], default=d.precision)
     ap.add_argument("--max-steps", type=int, default=d.max_steps, help="stop after this many steps (tests)")
     ap.add_argument("--locator", choices=["train", "skip"], default=d.locator)
@@ -99,7 +104,8 @@ def parse_args(argv=None) -> TrainConfig:
         ap.error(f"--tune-encoder-stages {a.tune_encoder_stages}: expected 0 to 4 of the encoder's 5 resolution stages "
                  "(all 5: leave out --freeze-encoder)")
     if a.tune_encoder_stages and not (a.arch == "effnet" and a.freeze_encoder):
-        ap.error("--tune-encoder-stages trains the last stages of a frozen pretrained encoder: it needs --arch effnet --freeze-encoder")
+        ap.error("--tune-encoder-stages trains the last stages of a frozen pretrained encoder: it needs --arch effnet "
+                 "--freeze-encoder")
     if not (np.isfinite(a.amodal_weight) and a.amodal_weight >= 0):
         ap.error(f"--amodal-weight {a.amodal_weight}: expected a finite weight ≥ 0")
     if a.amodal_members < 0:

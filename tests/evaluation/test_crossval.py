@@ -31,7 +31,7 @@ def test_crossval_evaluates_each_fold_and_writes_the_table(shared_data, incusreg
         capture_output=True, text=True, env={**os.environ, "INCUSREG_BIN": str(incusreg_bin)}, timeout=600,
     )
     assert p.returncode == 0, p.stderr
-    rows = [l for l in p.stdout.splitlines() if l.startswith("| 5997") or l.startswith("| 6088")]
+    rows = [ln for ln in p.stdout.splitlines() if ln.startswith(("| 5997", "| 6088"))]
     assert len(rows) == 4, p.stdout  # real frame + re-views per fold
     assert (out / "holdout_5997" / "report.json").exists() and (out / "holdout_6088" / "errors.png").exists()
     text = results.read_text()

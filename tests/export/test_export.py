@@ -22,7 +22,8 @@ from incusreg.training.nets import NetConfig, build_net  # noqa: E402
 @pytest.mark.parametrize(
     "kind,cfg,wh",
     [
-        ("coordmap", NetConfig(kind="coordmap", arch="unet", base=8, levels=2, out_channels=3, input_norm=True), (64, 64)),
+        ("coordmap", NetConfig(kind="coordmap", arch="unet", base=8, levels=2, out_channels=3, input_norm=True),
+         (64, 64)),
         ("coordmap", NetConfig(kind="coordmap", arch="unet", base=8, levels=2, out_channels=4), (64, 64)),
         ("locator", NetConfig(kind="locator", arch="unet", base=4, levels=3, out_channels=1), (96, 56)),
     ],
@@ -119,10 +120,13 @@ def test_export_refuses_a_prior_from_cases_the_checkpoint_did_not_train_on(tmp_p
     md = contract_metadata("coordmap", (64, 64), (0.5,) * 3, (0.25,) * 3, ["5997", "6742"], crop_scale=1.5,
                            coordmap_id="0123456789abcdef")
     ckpt = tmp_path / "c.pt"
-    torch.save({"state_dict": net.state_dict(), "meta": {"net": cfg.to_dict(), "input_wh": [64, 64], "onnx_metadata": md}}, ckpt)
+    meta = {"net": cfg.to_dict(), "input_wh": [64, 64], "onnx_metadata": md}
+    torch.save({"state_dict": net.state_dict(), "meta": meta}, ckpt)
     cases = shared_data / "cases"
-    assert export_main([str(ckpt), str(tmp_path / "bad.onnx"), "--prior-cases", str(cases / "5997"), str(cases / "6088")]) == 2
+    assert export_main([str(ckpt), str(tmp_path / "bad.onnx"), "--prior-cases", str(cases / "5997"),
+                        str(cases / "6088")]) == 2
     assert not (tmp_path / "bad.onnx").exists()
-    assert export_main([str(ckpt), str(tmp_path / "ok.onnx"), "--prior-cases", str(cases / "6742"), str(cases / "5997")]) == 0
+    assert export_main([str(ckpt), str(tmp_path / "ok.onnx"), "--prior-cases", str(cases / "6742"),
+                        str(cases / "5997")]) == 0
     got = read_metadata(tmp_path / "ok.onnx")
     assert "incusreg.prior_rotation" in got and float(got["incusreg.prior_spread_deg"]) > 10

@@ -40,11 +40,11 @@ def test_black_borders_replace_the_reflected_frame_beyond_its_edges():
         cfg = LocatorConfig(width=128, height=72, seed=3, p_black=p_black, min_scale=0.4, max_scale=0.4)
         imgs, tgts = generate_locator(pcs, cfg, 6)
         lum = imgs.astype(np.float32).mean(axis=-1)
-        dark[p_black] = [(l < 20).mean() for l in lum]
-        for l, t in zip(lum, tgts):
+        dark[p_black] = [(lm < 20).mean() for lm in lum]
+        for lm, t in zip(lum, tgts):
             m = t[0] > 0.5
             # the label lies on the bright disc, brighter than the rest of the frame
-            assert m.any() and l[m].mean() > l[~m & (l >= 20)].mean() + 30
+            assert m.any() and lm[m].mean() > lm[~m & (lm >= 20)].mean() + 30
     # the frame covers a fifth of each sample's width: the rest is reflected or black
     assert max(dark[0.0]) < 0.01 and min(dark[1.0]) > 0.5, dark
     old = generate_locator(pcs, LocatorConfig(width=128, height=72, seed=3), 4)

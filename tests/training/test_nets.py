@@ -85,7 +85,8 @@ def test_tuning_the_last_encoder_stage_trains_only_that_stage_and_keeps_the_stat
         build_net(NetConfig(arch="effnet", base=8, tune_encoder_stages=1), pretrained=False)
     for stages in (5, 6):
         with pytest.raises(ValueError, match=f"last 1 to 4 of the encoder's 5 resolution stages, not {stages}"):
-            build_net(NetConfig(arch="effnet", base=8, freeze_encoder=True, tune_encoder_stages=stages), pretrained=False)
+            build_net(NetConfig(arch="effnet", base=8, freeze_encoder=True, tune_encoder_stages=stages),
+                      pretrained=False)
 
 
 @pytest.mark.parametrize("arch", ["unet", "effnet"])

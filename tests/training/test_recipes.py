@@ -8,9 +8,10 @@ import json
 
 import pytest
 
-from conftest import REPO
 from incusreg.data.crop import CROP_SCALE
 from incusreg.training.recipes import SHIPPED_LOCATOR
+
+from conftest import REPO
 
 MODELS = REPO / "models"
 

@@ -37,7 +37,8 @@ def test_train_refuses_encoder_tuning_without_a_frozen_pretrained_encoder(capsys
             train.parse_args(["--cases", "x", "--out", "y", "--tune-encoder-stages", n, *extra])
         assert e.value.code == 2
         assert "--tune-encoder-stages" in capsys.readouterr().err
-    a = train.parse_args(["--cases", "x", "--out", "y", "--arch", "effnet", "--freeze-encoder", "--tune-encoder-stages", "2"])
+    a = train.parse_args(["--cases", "x", "--out", "y", "--arch", "effnet", "--freeze-encoder",
+                          "--tune-encoder-stages", "2"])
     assert a.tune_encoder_stages == 2
 
 
@@ -76,7 +77,8 @@ def test_train_members_ships_their_mean_as_one_model(shared_data, tmp_path):
     assert md["incusreg.training_cases"] == "5997,6742" and "incusreg.prior_rotation" in md
     # Different seeds: different members.
     x = np.random.default_rng(2).normal(size=(1, 3, 64, 64)).astype(np.float32)
-    a, b = (ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(["output"], {"image": x})[0] for p in paths)
+    sessions = (ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]) for p in paths)
+    a, b = (s.run(["output"], {"image": x})[0] for s in sessions)
     assert np.abs(a - b).max() > 1e-4
 
 

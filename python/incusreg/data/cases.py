@@ -50,7 +50,7 @@ def _err(case: str, file: Path | str, problem: str, kind: str = "case") -> CaseE
 
 def read_pose_txt(path: Path, case: str) -> tuple[np.ndarray, np.ndarray]:
     try:
-        rows = [l.split("#")[0].split() for l in path.read_text().splitlines()]
+        rows = [ln.split("#")[0].split() for ln in path.read_text().splitlines()]
         M = np.array([[float(x) for x in r] for r in rows if r], dtype=np.float64)
     except (OSError, ValueError) as e:
         raise _err(case, path, f"cannot read a 4x4 pose matrix ({e})") from None
@@ -167,7 +167,8 @@ def load_anatomy(folder: str | Path, atlas_F: np.ndarray | None = None) -> Anato
     if not d.is_dir():
         raise CaseError(f"patient {name}: {d}: not a directory")
     if not (d / "ossicles.obj").is_file():
-        raise _err(name, d / "ossicles.obj", "missing (the patient's ossicles mesh, in atlas correspondence)", "patient")
+        raise _err(name, d / "ossicles.obj", "missing (the patient's ossicles mesh, in atlas correspondence)",
+                   "patient")
     V, F = _read_ossicles(d, name, atlas_F, "patient")
     return Anatomy(name, d, V, F, _read_occluders(d, name, "patient"))
 

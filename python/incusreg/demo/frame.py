@@ -1,13 +1,15 @@
 """The built-in demo frame of `incusreg demo`: one synthetic microscope frame of the ossicles phantom
-(``python -m incusreg.demo_frame``). ``write_demo`` writes models/phantom_demo_frame.png (or .jpg when the PNG would be large) and models/phantom_demo.json
-with the true pose (BOP convention: x_cam = R x_obj + t, mm), the camera and the seed.
+(``python -m incusreg.demo_frame``). ``write_demo`` writes models/phantom_demo_frame.png (or .jpg when
+the PNG would be large) and models/phantom_demo.json with the true pose (BOP convention:
+x_cam = R x_obj + t, mm), the camera and the seed.
 
-The frame is rendered exactly like the phantom locator's training frames (``incusreg.demo.phantom.locator_data``),
-but at the full 1920×1080 of K_DEMO: a random view within the phantom's training range (tilt ≤ 40°,
-roll ≤ 30°, 400–950 mm, never mirrored), procedural bone albedo with shading over procedural tissue,
-then the "strong" colour / sensor randomisation. Deterministic for the seed. Its random stream,
-default_rng([seed, 2026, 5]), is distinct from those of the phantom's training samples (default_rng([seed, 77, k])
-for the locator frames, the SynthConfig seed for the crops), so the demo frame is not a training frame.
+The frame is rendered exactly like the phantom locator's training frames
+(``incusreg.demo.phantom.locator_data``), but at the full 1920×1080 of K_DEMO: a random view within the
+phantom's training range (tilt ≤ 40°, roll ≤ 30°, 400–950 mm, never mirrored), procedural bone albedo
+with shading over procedural tissue, then the "strong" colour / sensor randomisation. Deterministic for
+the seed. Its random stream, default_rng([seed, 2026, 5]), is distinct from those of the phantom's
+training samples (default_rng([seed, 77, k]) for the locator frames, the SynthConfig seed for the
+crops), so the demo frame is not a training frame.
 """
 
 from __future__ import annotations
@@ -43,10 +45,13 @@ def render_demo(seed: int, max_tilt_deg: float = 40.0, max_roll_deg: float = 30.
     fg = mesh_id >= 0
     region = np.zeros((H, W), bool)
     region[fg] = cmap.face_in_region[face_id[fg]]
-    img = np.where(fg[..., None], shade(a[..., 4:7], a[..., 1:4] @ R.T, rng), tissue_texture(max(W, H), rng, None)[:H, :W])
+    img = np.where(fg[..., None], shade(a[..., 4:7], a[..., 1:4] @ R.T, rng),
+                   tissue_texture(max(W, H), rng, None)[:H, :W])
     frame = (randomise_appearance(img, rng, region, "strong") * 255 + 0.5).astype(np.uint8)
     ys, xs = np.nonzero(region)
-    bbox = [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)] if len(xs) else None
+    bbox = None
+    if len(xs):
+        bbox = [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)]
     return frame, R, t, int(region.sum()), bbox
 
 
@@ -73,7 +78,8 @@ def write_demo(out: Path, seed: int) -> Path:
         "seed": seed,
         "cam_R_m2c": [float(x) for x in R.reshape(-1)],
         "cam_t_m2c": [float(x) for x in t],
-        "camera": {"fx": K_DEMO[0, 0], "fy": K_DEMO[1, 1], "cx": K_DEMO[0, 2], "cy": K_DEMO[1, 2], "width": W, "height": H},
+        "camera": {"fx": K_DEMO[0, 0], "fy": K_DEMO[1, 1], "cx": K_DEMO[0, 2], "cy": K_DEMO[1, 2], "width": W,
+                   "height": H},
         "visible_region_pixels": visible,
         # tight pixel-edge bbox of the visible mapped region (the contract's bbox convention)
         "region_bbox": bbox,

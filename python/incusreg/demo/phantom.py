@@ -114,7 +114,8 @@ def locator_data(pc: PreparedCase, cmap: CoordMap, wh, n: int, seed: int, max_ti
         fg = mesh_id >= 0
         region = np.zeros((H, W), bool)
         region[fg] = cmap.face_in_region[face_id[fg]]
-        img = np.where(fg[..., None], shade(a[..., 4:7], a[..., 1:4] @ Rv.T, rng), tissue_texture(max(W, H), rng, None)[:H, :W])
+        img = np.where(fg[..., None], shade(a[..., 4:7], a[..., 1:4] @ Rv.T, rng),
+                       tissue_texture(max(W, H), rng, None)[:H, :W])
         imgs[k] = (randomise_appearance(img, rng, region, "strong") * 255 + 0.5).astype(np.uint8)
         tgts[k, 0] = region
     return imgs, tgts
@@ -161,8 +162,8 @@ def train_phantom(cfg: PhantomConfig) -> dict:
                             "final": res.log[-1] if res.log else None},
                "locator": {"steps": lres.steps, "seconds": round(lres.seconds, 1), "samples": len(li), "parity": d2,
                            "final": lres.log[-1] if lres.log else None},
-               "map": {"north": cmap.north, "south": cmap.south, "region_vertices": int(len(cmap.region)), "id": cmap.id,
-                       "disk_radius_mm": DISK_RADIUS_MM},
+               "map": {"north": cmap.north, "south": cmap.south, "region_vertices": int(len(cmap.region)),
+                       "id": cmap.id, "disk_radius_mm": DISK_RADIUS_MM},
                "data_seconds": round(t_data, 1), "total_seconds": round(time.monotonic() - t0, 1)}
     (out / "phantom_train_summary.json").write_text(json.dumps(summary, indent=1))
     print(f"phantom models in {out} ({summary['total_seconds']:.0f} s)", file=sys.stderr)

@@ -37,7 +37,8 @@ def main(argv=None) -> int:
         trained = sorted(x for x in md.get("incusreg.training_cases", "").split(",") if x)
         if sorted(c.name for c in cases) != trained:
             print(f"incusreg.export: error: --prior-cases {', '.join(c.name for c in cases)} are not the checkpoint's "
-                  f"training cases ({', '.join(trained)}): a prior from other cases would leak their poses", file=sys.stderr)
+                  f"training cases ({', '.join(trained)}): a prior from other cases would leak their poses",
+                  file=sys.stderr)
             return 2
         md.update(prior_metadata(cases))
     diff = export_onnx(net, a.out, meta["input_wh"], md)

@@ -232,8 +232,8 @@ def parity(paths: list[Path], out: Path, n: int = 2, seed: int = 0, amodal: list
     x = np.random.default_rng(seed).standard_normal([n] + [int(d) for d in dims[1:]]).astype(np.float32)
 
     def mean(ps):
-        return np.mean([ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(["output"], {"image": x})[0]
-                        for p in ps], axis=0)
+        sessions = [ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]) for p in ps]
+        return np.mean([s.run(["output"], {"image": x})[0] for s in sessions], axis=0)
 
     ref = mean(paths)
     diff = 0.0

@@ -13,7 +13,8 @@ import torch
 OPSET = 18
 
 
-def export_onnx(net: torch.nn.Module, path: Path, input_wh, metadata: dict[str, str], check: bool = True) -> float | None:
+def export_onnx(net: torch.nn.Module, path: Path, input_wh, metadata: dict[str, str],
+                check: bool = True) -> float | None:
     """Export ``net`` (eval mode, CPU, fp32) with a dynamic batch axis; write ``metadata`` into
     metadata_props; return the max |PyTorch − onnxruntime| on a random batch when ``check``."""
     path = Path(path)

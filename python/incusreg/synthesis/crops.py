@@ -162,7 +162,8 @@ def _apply_blobs(img, mask, bb, pc, rng, S):
     jj, ii = np.mgrid[0:S, 0:S] + 0.5
     f = blob_field(ii, jj, blobs)[..., None]
     tex = tissue_texture(S, rng, _frame_patch(pc, S, rng))
-    shadow = 1 - rng.uniform(0, 0.5) * np.clip(blob_field(ii, jj, [(b[0], b[1], b[2] * 1.3, b[3] * 1.3, b[4], b[5]) for b in blobs]), 0, 1)[..., None]
+    wider = [(b[0], b[1], b[2] * 1.3, b[3] * 1.3, b[4], b[5]) for b in blobs]
+    shadow = 1 - rng.uniform(0, 0.5) * np.clip(blob_field(ii, jj, wider), 0, 1)[..., None]
     img = (img * shadow) * (1 - f) + tex * f
     return mask & (f[..., 0] < 0.5), img
 
@@ -251,7 +252,8 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
     win = crop_window_for(bb_f, cfg, rng)
     Kc = win.camera(case.K, S)
     albedo = pc.colours if transfer else procedural_albedo(V0, rng)
-    meshes = [(V, case.F, Rv, tv, np.concatenate([np.stack([np.nan_to_num(cmap.lat, nan=-1.0), np.nan_to_num(cmap.lon, nan=-1.0)], 1), normals @ D, albedo], 1))]
+    latlon = np.stack([np.nan_to_num(cmap.lat, nan=-1.0), np.nan_to_num(cmap.lon, nan=-1.0)], 1)
+    meshes = [(V, case.F, Rv, tv, np.concatenate([latlon, normals @ D, albedo], 1))]
     for Vo, Fo, No in occ0:
         if cfg.shape_jitter > 0:
             Vo = stretch(Vo)
@@ -286,7 +288,8 @@ def sample_render(pc: PreparedCase, cmap: CoordMap, cfg: SynthConfig, rng, trans
                    shape.name if shape else None)
 
 
-def make_sample(prepared: list[PreparedCase], cmap: CoordMap, cfg: SynthConfig, index: int, max_tries: int = 20) -> Sample:
+def make_sample(prepared: list[PreparedCase], cmap: CoordMap, cfg: SynthConfig, index: int,
+                max_tries: int = 20) -> Sample:
     rng = np.random.default_rng([cfg.seed, index])
     for _ in range(max_tries):
         pc = prepared[rng.integers(len(prepared))]
@@ -298,7 +301,8 @@ def make_sample(prepared: list[PreparedCase], cmap: CoordMap, cfg: SynthConfig, 
         if s is not None:
             return s
     raise RuntimeError(f"no usable sample in {max_tries} tries (sample {index}): every draw showed too little "
-                       f"visible incus (under {cfg.min_visible_frac:.0%} of the {cfg.size}×{cfg.size} crop, half that for "
+                       f"visible incus (under {cfg.min_visible_frac:.0%} of the {cfg.size}×{cfg.size} crop, half "
+                       f"that for "
                        f"real crops; crop scale "
                        f"{cfg.crop_scale}: a larger scale shrinks the incus in the crop); is the visible incus empty?")
 

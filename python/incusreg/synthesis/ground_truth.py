@@ -46,8 +46,8 @@ class Shape:
 def place_anatomy(anatomy: Anatomy, case: Case) -> Shape:
     """A patient's anatomy in a training case's CT frame, so that the case's ground-truth pose views it
     as it views the case: mirrored through x when the two are different ears (``incusreg.mesh_side``,
-    the sign of the enclosed volume), then the rigid motion that best maps its ossicles onto the case's, vertex to vertex
-    (Kabsch; both meshes are in atlas correspondence). No scaling: the patient's size is its own."""
+    the sign of the enclosed volume), then the rigid motion that best maps its ossicles onto the case's,
+    vertex to vertex (Kabsch; both meshes are in atlas correspondence). No scaling: the patient's size is its own."""
     S = geometry.MIRROR if mesh_side(anatomy.V, anatomy.F) != mesh_side(case.V, case.F) else np.eye(3)
     P = anatomy.V @ S
     pc, qc = P.mean(axis=0), case.V.mean(axis=0)
@@ -109,7 +109,8 @@ def prepare_case(case: Case, cmap: CoordMap, seed: int = 0, patient: Anatomy | N
     re-rendered views (``SynthConfig.p_patient``), wearing the case's transferred colours."""
     vis, _, _ = ground_truth_full(case, cmap)
     if vis.sum() == 0:
-        raise ValueError(f"case {case.name}: {case.path / 'hand_mask.png'}: no hand-mask pixel lies on the mapped region")
+        raise ValueError(f"case {case.name}: {case.path / 'hand_mask.png'}: no hand-mask pixel lies on the mapped "
+                         "region")
     ys, xs = np.nonzero(vis)
     normals = geometry.vertex_normals(case.V, case.F)
     # colour transfer: vertices whose projection falls in the visible incus and that are the front
@@ -139,7 +140,8 @@ def prepare_case(case: Case, cmap: CoordMap, seed: int = 0, patient: Anatomy | N
     colours[~seen] = procedural_albedo(case.V, rng, base=base)[~seen]
     occ = [(Vo, Fo, geometry.vertex_normals(Vo, Fo)) for Vo, Fo in case.occluders]
     return PreparedCase(case, np.stack([xs + 0.5, ys + 0.5], axis=1), vis, normals, colours, seen, occ,
-                        case.hand_mask.astype(np.float32), place_anatomy(patient, case) if patient is not None else None)
+                        case.hand_mask.astype(np.float32),
+                        place_anatomy(patient, case) if patient is not None else None)
 
 
 def real_eval_crop(pc: PreparedCase, cmap: CoordMap, size: int, crop_scale: float, crop_mode: str = "zoom"):
@@ -152,7 +154,8 @@ def real_eval_crop(pc: PreparedCase, cmap: CoordMap, size: int, crop_scale: floa
         win = CropWindow(cx - PAPER_WINDOW_PX / 2, cy - PAPER_WINDOW_PX / 2, PAPER_WINDOW_PX)
     else:
         win = CropWindow.from_bbox(bbox_of_mask(pc.gt_visible), crop_scale)
-    region, mu, nu, _ = render_map(case.V, case.F, win.camera(case.K, size), case.R, case.t, cmap, size, extra=case.occluders)
+    region, mu, nu, _ = render_map(case.V, case.F, win.camera(case.K, size), case.R, case.t, cmap, size,
+                                   extra=case.occluders)
     j, i = np.mgrid[0:size, 0:size]
     u, v = win.pixel_to_frame(i, j, size)
     hand = sample_bilinear(case.hand_mask.astype(np.float64), u, v) > 0.5

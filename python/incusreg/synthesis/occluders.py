@@ -31,7 +31,8 @@ def random_blobs(rng, bbox, n_max: int = 3):
         dist = rng.uniform(0.6, 1.5) * r
         a = rng.uniform(0.3, 1.0) * r
         b = a * rng.uniform(0.3, 1.0)
-        blobs.append((cx0 + dist * np.cos(ang), cy0 + dist * np.sin(ang), a, b, rng.uniform(0, np.pi), rng.uniform(4, 20)))
+        blobs.append((cx0 + dist * np.cos(ang), cy0 + dist * np.sin(ang), a, b, rng.uniform(0, np.pi),
+                      rng.uniform(4, 20)))
     return blobs
 
 

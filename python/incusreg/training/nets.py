@@ -266,7 +266,8 @@ class EffUNet(nn.Module):
             if sd is not None:
                 missing, unexpected = self.encoder.load_state_dict(sd, strict=False)
                 if unexpected or missing:
-                    raise RuntimeError(f"EfficientNet-{cfg.encoder} weights do not fit: missing {missing[:3]}, unexpected {unexpected[:3]}")
+                    raise RuntimeError(f"EfficientNet-{cfg.encoder} weights do not fit: missing {missing[:3]}, "
+                                       f"unexpected {unexpected[:3]}")
                 self.pretrained_loaded = True
         # The first encoder block that trains (None: all of them). A frozen encoder runs without
         # gradients, as the authors' later model does; that also saves the backward pass through

@@ -134,7 +134,8 @@ def train_coordmap(cfg: TrainConfig, cases: list[Case], cmap: CoordMap, seed: in
     torch.manual_seed(seed)
     net = build_net(net_cfg)
     if cfg.arch == "effnet":
-        weights = "ImageNet weights" if net.pretrained_loaded else f"random init ({lite_wheel(cfg.encoder)} not installed)"
+        weights = ("ImageNet weights" if net.pretrained_loaded
+                   else f"random init ({lite_wheel(cfg.encoder)} not installed)")
         log(f"EfficientNet-{cfg.encoder} encoder: {weights}", dist)
     mean, std = default_normalisation(net_cfg)
     md = contract_metadata("coordmap", (cfg.size, cfg.size), mean, std, names,
@@ -149,8 +150,9 @@ def train_coordmap(cfg: TrainConfig, cases: list[Case], cmap: CoordMap, seed: in
             "patient_anatomy": str(patient.path) if patient is not None else None}
     loss = functools.partial(coordmap_loss, amodal_weight=cfg.amodal_weight)
     res = trainer.fit(net, imgs, tgts, loss, mean, std, max(end - time.monotonic(), 10.0), out, name, seed=seed,
-                      batch=cfg.batch, lr=cfg.lr, max_steps=cfg.max_steps, precision=cfg.precision, meta=meta, dist=dist,
-                      encoder_lr_scale=cfg.encoder_lr_scale if cfg.arch == "effnet" else 1.0, randconv_p=cfg.randconv)
+                      batch=cfg.batch, lr=cfg.lr, max_steps=cfg.max_steps, precision=cfg.precision, meta=meta,
+                      dist=dist, encoder_lr_scale=cfg.encoder_lr_scale if cfg.arch == "effnet" else 1.0,
+                      randconv_p=cfg.randconv)
     entry = {"seed": seed, "steps": res.steps, "seconds": round(res.seconds, 1), "samples": int(len(imgs)) * dist.world,
              "final_loss": res.log[-1] if res.log else None, "config": meta}
     if dist.main:
@@ -204,8 +206,8 @@ def run(cfg: TrainConfig) -> dict:
             summary["coordmap"]["onnx"] = str(onnx_path)
             summary["coordmap"]["ensemble_parity_max_abs"] = diff
             extra = f" + {len(amodal_members)} amodal" if amodal_members else ""
-            log(f"{onnx_path}: ensemble of {cfg.members}{extra} (onnxruntime vs the members' mean max |diff| {diff:.1e})",
-                dist)
+            log(f"{onnx_path}: ensemble of {cfg.members}{extra} (onnxruntime vs the members' mean max |diff| "
+                f"{diff:.1e})", dist)
         cmap.to_json(out / f"{cfg.prefix}atlas_map.json")
     if cfg.locator == "train":
         prepared = [prepare_case(c, cmap, cfg.seed) for c in cases]

@@ -153,7 +153,8 @@ def fit(
     net.to(device)
     model = net
     if dist.world > 1:
-        model = nn.parallel.DistributedDataParallel(net, device_ids=[dist.local_rank] if device.type == "cuda" else None)
+        model = nn.parallel.DistributedDataParallel(net,
+                                                    device_ids=[dist.local_rank] if device.type == "cuda" else None)
     enc_params = [p for n, p in net.named_parameters() if n.startswith("encoder.") and p.requires_grad]
     other = [p for n, p in net.named_parameters() if not n.startswith("encoder.") and p.requires_grad]
     groups = [{"params": other, "lr": lr}]
@@ -208,7 +209,9 @@ def fit(
     seconds = time.monotonic() - t0
     if dist.main:
         save_checkpoint(net, ckpt_dir / f"{name}.pt", step, meta)
-        (out_dir / f"{name}_log.json").write_text(json.dumps({"name": name, "steps": step, "seconds": seconds, "autocast": str(amp), "device": str(device), "world": dist.world, "log": log}))
+        record = {"name": name, "steps": step, "seconds": seconds, "autocast": str(amp), "device": str(device),
+                  "world": dist.world, "log": log}
+        (out_dir / f"{name}_log.json").write_text(json.dumps(record))
     return FitResult(step, seconds, log)
 
 
