@@ -7,7 +7,7 @@ import shutil
 
 import pytest
 
-from conftest import CASES, assert_one_line_error, REPO
+from conftest import CASES, REPO, assert_one_line_error
 
 MODELS = REPO / "models"
 
@@ -24,7 +24,7 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
     p = run_cli("eval", *cases, *_model_args(), "--hint", "hand-mask", "--views", "2", "-o", report, "--plot", plot)
     assert p.returncode == 0, p.stderr
     # The Markdown table: one real-frame row and one re-view row per case, then the paper's line.
-    rows = [l for l in p.stdout.splitlines() if l.startswith("|")]
+    rows = [ln for ln in p.stdout.splitlines() if ln.startswith("|")]
     assert len(rows) == 2 + 2 * len(CASES) + 1, p.stdout
     assert plot.stat().st_size > 10_000
     r = json.loads(report.read_text())
@@ -69,7 +69,7 @@ def test_end_to_end_the_located_box_is_measured_against_the_hand_mask(run_cli, s
     view = r["frames"][1]["incus_box"]
     assert 0.0 <= view["iou"] <= 1.0 and view["centre_px"] >= 0.0 and view["side_ratio"] > 0.0
     assert r["summary"]["real"]["box_iou"]["median"] == real["iou"]
-    lines = [l for l in p.stdout.splitlines() if "located box IoU" in l]
+    lines = [ln for ln in p.stdout.splitlines() if "located box IoU" in ln]
     assert len(lines) == 2 and lines[0].startswith("5997 real frame:") and "in 1/1" in lines[0], p.stdout
     # the locator's choice: on its own training frame it is sure of the incus
     loc = r["frames"][0]["locator"]

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from conftest import assert_one_line_error
 
 AUTHORS = "coordmap/ossiclesCoordinateMapping_v2.json"
@@ -41,7 +42,7 @@ def test_map_mesh_alone_works_and_prints_the_default_poles(run_cli, shared_data,
     assert np.all((lat >= 0) & (lat <= 1)) and np.all((lon >= 0) & (lon <= 1))
     assert lat[m["north"]] == 0.0 and lat[m["south"]] == 1.0
     # The meridian runs from the south pole to the north pole.
-    v = np.loadtxt([l[2:] for l in mesh.read_text().splitlines() if l.startswith("v ")])
+    v = np.loadtxt([ln[2:] for ln in mesh.read_text().splitlines() if ln.startswith("v ")])
     assert np.allclose(m["meridian"][0], v[m["south"]]) and np.allclose(m["meridian"][-1], v[m["north"]])
 
 
@@ -109,7 +110,8 @@ TET_F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
 def test_bad_meshes_and_regions_are_one_line_errors(run_cli, tmp_path):
     ok = tetra(tmp_path, "tet.obj", TET_V, TET_F)
     # Two tetrahedra: poles in different components.
-    two = tetra(tmp_path, "two.obj", TET_V + [[x + 5, y, z] for x, y, z in TET_V], TET_F + [[a + 4, b + 4, c + 4] for a, b, c in TET_F])
+    two = tetra(tmp_path, "two.obj", TET_V + [[x + 5, y, z] for x, y, z in TET_V],
+                TET_F + [[a + 4, b + 4, c + 4] for a, b, c in TET_F])
     fin = tetra(tmp_path, "fin.obj", TET_V + [[1, 1, 1]], TET_F + [[0, 1, 4]])
     flat = tetra(tmp_path, "flat.obj", TET_V + [[2, 0, 0]], TET_F + [[0, 1, 4]])
     nan = tmp_path / "nan.obj"

@@ -6,6 +6,7 @@ import json
 import struct
 
 import pytest
+
 from conftest import CASES, assert_one_line_error
 
 TRIANGLE_OBJ = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"

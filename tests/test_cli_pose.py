@@ -35,7 +35,8 @@ def uv_sphere(rings: int = 24, segments: int = 48, radius: float = RADIUS):
         th = math.pi * i / rings
         for j in range(segments):
             ph = 2 * math.pi * j / segments
-            v.append([radius * math.sin(th) * math.cos(ph), radius * math.sin(th) * math.sin(ph), radius * math.cos(th)])
+            v.append([radius * math.sin(th) * math.cos(ph), radius * math.sin(th) * math.sin(ph),
+                      radius * math.cos(th)])
             lat.append(i / rings)
             lon.append(j / segments)
     v.append([0.0, 0.0, -radius])
@@ -124,7 +125,8 @@ def locator_model(w: int, h: int) -> onnx.ModelProto:
     x = helper.make_tensor_value_info("image", TensorProto.FLOAT, ["N", 3, h, w])
     y = helper.make_tensor_value_info("output", TensorProto.FLOAT, ["N", 1, h, w])
     node = helper.make_node("ReduceMax", ["image"], ["output"], axes=[1], keepdims=1)
-    model = helper.make_model(helper.make_graph([node], "locator", [x], [y]), opset_imports=[helper.make_opsetid("", 13)])
+    model = helper.make_model(helper.make_graph([node], "locator", [x], [y]),
+                              opset_imports=[helper.make_opsetid("", 13)])
     model.ir_version = 8
     helper.set_model_props(
         model,
@@ -162,20 +164,23 @@ class Phantom:
         self.mesh = root / "sphere.obj"
         write_obj(self.mesh, V, F)
         self.map = root / "map.json"
-        self.map.write_text(json.dumps({"north": north, "south": south, "latitude": lat, "longitude": lon, "meridian": []}))
+        self.map.write_text(json.dumps({"north": north, "south": south, "latitude": lat, "longitude": lon,
+                                        "meridian": []}))
         self.model = root / "coordmap.onnx"
         onnx.save(coordmap_model(64, 1.3, self.id), self.model)
         self.locator = root / "locator.onnx"
         onnx.save(locator_model(64, 48), self.locator)
         self.camera = root / "camera.json"
-        self.camera.write_text(json.dumps({"fx": 50000.0, "fy": 50000.0, "cx": 320.0, "cy": 240.0, "width": W, "height": H}))
+        self.camera.write_text(json.dumps({"fx": 50000.0, "fy": 50000.0, "cx": 320.0, "cy": 240.0, "width": W,
+                                           "height": H}))
         self.image = coded_frame(TRUE_R, TRUE_T)
         self.frame = root / "frame.png"
         Image.fromarray(self.image).save(self.frame)
         self.root = root
 
     def args(self, *frames, locator: bool = True):
-        a = [*(frames or [self.frame]), "--mesh", self.mesh, "--camera", self.camera, "--model", self.model, "--map", self.map]
+        a = [*(frames or [self.frame]), "--mesh", self.mesh, "--camera", self.camera, "--model", self.model,
+             "--map", self.map]
         return a + (["--locator", self.locator] if locator else [])
 
 
@@ -293,7 +298,8 @@ def _bad_inputs(phantom: Phantom, root: Path):
     zero_f.write_text(json.dumps({"fx": 0.0, "fy": 0.0, "cx": 320.0, "cy": 240.0, "width": W, "height": H}))
     empty_mask = root / "empty_mask.png"
     Image.fromarray(np.zeros((H, W), np.uint8)).save(empty_mask)
-    base = [phantom.frame, "--mesh", phantom.mesh, "--camera", phantom.camera, "--map", phantom.map, "--locator", phantom.locator]
+    base = [phantom.frame, "--mesh", phantom.mesh, "--camera", phantom.camera, "--map", phantom.map,
+            "--locator", phantom.locator]
     return [
         ("not an image", [notimg, *base[1:], "--model", phantom.model], "notimage.png"),
         ("1x1 frame", [tiny, *base[1:], "--model", phantom.model], "tiny.png"),
@@ -301,8 +307,10 @@ def _bad_inputs(phantom: Phantom, root: Path):
         ("missing model", [*base, "--model", root / "missing.onnx"], "missing.onnx"),
         ("corrupt model", [*base, "--model", corrupt], "corrupt.onnx"),
         ("coordmap id mismatch", [*base, "--model", wrong_id], "does not match the model"),
-        ("wrong vertex count", [phantom.frame, "--mesh", small_mesh, *base[2:], "--model", phantom.model], "atlas correspondence"),
-        ("zero focal length", [phantom.frame, "--mesh", phantom.mesh, "--camera", zero_f, *base[4:], "--model", phantom.model], "zero_f.json"),
+        ("wrong vertex count", [phantom.frame, "--mesh", small_mesh, *base[2:], "--model", phantom.model],
+         "atlas correspondence"),
+        ("zero focal length", [phantom.frame, "--mesh", phantom.mesh, "--camera", zero_f, *base[4:],
+                               "--model", phantom.model], "zero_f.json"),
         ("empty mask", [*base, "--model", phantom.model, "--mask", empty_mask], "mask is empty"),
         ("bad bbox", [*base, "--model", phantom.model, "--bbox", "1,2,3"], "--bbox"),
         ("bad trajectory", [*base, "--model", phantom.model, "--trajectory", "1,2,3"], "--trajectory"),

@@ -67,7 +67,8 @@ def test_coordinate_map_outputs(run_cli, shared_data, case, tmp_path):
 def test_mesh_behind_the_camera_renders_nothing(run_cli, shared_data, case, tmp_path):
     pose = tmp_path / "behind.txt"
     pose.write_text("1 0 0 0\n0 1 0 0\n0 0 1 -500\n0 0 0 1\n")
-    proc = run_cli("render", case / "ossicles.obj", "--pose", pose, "--camera", shared_data / "camera.json", "-o", tmp_path / "o.png")
+    proc = run_cli("render", case / "ossicles.obj", "--pose", pose, "--camera", shared_data / "camera.json",
+                   "-o", tmp_path / "o.png")
     assert proc.returncode == 0, proc.stderr
     assert " 0 px" in proc.stdout
     assert not np.array(Image.open(tmp_path / "o.png")).any()
@@ -83,7 +84,8 @@ def test_mesh_behind_the_camera_renders_nothing(run_cli, shared_data, case, tmp_
     ],
 )
 def test_bad_arguments(run_cli, shared_data, case, tmp_path, extra, mention):
-    proc = run_cli("render", case / "ossicles.obj", "--pose", case / "gt_cam_T_obj.txt", "--camera", shared_data / "camera.json", "-o", tmp_path / "o.png", *extra)
+    proc = run_cli("render", case / "ossicles.obj", "--pose", case / "gt_cam_T_obj.txt",
+                   "--camera", shared_data / "camera.json", "-o", tmp_path / "o.png", *extra)
     assert_one_line_error(proc, 2, mention)
 
 
@@ -93,21 +95,25 @@ def test_bad_files(run_cli, shared_data, case, tmp_path):
     nan_pose = tmp_path / "nan.txt"
     nan_pose.write_text("1 0 0 nan\n0 1 0 0\n0 0 1 400\n0 0 0 1\n")
     assert_one_line_error(run_cli("render", case / "ossicles.obj", "--pose", nan_pose, "--camera", cam), 2, "nan.txt")
-    assert_one_line_error(run_cli("render", tmp_path / "missing.obj", "--pose", pose, "--camera", cam), 2, "missing.obj")
+    assert_one_line_error(run_cli("render", tmp_path / "missing.obj", "--pose", pose, "--camera", cam), 2,
+                          "missing.obj")
     small = tmp_path / "small.png"
     Image.new("RGB", (64, 48)).save(small)
     assert_one_line_error(
-        run_cli("render", case / "ossicles.obj", "--pose", pose, "--camera", cam, "--frame", small, "-o", tmp_path / "o.png"), 2, "small.png"
+        run_cli("render", case / "ossicles.obj", "--pose", pose, "--camera", cam, "--frame", small,
+                "-o", tmp_path / "o.png"), 2, "small.png"
     )
     short_map = tmp_path / "short.json"
     short_map.write_text(json.dumps({"latitude": [0.5] * 10, "longitude": [0.5] * 10}))
     assert_one_line_error(
-        run_cli("render", case / "ossicles.obj", "--pose", pose, "--camera", cam, "--map", short_map, "-o", tmp_path / "m.png"), 2, "short.json"
+        run_cli("render", case / "ossicles.obj", "--pose", pose, "--camera", cam, "--map", short_map,
+                "-o", tmp_path / "m.png"), 2, "short.json"
     )
     full_map = tmp_path / "full.json"
     full_map.write_text(json.dumps({"latitude": [0.5] * 2454, "longitude": [0.5] * 2454}))
     assert_one_line_error(
-        run_cli("render", case / "ossicles.obj", "--pose", pose, "--camera", cam, "--map", full_map, "--roi", "1900,0,64,64", "-o", tmp_path / "m.png"),
+        run_cli("render", case / "ossicles.obj", "--pose", pose, "--camera", cam, "--map", full_map,
+                "--roi", "1900,0,64,64", "-o", tmp_path / "m.png"),
         2,
         "region of interest",
     )

@@ -38,7 +38,8 @@ def icosphere(subdivisions: int):
 def test_distance_matches_great_circles_with_any_dtypes():
     v, f = icosphere(4)
     exact = np.arctan2(np.linalg.norm(np.cross(v[0], v), axis=1), v @ v[0])
-    for vv, ff, src in [(v, f, 0), (v.astype(np.float32), f.astype(np.int32), [0]), (v, f.astype(np.uint32), np.array([0], np.int16))]:
+    for vv, ff, src in [(v, f, 0), (v.astype(np.float32), f.astype(np.int32), [0]),
+                        (v, f.astype(np.uint32), np.array([0], np.int16))]:
         d = incusreg.geodesic_distance(vv, ff, src)
         assert d.dtype == np.float64 and d.shape == (len(v),)
         rel = np.abs(d[1:] - exact[1:]) / exact[1:]
@@ -81,7 +82,9 @@ def test_coordinate_map_on_the_authors_patch(shared_data):
     outside[patch] = False
     assert np.all(np.isnan(lat[outside])) and np.all(np.isnan(lon[outside]))
     assert np.mean(np.abs(lat[patch] - lat_a[patch])) <= 0.04
-    rank = lambda x: np.argsort(np.argsort(x))
+    def rank(x):
+        return np.argsort(np.argsort(x))
+
     assert abs(np.corrcoef(rank(lon[patch]), rank(lon_a[patch]))[0, 1]) >= 0.9
     # Whole surface, default poles: defined everywhere.
     lat_w, lon_w = incusreg.coordinate_map(v, f)

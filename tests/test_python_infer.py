@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import incusreg
+
 from test_cli_pose import K, Phantom, assert_close_to_truth, coordmap_model, fnv1a64_id, uv_sphere
 
 onnx = pytest.importorskip("onnx")
@@ -129,6 +130,7 @@ def test_rust_and_python_onnxruntime_agree_on_the_shipped_model(repo_root):
 
 def test_map_to_points_inverts_a_planar_map_and_flags_points_outside():
     import numpy as np
+
     import incusreg
 
     # A planar grid whose (μ, ν) map is its own (x, y), so the inverse is the identity. Its cells
@@ -190,7 +192,8 @@ def test_a_measured_depth_from_python(phantom, tmp_path):
     est = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1, refine="fast")
     tz = []
     for d in (400.0, 420.0):
-        r = est.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375), depth_mm=d, depth_sigma=0.01)
+        r = est.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375), depth_mm=d,
+                         depth_sigma=0.01)
         assert r["found"] and r["hypothesis"]["winner"], r
         tz.append(r["cam_t_m2c"][2])
     assert abs(tz[1] - tz[0] - 20.0) < 1.0, tz

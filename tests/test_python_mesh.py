@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import incusreg
+
 from conftest import CASES
 
 

@@ -117,7 +117,8 @@ def test_pose_errors():
     [
         (lambda o, u: incusreg.solve_pnp(o[:3], u[:3], K_MICRO), "at least 4"),
         (lambda o, u: incusreg.solve_pnp(o, u[:-1], K_MICRO), "object points but"),
-        (lambda o, u: incusreg.solve_pnp(np.where(np.arange(len(o))[:, None] == 2, np.nan, o), u, K_MICRO), "object point 2"),
+        (lambda o, u: incusreg.solve_pnp(np.where(np.arange(len(o))[:, None] == 2, np.nan, o), u, K_MICRO),
+         "object point 2"),
         (lambda o, u: incusreg.solve_pnp(o, u, np.diag([0.0, 1.0, 1.0])), "focal"),
         (lambda o, u: incusreg.solve_pnp(o, u, np.eye(2)), r"shape \(3, 3\)"),
         (lambda o, u: incusreg.solve_pnp(o[:, :2], u, K_MICRO), r"shape \(n, 3\)"),

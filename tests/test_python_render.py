@@ -19,7 +19,9 @@ def uv_sphere(radius: float, n: int = 24, seed: int = 0):
     ph = np.linspace(0, 2 * np.pi, 2 * n, endpoint=False)
     t, p = np.meshgrid(th, ph, indexing="ij")
     V = np.concatenate(
-        [[[0, 0, radius]], np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3) * radius, [[0, 0, -radius]]]
+        [[[0, 0, radius]],
+         np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3) * radius,
+         [[0, 0, -radius]]]
     )
     m, top, bottom = 2 * n, 0, len(V) - 1
     F = []
@@ -77,9 +79,9 @@ def test_roi_is_a_crop_of_the_full_image_and_float32_attributes_work():
 
 def test_render_scene_zbuffers_across_meshes():
     V, F = uv_sphere(2.0)
-    I = np.eye(3)
+    eye = np.eye(3)
     out = incusreg.render_scene(
-        [(V, F, I, [0.0, 0.0, 505.0], np.ones(len(V))), (V, F, I, [0.5, 0.0, 500.0], None)], K, SIZE
+        [(V, F, eye, [0.0, 0.0, 505.0], np.ones(len(V))), (V, F, eye, [0.5, 0.0, 500.0], None)], K, SIZE
     )
     assert out["mesh_id"][540, 968] == 1 and out["mesh_id"][540, 800] == 0
     assert out["mesh_id"][0, 0] == -1
@@ -111,7 +113,8 @@ def test_bad_input_raises_value_error(kwargs, message):
     args = dict(V=V, F=F, K=K, R=np.eye(3), t=[0.0, 0.0, 400.0], size=SIZE)
     args.update(kwargs)
     with pytest.raises(ValueError, match=message):
-        incusreg.render(args["V"], args["F"], args["K"], args["R"], args["t"], args["size"], attributes=args.get("attributes"), roi=args.get("roi"))
+        incusreg.render(args["V"], args["F"], args["K"], args["R"], args["t"], args["size"],
+                        attributes=args.get("attributes"), roi=args.get("roi"))
 
 
 def test_renders_run_concurrently_from_threads():
