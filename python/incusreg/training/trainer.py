@@ -144,7 +144,7 @@ def fit(
     """Train ``net`` on the in-memory data set until the time budget (or max_steps) is spent.
     Under DDP each rank draws its own batches (seed + rank) and gradients are averaged.
     ``randconv_p`` > 0 passes that share of each batch's images through random convolutions
-    (``incusreg.randconv``) before normalisation."""
+    (``incusreg.training.randconv``) before normalisation."""
     dist = dist or Dist()
     device = pick_device(dist)
     torch.manual_seed(seed + dist.rank)
