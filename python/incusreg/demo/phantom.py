@@ -141,6 +141,9 @@ def train_phantom(cfg: PhantomConfig) -> dict:
     li, lt = locator_data(pc, cmap, (W, H), cfg.locator_samples, cfg.seed, cfg.max_tilt_deg, cfg.max_roll_deg)
     t_data = time.monotonic() - t0
     net_cfg = NetConfig(kind="coordmap", arch="unet", base=16, levels=3, out_channels=3)
+    # Seeded before the weights are drawn (torch's own seed differs per process), so that a run is
+    # reproducible; the locator's are drawn after trainer.fit seeded torch.
+    torch.manual_seed(cfg.seed)
     net = build_net(net_cfg)
     mean, std = default_normalisation(net_cfg)
     md = contract_metadata("coordmap", (cfg.size, cfg.size), mean, std, ["phantom"], crop_scale=synth.crop_scale,
