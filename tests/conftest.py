@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from incusreg.data import shared
+from incusreg.data.atlas import atlas_map, find_v2
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = shared.data_root()
@@ -70,8 +71,6 @@ def assert_one_line_error(proc, code: int = 2, mention: str | None = None) -> No
 @pytest.fixture(scope="session")
 def atlas(shared_data):
     """The project's atlas map (from the authors' v2 file in the shared data)."""
-    from incusreg.data.atlas import atlas_map, find_v2
-
     cmap, _ = atlas_map(find_v2())
     return cmap
 
