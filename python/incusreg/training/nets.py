@@ -16,6 +16,7 @@ Both end in a sigmoid, so the ONNX graphs emit probabilities / normalised coordi
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import asdict, dataclass
 
@@ -237,8 +238,6 @@ def lite_wheel(variant: str) -> str:
 def pretrained_lite_state_dict(variant: str = "lite0") -> dict[str, torch.Tensor] | None:
     """The ImageNet weights from ``variant``'s wheel (``lite_wheel``), or None if it is not installed
     (the network then trains from scratch, and says so)."""
-    import importlib
-
     try:
         mod = importlib.import_module(lite_wheel(variant).replace("-", "_"))
     except ImportError:
@@ -267,7 +266,8 @@ class EffUNet(nn.Module):
             if sd is not None:
                 missing, unexpected = self.encoder.load_state_dict(sd, strict=False)
                 if unexpected or missing:
-                    raise RuntimeError(f"EfficientNet-{cfg.encoder} weights do not fit: missing {missing[:3]}, unexpected {unexpected[:3]}")
+                    raise RuntimeError(f"EfficientNet-{cfg.encoder} weights do not fit: missing {missing[:3]}, "
+                                       f"unexpected {unexpected[:3]}")
                 self.pretrained_loaded = True
         # The first encoder block that trains (None: all of them). A frozen encoder runs without
         # gradients, as the authors' later model does; that also saves the backward pass through

@@ -14,9 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.distributed as tdist
 from torch import nn
 
-from incusreg.randconv import random_convolution
+from incusreg.training.nets import NetConfig, build_net
+from incusreg.training.randconv import random_convolution
 
 
 @dataclass
@@ -35,15 +37,36 @@ def init_distributed() -> Dist:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1:
         return Dist()
-    import torch.distributed as dist
-
     backend = "nccl" if torch.cuda.is_available() else "gloo"
-    if not dist.is_initialized():
-        dist.init_process_group(backend)
+    if not tdist.is_initialized():
+        tdist.init_process_group(backend)
     local = int(os.environ.get("LOCAL_RANK", "0"))
     if torch.cuda.is_available():
         torch.cuda.set_device(local)
-    return Dist(dist.get_rank(), dist.get_world_size(), local)
+    return Dist(tdist.get_rank(), tdist.get_world_size(), local)
+
+
+def close_distributed() -> None:
+    """End the process group ``init_distributed`` started under torchrun, if any."""
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 and tdist.is_initialized():
+        tdist.destroy_process_group()
+
+
+def auto_threads() -> int:
+    """Torch CPU threads: the cores not already busy. OpenMP threads spin-wait, so on a loaded machine
+    two threads are several times slower than one (measured: 7.3 s vs 0.93 s per step)."""
+    n = os.cpu_count() or 1
+    try:
+        busy = os.getloadavg()[0]
+    except OSError:
+        busy = 0.0
+    return max(1, min(n, int(n - busy + 0.5)))
+
+
+def log(msg: str, dist: Dist | None = None) -> None:
+    """A progress line on stderr, from the main rank only."""
+    if dist is None or dist.main:
+        print(msg, file=sys.stderr, flush=True)
 
 
 def pick_device(d: Dist) -> torch.device:
@@ -121,7 +144,7 @@ def fit(
     """Train ``net`` on the in-memory data set until the time budget (or max_steps) is spent.
     Under DDP each rank draws its own batches (seed + rank) and gradients are averaged.
     ``randconv_p`` > 0 passes that share of each batch's images through random convolutions
-    (``incusreg.randconv``) before normalisation."""
+    (``incusreg.training.randconv``) before normalisation."""
     dist = dist or Dist()
     device = pick_device(dist)
     torch.manual_seed(seed + dist.rank)
@@ -130,7 +153,8 @@ def fit(
     net.to(device)
     model = net
     if dist.world > 1:
-        model = nn.parallel.DistributedDataParallel(net, device_ids=[dist.local_rank] if device.type == "cuda" else None)
+        model = nn.parallel.DistributedDataParallel(net,
+                                                    device_ids=[dist.local_rank] if device.type == "cuda" else None)
     enc_params = [p for n, p in net.named_parameters() if n.startswith("encoder.") and p.requires_grad]
     other = [p for n, p in net.named_parameters() if not n.startswith("encoder.") and p.requires_grad]
     groups = [{"params": other, "lr": lr}]
@@ -185,7 +209,9 @@ def fit(
     seconds = time.monotonic() - t0
     if dist.main:
         save_checkpoint(net, ckpt_dir / f"{name}.pt", step, meta)
-        (out_dir / f"{name}_log.json").write_text(json.dumps({"name": name, "steps": step, "seconds": seconds, "autocast": str(amp), "device": str(device), "world": dist.world, "log": log}))
+        record = {"name": name, "steps": step, "seconds": seconds, "autocast": str(amp), "device": str(device),
+                  "world": dist.world, "log": log}
+        (out_dir / f"{name}_log.json").write_text(json.dumps(record))
     return FitResult(step, seconds, log)
 
 
@@ -194,3 +220,12 @@ def save_checkpoint(net: nn.Module, path: Path, step: int, meta: dict | None) ->
     tmp = path.with_suffix(".tmp")
     torch.save({"state_dict": net.state_dict(), "step": step, "meta": meta or {}}, tmp)
     os.replace(tmp, path)
+
+
+def net_from_checkpoint(path: Path) -> tuple[nn.Module, dict]:
+    """The network a checkpoint holds (rebuilt from its ``meta["net"]``, in eval mode) and its meta."""
+    ck = torch.load(str(path), map_location="cpu", weights_only=False)
+    meta = ck["meta"]
+    net = build_net(NetConfig(**meta["net"]), pretrained=False)
+    net.load_state_dict(ck["state_dict"])
+    return net.eval(), meta
