@@ -12,6 +12,7 @@
 //! - [`workspace`]: the operations the page asks for; [`server`]: the HTTP side.
 
 pub mod auto;
+pub mod browser;
 pub mod case;
 mod error;
 pub mod folder;

@@ -215,7 +215,6 @@ pub fn route(ws: &mut Workspace, method: &str, url: &str, body: &[u8]) -> Reply 
         },
         "/api/pick" => Reply::from_result(ws.pick(&v)),
         "/api/pnp" => Reply::from_result(ws.pnp(&v)),
-        "/api/residuals" => Reply::from_result(ws.residuals(&v)),
         "/api/auto" => Reply::from_result(ws.auto(&v)),
         "/api/save" => Reply::from_result(ws.save(&v)),
         "/api/decide" => Reply::from_result(ws.decide(&v)),
@@ -226,13 +225,7 @@ pub fn route(ws: &mut Workspace, method: &str, url: &str, body: &[u8]) -> Reply 
 fn is_post_route(path: &str) -> bool {
     matches!(
         path,
-        "/api/render"
-            | "/api/pick"
-            | "/api/pnp"
-            | "/api/residuals"
-            | "/api/auto"
-            | "/api/save"
-            | "/api/decide"
+        "/api/render" | "/api/pick" | "/api/pnp" | "/api/auto" | "/api/save" | "/api/decide"
     )
 }
 

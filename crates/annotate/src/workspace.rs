@@ -17,7 +17,7 @@ use crate::case::{
 use crate::folder::{CaseFile, CaseFolder};
 use crate::overlay::{Layer, render_layer};
 use crate::pick::pick;
-use crate::register::{residuals, solve};
+use crate::register::solve;
 use crate::review::{ReviewFrame, Status, decisions_json, read_pose_output, restore_decisions};
 
 enum Mode {
@@ -222,6 +222,12 @@ impl Workspace {
             })
             .collect();
         let scene = self.scene_ref();
+        let ossicles = scene.ossicles();
+        let centroid = ossicles.vertex_centroid().unwrap_or([0.0; 3]);
+        let extent = ossicles
+            .bounding_box()
+            .map(|(lo, hi)| (0..3).map(|i| hi[i] - lo[i]).fold(0.0, f64::max))
+            .unwrap_or(1.0);
         let l = self.loaded(slot)?;
         let k = l.camera.intrinsics;
         let mut a = annotation_json(&l.annotation, &scene);
@@ -233,6 +239,8 @@ impl Workspace {
             "width": k.width, "height": k.height,
             "camera": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "source": l.camera.source},
             "meshes": scene_meshes,
+            "centroid": centroid,
+            "extent_mm": extent,
             "saved": l.folder.resolve(CaseFile::Annotation)?.is_some(),
             "annotation": a,
             "review": {
@@ -290,15 +298,6 @@ impl Workspace {
         let k = self.loaded(slot)?.camera.intrinsics;
         let (pose, figures) = solve(&pairs, &self.scene, &k)?;
         Ok(json!({"pose": pose_to_json(&pose), "figures": figures}))
-    }
-
-    /// Per-pair residuals at a given pose (the page shows them as the pose is moved).
-    pub fn residuals(&mut self, v: &Value) -> Result<Value, AnnotateError> {
-        let slot = slot_of(v)?;
-        let pose = pose_from_json(&v["pose"])?;
-        let pairs = pairs_from_json(&v["pairs"], &self.scene)?;
-        let k = self.loaded(slot)?.camera.intrinsics;
-        Ok(json!({"residuals_px": residuals(&pairs, &self.scene, &pose, &k)}))
     }
 
     pub fn auto(&mut self, v: &Value) -> Result<Value, AnnotateError> {

@@ -45,6 +45,8 @@ enum Command {
     Eval(commands::eval::Args),
     /// Run the whole pipeline on the built-in phantom example (no outside data needed).
     Demo(commands::demo::Args),
+    /// Make or correct ground-truth cases (pose + visible-incus mask) in the browser.
+    Annotate(commands::annotate::Args),
     // [subcommands: add new variants above this line]
 }
 
@@ -62,6 +64,7 @@ fn main() -> ExitCode {
         Command::Render(args) => commands::render::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Demo(args) => commands::demo::run(args),
+        Command::Annotate(args) => commands::annotate::run(args),
         // [dispatch: add new arms above this line]
     };
     match result {

@@ -1,3 +1,4 @@
+pub mod annotate;
 pub mod common;
 pub mod convert;
 pub mod demo;
