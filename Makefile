@@ -8,7 +8,7 @@ STAMPS := .stamps
 RUST_SOURCES := $(shell find crates python/src -name '*.rs' 2>/dev/null) Cargo.toml Cargo.lock $(wildcard crates/*/Cargo.toml) python/Cargo.toml python/pyproject.toml
 MODELS := $(wildcard models/*.onnx)
 
-.PHONY: setup demo test test-rust test-python bench lint fmt clean
+.PHONY: setup setup-browser demo test test-rust test-python bench lint fmt clean
 
 setup: $(STAMPS)/venv $(BIN) $(STAMPS)/python-package
 
@@ -25,6 +25,10 @@ $(BIN): $(RUST_SOURCES) $(MODELS)
 $(STAMPS)/python-package: $(STAMPS)/venv $(RUST_SOURCES)
 	cd python && VIRTUAL_ENV=$(CURDIR)/$(VENV) ../$(VENV)/bin/maturin develop --release --locked --quiet
 	@touch $@
+
+# Debian's headless Chromium + chromedriver for tests/test_annotate_browser.py (apt-get; idempotent).
+setup-browser:
+	bash tests/browser/install.sh
 
 demo: setup
 	$(BIN) demo --out demo
