@@ -71,7 +71,7 @@ def main() -> None:
                 drv.click_frame(d, *uv_gt[i])
                 drv.click_frame(d, *uv_p[i])
                 drv.wait(d, f"return window.annotator.pairs.length === {n}")
-            d.execute_script("window.annotator.view.fit([150, -60, 900, 560])")
+            d.execute_script("window.annotator.view.fit([140, 20, 860, 500])")
             time.sleep(0.8)
             d.save_screenshot(str(out / "annotate_pairs.png"))
             for n, i in enumerate(chosen[4:], 5):
@@ -93,7 +93,7 @@ def main() -> None:
             drv.key(d, Keys.ENTER)
             d.execute_script("const o = document.getElementById('opacity'); o.value = 0.35; o.dispatchEvent(new Event('input'));")
             drv.key(d, "1")
-            d.execute_script("window.annotator.view.fit([150, -60, 900, 560])")
+            d.execute_script("window.annotator.view.fit([140, 20, 860, 500])")
             time.sleep(0.8)
             d.save_screenshot(str(out / "annotate_solved.png"))
         finally:
