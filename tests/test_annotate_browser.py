@@ -82,7 +82,7 @@ def session(shared_data, incusreg_bin, tmp_path_factory):
     for f in ("frame.png", "ossicles.obj", "facial_nerve.obj", "chorda.obj"):
         shutil.copy(src / f, case / f)
     R_gt, t_gt = read_pose(src / "gt_cam_T_obj.txt")
-    from incusreg.cases import read_mesh
+    from incusreg.data.cases import read_mesh
 
     V, F = read_mesh(case / "ossicles.obj", "5997")
     c = V.mean(0)
@@ -180,7 +180,7 @@ def test_six_pairs_and_a_polygon_give_the_truth_and_the_mask(session):
     assert (case / "frame.png").read_bytes() == session["frame_bytes"]
     assert (case / "ossicles.obj").read_bytes() == session["obj_bytes"]
     # The case is one the training code reads.
-    from incusreg.cases import load_case
+    from incusreg.data.cases import load_case
 
     loaded = load_case(case)
     assert np.allclose(loaded.R, R) and np.allclose(loaded.t, t) and loaded.hand_mask.sum() == expected.sum()

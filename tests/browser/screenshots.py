@@ -41,7 +41,7 @@ def main() -> None:
         for f in ("frame.png", "ossicles.obj", "facial_nerve.obj", "chorda.obj"):
             shutil.copy(src / f, case / f)
         R_gt, t_gt = t.read_pose(src / "gt_cam_T_obj.txt")
-        from incusreg.cases import read_mesh
+        from incusreg.data.cases import read_mesh
 
         V, F = read_mesh(case / "ossicles.obj", "5997")
         c = V.mean(0)
