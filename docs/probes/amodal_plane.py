@@ -12,17 +12,18 @@ fold model was trained without the case (leave one case out).
 """
 
 import sys
-from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
 from PIL import Image
 
-from incusreg.atlas import atlas_map
-from incusreg.cases import load_case
-from incusreg.synthesis import prepare_case, real_eval_crop, render_map
+from incusreg.data.atlas import atlas_map
+from incusreg.data.cases import load_case
+from incusreg.data.crop import CROP_SCALE
+from incusreg.data.shared import cases_dir
+from incusreg.synthesis.ground_truth import prepare_case, real_eval_crop, render_map
 
-CASES = Path(__file__).resolve().parents[2] / "../shared/data/ossicles/cases"
+CASES = cases_dir()
 
 
 def grey(a: np.ndarray) -> np.ndarray:
@@ -31,7 +32,7 @@ def grey(a: np.ndarray) -> np.ndarray:
 
 def row(case_name: str, prefix: str, cmap) -> np.ndarray:
     case = load_case(CASES / case_name, atlas_F=cmap.F)
-    img, visible, _, _, win = real_eval_crop(prepare_case(case, cmap), cmap, 64, 1.5)
+    img, visible, _, _, win = real_eval_crop(prepare_case(case, cmap), cmap, 64, CROP_SCALE)
     region, _, _, _ = render_map(case.V, case.F, win.camera(case.K, 64), case.R, case.t, cmap, 64,
                                  extra=case.occluders)
     so = ort.SessionOptions()
