@@ -4,8 +4,9 @@
 //! otherwise. The networks load on first use, so a session that never asks needs no ONNX Runtime.
 
 use image::{GrayImage, RgbImage};
-use incusreg_infer::refine::{Mode, SelectOptions};
-use incusreg_infer::{Estimator, EstimatorOptions, Hint, Mask, Patient};
+use incusreg_infer::{
+    Estimator, EstimatorSettings, Hint, Mask, Patient, RefineMode, SessionOptions,
+};
 use incusreg_pnp::{Intrinsics, Pose};
 use serde_json::{Value, json};
 
@@ -30,14 +31,13 @@ fn runtime(e: incusreg_infer::InferError) -> AnnotateError {
 impl Auto {
     fn load(&mut self, scene: &Scene) -> Result<&mut (Estimator, Patient), AnnotateError> {
         if self.loaded.is_none() {
-            let options = EstimatorOptions {
-                refine: Some(SelectOptions {
-                    mode: Mode::Thorough,
-                    ..SelectOptions::default()
-                }),
+            let options = EstimatorSettings {
+                refine: RefineMode::Thorough,
                 tta: true,
-                ..EstimatorOptions::default()
-            };
+                ..EstimatorSettings::default()
+            }
+            .options(SessionOptions::default())
+            .map_err(runtime)?;
             let estimator = Estimator::new(
                 &Estimator::builtin_coordmap().map_err(runtime)?,
                 None,
