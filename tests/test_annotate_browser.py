@@ -39,7 +39,8 @@ def project(V, R, t):
 
 
 def read_pose(path: Path):
-    M = np.array([[float(x) for x in l.split()] for l in path.read_text().splitlines() if l.strip() and not l.startswith("#")])
+    rows = [line for line in path.read_text().splitlines() if line.strip() and not line.startswith("#")]
+    M = np.array([[float(x) for x in line.split()] for line in rows])
     return M[:3, :3], M[:3, 3]
 
 
@@ -123,7 +124,10 @@ def session(shared_data, incusreg_bin, tmp_path_factory):
         # Pick on the ossicles only; the view settings are restored on reopening.
         for role in ("facial_nerve", "chorda"):
             d.find_element("css selector", f"input[data-mesh={role}]").click()
-        d.execute_script("const o = document.getElementById('opacity'); o.value = 0.7; o.dispatchEvent(new Event('input')); o.dispatchEvent(new Event('change'));")
+        d.execute_script(
+            "const o = document.getElementById('opacity'); o.value = 0.7;"
+            " o.dispatchEvent(new Event('input')); o.dispatchEvent(new Event('change'));"
+        )
         drv.key(d, "2")
         for n, i in enumerate(chosen, 1):
             drv.click_frame(d, *uv_gt[i])
@@ -197,8 +201,13 @@ def test_reopening_restores_pose_pairs_mask_and_view(session, incusreg_bin):
     d = drv.browser()
     try:
         drv.open_page(d, server.url)
-        a = d.execute_script("const a = window.annotator; return {pose: a.pose, pairs: a.pairs, opacity: a.opacity, show: a.show, count: a.mask.count(), pnp: a.pnp};")
-        shown = d.execute_script("return [...document.querySelectorAll('input[data-mesh]')].map(e => [e.dataset.mesh, e.checked])")
+        a = d.execute_script(
+            "const a = window.annotator; return {pose: a.pose, pairs: a.pairs, opacity: a.opacity,"
+            " show: a.show, count: a.mask.count(), pnp: a.pnp};"
+        )
+        shown = d.execute_script(
+            "return [...document.querySelectorAll('input[data-mesh]')].map(e => [e.dataset.mesh, e.checked])"
+        )
         fields = d.execute_script("return ['tx','ty','tz'].map(k => parseFloat(document.getElementById(k).value))")
         rows = len(d.find_elements("css selector", "#pairs tbody tr"))
         errors = drv.console_errors(d)

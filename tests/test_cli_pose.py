@@ -300,6 +300,7 @@ def _bad_inputs(phantom: Phantom, root: Path):
     Image.fromarray(np.zeros((H, W), np.uint8)).save(empty_mask)
     base = [phantom.frame, "--mesh", phantom.mesh, "--camera", phantom.camera, "--map", phantom.map,
             "--locator", phantom.locator]
+    m = [*base, "--model", phantom.model]
     return [
         ("not an image", [notimg, *base[1:], "--model", phantom.model], "notimage.png"),
         ("1x1 frame", [tiny, *base[1:], "--model", phantom.model], "tiny.png"),
@@ -315,15 +316,18 @@ def _bad_inputs(phantom: Phantom, root: Path):
         ("bad bbox", [*base, "--model", phantom.model, "--bbox", "1,2,3"], '--bbox "1,2,3": expected four numbers'),
         ("bad trajectory", [*base, "--model", phantom.model, "--trajectory", "1,2,3"], "--trajectory"),
         ("silhouette without a mask", [*base, "--model", phantom.model, "--mask-is-silhouette"], "needs --mask"),
-        ("negative contour weight", [*base, "--model", phantom.model, "--silhouette-weight=-1"], "--silhouette-weight -1: expected a finite number ≥ 0"),
+        ("negative contour weight", [*m, "--silhouette-weight=-1"],
+         "--silhouette-weight -1: expected a finite number ≥ 0"),
         # Every option's range is checked, and the error names the flag and the range.
-        ("mask threshold of 1", [*base, "--model", phantom.model, "--mask-threshold", "1"], "--mask-threshold 1: expected a probability in [0, 1)"),
-        ("negative uv tolerance", [*base, "--model", phantom.model, "--uv-tolerance=-0.1"], "--uv-tolerance -0.1"),
-        ("no hypothesis refined", [*base, "--model", phantom.model, "--refine", "fast", "--refine-top", "0"], "--refine-top 0: expected a count ≥ 1"),
-        ("a weight unused without --refine", [*base, "--model", phantom.model, "--prior-weight=-1"], "--prior-weight -1"),
-        ("no locator candidate", [*base, "--model", phantom.model, "--locate-candidates", "0"], "--locate-candidates 0"),
-        ("zero threads", [*base, "--model", phantom.model, "--threads", "0"], "--threads 0"),
-        ("smoothing factor 0", [*base, "--model", phantom.model, "--smooth", "--smooth-alpha", "0"], "--smooth-alpha 0: expected a fraction in (0, 1]"),
+        ("mask threshold of 1", [*m, "--mask-threshold", "1"], "--mask-threshold 1: expected a probability in [0, 1)"),
+        ("negative uv tolerance", [*m, "--uv-tolerance=-0.1"], "--uv-tolerance -0.1"),
+        ("no hypothesis refined", [*m, "--refine", "fast", "--refine-top", "0"],
+         "--refine-top 0: expected a count ≥ 1"),
+        ("a weight unused without --refine", [*m, "--prior-weight=-1"], "--prior-weight -1"),
+        ("no locator candidate", [*m, "--locate-candidates", "0"], "--locate-candidates 0"),
+        ("zero threads", [*m, "--threads", "0"], "--threads 0"),
+        ("smoothing factor 0", [*m, "--smooth", "--smooth-alpha", "0"],
+         "--smooth-alpha 0: expected a fraction in (0, 1]"),
         ("unknown refinement", [*base, "--model", phantom.model, "--refine", "slow"], "--refine"),
         ("depth without refinement", [*base, "--model", phantom.model, "--depth", "450"], "--depth needs --refine"),
         ("negative depth", [*base, "--model", phantom.model, "--refine", "fast", "--depth=-450"], "--depth"),

@@ -42,7 +42,8 @@ def stub_params(fn: ast.FunctionDef, drop_self: bool) -> list[tuple[str, str, ob
     """(name, kind, default) of a stub function's parameters, as inspect names them."""
     a = fn.args
     positional = [(p, "POSITIONAL_ONLY") for p in a.posonlyargs] + [(p, "POSITIONAL_OR_KEYWORD") for p in a.args]
-    defaults = [inspect.Parameter.empty] * (len(positional) - len(a.defaults)) + [ast.literal_eval(d) for d in a.defaults]
+    missing = [inspect.Parameter.empty] * (len(positional) - len(a.defaults))
+    defaults = missing + [ast.literal_eval(d) for d in a.defaults]
     out = [(p.arg, kind, d) for (p, kind), d in zip(positional, defaults)]
     if a.vararg:
         out.append((a.vararg.arg, "VAR_POSITIONAL", inspect.Parameter.empty))
@@ -102,7 +103,9 @@ def test_classes_agree(name):
     init = members.pop("__init__")
     stub, runtime = stub_params(init, True), runtime_params(cls, False)
     assert same_params(stub, runtime), f"{name}(): stub {stub} vs extension {runtime}"
-    properties = {n for n, m in members.items() if any(isinstance(d, ast.Name) and d.id == "property" for d in m.decorator_list)}
+    properties = {
+        n for n, m in members.items() if any(isinstance(d, ast.Name) and d.id == "property" for d in m.decorator_list)
+    }
     runtime_properties = {n for n, v in vars(cls).items() if not n.startswith("_") and inspect.isdatadescriptor(v)}
     assert properties == runtime_properties, name
     assert set(members) == public_names(cls), name

@@ -50,7 +50,9 @@ class GeodesicSolver:
 
     def __init__(self, V: npt.ArrayLike, F: npt.ArrayLike) -> None: ...
     @property
-    def num_vertices(self) -> int: ...
+    def num_vertices(self) -> int:
+        """The number of vertices of the prepared mesh."""
+        ...
     def distance(
         self,
         sources: int | npt.ArrayLike | None = None,
@@ -113,11 +115,12 @@ def pose_errors(
     points: npt.ArrayLike | None = None,
     K: npt.ArrayLike | None = None,
 ) -> dict[str, object]:
-    """Errors of (R, t) against (R_gt, t_gt): ``rotation_deg``; at the centroid of ``points``
-    (the origin without them) ``translation_mm`` (3,), ``translation_norm_mm``,
-    ``depth_error_pct``; ``raw_translation_mm`` (3,) = t - t_gt, ``raw_translation_norm_mm``,
-    ``centroid`` (3,); with ``points`` ``add_mm``, ``adds_mm``, ``mssd_mm`` (else None); with
-    ``points`` and ``K`` also ``mspd_px``. Raises ValueError on bad input."""
+    """Errors of (R, t) against (R_gt, t_gt), the keys of ``incusreg eval``'s ``pose_errors``
+    (docs/model_contract.md, "Outputs"): ``rotation_deg``; at the centroid of ``points`` (the
+    origin without them) the signed camera-frame errors ``dx_mm``, ``dy_mm``, ``dz_mm`` and
+    ``dz_percent`` (of the true depth), ``translation_norm_mm``; ``raw_translation_norm_mm``
+    = |t - t_gt|; with ``points`` ``add_mm``, ``adds_mm``, ``mssd_mm`` (else None), with ``points``
+    and ``K`` also ``mspd_px``; and ``centroid`` (3,). Raises ValueError on bad input."""
 
 # --- render ---
 
@@ -205,6 +208,9 @@ class Estimator:
         silhouette_weight: float = 1.0,
         mask_is_silhouette: bool = False,
         visible_silhouette: bool = False,
+        prior_weight: float = 0.05,
+        refine_top: int = 1,
+        rendered_beyond_weight: float = 1.0,
     ) -> None: ...
     def estimate(
         self,
@@ -219,10 +225,13 @@ class Estimator:
     ) -> dict:
         """Estimate the incus pose in `frame` ((H, W, 3) uint8 RGB) for the patient mesh (V, F) and
         camera matrix K. `mask` ((H, W), nonzero = incus) or `bbox` (x, y, w, h) replace the locator.
-        Returns the fields of `incusreg pose`'s JSON entry, plus `image_points` / `object_points`
-        (the 2D–3D correspondences, (n, 2) and (n, 3)) and `inlier_mask`. `depth_mm`: with
-        refinement, the measured distance of the ossicles from the camera (e.g. the microscope's
-        focus distance), known to ±`depth_sigma` (a fraction)."""
+        Returns the fields of `incusreg pose`'s JSON entry (`found`, `cam_R_m2c`, `cam_t_m2c`,
+        `cam_T_obj`, `inliers`, `correspondences`, `reprojection_rmse_px`, `std_rot_deg`,
+        `std_t_mm`, `std_centroid_mm`, `locator`, `hypothesis`, `timings_ms`, or `reason`), plus
+        `image_points` / `object_points` (the 2D–3D correspondences, (n, 2) and (n, 3)) and
+        `inlier_mask` (n,). `depth_mm`: with refinement, the measured distance of the ossicles from
+        the camera (e.g. the microscope's focus distance), known to ±`depth_sigma` (a fraction);
+        ValueError without refinement."""
         ...
     def run_coordmap(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
         """Run the coordinate-map network on a normalised (N, 3, S, S) float32 batch; returns
@@ -231,6 +240,9 @@ class Estimator:
     @property
     def metadata(self) -> dict:
         """The coordinate-map model's `incusreg.*` metadata as a dict."""
+    @property
+    def pipeline(self) -> dict:
+        """The pipeline's settings as `incusreg pose` reports them (its JSON's `pipeline`)."""
 
 def mesh_side(V: npt.ArrayLike, F: npt.ArrayLike) -> str | None:
     """Which ear an ossicles mesh in atlas correspondence shows ("right" / "left"), from the sign of

@@ -122,4 +122,4 @@ def key(d, *keys) -> None:
 
 
 def console_errors(d) -> list[str]:
-    return [l["message"] for l in d.get_log("browser") if l["level"] == "SEVERE"]
+    return [e["message"] for e in d.get_log("browser") if e["level"] == "SEVERE"]

@@ -91,7 +91,9 @@ def main() -> None:
             from selenium.webdriver.common.keys import Keys
 
             drv.key(d, Keys.ENTER)
-            d.execute_script("const o = document.getElementById('opacity'); o.value = 0.35; o.dispatchEvent(new Event('input'));")
+            d.execute_script(
+                "const o = document.getElementById('opacity'); o.value = 0.35; o.dispatchEvent(new Event('input'));"
+            )
             drv.key(d, "1")
             d.execute_script("window.annotator.view.fit([140, 20, 860, 500])")
             time.sleep(0.8)

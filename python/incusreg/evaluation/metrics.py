@@ -64,8 +64,8 @@ def pose_figures(result: dict, case) -> dict:
     R = np.asarray(result["cam_R_m2c"], dtype=np.float64).reshape(3, 3)
     t = np.asarray(result["cam_t_m2c"], dtype=np.float64)
     e = pose_errors(R, t, case.R, case.t, points=case.V)
-    d = np.asarray(e["translation_mm"], dtype=np.float64)
-    out.update(rot_deg=float(e["rotation_deg"]), dx_mm=float(d[0]), dy_mm=float(d[1]), dz_mm=float(d[2]),
+    out.update(rot_deg=float(e["rotation_deg"]),
+               dx_mm=float(e["dx_mm"]), dy_mm=float(e["dy_mm"]), dz_mm=float(e["dz_mm"]),
                inliers=int(result["inliers"]), reprojection_rmse_px=float(result["reprojection_rmse_px"]),
                std_rot_deg=float(result["std_rot_deg"]))
     return out
