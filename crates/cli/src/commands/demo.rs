@@ -6,15 +6,17 @@ use std::path::{Path, PathBuf};
 
 use image::RgbImage;
 use incusreg_infer::{
-    AtlasMap, BBox, Estimator, EstimatorOptions, FrameEstimate, Hint, ModelSource, builtin,
+    AtlasMap, BBox, Estimator, EstimatorOptions, EstimatorSettings, FrameEstimate, Hint,
+    ModelSource, RefineMode, SessionOptions, builtin,
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose, PoseErrors, pose_errors};
-use nalgebra::{Matrix3, Point3, Vector3};
+use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
+use nalgebra::Point3;
 use serde_json::{Value, json};
 
-use super::common::{RefineArg, infer_err};
-use super::pose::{Scene, draw, save_overlay};
+use super::common::{choices, infer_err};
+use super::pose::save_overlay;
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -26,8 +28,8 @@ pub struct Args {
     #[arg(long)]
     pub threads: Option<usize>,
     /// Render-and-compare selection among pose hypotheses and refinement of the winner.
-    #[arg(long, value_enum, default_value = "off")]
-    pub refine: RefineArg,
+    #[arg(long, default_value = "off", value_parser = choices::<RefineMode>(&RefineMode::CHOICES))]
+    pub refine: RefineMode,
 }
 
 /// The shared case the shipped real models were trained on.
@@ -49,40 +51,11 @@ struct DemoTruth {
 }
 
 fn parse_truth(bytes: &[u8]) -> Result<DemoTruth, CliError> {
-    let bad = |m: &str| CliError::runtime(format!("built-in phantom_demo.json: {m}"));
+    let name = Path::new("built-in phantom_demo.json");
+    let bad = |m: &str| CliError::runtime(format!("{}: {m}", name.display()));
     let v: Value = serde_json::from_slice(bytes).map_err(|e| bad(&format!("not JSON ({e})")))?;
-    let nums = |key: &str, n: usize| -> Result<Vec<f64>, CliError> {
-        let a: Vec<f64> = v[key]
-            .as_array()
-            .map(|a| a.iter().filter_map(Value::as_f64).collect())
-            .unwrap_or_default();
-        if a.len() != n {
-            return Err(bad(&format!("\"{key}\" must hold {n} numbers")));
-        }
-        Ok(a)
-    };
-    let r = nums("cam_R_m2c", 9)?;
-    let t = nums("cam_t_m2c", 3)?;
-    let pose = Pose::from_matrix_parts(
-        &Matrix3::from_row_slice(&r),
-        &Vector3::new(t[0], t[1], t[2]),
-    )
-    .map_err(|e| bad(&e.to_string()))?;
-    let c = &v["camera"];
-    let f = |key: &str| {
-        c[key]
-            .as_f64()
-            .ok_or_else(|| bad(&format!("camera.{key} missing")))
-    };
-    let k = Intrinsics::new(
-        f("fx")?,
-        f("fy")?,
-        f("cx")?,
-        f("cy")?,
-        f("width")? as u32,
-        f("height")? as u32,
-    )
-    .map_err(|e| bad(&e.to_string()))?;
+    let pose = Pose::from_bop_value(&v, None, name).map_err(CliError::runtime)?;
+    let k = Intrinsics::from_json_value(&v["camera"], name).map_err(CliError::runtime)?;
     let region_bbox = v["region_bbox"].as_array().and_then(|a| {
         let b: Vec<f64> = a.iter().filter_map(Value::as_f64).collect();
         (b.len() == 4)
@@ -94,19 +67,6 @@ fn parse_truth(bytes: &[u8]) -> Result<DemoTruth, CliError> {
         k,
         region_bbox,
         seed: v["seed"].as_i64().unwrap_or(-1),
-    })
-}
-
-fn errors_json(e: &PoseErrors) -> Value {
-    json!({
-        "rotation_deg": e.rotation_deg,
-        "centroid_x_mm": e.translation_mm[0],
-        "centroid_y_mm": e.translation_mm[1],
-        "centroid_depth_mm": e.translation_mm[2],
-        "centroid_norm_mm": e.translation_norm_mm,
-        "depth_error_pct": e.depth_error_pct,
-        "add_mm": e.add_mm,
-        "mspd_px": e.mspd_px,
     })
 }
 
@@ -175,13 +135,14 @@ fn vertices(mesh: &Mesh) -> Vec<Point3<f64>> {
         .collect()
 }
 
-fn options(args: &Args) -> EstimatorOptions {
-    let mut o = EstimatorOptions {
-        refine: args.refine.select_options(None, None, None, None, false),
-        ..EstimatorOptions::default()
-    };
-    o.session.intra_threads = args.threads;
-    o
+fn options(args: &Args) -> Result<EstimatorOptions, CliError> {
+    EstimatorSettings {
+        threads: args.threads,
+        refine: args.refine,
+        ..EstimatorSettings::default()
+    }
+    .options(SessionOptions::default())
+    .map_err(infer_err)
 }
 
 /// Overlay + JSON entry of one estimate against its truth.
@@ -189,18 +150,19 @@ fn finish(
     mut frame: RgbImage,
     est: &FrameEstimate,
     truth: &Pose,
-    scene: &Scene,
+    scene: &ArScene<'_>,
     k: &Intrinsics,
     overlay: &Path,
 ) -> Result<Value, CliError> {
     let mut e = est.to_json();
     print_estimate(est);
     if let Ok(r) = &est.outcome {
-        let errs = pose_errors(&r.pose, truth, Some(&vertices(&scene.ossicles)), Some(k))
+        let errs = pose_errors(&r.pose, truth, Some(&vertices(scene.ossicles)), Some(k))
             .map_err(CliError::runtime)?;
         print_errors(&errs);
-        e["errors"] = errors_json(&errs);
-        draw(&mut frame, scene, &r.pose, k)?;
+        e["errors"] = errs.to_json();
+        draw_ar(&mut frame, scene, &ArStyle::REGISTRATION, &r.pose, k)
+            .map_err(CliError::runtime)?;
     }
     save_overlay(&frame, overlay)?;
     println!("  overlay: {}", overlay.display());
@@ -240,7 +202,7 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
             bytes: locator,
         }),
         (map, map_origin),
-        options(args),
+        options(args)?,
     )
     .map_err(infer_err)?;
     // The map check: same vertex count as the phantom mesh built here, and the model's
@@ -284,9 +246,9 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
             .map_err(infer_err)?;
         bbox_from = "truth (no pose with the locator)";
     }
-    let scene = Scene {
-        ossicles: mesh,
-        anatomy: Vec::new(),
+    let scene = ArScene {
+        ossicles: &mesh,
+        anatomy: &[],
         trajectory: None,
     };
     let mut e = finish(
@@ -302,10 +264,7 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
         e["locator_attempt"] = locator_attempt;
     }
     e["seed"] = json!(truth.seed);
-    e["truth"] = json!({
-        "cam_R_m2c": truth.pose.rotation.matrix().transpose().as_slice(),
-        "cam_t_m2c": truth.pose.translation.as_slice(),
-    });
+    e["truth"] = truth.pose.to_bop_json();
     Ok(e)
 }
 
@@ -349,7 +308,7 @@ fn run_real(args: &Args, dir: &Path) -> Result<Value, CliError> {
         &Estimator::builtin_coordmap().map_err(infer_err)?,
         None,
         Estimator::builtin_map().map_err(infer_err)?,
-        options(args),
+        options(args)?,
     )
     .map_err(infer_err)?;
     let patient = estimator
@@ -359,9 +318,9 @@ fn run_real(args: &Args, dir: &Path) -> Result<Value, CliError> {
     let est = estimator
         .estimate(&frame, &patient, &k, Hint::Locate)
         .map_err(infer_err)?;
-    let scene = Scene {
-        ossicles,
-        anatomy,
+    let scene = ArScene {
+        ossicles: &ossicles,
+        anatomy: &anatomy,
         trajectory: None,
     };
     let mut e = finish(

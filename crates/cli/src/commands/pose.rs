@@ -7,67 +7,70 @@ use std::time::Instant;
 
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::{BBox, Hint, Mask, Patient, PoseSmoother, pose_json};
-use incusreg_mesh::Mesh;
-use incusreg_pnp::{Intrinsics, Pose};
-use incusreg_render::SceneMesh;
-use incusreg_render::overlay::{MeshStyle, Polyline, default_color, draw_overlay};
+use incusreg_infer::{BBox, Mask, Sequence};
+use incusreg_pnp::Intrinsics;
+use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use serde_json::{Value, json};
 
-use super::common::{NetworkArgs, RefineArg, infer_err, load_estimator, parse_numbers};
+use super::common::{NetworkArgs, infer_err, load_estimator, parse_numbers};
 use crate::CliError;
 
 #[derive(clap::Args)]
 pub struct Args {
     /// Microscope frames (PNG, JPEG, TIFF, BMP); several = a video as an image sequence.
-    #[arg(required = true)]
+    #[arg(required = true, help_heading = "Input")]
     pub frames: Vec<PathBuf>,
     /// The patient's ossicles mesh (CT frame, mm), in correspondence with the atlas (same vertices
     /// and triangles).
-    #[arg(long)]
+    #[arg(long, help_heading = "Input")]
     pub mesh: PathBuf,
     /// Camera intrinsics JSON (BOP camera.json or the shared cases' camera.json); default: the
     /// microscope's f = 50,000 px with the principal point at the frame's centre.
-    #[arg(long)]
+    #[arg(long, help_heading = "Input")]
     pub camera: Option<PathBuf>,
     /// A mask of the visible incus (grey PNG, > 127 = inside, frame size) instead of the locator;
     /// only pixels inside it are used.
-    #[arg(long, conflicts_with = "bbox")]
+    #[arg(long, conflicts_with = "bbox", help_heading = "Input")]
     pub mask: Option<PathBuf>,
     /// The incus bbox `x,y,w,h` in frame pixels instead of the locator.
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, help_heading = "Input")]
     pub bbox: Option<String>,
-    #[command(flatten)]
-    pub network: NetworkArgs,
-    /// Write the registered ossicles, the --anatomy meshes and the --trajectory over the frame
-    /// (PNG). With several frames, `NAME_0000.png`, `NAME_0001.png`, ... beside it.
-    #[arg(long)]
-    pub overlay: Option<PathBuf>,
-    /// Further meshes in the same CT frame to draw in the overlay (facial nerve, chorda, ...).
-    #[arg(long, num_args = 1..)]
-    pub anatomy: Vec<PathBuf>,
-    /// The planned trajectory `x,y,z,x,y,z` (CT frame, mm) to draw in the overlay.
-    #[arg(long, allow_hyphen_values = true)]
-    pub trajectory: Option<String>,
-    /// Smooth the pose over the sequence (exponential smoothing on SE(3)); raw poses are kept as
-    /// `raw_cam_R_m2c` / `raw_cam_t_m2c`.
-    #[arg(long)]
-    pub smooth: bool,
-    /// The smoothing factor: the fraction of each new pose taken (1 = none).
-    #[arg(long, default_value_t = 0.5, requires = "smooth")]
-    pub smooth_alpha: f64,
     /// In a sequence, run the locator on every frame instead of tracking the incus from the
     /// previous frame (the locator then runs only after a miss and every 10th frame).
-    #[arg(long)]
+    #[arg(long, help_heading = "Input")]
     pub no_track: bool,
+    #[command(flatten)]
+    pub network: NetworkArgs,
     /// With --refine: the measured distance (mm) of the ossicles from the camera, MM[,SIGMA] —
     /// e.g. the microscope's focus distance — known to ±SIGMA (a fraction, default 0.1). On a
     /// nearly orthographic view the image alone fixes depth poorly.
-    #[arg(long, value_name = "MM[,SIGMA]")]
+    #[arg(long, value_name = "MM[,SIGMA]", help_heading = "Refinement")]
     pub depth: Option<String>,
     /// Write the JSON here instead of standard output.
-    #[arg(short = 'o', long)]
+    #[arg(short = 'o', long, help_heading = "Output")]
     pub output: Option<PathBuf>,
+    /// Write the registered ossicles, the --anatomy meshes and the --trajectory over the frame
+    /// (PNG). With several frames, `NAME_0000.png`, `NAME_0001.png`, ... beside it.
+    #[arg(long, help_heading = "Output")]
+    pub overlay: Option<PathBuf>,
+    /// Further meshes in the same CT frame to draw in the overlay (facial nerve, chorda, ...).
+    #[arg(long, num_args = 1.., help_heading = "Output")]
+    pub anatomy: Vec<PathBuf>,
+    /// The planned trajectory `x,y,z,x,y,z` (CT frame, mm) to draw in the overlay.
+    #[arg(long, allow_hyphen_values = true, help_heading = "Output")]
+    pub trajectory: Option<String>,
+    /// Smooth the pose over the sequence (exponential smoothing on SE(3)); raw poses are kept as
+    /// `raw_cam_R_m2c` / `raw_cam_t_m2c`.
+    #[arg(long, help_heading = "Output")]
+    pub smooth: bool,
+    /// The smoothing factor: the fraction of each new pose taken (1 = none).
+    #[arg(
+        long,
+        default_value_t = 0.5,
+        requires = "smooth",
+        help_heading = "Output"
+    )]
+    pub smooth_alpha: f64,
 }
 
 fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
@@ -75,15 +78,12 @@ fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
     let v =
         parse_numbers(s).ok_or_else(|| bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)"))?;
     let (mm, sigma) = match v[..] {
-        [mm] => (mm, 0.1),
+        [mm] => (mm, DepthPrior::DEFAULT_SIGMA),
         [mm, sigma] => (mm, sigma),
         _ => return Err(bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)")),
     };
     DepthPrior::new(mm, sigma, 1.0).map_err(|e| bad(&e.to_string()))
 }
-
-/// Frames tracked from the previous one before the locator runs again regardless.
-const TRACK_REFRESH: usize = 9;
 
 fn read_frame(path: &Path) -> Result<RgbImage, String> {
     let img = image::ImageReader::open(path)
@@ -101,6 +101,23 @@ fn read_frame(path: &Path) -> Result<RgbImage, String> {
         ));
     }
     Ok(img.to_rgb8())
+}
+
+fn read_mask(path: &Path) -> Result<Mask, CliError> {
+    let img = image::open(path).map_err(|e| {
+        CliError::input(format!(
+            "{}: not a readable mask image ({e})",
+            path.display()
+        ))
+    })?;
+    let m = Mask::from_luma(&img.to_luma8());
+    if m.count() == 0 {
+        return Err(CliError::input(format!(
+            "{}: the mask is empty (no pixel > 127)",
+            path.display()
+        )));
+    }
+    Ok(m)
 }
 
 fn parse_trajectory(s: &str) -> Result<[[f64; 3]; 2], CliError> {
@@ -132,53 +149,6 @@ fn timings_json(decode: f64) -> Value {
     json!({"decode": decode, "locate": 0.0, "unet": 0.0, "correspond": 0.0, "pnp": 0.0, "total": 0.0})
 }
 
-/// Why a frame gave no estimate: its own bad input (a "not found" entry in a sequence) or a
-/// failure at run time (which stops the run).
-enum FrameFailure {
-    Input(String),
-    Runtime(String),
-}
-
-pub(crate) struct Scene {
-    pub(crate) ossicles: Mesh,
-    pub(crate) anatomy: Vec<Mesh>,
-    pub(crate) trajectory: Option<[[f64; 3]; 2]>,
-}
-
-pub(crate) fn draw(
-    frame: &mut RgbImage,
-    scene: &Scene,
-    pose: &Pose,
-    k: &Intrinsics,
-) -> Result<(), CliError> {
-    let mut meshes = vec![SceneMesh::new(&scene.ossicles, *pose)];
-    let mut styles = vec![MeshStyle {
-        color: default_color(0),
-        opacity: 0.55,
-        outline: Some([255, 255, 255]),
-    }];
-    for (i, m) in scene.anatomy.iter().enumerate() {
-        meshes.push(SceneMesh::new(m, *pose));
-        styles.push(MeshStyle {
-            color: default_color(i + 1),
-            opacity: 0.5,
-            outline: None,
-        });
-    }
-    let lines: Vec<Polyline> = scene
-        .trajectory
-        .iter()
-        .map(|t| Polyline {
-            points: t.to_vec(),
-            pose: *pose,
-            color: [255, 60, 60],
-            width: 3.0,
-        })
-        .collect();
-    draw_overlay(frame, &meshes, &styles, &lines, k).map_err(CliError::runtime)?;
-    Ok(())
-}
-
 pub fn run(args: Args) -> Result<(), CliError> {
     // Everything that can be checked before the first frame is, so a long sequence does not fail
     // late on a typo.
@@ -196,9 +166,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let bbox = args
         .bbox
         .as_deref()
-        .map(BBox::parse)
-        .transpose()
-        .map_err(CliError::input)?;
+        .map(|s| BBox::parse(s).map_err(|e| CliError::input(format!("--bbox {e}"))))
+        .transpose()?;
     let camera = args
         .camera
         .as_ref()
@@ -210,59 +179,28 @@ pub fn run(args: Args) -> Result<(), CliError> {
         ));
     }
     let depth = args.depth.as_deref().map(parse_depth).transpose()?;
-    if depth.is_some() && args.network.refine == RefineArg::Off {
-        return Err(CliError::input(
-            "--depth needs --refine (the depth is a term of the refinement's score)",
-        ));
-    }
-    if !(args.smooth_alpha > 0.0 && args.smooth_alpha <= 1.0) {
-        return Err(CliError::input(format!(
-            "--smooth-alpha {} must lie in (0, 1]",
-            args.smooth_alpha
-        )));
-    }
-    let mask = match &args.mask {
-        Some(p) => {
-            let img = image::open(p).map_err(|e| {
-                CliError::input(format!("{}: not a readable mask image ({e})", p.display()))
-            })?;
-            let m = Mask::from_luma(&img.to_luma8());
-            if m.count() == 0 {
-                return Err(CliError::input(format!(
-                    "{}: the mask is empty (no pixel > 127)",
-                    p.display()
-                )));
-            }
-            Some(m)
-        }
-        None => None,
-    };
+    let mask = args.mask.as_deref().map(read_mask).transpose()?;
+    let mut sequence = Sequence::new(
+        mask.as_ref(),
+        bbox,
+        !args.no_track,
+        args.smooth.then_some(args.smooth_alpha),
+    )
+    .map_err(infer_err)?;
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
-    if let Some(r) = estimator.refine_options_mut() {
-        r.score.depth = depth;
-    }
-    let patient: Patient = estimator
+    estimator.set_depth(depth).map_err(infer_err)?;
+    let patient = estimator
         .prepare(&ossicles, &args.mesh.display().to_string())
         .map_err(infer_err)?;
-    let hint_kind = if mask.is_some() {
-        "mask"
-    } else if bbox.is_some() {
-        "bbox"
-    } else {
+    if sequence.uses_locator() {
         estimator.load_locator().map_err(infer_err)?;
-        "locator"
-    };
-    let scene = Scene {
-        ossicles,
-        anatomy,
-        trajectory,
+    }
+    let scene = ArScene {
+        ossicles: &ossicles,
+        anatomy: &anatomy,
+        trajectory: trajectory.as_ref().map(|t| &t[..]),
     };
 
-    // One mask for the whole sequence: its bbox once.
-    let mask_bbox = mask.as_ref().and_then(|m| {
-        m.bbox_in_frame(m.width as u32, m.height as u32)
-            .map(|(b, _)| b)
-    });
     let count = args.frames.len();
     let progress = (count > 1 && std::io::stderr().is_terminal()).then(|| {
         let bar = indicatif::ProgressBar::new(count as u64);
@@ -274,96 +212,52 @@ pub fn run(args: Args) -> Result<(), CliError> {
         );
         bar
     });
-    let mut smoother = args.smooth.then(|| PoseSmoother::new(args.smooth_alpha));
     let mut entries = Vec::with_capacity(count);
     let mut single_failure: Option<CliError> = None;
-    // Video tracking: the previous frame's visible-incus box places the next crop, and the locator
-    // runs again only after a miss or every TRACK_REFRESH frames.
-    let tracking = hint_kind == "locator" && count > 1 && !args.no_track;
-    let mut track: Option<BBox> = None;
-    let mut tracked_frames = 0usize;
     for (index, path) in args.frames.iter().enumerate() {
+        let name = path.display().to_string();
         let t = Instant::now();
         let decoded = read_frame(path);
         let decode_ms = t.elapsed().as_secs_f64() * 1e3;
-        let name = path.display().to_string();
-        let tracked = match track {
-            Some(b) if tracking && tracked_frames < TRACK_REFRESH => {
-                tracked_frames += 1;
-                Some(b)
+        // A frame that is bad input is an entry with its reason in a sequence, the error of a
+        // single frame; a failure at run time stops the run.
+        let outcome = match decoded {
+            Err(msg) => {
+                sequence.skip();
+                Err(msg)
             }
-            _ => {
-                tracked_frames = 0;
-                None
+            Ok(frame) => {
+                let k =
+                    camera.unwrap_or_else(|| Intrinsics::microscope(frame.width(), frame.height()));
+                match sequence.estimate(&mut estimator, &frame, &patient, &k) {
+                    Ok(f) => Ok((frame, k, f)),
+                    Err(e) if e.is_input() => Err(format!("{name}: {e}")),
+                    Err(e) => return Err(CliError::runtime(e)),
+                }
             }
         };
-        let outcome = decoded.map_err(FrameFailure::Input).and_then(|frame| {
-            let k = camera.unwrap_or_else(|| Intrinsics::microscope(frame.width(), frame.height()));
-            let hint = match (&mask, bbox) {
-                (Some(m), _) => match mask_bbox {
-                    Some(b) => Hint::MaskWithBBox(m, b),
-                    None => Hint::Mask(m),
-                },
-                (None, Some(b)) => Hint::BBox(b),
-                (None, None) => tracked.map_or(Hint::Locate, Hint::BBox),
-            };
-            match estimator.estimate(&frame, &patient, &k, hint) {
-                Ok(est) => Ok((frame, k, est)),
-                Err(e) if e.is_input() => Err(FrameFailure::Input(format!("{name}: {e}"))),
-                Err(e) => Err(FrameFailure::Runtime(e.to_string())),
-            }
-        });
         let entry = match outcome {
-            Err(FrameFailure::Runtime(msg)) => return Err(CliError::runtime(msg)),
-            Err(FrameFailure::Input(msg)) => {
-                track = None;
-                if count == 1 {
-                    return Err(CliError::input(msg));
-                }
+            Err(msg) if count == 1 => return Err(CliError::input(msg)),
+            Err(msg) => {
                 json!({"frame": name, "found": false, "reason": msg, "timings_ms": timings_json(decode_ms)})
             }
-            Ok((mut frame, k, est)) => {
-                let mut e = est.to_json();
+            Ok((mut frame, k, f)) => {
+                let mut e = f.to_json();
                 e["frame"] = json!(name);
-                e["bbox_from"] = json!(if tracked.is_some() {
-                    "track"
-                } else {
-                    hint_kind
-                });
-                track = est.outcome.is_ok().then_some(est.visible_bbox).flatten();
                 e["timings_ms"]["decode"] = json!(decode_ms);
-                match &est.outcome {
-                    Err(nf) => {
-                        if count == 1 {
-                            single_failure = Some(CliError::input(format!(
-                                "{name}: incus not found: {}",
-                                nf.reason
-                            )));
-                        }
-                        if let Some(out) = &args.overlay {
-                            // The frame as it is: nothing registered to draw.
-                            save_overlay(&frame, &overlay_path(out, index, count))?;
-                        }
+                if let (Err(nf), 1) = (&f.estimate.outcome, count) {
+                    single_failure = Some(CliError::input(format!(
+                        "{name}: incus not found: {}",
+                        nf.reason
+                    )));
+                }
+                if let Some(out) = &args.overlay {
+                    // Without a pose, the frame as it is: nothing registered to draw.
+                    if let Some(pose) = f.pose() {
+                        draw_ar(&mut frame, &scene, &ArStyle::REGISTRATION, &pose, &k)
+                            .map_err(CliError::runtime)?;
                     }
-                    Ok(r) => {
-                        let pose = match smoother.as_mut() {
-                            Some(s) => {
-                                let smoothed = s.update(&r.pose);
-                                for (key, v) in pose_json(&r.pose) {
-                                    e[format!("raw_{key}")] = v;
-                                }
-                                for (key, v) in pose_json(&smoothed) {
-                                    e[key] = v;
-                                }
-                                smoothed
-                            }
-                            None => r.pose,
-                        };
-                        if let Some(out) = &args.overlay {
-                            draw(&mut frame, &scene, &pose, &k)?;
-                            save_overlay(&frame, &overlay_path(out, index, count))?;
-                        }
-                    }
+                    save_overlay(&frame, &overlay_path(out, index, count))?;
                 }
                 e
             }
@@ -386,7 +280,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "version": meta.version,
             "locator": estimator.locator_origin(),
         },
-        "pipeline": super::common::pipeline_json(&estimator, false),
+        "pipeline": estimator.settings_json(false),
     });
     let text = serde_json::to_string_pretty(&doc).expect("JSON values serialise");
     match &args.output {
