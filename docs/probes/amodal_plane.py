@@ -1,4 +1,4 @@
-"""What the amodal plane gets wrong on a held-out frame (docs/results.md, "What limits the pose").
+"""What the amodal plane gets wrong on a held-out frame (docs/experiments/2026-12-13-oracle-diagnostics.md).
 
 For each shared case, in the contract's crop of the visible incus's box (scale 1.5, 64 × 64), one row:
 the crop; the visible incus (the mapped region rendered at the ground-truth pose ∩ the hand mask); the

@@ -1,5 +1,5 @@
 """Does the frame's brightness over the visible incus follow the bone's shading? Reproduces
-docs/results.md, "Tried and not kept": a shading term.
+docs/experiments/2026-12-13-tried-and-not-kept.md#a-shading-term.
 
 A microscope lights the field along its optical axis, so a Lambertian bone is brightest where its
 surface faces the camera: at the true pose the intensity of the visible incus should correlate with

@@ -75,7 +75,7 @@ impl Mask {
     /// This is how the locator's blobs are ranked. On an unseen patient a bone surface can come
     /// out larger than the incus but lukewarm, while the network is sure of the incus itself:
     /// over 61 re-views of each held-out case the most confident blob was the incus wherever a
-    /// blob was, and the largest one in only 20–34 of 6088's (docs/results.md, "Which of the
+    /// blob was, and the largest one in only 20–34 of 6088's (docs/experiments/2026-12-13-locator-blobs.md, "Which of the
     /// locator's blobs"). The mean of a small blob is a noisy figure, though: a weak locator's
     /// flat response (the phantom demo's, all under 0.8) leaves specks whose few pixels average
     /// higher than the object's.

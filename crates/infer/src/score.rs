@@ -285,7 +285,7 @@ pub(crate) fn centroid_and_radius(mask: &[bool], size: usize) -> Option<([f64; 2
 /// depth z of the mapped region's centroid.
 ///
 /// On a nearly orthographic view the image fixes depth only through the patch's apparent size, and
-/// tissue that hides part of the incus makes the visible patch look smaller (docs/results.md, "A
+/// tissue that hides part of the incus makes the visible patch look smaller (docs/experiments/2026-12-13-amodal-silhouette.md, "A
 /// measured depth").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DepthPrior {
@@ -360,7 +360,7 @@ pub struct ScoreOptions {
     /// measured. Tissue hides part of the mapped region in the image but not in the render; the
     /// amodal silhouette includes that part, which mostly fixes the patch's size, hence its depth.
     /// With a measured depth the size is known and the amodal outline's own errors only turn the
-    /// patch (docs/results.md, "The amodal silhouette").
+    /// patch (docs/experiments/2026-12-13-amodal-silhouette.md).
     pub amodal: bool,
 }
 

@@ -36,7 +36,7 @@ pub struct SelectOptions {
     pub flag_margin: f64,
     /// Flag a pose whose direction of view lies more than this many σ_d from the viewing prior's
     /// mean axis (with a prior): on the held-out re-views, poses that far off were the gross
-    /// errors (docs/results.md, "Flags").
+    /// errors (docs/experiments/2026-12-13-contour-term.md, "Flags").
     pub flag_prior_sigmas: f64,
     pub hypotheses: hypotheses::HypothesisOptions,
     /// Weight of the facial-recess cue (`crate::recess`) added to each hypothesis' cost when the

@@ -3,7 +3,7 @@
 //! The (μ, ν) residuals of the refinement (`crate::refine`) leave the patch's distance to the
 //! camera weakly determined: on a nearly orthographic view a flattened (μ, ν) map — what the network
 //! predicts on an unseen patient — is explained as well by a patch moved towards the camera as by
-//! the true one (docs/results.md: depth errors of 50–90 %). The outline of the visible incus fixes
+//! the true one (docs/experiments/2026-12-13-contour-term.md: depth errors of 50–90 %). The outline of the visible incus fixes
 //! position, in-plane rotation and scale. Its term pulls every contour pixel of the rendered mapped
 //! region onto the predicted silhouette's boundary, as in region/contour-based tracking (e.g.
 //! Prisacariu & Reid, "PWP3D", IJCV 2012, who differentiate through the contour points' 3D

@@ -147,7 +147,7 @@ fn leave_one_case_out_priors_of_the_shared_cases() {
             assert!((31.5..37.5).contains(&a), "cases {i},{j}: {a}°");
         }
     }
-    // Each held-out case against the prior of the two others (docs/results.md): its axis lies
+    // Each held-out case against the prior of the two others (docs/experiments/2026-12-13-oracle-diagnostics.md): its axis lies
     // within 2σ of the fold's mean axis (8.1°, 26.5°, 18.7°).
     for (i, case) in cases.iter().enumerate() {
         let others: Vec<_> = (0..3).filter(|&j| j != i).map(|j| rotations[j]).collect();

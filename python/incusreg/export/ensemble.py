@@ -5,7 +5,7 @@ like any other model.
     python -m incusreg.ensemble OUT.onnx MODEL.onnx MODEL.onnx [MODEL.onnx...] [--amodal AMODAL.onnx...]
 
 Why: on a patient the networks never saw, two runs of the same recipe that differ only in their seed
-can give a held-out pose 16° or 150° off (docs/results.md); the mean of a few such runs does not
+can give a held-out pose 16° or 150° off (docs/experiments/2026-12-13-seed-spread.md); the mean of a few such runs does not
 depend on one run's luck. The members' frozen encoder weights are bit-identical, so identical
 initializers are stored once (the file grows by one decoder per member, not one network) and ONNX
 Runtime's common-subexpression elimination computes the shared encoder once.
@@ -14,7 +14,7 @@ With ``--amodal``, the visibility, μ and ν are the mean of the members' and a 
 amodal silhouette, the mean of the amodal models' (``train --amodal``, layout ``mask,mu,nu,amodal``):
 networks trained with the amodal target regress (μ, ν) worse on held-out cases than networks trained
 without it, so the shipped model takes each output from the networks that predict it best
-(docs/results.md, "The amodal silhouette"). The amodal decoders sit in an ``If`` on an optional
+(docs/experiments/2026-12-13-amodal-silhouette.md). The amodal decoders sit in an ``If`` on an optional
 boolean input ``amodal`` (default true): a caller that will not compare renders with the silhouette
 feeds false, and the fourth channel is zeros at the cost of the three-channel model
 (docs/model_contract.md).

@@ -71,7 +71,7 @@ class SynthConfig:
     amodal: bool = False
     # re-rendered views show the patient's own anatomy (``prepare_case(..., patient=)``) in place of
     # the training case's with this probability: the patient's CT is there before surgery (measured
-    # with the held-out patient's meshes and no better, docs/results.md)
+    # with the held-out patient's meshes and no better, docs/experiments/2026-12-13-patient-anatomy.md)
     p_patient: float = 0.0
     seed: int = 0
 

@@ -54,7 +54,7 @@ pub struct Args {
     #[arg(long, value_name = "SIGMA[,BIAS]", value_parser = parse_measured_depth, help_heading = DIAGNOSTICS)]
     pub measured_depth: Option<(f64, f64)>,
     /// Diagnostics, comma-separated: hand the pose step parts of the truth in place of what the
-    /// networks saw, to measure which input limits the pose (docs/results.md, "What limits the
+    /// networks saw, to measure which input limits the pose (docs/experiments/2026-12-13-oracle-diagnostics.md; "What limits the
     /// pose"). These numbers bound what better networks would give; they are not results.
     #[arg(long, value_delimiter = ',', value_parser = choices::<OraclePart>(&OraclePart::CHOICES), help_heading = DIAGNOSTICS)]
     pub oracle: Vec<OraclePart>,

@@ -40,7 +40,7 @@ impl Located {
     /// Below this mean probability the chosen blob is flagged as unsure. Over 987 held-out frames
     /// (11 fold locators, the three cases' real frames and re-views) the flag caught 143 of the
     /// 302 crops that held less than half the incus, and 42 of the 685 that held more
-    /// (docs/results.md, "Which of the locator's blobs").
+    /// (docs/experiments/2026-12-13-locator-blobs.md).
     pub const UNSURE_BELOW: f32 = 0.75;
 
     pub fn unsure(&self) -> bool {
