@@ -3,7 +3,8 @@
 version of a case, against the recommended one: the rotation between them, the ossicles' centroid
 moved in the recommended camera (x / y mm, depth %), and how alike the two look in the frame: the IoU
 of the rendered ossicles and of the rendered mapped region (the incus patch the networks regress),
-and the share of the hand-drawn visible incus that each covers. Reproduces docs/experiments/2026-12-14-ground-truth.md, "How
+and the share of the hand-drawn visible incus that each covers. Reproduces
+docs/experiments/2026-12-14-ground-truth.md, "How
 exact the ground truth is".
 
     .venv/bin/python docs/probes/gt_versions.py

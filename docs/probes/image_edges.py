@@ -1,5 +1,6 @@
 """Do the frames' image edges mark the incus's true contours? (issue 9, item 2: "image edges vs
-rendered contours where the patch boundary is a true contour"). Reproduces docs/experiments/2026-12-13-tried-and-not-kept.md, "Image
+rendered contours where the patch boundary is a true contour"). Reproduces
+docs/experiments/2026-12-13-tried-and-not-kept.md, "Image
 edges".
 
 For each shared case, in the contract's crop of the hand mask's box (scale 1.5, S × S): the true

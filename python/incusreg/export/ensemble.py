@@ -5,7 +5,8 @@ like any other model.
     python -m incusreg.ensemble OUT.onnx MODEL.onnx MODEL.onnx [MODEL.onnx...] [--amodal AMODAL.onnx...]
 
 Why: on a patient the networks never saw, two runs of the same recipe that differ only in their seed
-can give a held-out pose 16° or 150° off (docs/experiments/2026-12-13-seed-spread.md); the mean of a few such runs does not
+can give a held-out pose 16° or 150° off (docs/experiments/2026-12-13-seed-spread.md); the mean of a few such
+runs does not
 depend on one run's luck. The members' frozen encoder weights are bit-identical, so identical
 initializers are stored once (the file grows by one decoder per member, not one network) and ONNX
 Runtime's common-subexpression elimination computes the shared encoder once.

@@ -123,7 +123,8 @@ def train_locators(prepared: list[PreparedCase], cfg: LocatorTrainConfig, out: P
     """``cfg.members`` locators with seeds ``cfg.seed``, ``cfg.seed + 1``, ... (OUT/members/locator_K.onnx),
     joined by ``incusreg.export.ensemble`` into OUT/PREFIXlocator.onnx, whose probability is their mean;
     one member is the plain locator. Held out, one locator run's box can be right or hundreds of pixels
-    off depending on its seed; the mean of two is steadier (docs/experiments/2026-12-13-locator-box.md, "Where the locator puts
+    off depending on its seed; the mean of two is steadier (docs/experiments/2026-12-13-locator-box.md, "Where
+    the locator puts
     the crop"). The frozen encoder is stored once, so each member adds only its decoder."""
     if cfg.members == 1:
         return train_locator(prepared, cfg, out)

@@ -11,7 +11,8 @@ Both end in a sigmoid, so the ONNX graphs emit probabilities / normalised coordi
   lukemelas/EfficientNet-PyTorch). The architecture is defined here; only the numbers come from the
   wheel. An ImageNet encoder is the authors' own later choice (a frozen ResNet34 in a UNet++), and the
   lever for generalising from a handful of patients. ``NetConfig.encoder`` picks the larger Lite1 or
-  Lite2 instead (their own wheels; measured and not the default, docs/experiments/2026-12-13-tried-and-not-kept.md#a-larger-imagenet-encoder-lite1).
+  Lite2 instead (their own wheels; measured and not the default,
+  docs/experiments/2026-12-13-tried-and-not-kept.md#a-larger-imagenet-encoder-lite1).
 """
 
 from __future__ import annotations

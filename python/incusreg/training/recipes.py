@@ -14,7 +14,8 @@ from dataclasses import dataclass
 @dataclass(frozen=True)
 class LocatorRecipe:
     # The frozen ImageNet encoder, copy-paste augmentation, a wide zoom range and black beyond the
-    # frame in half the samples: better boxes on the held-out re-views (docs/experiments/2026-12-13-locator-box.md, "Where the
+    # frame in half the samples: better boxes on the held-out re-views
+    # (docs/experiments/2026-12-13-locator-box.md, "Where the
     # locator puts the crop").
     arch: str = "effnet"
     p_paste: float = 0.5
