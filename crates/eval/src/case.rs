@@ -154,9 +154,7 @@ mod tests {
     use super::*;
 
     fn shared_case(id: &str) -> Option<PathBuf> {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/ossicles/cases")
-            .join(id);
+        let p = incusreg_mesh::shared_data_path().join("cases").join(id);
         if p.is_dir() {
             Some(p)
         } else {

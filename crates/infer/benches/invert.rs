@@ -92,7 +92,7 @@ fn authors_map(dir: &Path) -> Option<MappedMesh> {
 fn benches(c: &mut Criterion) {
     let (mesh, map) = synthetic::uv_sphere(40, 80);
     bench_map(c, "sphere_40x80", &map, &mesh.vertices, &mesh.triangles);
-    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles");
+    let shared = incusreg_mesh::shared_data_path();
     match authors_map(&shared) {
         Some((map, v, f)) => bench_map(c, "ossicles_v2_patch", &map, &v, &f),
         None => eprintln!(

@@ -17,7 +17,7 @@ use crate::onnx_fixture::{identity_coordmap, max_locator};
 use crate::{AtlasMap, Estimator, EstimatorOptions, Hint, ModelSource, coordmap_id};
 
 fn shared() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles");
+    let p = incusreg_mesh::shared_data_path();
     p.is_dir().then_some(p)
 }
 

@@ -5,16 +5,7 @@ use std::path::{Path, PathBuf};
 use incusreg_mesh::{Mesh, MeshSummary, Topology, read_mesh};
 
 fn data_dir() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "SKIPPED: the shared ossicles data is not present at {}",
-            dir.display()
-        );
-        None
-    }
+    incusreg_mesh::shared_data_dir()
 }
 
 fn cases(data: &Path) -> Vec<PathBuf> {

@@ -130,7 +130,7 @@ pub fn read_obj_vf(path: &std::path::Path) -> Mesh {
 }
 
 pub fn shared_data() -> Option<std::path::PathBuf> {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles");
+    let p = incusreg_mesh::shared_data_path();
     p.is_dir().then_some(p)
 }
 

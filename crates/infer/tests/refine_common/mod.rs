@@ -41,7 +41,7 @@ pub fn shared_data() -> Option<PathBuf> {
     if std::env::var_os("INCUSREG_TEST_PHANTOM").is_some() {
         return None;
     }
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles");
+    let p = incusreg_mesh::shared_data_path();
     p.join("cases/5997/ossicles.obj").exists().then_some(p)
 }
 

@@ -12,10 +12,7 @@ use incusreg_render::Roi;
 /// `../shared/data/ossicles` (or `INCUSREG_DATA`, e.g. on a benchmark machine); `None`, saying so,
 /// when it is absent.
 pub fn data_dir() -> Option<PathBuf> {
-    let d = std::env::var_os("INCUSREG_DATA").map_or_else(
-        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ossicles"),
-        PathBuf::from,
-    );
+    let d = incusreg_mesh::shared_data_path();
     if d.is_dir() {
         Some(d)
     } else {
