@@ -105,7 +105,11 @@ BAD_INPUTS = {
     "nan.obj": (TRIANGLE_OBJ.replace("v 1 0 0", "v 1 nan 0").encode(), "non-finite"),
     "inf.obj": (TRIANGLE_OBJ.replace("v 1 0 0", "v 1 0 inf").encode(), "non-finite"),
     "missing_y.ply": (PLY_NO_Y.encode(), "'y'"),
-    "unknown.stl": (b"solid x\nendsolid x\n", "unknown mesh extension"),
+    "unknown.xyz": (b"solid x\nendsolid x\n", "unknown mesh extension"),
+    "empty.stl": (b"", "empty"),
+    "no_facets.stl": (b"solid x\nendsolid x\n", "no triangles"),
+    "truncated.stl": (b"\0" * 80 + (3).to_bytes(4, "little") + b"\0" * 60, "truncated"),
+    "not_polydata.vtk": (b"# vtk DataFile Version 4.2\nt\nASCII\nDATASET STRUCTURED_POINTS\n", "POLYDATA"),
 }
 
 
@@ -126,7 +130,7 @@ def test_missing_file_and_bad_output_extension(run_cli, tmp_path):
     src = tmp_path / "t.obj"
     src.write_text(TRIANGLE_OBJ)
     assert_one_line_error(run_cli("convert", src, tmp_path / "t.mesh"), code=2, mention="t.mesh")
-    assert_one_line_error(run_cli("convert", src, tmp_path / "t.stl"), code=2, mention="t.stl")
+    assert_one_line_error(run_cli("convert", src, tmp_path / "t.xyz"), code=2, mention="t.xyz")
     assert_one_line_error(run_cli("phantom", tmp_path / "p.xyz"), code=2, mention="p.xyz")
     # An unwritable destination is a failure at run time.
     assert_one_line_error(run_cli("convert", src, tmp_path / "no_dir" / "t.obj"), code=1, mention="t.obj")

@@ -56,7 +56,7 @@ def test_errors_name_the_file(tmp_path):
     with pytest.raises(ValueError, match="empty.ply"):
         incusreg.load_mesh(empty)
     with pytest.raises(ValueError, match="unknown mesh extension"):
-        incusreg.load_mesh(tmp_path / "x.stl")
+        incusreg.load_mesh(tmp_path / "x.xyz")
     with pytest.raises(OSError, match="t.obj"):
         incusreg.save_mesh(tmp_path / "no_dir" / "t.obj", [[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
 

@@ -40,7 +40,7 @@ fn mesh_from(
     Mesh::new(vertices, triangles).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
-/// Read a mesh (.obj, .ply or .mesh, by extension) as (V float64 (n, 3), F int64 (m, 3)),
+/// Read a mesh (.obj, .ply, .stl, .vtk or .mesh, by extension) as (V float64 (n, 3), F int64 (m, 3)),
 /// vertices in the file's order and units (mm).
 #[pyfunction]
 fn load_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Arrays<'py>> {

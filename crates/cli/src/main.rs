@@ -29,9 +29,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Print statistics and topology of a mesh (OBJ, PLY or .mesh).
+    /// Print statistics and topology of a mesh (OBJ, PLY, STL, VTK or .mesh).
     MeshInfo(commands::mesh_info::Args),
-    /// Convert a mesh between formats (to OBJ or PLY).
+    /// Convert a mesh between formats (to OBJ, PLY, STL or VTK).
     Convert(commands::convert::Args),
     /// Write the built-in ossicles phantom mesh (OBJ or PLY), an example to try the tool on.
     Phantom(commands::phantom::Args),

@@ -16,7 +16,7 @@ pub enum MeshError {
     },
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
-    #[error("{path}: unknown mesh extension (expected .obj, .ply or .mesh)")]
+    #[error("{path}: unknown mesh extension (expected .obj, .ply, .mesh, .stl or .vtk)")]
     UnknownFormat { path: PathBuf },
     #[error("vertex {index} has a non-finite coordinate")]
     NonFiniteVertex { index: usize },

@@ -219,7 +219,7 @@ fn non_finite_coordinates_are_rejected() {
 
 #[test]
 fn unknown_extensions_are_rejected_before_reading() {
-    for name in ["mesh.stl", "mesh", "mesh.obj.bak"] {
+    for name in ["mesh.step", "mesh", "mesh.obj.bak"] {
         let dir = tempfile::tempdir().unwrap();
         let p = write(dir.path(), name, b"v 0 0 0\n");
         let e = read_mesh(&p).unwrap_err();

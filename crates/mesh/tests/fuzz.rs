@@ -3,10 +3,16 @@
 //! Every successful parse must also be a valid mesh (finite, in-range indices).
 
 use incusreg_mesh::ply::{PlyFormat, encode_ply};
-use incusreg_mesh::{Mesh, MeshFormat, MeshSummary, Topology, obj, parse_mesh, shapes};
+use incusreg_mesh::{Mesh, MeshFormat, MeshSummary, Topology, obj, parse_mesh, shapes, stl, vtk};
 use proptest::prelude::*;
 
-const FORMATS: [MeshFormat; 3] = [MeshFormat::Obj, MeshFormat::Ply, MeshFormat::Vanderbilt];
+const FORMATS: [MeshFormat; 5] = [
+    MeshFormat::Obj,
+    MeshFormat::Ply,
+    MeshFormat::Vanderbilt,
+    MeshFormat::Stl,
+    MeshFormat::Vtk,
+];
 
 fn check_all(bytes: &[u8]) {
     for format in FORMATS {
@@ -51,7 +57,48 @@ fn seeds() -> Vec<Vec<u8>> {
         encode_ply(&colored, PlyFormat::BinaryLittleEndian),
         encode_ply(&m, PlyFormat::BinaryBigEndian),
         vanderbilt,
+        stl::encode_stl(&m),
+        ascii_stl(&m).into_bytes(),
+        vtk::format_vtk(&m).into_bytes(),
+        vtk51(&m).into_bytes(),
     ]
+}
+
+fn ascii_stl(m: &Mesh) -> String {
+    let mut s = String::from("solid seed\n");
+    for t in 0..m.num_triangles() {
+        s.push_str("facet normal 0 0 0\nouter loop\n");
+        for p in m.triangle_corners(t) {
+            s.push_str(&format!("vertex {} {} {}\n", p[0], p[1], p[2]));
+        }
+        s.push_str("endloop\nendfacet\n");
+    }
+    s + "endsolid seed\n"
+}
+
+/// The version 5.1 layout (OFFSETS / CONNECTIVITY) that VTK 9 writes.
+fn vtk51(m: &Mesh) -> String {
+    let mut s = format!(
+        "# vtk DataFile Version 5.1\nseed\nASCII\nDATASET POLYDATA\nPOINTS {} float\n",
+        m.num_vertices()
+    );
+    for v in &m.vertices {
+        s.push_str(&format!("{} {} {}\n", v[0], v[1], v[2]));
+    }
+    let n = m.num_triangles();
+    s.push_str(&format!(
+        "POLYGONS {} {}\nOFFSETS vtktypeint64\n",
+        n + 1,
+        3 * n
+    ));
+    for i in 0..=n {
+        s.push_str(&format!("{} ", 3 * i));
+    }
+    s.push_str("\nCONNECTIVITY vtktypeint64\n");
+    for t in &m.triangles {
+        s.push_str(&format!("{} {} {}\n", t[0], t[1], t[2]));
+    }
+    s
 }
 
 #[derive(Debug, Clone)]
@@ -140,6 +187,28 @@ fn text_token() -> impl Strategy<Value = &'static str> {
         "vertex_indices",
         "end_header",
         "comment",
+        "solid",
+        "facet",
+        "normal",
+        "outer",
+        "loop",
+        "endloop",
+        "endfacet",
+        "endsolid",
+        "# vtk DataFile Version 4.2\n",
+        "# vtk DataFile Version 5.1\n",
+        "ASCII\n",
+        "BINARY\n",
+        "DATASET POLYDATA\n",
+        "POINTS",
+        "POLYGONS",
+        "TRIANGLE_STRIPS",
+        "OFFSETS",
+        "CONNECTIVITY",
+        "vtktypeint64",
+        "FIELD",
+        "METADATA",
+        "POINT_DATA",
     ])
 }
 
@@ -197,7 +266,7 @@ proptest! {
     }
 
     #[test]
-    fn mutated_valid_files_never_panic(seed in 0usize..6, edits in prop::collection::vec(edit(), 1..6)) {
+    fn mutated_valid_files_never_panic(seed in 0usize..10, edits in prop::collection::vec(edit(), 1..6)) {
         let bytes = apply(seeds()[seed].clone(), &edits);
         check_all(&bytes);
     }
@@ -217,4 +286,12 @@ fn seeds_are_valid() {
             .num_triangles(),
         20
     );
+    for (b, format) in s[6..].iter().zip([
+        MeshFormat::Stl,
+        MeshFormat::Stl,
+        MeshFormat::Vtk,
+        MeshFormat::Vtk,
+    ]) {
+        assert_eq!(parse_mesh(b, format).unwrap().num_triangles(), 20);
+    }
 }

@@ -1,4 +1,4 @@
-//! `incusreg convert IN OUT`: any readable mesh format to OBJ or PLY.
+//! `incusreg convert IN OUT`: any readable mesh format to OBJ, PLY, STL or VTK.
 
 use std::path::PathBuf;
 
@@ -7,9 +7,10 @@ use crate::CliError;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Input mesh (.obj, .ply or .mesh).
+    /// Input mesh (.obj, .ply, .stl, .vtk or .mesh).
     pub input: PathBuf,
-    /// Output mesh (.obj or .ply; PLY keeps per-vertex colours and normals).
+    /// Output mesh (.obj, .ply, .stl or .vtk; PLY keeps per-vertex colours and normals, STL
+    /// rounds to f32).
     pub output: PathBuf,
 }
 

@@ -16,7 +16,7 @@ two arcs of the region's boundary between the points nearest the poles. Without 
 of the geodesic diameter are used (and printed)."
 )]
 pub struct Args {
-    /// Mesh file (.obj, .ply or .mesh).
+    /// Mesh file (.obj, .ply, .stl, .vtk or .mesh).
     pub mesh: PathBuf,
     /// North pole α (0-based vertex index; μ = 0 there).
     #[arg(long, value_name = "V", allow_hyphen_values = true)]

@@ -8,7 +8,7 @@ use crate::CliError;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Mesh file (.obj, .ply or .mesh).
+    /// Mesh file (.obj, .ply, .stl, .vtk or .mesh).
     pub mesh: PathBuf,
     /// Print machine-readable JSON instead of a table.
     #[arg(long)]
