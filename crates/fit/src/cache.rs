@@ -1,0 +1,160 @@
+//! Fitting on the fly with a cache: the entry point `pose`, `track`, `eval` and `annotate` call
+//! with a patient mesh that may not be in atlas correspondence. A mesh already in the atlas's
+//! topology passes through; otherwise the fit is read from the cache, or made and stored there,
+//! keyed by the content of the mesh, the template and the options (so an edited segmentation or
+//! another template is fitted anew, and a cache file never outlives what it was made from).
+
+use std::path::{Path, PathBuf};
+
+use incusreg_mesh::Mesh;
+
+use crate::{FitError, FitOptions, Template, fit_atlas};
+
+/// Bumped whenever the fit's algorithm or defaults change, so old cache entries are not reused.
+pub const FIT_VERSION: &str = "incusreg-fit 1";
+
+/// Where the mesh in atlas correspondence came from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Correspondence {
+    /// The input already has the template's vertex count and triangles.
+    Already,
+    /// Read from this cache file.
+    Cached(PathBuf),
+    /// Fitted now and stored in this cache file.
+    Fitted(PathBuf),
+}
+
+/// A mesh in atlas correspondence, with the report of its fit (none for [`Correspondence::Already`]).
+#[derive(Debug, Clone)]
+pub struct AtlasMesh {
+    pub mesh: Mesh,
+    pub report: Option<serde_json::Value>,
+    pub source: Correspondence,
+}
+
+impl AtlasMesh {
+    /// One line for stderr saying what happened, or `None` when nothing did.
+    pub fn note(&self) -> Option<String> {
+        let summary = self.report.as_ref().map(|r| {
+            let d = &r["surface_distance_mm"];
+            format!(
+                "side {}, surface distance {:.3} / {:.3} mm",
+                r["alignment"]["side"].as_str().unwrap_or("?"),
+                d["fit_to_patient"]["mean"].as_f64().unwrap_or(f64::NAN),
+                d["patient_to_fit"]["mean"].as_f64().unwrap_or(f64::NAN),
+            )
+        });
+        match &self.source {
+            Correspondence::Already => None,
+            Correspondence::Cached(p) => Some(format!(
+                "the mesh is not in atlas correspondence: using its fit cached in {} ({})",
+                p.display(),
+                summary.unwrap_or_default()
+            )),
+            Correspondence::Fitted(p) => Some(format!(
+                "the mesh is not in atlas correspondence: fitted the atlas to it ({}), cached in {}",
+                summary.unwrap_or_default(),
+                p.display()
+            )),
+        }
+    }
+}
+
+/// FNV-1a, 64-bit (Fowler, Noll, Vo), continued from `h`.
+fn fnv1a64(mut h: u64, bytes: &[u8]) -> u64 {
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a over a mesh's vertex coordinates and triangle indices (little-endian).
+pub fn mesh_hash(mesh: &Mesh) -> u64 {
+    let mut h = fnv1a64(FNV_OFFSET, &(mesh.vertices.len() as u64).to_le_bytes());
+    for v in &mesh.vertices {
+        for c in v {
+            h = fnv1a64(h, &c.to_le_bytes());
+        }
+    }
+    h = fnv1a64(h, &(mesh.triangles.len() as u64).to_le_bytes());
+    for t in &mesh.triangles {
+        for i in t {
+            h = fnv1a64(h, &i.to_le_bytes());
+        }
+    }
+    h
+}
+
+/// The cache key of fitting `mesh` to `template` with `options`.
+pub fn cache_key(mesh: &Mesh, template: &Template, options: &FitOptions) -> String {
+    let mut h = fnv1a64(FNV_OFFSET, FIT_VERSION.as_bytes());
+    h = fnv1a64(h, &mesh_hash(mesh).to_le_bytes());
+    h = fnv1a64(h, &template.content_hash().to_le_bytes());
+    let opts = serde_json::to_string(options).expect("options serialise");
+    h = fnv1a64(h, opts.as_bytes());
+    format!("{h:016x}")
+}
+
+/// `mesh` in the template's (atlas) correspondence: itself when it already is, else its fit,
+/// from `cache_dir` when a fit of the same mesh, template and options is stored there, made and
+/// stored otherwise. Errors as [`fit_atlas`]; a cache that cannot be written is an I/O error.
+pub fn ensure_atlas_correspondence(
+    mesh: &Mesh,
+    template: &Template,
+    cache_dir: &Path,
+    options: &FitOptions,
+    progress: &mut dyn FnMut(&str),
+) -> Result<AtlasMesh, FitError> {
+    if mesh.num_vertices() == template.mesh.num_vertices()
+        && mesh.triangles == template.mesh.triangles
+    {
+        return Ok(AtlasMesh {
+            mesh: mesh.clone(),
+            report: None,
+            source: Correspondence::Already,
+        });
+    }
+    let key = cache_key(mesh, template, options);
+    let obj = cache_dir.join(format!("atlas-fit-{key}.obj"));
+    let json = cache_dir.join(format!("atlas-fit-{key}.json"));
+    if let Some(hit) = read_cached(&obj, &json, template) {
+        return Ok(hit);
+    }
+    let fit = fit_atlas(mesh, template, options, progress)?;
+    let io = |path: &Path, e: &dyn std::fmt::Display| FitError::Io {
+        path: path.to_path_buf(),
+        message: format!("cannot write the fit cache ({e})"),
+    };
+    std::fs::create_dir_all(cache_dir).map_err(|e| io(cache_dir, &e))?;
+    let report = serde_json::to_value(&fit.report).expect("the report serialises");
+    // Written beside and renamed into place, so a reader never sees half a file.
+    let tmp_obj = obj.with_extension(format!("obj.tmp{}", std::process::id()));
+    incusreg_mesh::write_mesh(&tmp_obj, &fit.mesh).map_err(|e| io(&obj, &e))?;
+    let tmp_json = json.with_extension(format!("json.tmp{}", std::process::id()));
+    std::fs::write(
+        &tmp_json,
+        serde_json::to_vec_pretty(&report).expect("the report serialises"),
+    )
+    .map_err(|e| io(&json, &e))?;
+    std::fs::rename(&tmp_json, &json).map_err(|e| io(&json, &e))?;
+    std::fs::rename(&tmp_obj, &obj).map_err(|e| io(&obj, &e))?;
+    Ok(AtlasMesh {
+        mesh: fit.mesh,
+        report: Some(report),
+        source: Correspondence::Fitted(obj),
+    })
+}
+
+/// A cache entry, when both files are there and the mesh is in the template's topology.
+fn read_cached(obj: &Path, json: &Path, template: &Template) -> Option<AtlasMesh> {
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(json).ok()?).ok()?;
+    let mesh = incusreg_mesh::read_mesh(obj).ok()?;
+    (mesh.triangles == template.mesh.triangles).then(|| AtlasMesh {
+        mesh,
+        report: Some(report),
+        source: Correspondence::Cached(obj.to_path_buf()),
+    })
+}
