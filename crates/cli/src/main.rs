@@ -45,6 +45,8 @@ enum Command {
     Eval(commands::eval::Args),
     /// Run the whole pipeline on the built-in phantom example (no outside data needed).
     Demo(commands::demo::Args),
+    /// Fit the atlas to a patient's own ossicles segmentation (any topology, CT frame or ear).
+    FitAtlas(commands::fit_atlas::Args),
     // [subcommands: add new variants above this line]
 }
 
@@ -62,6 +64,7 @@ fn main() -> ExitCode {
         Command::Render(args) => commands::render::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Demo(args) => commands::demo::run(args),
+        Command::FitAtlas(args) => commands::fit_atlas::run(args),
         // [dispatch: add new arms above this line]
     };
     match result {

@@ -50,6 +50,12 @@ fn main() {
     if let Some(w) = opt("--patient-weight") {
         options.deform.patient_weight = w.parse().unwrap();
     }
+    if let Some(w) = opt("--smoothing") {
+        options.smoothing_iterations = w.parse().unwrap();
+    }
+    if let Some(w) = opt("--iterations") {
+        options.deform.iterations_per_width = w.parse().unwrap();
+    }
     if let Some(w) = opt("--centres") {
         options.deform.centres = w.parse().unwrap();
     }
@@ -105,6 +111,12 @@ fn main() {
                     }
                 };
                 let secs = t.elapsed().as_secs_f64();
+                if let Some(d) = opt("--dump-dir") {
+                    let back = g.frame.inverse();
+                    let m = incusreg_fit::synthetic::transform_mesh(&fit.mesh, &back);
+                    incusreg_mesh::write_mesh(format!("{d}/{case}_{h}_{mirror}_fit.ply"), &m)
+                        .unwrap();
+                }
                 if args.iter().any(|a| a == "--verbose") {
                     let r = &fit.report;
                     eprintln!(

@@ -60,7 +60,8 @@ pub struct FitOptions {
     pub icp_iterations: usize,
     /// Patient vertices (strided) that pull on the template, in ICP and in the deformation.
     pub patient_samples: usize,
-    /// Taubin λ|μ pairs that take the voxel staircase out of the segmentation first.
+    /// Taubin λ|μ pairs applied to the segmentation first (0: measured not to help, see
+    /// docs/fit_atlas.md).
     pub smoothing_iterations: usize,
     pub deform: DeformOptions,
 }
@@ -72,7 +73,7 @@ impl Default for FitOptions {
             scale: 1.0,
             icp_iterations: 40,
             patient_samples: 4000,
-            smoothing_iterations: 10,
+            smoothing_iterations: 0,
             deform: DeformOptions::default(),
         }
     }

@@ -219,6 +219,24 @@ fn norm_vec(v: [f64; 3]) -> [f64; 3] {
     v.map(|x| x / l)
 }
 
+/// Per-vertex colours of `fitted` by its distance to `patient`: green at 0, yellow at 0.15 mm,
+/// red from 0.3 mm (the limit of a usable fit) on.
+pub fn distance_colours(fitted: &Mesh, patient: &Surface) -> Vec<[u8; 3]> {
+    fitted
+        .vertices
+        .iter()
+        .map(|&p| {
+            let t = (patient.closest(p).distance / MAX_MEAN_DISTANCE_MM).clamp(0.0, 1.0);
+            let (r, g) = if t < 0.5 {
+                (2.0 * t, 1.0)
+            } else {
+                (1.0, 2.0 * (1.0 - t))
+            };
+            [(255.0 * r).round() as u8, (255.0 * g).round() as u8, 0]
+        })
+        .collect()
+}
+
 /// Distances from `fitted` (atlas triangles) to `patient` and back, both in the patient frame.
 pub fn surface_distance(fitted: &Mesh, patient: &Surface) -> SurfaceDistance {
     use rayon::prelude::*;

@@ -53,21 +53,27 @@ mod tests {
     use incusreg_mesh::shapes;
 
     #[test]
-    fn smoothing_keeps_a_sphere_its_size_and_removes_bumps() {
-        let mut m = shapes::icosphere(4);
-        for (i, p) in m.vertices.iter_mut().enumerate() {
-            let k = 1.0 + if i % 2 == 0 { 0.03 } else { -0.03 };
-            *p = p.map(|x| x * k);
+    fn smoothing_takes_the_staircase_out_of_a_voxelised_sphere_and_keeps_its_size() {
+        let mut mesh = shapes::icosphere(5);
+        for p in &mut mesh.vertices {
+            *p = p.map(|x| 2.0 * x);
         }
-        let s = taubin(&m, 20);
-        let radii: Vec<f64> = s
-            .vertices
-            .iter()
-            .map(|&p| crate::geometry::norm(p))
-            .collect();
-        let mean = radii.iter().sum::<f64>() / radii.len() as f64;
-        let spread = radii.iter().map(|r| (r - mean).abs()).fold(0.0, f64::max);
-        assert!((mean - 1.0).abs() < 0.01, "{mean}");
-        assert!(spread < 0.01, "{spread}");
+        let mut o = crate::synthetic::ScanOptions::at(0.25, 1);
+        (o.noise, o.stray_voxels, o.blur_voxels) = (0.0, 0, 0.0);
+        let seg = crate::synthetic::simulate_segmentation(&mesh, &o);
+        let deviation = |m: &Mesh| -> (f64, f64) {
+            let r: Vec<f64> = m
+                .vertices
+                .iter()
+                .map(|&p| crate::geometry::norm(p))
+                .collect();
+            let mean = r.iter().sum::<f64>() / r.len() as f64;
+            let rms = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt();
+            (mean, rms)
+        };
+        let (_, before) = deviation(&seg);
+        let (mean, after) = deviation(&taubin(&seg, 10));
+        assert!(after < 0.8 * before, "rms deviation {before} -> {after}");
+        assert!((mean - 2.0).abs() < 0.03, "mean radius {mean}");
     }
 }

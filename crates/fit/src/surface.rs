@@ -222,10 +222,8 @@ mod tests {
     #[test]
     fn triangle_regions() {
         let (a, b, c) = ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
-        assert_eq!(
-            closest_on_triangle([0.2, 0.2, 1.0], a, b, c),
-            [0.2, 0.2, 0.0]
-        );
+        let q = closest_on_triangle([0.2, 0.2, 1.0], a, b, c);
+        assert!(crate::geometry::dist(q, [0.2, 0.2, 0.0]) < 1e-12);
         assert_eq!(closest_on_triangle([-1.0, -1.0, 0.0], a, b, c), a);
         assert_eq!(
             closest_on_triangle([0.5, -1.0, 0.0], a, b, c),

@@ -2,6 +2,7 @@ pub mod common;
 pub mod convert;
 pub mod demo;
 pub mod eval;
+pub mod fit_atlas;
 pub mod map_mesh;
 pub mod mesh_info;
 pub mod phantom;
