@@ -59,11 +59,15 @@ fn main() {
     if let Some(w) = opt("--centres") {
         options.deform.centres = w.parse().unwrap();
     }
+    let map = incusreg_infer::AtlasMap::read(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/atlas_map.json"),
+    )
+    .unwrap();
     let mut rows = Vec::new();
     println!(
-        "| case | spacing | mirrored | side | fit mean / p95 (mm) | baseline mean / p95 (mm) | surface fit→seg / seg→fit (mm) | oracle pose fit: rot °, lateral mm, depth % | baseline | time (s) |"
+        "| case | spacing | mirrored | side | fit mean / p95 (mm) | baseline mean / p95 (mm) | fit |Δμ|, |Δν| at incus | baseline |Δμ|, |Δν| | surface fit→seg / seg→fit (mm) | oracle pose fit: rot °, lateral mm, depth % | baseline | time (s) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for case in &cases {
         let truth = case_mesh(&dir, case);
         let template = loo_template(&dir, case);
@@ -128,6 +132,14 @@ fn main() {
                 let (fm, fp) = vertex_error(&fit.mesh.vertices, &truth_ct);
                 let base = closest_point_baseline(&fit.similarity_mesh, &g.patient);
                 let (bm, bp) = vertex_error(&base, &truth_ct);
+                let (fmu, fnu) = map_error(&truth_ct, &fit.mesh, &map);
+                let base_mesh = incusreg_mesh::Mesh {
+                    vertices: base.clone(),
+                    triangles: truth.triangles.clone(),
+                    normals: None,
+                    colors: None,
+                };
+                let (bmu, bnu) = map_error(&truth_ct, &base_mesh, &map);
                 let d = &fit.report.surface_distance_mm;
                 let back = g.frame.inverse();
                 let in_case = |v: &[[f64; 3]]| incusreg_mesh::Mesh {
@@ -149,7 +161,7 @@ fn main() {
                     })
                 };
                 println!(
-                    "| {case} | {h} | {mirror} | {} | {fm:.3} / {fp:.3} | {bm:.3} / {bp:.3} | {:.3} / {:.3} | {} | {} | {secs:.1} |",
+                    "| {case} | {h} | {mirror} | {} | {fm:.3} / {fp:.3} | {bm:.3} / {bp:.3} | {fmu:.3}, {fnu:.3} | {bmu:.3}, {bnu:.3} | {:.3} / {:.3} | {} | {} | {secs:.1} |",
                     fit.report.alignment.side.name(),
                     d.fit_to_patient.mean,
                     d.patient_to_fit.mean,
@@ -160,8 +172,8 @@ fn main() {
                     "case": case, "spacing_mm": h, "mirrored": mirror,
                     "side": fit.report.alignment.side.name(),
                     "segmentation_vertices": g.patient.num_vertices(),
-                    "fit": {"mean_mm": fm, "p95_mm": fp, "oracle_pose": po},
-                    "baseline": {"mean_mm": bm, "p95_mm": bp, "oracle_pose": pb},
+                    "fit": {"mean_mm": fm, "p95_mm": fp, "mu_error": fmu, "nu_error": fnu, "oracle_pose": po},
+                    "baseline": {"mean_mm": bm, "p95_mm": bp, "mu_error": bmu, "nu_error": bnu, "oracle_pose": pb},
                     "given_mesh_oracle_pose": given,
                     "surface_distance_mm": d,
                     "folds": fit.report.folds,

@@ -89,6 +89,24 @@ pub struct Fit {
     pub report: FitReport,
 }
 
+impl Fit {
+    /// The fitted mesh coloured by its distance to the segmentation `patient` (as given to
+    /// [`fit_atlas`], multiplied by `scale`): green on it, red from [`MAX_MEAN_DISTANCE_MM`].
+    pub fn overlay(&self, patient: &Mesh, scale: f64) -> Mesh {
+        let surface = Surface::from_parts(
+            patient
+                .vertices
+                .iter()
+                .map(|p| p.map(|x| x * scale))
+                .collect(),
+            patient.triangles.clone(),
+        );
+        let mut coloured = self.mesh.clone();
+        coloured.colors = Some(report::distance_colours(&self.mesh, &surface));
+        coloured
+    }
+}
+
 /// Fit `template` to the patient's segmentation `patient`.
 ///
 /// Errors: [`FitError::Input`] for a mesh that cannot be fitted (open, non-manifold, no volume,
@@ -102,7 +120,6 @@ pub fn fit_atlas(
 ) -> Result<Fit, FitError> {
     let t_start = Instant::now();
     let mut timings = Timings::default();
-    progress("checking the segmentation");
     let prepared = prepare::prepare_patient(patient, options.scale, template.moments.volume)?;
     let dropped = prepared.components.iter().filter(|c| !c.kept).count();
     if dropped > 0 {

@@ -121,6 +121,36 @@ pub struct TemplateSummary {
     pub triangles: usize,
 }
 
+impl FitReport {
+    /// The report in two lines for a terminal: the verdict and side, the surface distance both
+    /// ways, the stretch, the folds and the time.
+    pub fn summary(&self) -> String {
+        let d = &self.surface_distance_mm;
+        let st = &self.stretch;
+        format!(
+            "verdict {}; {} side; surface distance (mm, mean/p95/max) fit→segmentation \
+             {:.3}/{:.3}/{:.3}, segmentation→fit {:.3}/{:.3}/{:.3}\n\
+             stretch σmax median {:.2} p95 {:.2} max {:.2}, σmin p5 {:.2} min {:.2}; {} folded \
+             triangles; {:.1} s",
+            self.verdict,
+            self.alignment.side.name(),
+            d.fit_to_patient.mean,
+            d.fit_to_patient.p95,
+            d.fit_to_patient.max,
+            d.patient_to_fit.mean,
+            d.patient_to_fit.p95,
+            d.patient_to_fit.max,
+            st.median_sigma_max,
+            st.p95_sigma_max,
+            st.max_sigma_max,
+            st.p05_sigma_min,
+            st.min_sigma_min,
+            self.folds,
+            self.timings_ms.total / 1e3,
+        )
+    }
+}
+
 /// Time per stage (ms).
 #[derive(Debug, Clone, Copy, Serialize, Default)]
 pub struct Timings {

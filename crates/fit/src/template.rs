@@ -30,6 +30,25 @@ impl Template {
             .expect("the built-in template is a closed manifold")
     }
 
+    /// A user's template (`--template`): it must have the built-in atlas's triangles, vertex
+    /// for vertex, or the fitted mesh would not carry the atlas's (μ, ν) map.
+    pub fn from_atlas_mesh(mesh: Mesh, name: impl Into<String>) -> Result<Template, FitError> {
+        let name = name.into();
+        let atlas = parse_mesh(BUILTIN, MeshFormat::Ply).expect("the built-in template parses");
+        if mesh.vertices.len() != atlas.vertices.len() || mesh.triangles != atlas.triangles {
+            return Err(FitError::Input(format!(
+                "template {name}: not in atlas topology ({} vertices, {} triangles; the atlas \
+                 has {} and {}, in its own order): a template must be an atlas-topology mesh \
+                 such as a shared case's ossicles.obj",
+                mesh.vertices.len(),
+                mesh.triangles.len(),
+                atlas.vertices.len(),
+                atlas.triangles.len()
+            )));
+        }
+        Template::from_mesh(mesh, name)
+    }
+
     /// A template from a mesh, which must be one closed manifold surface.
     pub fn from_mesh(mesh: Mesh, name: impl Into<String>) -> Result<Template, FitError> {
         let name = name.into();

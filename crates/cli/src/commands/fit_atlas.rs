@@ -40,17 +40,32 @@ pub struct Args {
     /// written for a refused fit too.
     #[arg(long)]
     pub report: Option<PathBuf>,
-    /// Write a PLY of the fitted mesh coloured by its distance to the segmentation.
+    /// Write a PLY of the fitted mesh coloured by its distance to the segmentation (green on it,
+    /// red from 0.3 mm).
     #[arg(long)]
     pub overlay_ply: Option<PathBuf>,
+    /// Write the mesh even when the fit fails its own checks (folded triangles, mean surface
+    /// distance over 0.3 mm), with a warning, and exit 0. The report says why it failed.
+    #[arg(long)]
+    pub keep_failed_fit: bool,
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
+    // Output formats are checked before the fit, which takes seconds.
+    incusreg_mesh::MeshFormat::from_path(&args.output).map_err(CliError::input)?;
+    if let Some(p) = &args.overlay_ply {
+        if p.extension().and_then(|e| e.to_str()) != Some("ply") {
+            return Err(CliError::input(format!(
+                "{}: --overlay-ply writes a .ply file (it carries vertex colours)",
+                p.display()
+            )));
+        }
+    }
     let patient = incusreg_mesh::read_mesh(&args.patient_mesh).map_err(CliError::input)?;
     let template = match &args.template {
         Some(p) => {
             let m = incusreg_mesh::read_mesh(p).map_err(CliError::input)?;
-            Template::from_mesh(m, p.display().to_string()).map_err(CliError::input)?
+            Template::from_atlas_mesh(m, p.display().to_string()).map_err(CliError::input)?
         }
         None => Template::builtin(),
     };
@@ -67,55 +82,36 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let result = fit_atlas(&patient, &template, &options, &mut |m| {
         eprintln!("fit-atlas: {m}")
     });
-    let fit = match result {
-        Ok(fit) => fit,
-        Err(FitError::Rejected { message, fit }) => {
-            if let Some(path) = &args.report {
-                write_json(path, &fit.report)?;
-            }
-            return Err(CliError::runtime(format!("{name}: {message}")));
-        }
+    let (fit, refusal) = match result {
+        Ok(fit) => (fit, None),
+        Err(FitError::Rejected { message, fit }) => (*fit, Some(message)),
         Err(e) if e.is_input() => return Err(CliError::input(format!("{name}: {e}"))),
         Err(e) => return Err(CliError::runtime(format!("{name}: {e}"))),
     };
-    write_mesh(&args.output, &fit.mesh)?;
+    for line in fit.report.summary().lines() {
+        eprintln!("fit-atlas: {line}");
+    }
     if let Some(path) = &args.report {
         write_json(path, &fit.report)?;
     }
-    if let Some(path) = &args.overlay_ply {
-        let mut coloured = fit.mesh.clone();
-        coloured.colors = Some(incusreg_fit::report::distance_colours(
-            &fit.mesh,
-            &patient_surface_for_colours(&patient, args.scale),
-        ));
-        write_mesh(path, &coloured)?;
+    if let Some(message) = &refusal {
+        if !args.keep_failed_fit {
+            return Err(CliError::runtime(format!(
+                "{name}: {message}; nothing written to {} (--keep-failed-fit writes it anyway)",
+                args.output.display()
+            )));
+        }
+        eprintln!(
+            "fit-atlas: warning: {message}; writing it anyway (--keep-failed-fit): do not use it \
+             for a pose"
+        );
     }
-    let r = &fit.report;
-    let d = &r.surface_distance_mm;
-    eprintln!(
-        "fit-atlas: {} side, surface distance fit→segmentation {:.3} mm mean ({:.3} p95), \
-         segmentation→fit {:.3} mm mean, {} folds, {:.1} s; wrote {}",
-        r.alignment.side.name(),
-        d.fit_to_patient.mean,
-        d.fit_to_patient.p95,
-        d.patient_to_fit.mean,
-        r.folds,
-        r.timings_ms.total / 1e3,
-        args.output.display()
-    );
+    write_mesh(&args.output, &fit.mesh)?;
+    if let Some(path) = &args.overlay_ply {
+        write_mesh(path, &fit.overlay(&patient, args.scale))?;
+    }
+    eprintln!("fit-atlas: wrote {}", args.output.display());
     Ok(())
-}
-
-fn patient_surface_for_colours(
-    patient: &incusreg_mesh::Mesh,
-    scale: f64,
-) -> incusreg_fit::surface::Surface {
-    let v = patient
-        .vertices
-        .iter()
-        .map(|p| p.map(|x| x * scale))
-        .collect();
-    incusreg_fit::surface::Surface::from_parts(v, patient.triangles.clone())
 }
 
 fn write_json(path: &std::path::Path, report: &incusreg_fit::FitReport) -> Result<(), CliError> {

@@ -88,6 +88,58 @@ pub fn closest_point_baseline(aligned: &Mesh, patient: &Mesh) -> Vec<[f64; 3]> {
         .collect()
 }
 
+/// Mean |Δμ| and |Δν| of the map `fitted` carries, read at the truth's mapped (incus)
+/// vertices: each true vertex position is projected onto the fitted surface and the atlas map is
+/// interpolated there (barycentric, over the triangle's three mapped corners), then compared with
+/// the truth's own (μ, ν) at that vertex. Triangles with an unmapped corner fall back to the
+/// nearest mapped corner. `truth` and `fitted` share the atlas vertex order, any common frame.
+pub fn map_error(truth: &[[f64; 3]], fitted: &Mesh, map: &AtlasMap) -> (f64, f64) {
+    let s = Surface::new(fitted);
+    let (mut dm, mut dn, mut n) = (0.0, 0.0, 0usize);
+    for v in map.region() {
+        let (mu, nu) = map.uv(v as usize).expect("region vertices are mapped");
+        let c = s.closest(truth[v as usize]);
+        let t = fitted.triangles[c.triangle as usize];
+        let corners = t.map(|i| fitted.vertices[i as usize]);
+        let w = barycentric(c.point, corners[0], corners[1], corners[2]);
+        let uvs = t.map(|i| map.uv(i as usize));
+        let read = if uvs.iter().all(Option::is_some) {
+            let u = uvs.map(|x| x.expect("checked"));
+            (
+                w[0] * u[0].0 + w[1] * u[1].0 + w[2] * u[2].0,
+                w[0] * u[0].1 + w[1] * u[1].1 + w[2] * u[2].1,
+            )
+        } else {
+            let best = (0..3)
+                .filter(|&k| uvs[k].is_some())
+                .max_by(|&a, &b| w[a].total_cmp(&w[b]));
+            match best {
+                Some(k) => uvs[k].expect("filtered"),
+                None => continue,
+            }
+        };
+        dm += (read.0 - mu).abs();
+        dn += (read.1 - nu).abs();
+        n += 1;
+    }
+    (dm / n as f64, dn / n as f64)
+}
+
+/// Barycentric weights of `p` (on or near the triangle) in `a, b, c`.
+fn barycentric(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> [f64; 3] {
+    use incusreg_fit::geometry::{dot, sub};
+    let (v0, v1, v2) = (sub(b, a), sub(c, a), sub(p, a));
+    let (d00, d01, d11) = (dot(v0, v0), dot(v0, v1), dot(v1, v1));
+    let (d20, d21) = (dot(v2, v0), dot(v2, v1));
+    let den = d00 * d11 - d01 * d01;
+    if den.abs() < 1e-300 {
+        return [1.0, 0.0, 0.0];
+    }
+    let v = (d11 * d20 - d01 * d21) / den;
+    let w = (d00 * d21 - d01 * d20) / den;
+    [1.0 - v - w, v, w]
+}
+
 /// The shared case's camera, true pose, hand mask and the built-in atlas map.
 pub struct PoseCase {
     pub k: Intrinsics,
