@@ -12,7 +12,8 @@
 //! 4. [`report`]: surface distance both ways, the stretch of every triangle, folds, verdict.
 //!
 //! The result has the template's vertex order and triangles, in the patient's CT frame. A fit
-//! that folds a triangle or lies more than [`report::MAX_MEAN_DISTANCE_MM`] from the surface
+//! that folds a triangle, lies more than [`report::MAX_MEAN_DISTANCE_MM`] from the surface or
+//! stretches the template beyond [`report::MAX_MEDIAN_STRETCH`] (not an ossicles chain)
 //! is refused ([`FitError::Rejected`]). [`cache::ensure_atlas_correspondence`] is the entry the
 //! pose commands use: fit on the fly, cached by the mesh's content. [`synthetic`] makes
 //! CT-like segmentations of a mesh for the tests and the measurements.
@@ -45,7 +46,8 @@ pub use report::FitReport;
 pub use template::{Template, mean_shape};
 
 use crate::report::{
-    DeformationSummary, InputSummary, MAX_MEAN_DISTANCE_MM, TemplateSummary, Timings,
+    DeformationSummary, InputSummary, MAX_MEAN_DISTANCE_MM, MAX_MEDIAN_STRETCH, MAX_P95_STRETCH,
+    TemplateSummary, Timings,
 };
 use crate::surface::Surface;
 
@@ -226,6 +228,15 @@ pub fn fit_atlas(
         Some(format!(
             "the fit stays {worst_mean:.3} mm from the segmentation on average (limit \
              {MAX_MEAN_DISTANCE_MM} mm)"
+        ))
+    } else if stretch.median_sigma_max > MAX_MEDIAN_STRETCH
+        || stretch.p95_sigma_max > MAX_P95_STRETCH
+    {
+        Some(format!(
+            "the template had to be stretched {:.2}x (median) / {:.2}x (95th percentile) to \
+             cover the segmentation (limits {MAX_MEDIAN_STRETCH} / {MAX_P95_STRETCH}): it does \
+             not look like an ossicles chain",
+            stretch.median_sigma_max, stretch.p95_sigma_max
         ))
     } else {
         None
