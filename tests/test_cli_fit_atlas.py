@@ -177,6 +177,15 @@ def write_metres(tmp_path):
     return path
 
 
+def write_single_bone(tmp_path):
+    """A third of the chain's volume: what a segmentation of one bone encloses."""
+    V, F = incusreg.load_mesh(TEMPLATE)
+    path = tmp_path / "incus_only.ply"
+    c = V.mean(axis=0)
+    incusreg.save_mesh(path, c + 0.7 * (V - c), F)
+    return path
+
+
 def write_empty(tmp_path):
     path = tmp_path / "empty.stl"
     path.write_bytes(b"")
@@ -185,7 +194,12 @@ def write_empty(tmp_path):
 
 @pytest.mark.parametrize(
     "make, mention",
-    [(write_open, "open"), (write_metres, "--scale"), (write_empty, "empty")],
+    [
+        (write_open, "open"),
+        (write_metres, "--scale 1000"),
+        (write_single_bone, "single bone"),
+        (write_empty, "empty"),
+    ],
 )
 def test_bad_segmentations_get_one_line_errors(run_cli, tmp_path, make, mention):
     path = make(tmp_path)
