@@ -15,10 +15,10 @@ pub const MAX_MEAN_DISTANCE_MM: f64 = 0.3;
 
 /// A fit whose triangles are stretched more than this (median of σ₁, template → fit) has not
 /// found an ossicles chain like the template's: a cube of the ossicles' volume is covered at a
-/// median of 1.9-2.1 without a fold, while the fits of the generated test set stay at or below
-/// 1.10 (docs/fit_atlas.md).
+/// median of 1.9-2.1 without a fold, while the 18 fits of the generated test set (built-in
+/// template) stay at or below 1.11 (docs/fit_atlas.md).
 pub const MAX_MEDIAN_STRETCH: f64 = 1.5;
-/// The same at the 95th percentile of σ₁ (the test set: at most 1.57; the cube 3.5-4.4).
+/// The same at the 95th percentile of σ₁ (the test set: at most 1.59; the cube 3.5-4.4).
 pub const MAX_P95_STRETCH: f64 = 2.5;
 
 /// Mean, 95th percentile and maximum of a set of distances (mm).
