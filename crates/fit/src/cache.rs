@@ -11,7 +11,7 @@ use incusreg_mesh::Mesh;
 use crate::{FitError, FitOptions, Template, fit_atlas};
 
 /// Bumped whenever the fit's algorithm or defaults change, so old cache entries are not reused.
-pub const FIT_VERSION: &str = "incusreg-fit 1";
+pub const FIT_VERSION: &str = "incusreg-fit 2";
 
 /// Where the mesh in atlas correspondence came from.
 #[derive(Debug, Clone, PartialEq)]

@@ -449,7 +449,7 @@ impl Estimator {
         let n = self.map.num_vertices();
         if mesh.vertices.len() != n {
             return Err(InferError::InvalidInput(format!(
-                "{origin}: the mesh has {} vertices, but the atlas map ({}) has {n}: it is not in atlas correspondence",
+                "{origin}: the mesh has {} vertices, but the atlas map ({}) has {n}: it is not in atlas correspondence (fit the atlas to it first: incusreg fit-atlas {origin} -o fitted.obj)",
                 mesh.vertices.len(),
                 self.map_origin
             )));
@@ -463,7 +463,7 @@ impl Estimator {
         let model_id = self.coordmap.meta.coordmap_id.as_deref().unwrap_or("");
         if id != model_id {
             return Err(InferError::InvalidInput(format!(
-                "{origin}: coordinate-map id {id} (mesh triangles + {}) does not match the model's {model_id} ({})",
+                "{origin}: coordinate-map id {id} (mesh triangles + {}) does not match the model's {model_id} ({}); a mesh not in the atlas's vertex order needs incusreg fit-atlas {origin} -o fitted.obj first",
                 self.map_origin,
                 self.coordmap.origin()
             )));
@@ -1355,6 +1355,7 @@ mod tests {
             .prepare(&Mesh::new(v, f).unwrap(), "other.obj")
             .unwrap_err();
         assert!(e.to_string().contains("not in atlas correspondence"), "{e}");
+        assert!(e.to_string().contains("incusreg fit-atlas other.obj"), "{e}");
         let mut t = fx.patient.triangles.clone();
         t.swap(0, 1);
         let e = fx
@@ -1362,6 +1363,7 @@ mod tests {
             .prepare(&Mesh::new(fx.patient.vertices.clone(), t).unwrap(), "x.obj")
             .unwrap_err();
         assert!(e.to_string().contains("does not match the model"), "{e}");
+        assert!(e.to_string().contains("incusreg fit-atlas x.obj"), "{e}");
     }
 
     #[test]
