@@ -1355,7 +1355,10 @@ mod tests {
             .prepare(&Mesh::new(v, f).unwrap(), "other.obj")
             .unwrap_err();
         assert!(e.to_string().contains("not in atlas correspondence"), "{e}");
-        assert!(e.to_string().contains("incusreg fit-atlas other.obj"), "{e}");
+        assert!(
+            e.to_string().contains("incusreg fit-atlas other.obj"),
+            "{e}"
+        );
         let mut t = fx.patient.triangles.clone();
         t.swap(0, 1);
         let e = fx

@@ -53,13 +53,13 @@ pub struct Args {
 pub fn run(args: Args) -> Result<(), CliError> {
     // Output formats are checked before the fit, which takes seconds.
     incusreg_mesh::MeshFormat::from_path(&args.output).map_err(CliError::input)?;
-    if let Some(p) = &args.overlay_ply {
-        if p.extension().and_then(|e| e.to_str()) != Some("ply") {
-            return Err(CliError::input(format!(
-                "{}: --overlay-ply writes a .ply file (it carries vertex colours)",
-                p.display()
-            )));
-        }
+    if let Some(p) = &args.overlay_ply
+        && p.extension().and_then(|e| e.to_str()) != Some("ply")
+    {
+        return Err(CliError::input(format!(
+            "{}: --overlay-ply writes a .ply file (it carries vertex colours)",
+            p.display()
+        )));
     }
     let patient = incusreg_mesh::read_mesh(&args.patient_mesh).map_err(CliError::input)?;
     let template = match &args.template {
