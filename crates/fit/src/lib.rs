@@ -62,8 +62,8 @@ pub struct FitOptions {
     pub icp_iterations: usize,
     /// Patient vertices (strided) that pull on the template, in ICP and in the deformation.
     pub patient_samples: usize,
-    /// Taubin λ|μ pairs applied to the segmentation first (0: measured not to help, see
-    /// docs/fit_atlas.md).
+    /// Taubin λ|μ pairs applied to the segmentation first (0 by default: not shown to help;
+    /// not measured in docs/fit_atlas.md).
     pub smoothing_iterations: usize,
     pub deform: DeformOptions,
 }
