@@ -40,9 +40,10 @@ fn mesh_from(
     Mesh::new(vertices, triangles).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
-/// Read a mesh (.obj, .ply or .mesh, by extension, any case) as (V (n, 3) float64, F (m, 3)
-/// int64), vertices in the file's order and units (mm). Raises FileNotFoundError / OSError when
-/// the file cannot be read and ValueError when its content is invalid; the message names the file.
+/// Read a mesh (.obj, .ply, .stl, .vtk or .mesh, by extension, any case) as (V (n, 3) float64,
+/// F (m, 3) int64), vertices in the file's order and units (mm). Raises FileNotFoundError /
+/// OSError when the file cannot be read and ValueError when its content is invalid; the message
+/// names the file.
 #[pyfunction]
 fn load_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Arrays<'py>> {
     let mesh = py

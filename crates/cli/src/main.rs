@@ -29,9 +29,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Print statistics and topology of a mesh (OBJ, PLY or .mesh).
+    /// Print statistics and topology of a mesh (OBJ, PLY, STL, VTK or .mesh).
     MeshInfo(commands::mesh_info::Args),
-    /// Convert a mesh between formats (to OBJ or PLY).
+    /// Convert a mesh between formats (to OBJ, PLY, STL or VTK).
     Convert(commands::convert::Args),
     /// Write the built-in ossicles phantom mesh (OBJ or PLY), an example to try the tool on.
     Phantom(commands::phantom::Args),
@@ -47,6 +47,8 @@ enum Command {
     Demo(commands::demo::Args),
     /// Make or correct ground-truth cases (pose + visible-incus mask) in the browser.
     Annotate(commands::annotate::Args),
+    /// Fit the atlas to a patient's own ossicles segmentation (any topology, CT frame or ear).
+    FitAtlas(commands::fit_atlas::Args),
     // [subcommands: add new variants above this line]
 }
 
@@ -65,6 +67,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => commands::eval::run(args),
         Command::Demo(args) => commands::demo::run(args),
         Command::Annotate(args) => commands::annotate::run(args),
+        Command::FitAtlas(args) => commands::fit_atlas::run(args),
         // [dispatch: add new arms above this line]
     };
     match result {

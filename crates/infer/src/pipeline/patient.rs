@@ -44,7 +44,7 @@ impl Estimator {
         let n = self.map.num_vertices();
         if mesh.vertices.len() != n {
             return Err(InferError::InvalidInput(format!(
-                "{origin}: the mesh has {} vertices, but the atlas map ({}) has {n}: it is not in atlas correspondence",
+                "{origin}: the mesh has {} vertices, but the atlas map ({}) has {n}: it is not in atlas correspondence (fit the atlas to it first: incusreg fit-atlas {origin} -o fitted.obj)",
                 mesh.vertices.len(),
                 self.map_origin
             )));
@@ -58,7 +58,7 @@ impl Estimator {
         let model_id = self.coordmap.meta.coordmap_id.as_deref().unwrap_or("");
         if id != model_id {
             return Err(InferError::InvalidInput(format!(
-                "{origin}: coordinate-map id {id} (mesh triangles + {}) does not match the model's {model_id} ({})",
+                "{origin}: coordinate-map id {id} (mesh triangles + {}) does not match the model's {model_id} ({}); a mesh not in the atlas's vertex order needs incusreg fit-atlas {origin} -o fitted.obj first",
                 self.map_origin,
                 self.coordmap.origin()
             )));

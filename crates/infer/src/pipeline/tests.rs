@@ -376,6 +376,10 @@ fn bad_input_is_an_error() {
         .prepare(&Mesh::new(v, f).unwrap(), "other.obj")
         .unwrap_err();
     assert!(e.to_string().contains("not in atlas correspondence"), "{e}");
+    assert!(
+        e.to_string().contains("incusreg fit-atlas other.obj"),
+        "{e}"
+    );
     let mut t = fx.patient.triangles.clone();
     t.swap(0, 1);
     let e = fx
@@ -383,6 +387,7 @@ fn bad_input_is_an_error() {
         .prepare(&Mesh::new(fx.patient.vertices.clone(), t).unwrap(), "x.obj")
         .unwrap_err();
     assert!(e.to_string().contains("does not match the model"), "{e}");
+    assert!(e.to_string().contains("incusreg fit-atlas x.obj"), "{e}");
 }
 
 #[test]
