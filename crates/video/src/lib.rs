@@ -40,6 +40,11 @@ pub use source::{FrameSource, SourceInfo, SourceOptions};
 /// Largest frame side read or written, in pixels.
 pub const MAX_SIDE: u32 = 16_384;
 
+/// The most decoded pictures a [`FrameSource`] holds at once besides the frame it returns:
+/// H.264's largest decoded picture buffer (16 frames, ITU-T H.264 Annex A.3.1 `max_dec_frame_buffering`).
+/// Whatever the length of the input, this bounds the reader's memory (with one sample buffer).
+pub const MAX_HELD_FRAMES: usize = 16;
+
 /// One frame of a sequence.
 #[derive(Debug, Clone)]
 pub struct Frame {

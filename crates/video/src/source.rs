@@ -104,6 +104,16 @@ impl FrameSource {
     pub fn info(&self) -> &SourceInfo {
         &self.info
     }
+
+    /// Decoded pictures held inside the reader and not yet returned: none for images (each is
+    /// decoded when asked for), the decoder's reorder queue for a video. At most
+    /// [`crate::MAX_HELD_FRAMES`] by construction, whatever the length of the input.
+    pub fn frames_held(&self) -> usize {
+        match &self.frames {
+            Frames::Images(_) => 0,
+            Frames::Mp4(f) => f.frames_held(),
+        }
+    }
 }
 
 impl Iterator for FrameSource {

@@ -1,13 +1,18 @@
-//! Frames stream: decoding a long video keeps one frame in memory, not the video. The resident
-//! set is sampled while 1,500 frames of 640×360 decode (each frame is 691 KB as RGB, so keeping
-//! them would add ~1 GB); after the first 100 frames it must stay within 16 MiB.
+//! Frames stream: decoding a long video keeps one frame in memory, not the video.
+//!
+//! By design: after every frame of 1,500 the reader says how many decoded pictures it holds
+//! (`FrameSource::frames_held`), and that never exceeds `MAX_HELD_FRAMES` (H.264's largest
+//! decoded picture buffer) — for this Constrained Baseline stream, with no reordering, it is 0.
+//! As a check of the whole process too: the resident set is sampled while the 640×360 frames
+//! decode (each is 691 KB as RGB, so keeping them would add ~1 GB); after the first 100 frames
+//! it must stay within 16 MiB.
 //!
 //! Alone in its test binary, so that no other test allocates meanwhile.
 
 mod common;
 
 use common::pattern;
-use incusreg_video::{EncodeOptions, FrameSource, Mp4Writer, SourceOptions};
+use incusreg_video::{EncodeOptions, FrameSource, MAX_HELD_FRAMES, Mp4Writer, SourceOptions};
 
 fn resident_kib() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -47,11 +52,15 @@ fn memory_does_not_grow_with_the_length_of_the_video() {
     writer.finish().unwrap();
     drop(frames);
 
-    let source = FrameSource::open(&[&path], SourceOptions::default()).unwrap();
-    let (mut after_warmup, mut peak, mut count) = (0u64, 0u64, 0usize);
-    for frame in source {
+    let mut source = FrameSource::open(&[&path], SourceOptions::default()).unwrap();
+    assert_eq!(source.frames_held(), 0, "opening decodes nothing");
+    let (mut after_warmup, mut peak, mut count, mut most_held) = (0u64, 0u64, 0usize, 0usize);
+    while let Some(frame) = source.next() {
         let frame = frame.unwrap();
         assert_eq!(frame.index, count);
+        let held = source.frames_held();
+        assert!(held <= MAX_HELD_FRAMES, "frame {count}: the reader holds {held} pictures");
+        most_held = most_held.max(held);
         count += 1;
         if count == 100 {
             after_warmup = resident_kib().unwrap();
@@ -61,9 +70,12 @@ fn memory_does_not_grow_with_the_length_of_the_video() {
         }
     }
     assert_eq!(count, n);
+    assert_eq!(source.frames_held(), 0, "every picture was returned");
+    // Baseline H.264 has no reordering: each picture comes out of the sample that carries it.
+    assert_eq!(most_held, 0);
     let growth_mib = peak.saturating_sub(after_warmup) as f64 / 1024.0;
     eprintln!(
-        "resident after 100 frames {:.1} MiB, peak over the rest {:.1} MiB (+{growth_mib:.1} MiB)",
+        "most pictures held at once: {most_held}; resident after 100 frames {:.1} MiB, peak over the rest {:.1} MiB (+{growth_mib:.1} MiB)",
         after_warmup as f64 / 1024.0,
         peak as f64 / 1024.0
     );

@@ -22,7 +22,7 @@ use crate::h264::colour::{ColourSpace, Yuv420, yuv420_to_rgb};
 use crate::h264::nal::{NAL_SPS, append_annex_b, nal_type, split_length_prefixed};
 use crate::h264::sps::{Sps, parse_sps};
 use crate::h264::MAX_MACROBLOCKS;
-use crate::{Frame, MAX_SIDE, VideoError};
+use crate::{Frame, MAX_HELD_FRAMES, MAX_SIDE, VideoError};
 
 /// What the header of an MP4 file says about its video track.
 #[derive(Debug, Clone, PartialEq)]
@@ -166,6 +166,12 @@ impl Mp4Frames {
         })
     }
 
+    /// Pictures fed to the decoder and not yet returned: the ones it holds back to reorder
+    /// (one a sample fed without a picture out) and those flushed after the last sample.
+    pub(crate) fn frames_held(&self) -> usize {
+        self.pending_pts.len() + self.flushed.len()
+    }
+
     /// Frames not yet returned (samples left plus pictures held by the decoder).
     pub(crate) fn remaining(&self) -> usize {
         self.cursor.remaining() as usize + self.pending_pts.len() + self.flushed.len()
@@ -259,7 +265,14 @@ impl Mp4Frames {
             }
         };
         self.pending_pts.push(Reverse(pts));
-        picture.map(|p| self.frame(p))
+        let out = picture.map(|p| self.frame(p));
+        // A decoder holds at most a DPB of pictures back; more samples without a picture mean
+        // pictures it dropped (a damaged stream): their times are let go, oldest first, so
+        // that the reader's state stays bounded whatever the length of the video.
+        while self.pending_pts.len() > MAX_HELD_FRAMES {
+            self.pending_pts.pop();
+        }
+        out
     }
 
     fn frame_size(&self) -> (u32, u32) {
