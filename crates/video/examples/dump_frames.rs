@@ -33,7 +33,10 @@ fn main() -> ExitCode {
     };
     println!("{:?}", source.info());
     if let Err(e) = std::fs::create_dir_all(&out) {
-        eprintln!("dump_frames: error: {}: cannot create the folder ({e})", out.display());
+        eprintln!(
+            "dump_frames: error: {}: cannot create the folder ({e})",
+            out.display()
+        );
         return ExitCode::from(1);
     }
     let mut failed = false;
@@ -53,5 +56,9 @@ fn main() -> ExitCode {
             }
         }
     }
-    if failed { ExitCode::from(2) } else { ExitCode::SUCCESS }
+    if failed {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
+    }
 }

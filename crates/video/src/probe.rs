@@ -39,9 +39,11 @@ pub(crate) fn kind_of(h: &[u8]) -> FileKind {
         return FileKind::Image;
     }
     // ISO base media files start with a box: 4-byte size then its type.
-    if [b"ftyp", b"moov", b"mdat", b"free", b"skip", b"wide", b"pnot"]
-        .iter()
-        .any(|t| at(4, *t))
+    if [
+        b"ftyp", b"moov", b"mdat", b"free", b"skip", b"wide", b"pnot",
+    ]
+    .iter()
+    .any(|t| at(4, *t))
     {
         return FileKind::IsoMedia;
     }

@@ -51,14 +51,22 @@ fn a_glob_picks_its_matches_and_a_list_keeps_its_order() {
     let paths = write_frames(dir.path(), &["a_9.png", "a_10.png", "b_1.png"], 16, 16);
     let glob = dir.path().join("a_*.png");
     let got = first_pixels(FrameSource::open(&[&glob], SourceOptions::default()).unwrap());
-    let want: Vec<_> = [0, 1].iter().map(|&i| pattern(i, 16, 16).get_pixel(0, 0).0).collect();
+    let want: Vec<_> = [0, 1]
+        .iter()
+        .map(|&i| pattern(i, 16, 16).get_pixel(0, 0).0)
+        .collect();
     assert_eq!(got, want);
     let list = [paths[2].clone(), paths[0].clone()];
     let got = first_pixels(FrameSource::open(&list, SourceOptions::default()).unwrap());
-    let want: Vec<_> = [2, 0].iter().map(|&i| pattern(i, 16, 16).get_pixel(0, 0).0).collect();
+    let want: Vec<_> = [2, 0]
+        .iter()
+        .map(|&i| pattern(i, 16, 16).get_pixel(0, 0).0)
+        .collect();
     assert_eq!(got, want);
     let none = dir.path().join("z_*.png");
-    let e = FrameSource::open(&[&none], SourceOptions::default()).err().unwrap();
+    let e = FrameSource::open(&[&none], SourceOptions::default())
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("match the pattern"), "{e}");
 }
 
@@ -79,7 +87,10 @@ fn a_frame_of_another_size_or_unreadable_is_an_error_and_the_stream_goes_on() {
     assert_eq!(results.len(), 4);
     assert!(results[0].is_ok() && results[3].is_ok());
     let e1 = results[1].as_ref().err().unwrap().to_string();
-    assert!(e1.contains("f_2.png") && e1.contains("22×10") && e1.contains("20×10"), "{e1}");
+    assert!(
+        e1.contains("f_2.png") && e1.contains("22×10") && e1.contains("20×10"),
+        "{e1}"
+    );
     let e2 = results[2].as_ref().err().unwrap().to_string();
     assert!(e2.contains("f_3.png"), "{e2}");
     assert_eq!(results[3].as_ref().unwrap().index, 3);
@@ -93,7 +104,11 @@ fn png_header_only(path: &Path, w: u32, h: u32) {
         for &b in data {
             c ^= b as u32;
             for _ in 0..8 {
-                c = if c & 1 == 1 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+                c = if c & 1 == 1 {
+                    0xEDB8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
             }
         }
         !c
@@ -119,8 +134,20 @@ fn frames_larger_than_the_limit_are_refused_from_the_header() {
     let dir = tempfile::tempdir().unwrap();
     let big = dir.path().join("big.png");
     png_header_only(&big, 20_000, 100);
-    let e = FrameSource::open(&[&big], SourceOptions::default()).err().unwrap();
-    assert!(matches!(e, VideoError::TooLarge { width: 20_000, height: 100, .. }), "{e}");
+    let e = FrameSource::open(&[&big], SourceOptions::default())
+        .err()
+        .unwrap();
+    assert!(
+        matches!(
+            e,
+            VideoError::TooLarge {
+                width: 20_000,
+                height: 100,
+                ..
+            }
+        ),
+        "{e}"
+    );
     assert!(e.to_string().contains("16384"), "{e}");
     // Within the limit but as a later frame of a sequence.
     let ok = dir.path().join("a_1.png");
@@ -136,15 +163,21 @@ fn frames_larger_than_the_limit_are_refused_from_the_header() {
 #[test]
 fn bad_inputs_name_what_is_wrong() {
     let dir = tempfile::tempdir().unwrap();
-    let e = FrameSource::open::<&Path>(&[], SourceOptions::default()).err().unwrap();
+    let e = FrameSource::open::<&Path>(&[], SourceOptions::default())
+        .err()
+        .unwrap();
     assert!(matches!(e, VideoError::NoInput));
     let e = FrameSource::open(&[dir.path().join("missing.png")], SourceOptions::default())
         .err()
         .unwrap();
     assert!(e.to_string().contains("missing.png: no such file"), "{e}");
-    let e = FrameSource::open(&[dir.path()], SourceOptions::default()).err().unwrap();
+    let e = FrameSource::open(&[dir.path()], SourceOptions::default())
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("no image files"), "{e}");
-    let e = FrameSource::open(&[dir.path()], SourceOptions { image_fps: 0.0 }).err().unwrap();
+    let e = FrameSource::open(&[dir.path()], SourceOptions { image_fps: 0.0 })
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("frame rate"), "{e}");
     for e in [e] {
         assert!(e.is_bad_input());

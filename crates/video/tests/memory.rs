@@ -59,7 +59,10 @@ fn memory_does_not_grow_with_the_length_of_the_video() {
         let frame = frame.unwrap();
         assert_eq!(frame.index, count);
         let held = source.frames_held();
-        assert!(held <= MAX_HELD_FRAMES, "frame {count}: the reader holds {held} pictures");
+        assert!(
+            held <= MAX_HELD_FRAMES,
+            "frame {count}: the reader holds {held} pictures"
+        );
         most_held = most_held.max(held);
         count += 1;
         if count == 100 {
@@ -79,5 +82,8 @@ fn memory_does_not_grow_with_the_length_of_the_video() {
         after_warmup as f64 / 1024.0,
         peak as f64 / 1024.0
     );
-    assert!(growth_mib < 16.0, "resident set grew by {growth_mib:.1} MiB");
+    assert!(
+        growth_mib < 16.0,
+        "resident set grew by {growth_mib:.1} MiB"
+    );
 }

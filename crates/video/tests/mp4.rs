@@ -29,7 +29,10 @@ fn every_frame_comes_back_in_order_on_time_and_close_to_what_was_written() {
     write_video(&path, n, w, h, options);
     let source = FrameSource::open(&[&path], SourceOptions::default()).unwrap();
     let info = source.info().clone();
-    assert_eq!((info.kind, info.width, info.height, info.frame_count), ("mp4", w, h, n));
+    assert_eq!(
+        (info.kind, info.width, info.height, info.frame_count),
+        ("mp4", w, h, n)
+    );
     assert!((info.fps.unwrap() - 25.0).abs() < 1e-9, "{:?}", info.fps);
     let mut count = 0;
     let mut worst = f64::INFINITY;
@@ -117,7 +120,10 @@ fn truncated_and_corrupt_files_are_errors_not_panics() {
 fn other_containers_get_the_conversion_command() {
     let dir = tempfile::tempdir().unwrap();
     for (name, bytes) in [
-        ("a.mkv", b"\x1A\x45\xDF\xA3\x01\0\0\0\0\0\0\x1fB\x82\x88matroska".to_vec()),
+        (
+            "a.mkv",
+            b"\x1A\x45\xDF\xA3\x01\0\0\0\0\0\0\x1fB\x82\x88matroska".to_vec(),
+        ),
         ("a.avi", b"RIFF\x10\0\0\0AVI LIST\0\0\0\0".to_vec()),
         ("a.mp4", b"this is not a video at all".to_vec()),
     ] {
@@ -126,7 +132,10 @@ fn other_containers_get_the_conversion_command() {
         let e = open_err(&p);
         let msg = e.to_string();
         assert!(e.is_bad_input());
-        assert!(msg.contains(name) && msg.contains("ffmpeg -i INPUT"), "{msg}");
+        assert!(
+            msg.contains(name) && msg.contains("ffmpeg -i INPUT"),
+            "{msg}"
+        );
         assert!(!msg.contains('\n'));
     }
 }
@@ -177,15 +186,26 @@ fn a_video_track_that_is_not_h264_is_named() {
 #[test]
 fn the_writer_refuses_odd_sizes_and_mismatched_frames() {
     let dir = tempfile::tempdir().unwrap();
-    let e = Mp4Writer::create(dir.path().join("odd.mp4"), 101, 60, EncodeOptions::default())
-        .err()
-        .unwrap();
+    let e = Mp4Writer::create(
+        dir.path().join("odd.mp4"),
+        101,
+        60,
+        EncodeOptions::default(),
+    )
+    .err()
+    .unwrap();
     assert!(e.to_string().contains("even"), "{e}");
-    let e = Mp4Writer::create(dir.path().join("big.mp4"), 4096, 2160, EncodeOptions::default())
-        .err()
-        .unwrap();
+    let e = Mp4Writer::create(
+        dir.path().join("big.mp4"),
+        4096,
+        2160,
+        EncodeOptions::default(),
+    )
+    .err()
+    .unwrap();
     assert!(e.to_string().contains("3840×2160"), "{e}");
-    let mut v = Mp4Writer::create(dir.path().join("v.mp4"), 64, 48, EncodeOptions::default()).unwrap();
+    let mut v =
+        Mp4Writer::create(dir.path().join("v.mp4"), 64, 48, EncodeOptions::default()).unwrap();
     let e = v.write(&pattern(0, 32, 48)).unwrap_err();
     assert!(e.to_string().contains("32×48"), "{e}");
 }

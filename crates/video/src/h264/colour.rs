@@ -120,7 +120,11 @@ pub fn yuv420_to_rgb(p: &Yuv420<'_>, cs: ColourSpace, out: &mut [u8]) {
 /// without padding), each chroma sample from the mean of its 2×2 block, rounded.
 pub fn rgb_to_yuv420(rgb: &[u8], width: usize, height: usize, cs: ColourSpace, out: &mut Vec<u8>) {
     assert!(width % 2 == 0 && height % 2 == 0, "4:2:0 needs even sides");
-    assert_eq!(rgb.len(), 3 * width * height, "RGB buffer of the wrong size");
+    assert_eq!(
+        rgb.len(),
+        3 * width * height,
+        "RGB buffer of the wrong size"
+    );
     let (kr, kb) = cs.matrix.kr_kb();
     let kg = 1.0 - kr - kb;
     let (y_off, y_range, c_range) = if cs.full_range {
@@ -160,7 +164,8 @@ pub fn rgb_to_yuv420(rgb: &[u8], width: usize, height: usize, cs: ColourSpace, o
             // Sums of four samples: the coefficients take the mean with a shift of two more bits.
             let sum = |k| at(x, y, k) + at(x + 1, y, k) + at(x, y + 1, k) + at(x + 1, y + 1, k);
             let (r, g, b) = (sum(0), sum(1), sum(2));
-            let round = |v: i32| (((v + (1 << (SHIFT + 1))) >> (SHIFT + 2)) + 128).clamp(0, 255) as u8;
+            let round =
+                |v: i32| (((v + (1 << (SHIFT + 1))) >> (SHIFT + 2)) + 128).clamp(0, 255) as u8;
             up[cy * cw + cx] = round(ur * r + ug * g + ub * b);
             vp[cy * cw + cx] = round(vr * r + vg * g + vb * b);
         }

@@ -94,7 +94,11 @@ mod tests {
 
     #[test]
     fn framings_round_trip() {
-        let nals: [&[u8]; 3] = [&[0x67, 1, 2, 3], &[0x68, 0, 0, 3, 1], &[0x65, 9, 8, 7, 0x80]];
+        let nals: [&[u8]; 3] = [
+            &[0x67, 1, 2, 3],
+            &[0x68, 0, 0, 3, 1],
+            &[0x65, 9, 8, 7, 0x80],
+        ];
         let mut annex_b = Vec::new();
         append_annex_b(&mut annex_b, nals);
         assert_eq!(split_annex_b(&annex_b), nals);

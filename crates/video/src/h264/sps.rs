@@ -40,7 +40,9 @@ pub fn parse_sps(nal: &[u8]) -> Result<Sps, String> {
     ) {
         chroma_format_idc = r.ue()?;
         if chroma_format_idc > 3 {
-            return Err(format!("chroma_format_idc {chroma_format_idc} is out of range"));
+            return Err(format!(
+                "chroma_format_idc {chroma_format_idc} is out of range"
+            ));
         }
         if chroma_format_idc == 3 {
             r.bits(1)?; // separate_colour_plane_flag
@@ -68,7 +70,9 @@ pub fn parse_sps(nal: &[u8]) -> Result<Sps, String> {
             r.se()?; // offset_for_top_to_bottom_field
             let n = r.ue()?;
             if n > 255 {
-                return Err(format!("{n} reference frames in the POC cycle (at most 255)"));
+                return Err(format!(
+                    "{n} reference frames in the POC cycle (at most 255)"
+                ));
             }
             for _ in 0..n {
                 r.se()?;
@@ -100,7 +104,12 @@ pub fn parse_sps(nal: &[u8]) -> Result<Sps, String> {
         } else {
             (sub_w, sub_h * (2 - frame_mbs_only as u64))
         };
-        let (l, rt, t, b) = (r.ue()? as u64, r.ue()? as u64, r.ue()? as u64, r.ue()? as u64);
+        let (l, rt, t, b) = (
+            r.ue()? as u64,
+            r.ue()? as u64,
+            r.ue()? as u64,
+            r.ue()? as u64,
+        );
         let (cx, cy) = (unit_x * (l + rt), unit_y * (t + b));
         if cx >= width || cy >= height {
             return Err("the cropping window is empty".into());
@@ -294,7 +303,10 @@ mod tests {
 
     #[test]
     fn emulation_prevention_bytes_are_removed() {
-        assert_eq!(unescape(&[0, 0, 3, 1, 0, 0, 3, 0, 3]), [0, 0, 1, 0, 0, 0, 3]);
+        assert_eq!(
+            unescape(&[0, 0, 3, 1, 0, 0, 3, 0, 3]),
+            [0, 0, 1, 0, 0, 0, 3]
+        );
     }
 
     #[test]

@@ -18,10 +18,10 @@ use openh264::decoder::{DecodedYUV, Decoder, DecoderConfig, Flush};
 use openh264::formats::YUVSource;
 
 use super::samples::SampleCursor;
+use crate::h264::MAX_MACROBLOCKS;
 use crate::h264::colour::{ColourSpace, Yuv420, yuv420_to_rgb};
 use crate::h264::nal::{NAL_SPS, append_annex_b, nal_type, split_length_prefixed};
 use crate::h264::sps::{Sps, parse_sps};
-use crate::h264::MAX_MACROBLOCKS;
 use crate::{Frame, MAX_HELD_FRAMES, MAX_SIDE, VideoError};
 
 /// What the header of an MP4 file says about its video track.
@@ -73,9 +73,10 @@ impl Mp4Frames {
         if !mp4.moofs.is_empty() {
             return Err(VideoError::UnsupportedStream {
                 path: path.to_path_buf(),
-                message: "fragmented MP4 is not read (`ffmpeg -i INPUT -c copy OUT.mp4` remuxes it \
+                message:
+                    "fragmented MP4 is not read (`ffmpeg -i INPUT -c copy OUT.mp4` remuxes it \
                           without re-encoding)"
-                    .into(),
+                        .into(),
             });
         }
         let mut tracks: Vec<&mp4::Mp4Track> = mp4
@@ -136,13 +137,11 @@ impl Mp4Frames {
             profile_idc: sps.profile_idc,
         };
         let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
-        let decoder =
-            Decoder::with_api_config(openh264::OpenH264API::from_source(), config).map_err(|e| {
-                VideoError::Decode {
-                    path: path.to_path_buf(),
-                    frame: 0,
-                    message: format!("cannot start the decoder: {e}"),
-                }
+        let decoder = Decoder::with_api_config(openh264::OpenH264API::from_source(), config)
+            .map_err(|e| VideoError::Decode {
+                path: path.to_path_buf(),
+                frame: 0,
+                message: format!("cannot start the decoder: {e}"),
             })?;
         // A second handle for the samples: the header reader is dropped with `mp4`.
         let file = File::open(path).map_err(|e| VideoError::read_io(path, e))?;
@@ -319,7 +318,11 @@ impl Mp4Frames {
 }
 
 /// A decoded picture as RGB, if it has the size the SPS announced.
-fn to_rgb(yuv: &DecodedYUV<'_>, expected: (u32, u32), colour: ColourSpace) -> Result<RgbImage, String> {
+fn to_rgb(
+    yuv: &DecodedYUV<'_>,
+    expected: (u32, u32),
+    colour: ColourSpace,
+) -> Result<RgbImage, String> {
     let (w, h) = yuv.dimensions();
     if (w as u32, h as u32) != expected {
         return Err(format!(

@@ -97,9 +97,7 @@ impl SampleCursor {
             .collect();
         let timed: u64 = stts.iter().map(|e| e.0 as u64).sum();
         if timed < sample_count as u64 {
-            return Err(format!(
-                "stts times {timed} samples of {sample_count}"
-            ));
+            return Err(format!("stts times {timed} samples of {sample_count}"));
         }
         let ctts: Vec<(u32, i32)> = stbl
             .ctts
@@ -196,7 +194,10 @@ impl SampleCursor {
             dts: self.dts,
             pts: self.dts as i64 + composition,
         };
-        if s.offset.checked_add(size as u64).is_none_or(|end| end > self.file_size) {
+        if s.offset
+            .checked_add(size as u64)
+            .is_none_or(|end| end > self.file_size)
+        {
             return Some(Err(format!(
                 "sample {} ({size} bytes at offset {}) runs past the end of the file",
                 self.sample + 1,

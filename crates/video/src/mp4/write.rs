@@ -16,9 +16,9 @@ use openh264::encoder::{
 };
 use openh264::formats::YUVBuffer;
 
+use crate::VideoError;
 use crate::h264::colour::{ColourSpace, rgb_to_yuv420};
 use crate::h264::nal::{NAL_PPS, NAL_SPS, append_length_prefixed, nal_type, split_annex_b};
-use crate::VideoError;
 
 /// OpenH264's encoder limit (Level 5.2): 3840×2160 either way round.
 pub const MAX_ENCODED_LONG_SIDE: u32 = 3840;
@@ -181,7 +181,11 @@ impl Mp4Writer {
         }
         let nals = split_annex_b(&annex_b);
         if !self.track_added {
-            let find = |t| nals.iter().find(|n| nal_type(n) == Some(t)).map(|n| n.to_vec());
+            let find = |t| {
+                nals.iter()
+                    .find(|n| nal_type(n) == Some(t))
+                    .map(|n| n.to_vec())
+            };
             let (Some(sps), Some(pps)) = (find(NAL_SPS), find(NAL_PPS)) else {
                 return Err(VideoError::Encode {
                     path: self.path.clone(),
