@@ -3,7 +3,7 @@ procedural textures, and two small networks trained in a few minutes (``python -
 
 The phantom's canonical view is R = I (camera axes = object axes, the camera looking along the
 object's +z at the incus body's −z face); training views are within ``max_tilt_deg`` (40°) of it with a
-roll of at most ``max_roll_deg`` (30°) about the optical axis, never mirrored, at 400–950 mm depth
+roll of at most ``max_roll_deg`` (30°) about the optical axis, a share ``p_mirror`` (0) mirrored, at 400–950 mm depth
 through the microscope's camera (``incusreg.data.camera``: f = 50,000 px, 1920×1080).
 """
 
@@ -43,15 +43,25 @@ class PhantomConfig:
     """What ``python -m incusreg.phantom`` is told (its options; the defaults are its)."""
 
     out: Path = Path("models")
-    budget_min: float = 3.0  # training time of both networks (synthesis comes first)
+    budget_min: float = 3.0  # training time of both networks (synthesis comes first), unless steps are given
     max_steps: int | None = None  # stop each network after this many steps (reproducible runs)
+    coordmap_steps: int | None = None  # the coordinate-map network's steps (overrides max_steps)
+    locator_steps: int | None = None  # the locator's steps (overrides max_steps)
+    networks: tuple[str, ...] = ("coordmap", "locator")  # which networks to train
     samples: int = 800
     locator_samples: int = 96
     seed: int = 0
     size: int = 64
     locator_size: tuple[int, int] = (256, 144)
     max_tilt_deg: float = 40.0
+    # The coordinate-map network's views: roll about the optical axis and mirroring. TTA averages the
+    # network over the 8 rotations and flips of the crop, so its views must include them.
     max_roll_deg: float = 30.0
+    p_mirror: float = 0.0
+    # The locator's views: the demo's range (the demo frame's roll is within it)
+    locator_max_roll_deg: float = 30.0
+    batch: int = 16
+    locator_batch: int = 8
     threads: int = 0  # torch CPU threads (0: the idle cores)
 
 
@@ -120,29 +130,24 @@ def locator_data(pc: PreparedCase, cmap: CoordMap, wh, n: int, seed: int, max_ti
         tgts[k, 0] = region
     return imgs, tgts
 
-def train_phantom(cfg: PhantomConfig) -> dict:
-    """Synthesise, train and export both phantom networks and write the phantom's map
-    (OUT/phantom_coordmap.onnx, OUT/phantom_locator.onnx, OUT/phantom_map.json); returns the summary,
-    also written to OUT/phantom_train_summary.json."""
-    torch.set_num_threads(cfg.threads or trainer.auto_threads())
+def _steps(cfg: PhantomConfig, which: str) -> int | None:
+    own = cfg.coordmap_steps if which == "coordmap" else cfg.locator_steps
+    return own if own is not None else cfg.max_steps
+
+
+def train_phantom_coordmap(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap, budget_s: float) -> dict:
+    """Synthesise, train and export OUT/phantom_coordmap.onnx; its summary entry."""
     t0 = time.monotonic()
-    budget = cfg.budget_min * 60  # training only
-    V, F, cmap = phantom_map()
-    case = phantom_case(V, F, cfg.seed)
-    pc = prepare_phantom(case, cmap, cfg.seed)
-    # a limited roll and no mirroring: the demo shows one phantom in one orientation range, and a
-    # smooth, nearly symmetric patch cannot be told apart from its rotated / mirrored self
+    # a smooth, nearly symmetric patch: the crop's context (the processes, the malleus) tells its
+    # orientation; the roll and mirroring of the views are cfg's
     synth = SynthConfig(size=cfg.size, p_real=0.0, p_transfer=0.0, max_tilt_deg=cfg.max_tilt_deg,
-                        max_roll_deg=cfg.max_roll_deg, p_mirror=0.0, seed=cfg.seed, p_blob=0.4)
+                        max_roll_deg=cfg.max_roll_deg, p_mirror=cfg.p_mirror, seed=cfg.seed, p_blob=0.4)
     imgs, tgts = generate([pc], cmap, synth, cfg.samples)
-    n = len(imgs)
-    print(f"phantom: {n} coordinate-map samples in {time.monotonic() - t0:.0f} s", file=sys.stderr)
-    W, H = cfg.locator_size
-    li, lt = locator_data(pc, cmap, (W, H), cfg.locator_samples, cfg.seed, cfg.max_tilt_deg, cfg.max_roll_deg)
     t_data = time.monotonic() - t0
+    print(f"phantom: {len(imgs)} coordinate-map samples in {t_data:.0f} s", file=sys.stderr)
     net_cfg = NetConfig(kind="coordmap", arch="unet", base=16, levels=3, out_channels=3)
     # Seeded before the weights are drawn (torch's own seed differs per process), so that a run is
-    # reproducible; the locator's are drawn after trainer.fit seeded torch.
+    # reproducible.
     torch.manual_seed(cfg.seed)
     net = build_net(net_cfg)
     mean, std = default_normalisation(net_cfg)
@@ -150,25 +155,62 @@ def train_phantom(cfg: PhantomConfig) -> dict:
                            coordmap_id=cmap.id)
     out = Path(cfg.out)
     meta = {"net": net_cfg.to_dict(), "synth": synth.to_dict(), "input_wh": [cfg.size, cfg.size], "onnx_metadata": md}
-    res = trainer.fit(net, imgs, tgts, coordmap_loss, mean, std, 0.7 * budget, out, "phantom_coordmap", seed=cfg.seed,
-                      batch=16, max_steps=cfg.max_steps, meta=meta)
-    d1 = export_onnx(net, out / "phantom_coordmap.onnx", (cfg.size, cfg.size), md)
-    lcfg = NetConfig(kind="locator", arch="unet", base=8, levels=4, out_channels=1)
-    lnet = build_net(lcfg)
-    lmd = contract_metadata("locator", (W, H), mean, std, ["phantom"])
-    lres = trainer.fit(lnet, li, lt, mask_loss, mean, std, 0.3 * budget, out, "phantom_locator", seed=cfg.seed,
-                       batch=8, max_steps=cfg.max_steps,
-                       meta={"net": lcfg.to_dict(), "input_wh": [W, H], "onnx_metadata": lmd})
-    d2 = export_onnx(lnet, out / "phantom_locator.onnx", (W, H), lmd)
+    res = trainer.fit(net, imgs, tgts, coordmap_loss, mean, std, budget_s, out, "phantom_coordmap", seed=cfg.seed,
+                      batch=cfg.batch, max_steps=_steps(cfg, "coordmap"), meta=meta)
+    parity = export_onnx(net, out / "phantom_coordmap.onnx", (cfg.size, cfg.size), md)
+    return {"steps": res.steps, "seconds": round(res.seconds, 1), "samples": len(imgs), "parity": parity,
+            "synthesis_seconds": round(t_data, 1), "final": res.log[-1] if res.log else None,
+            "max_roll_deg": cfg.max_roll_deg, "p_mirror": cfg.p_mirror}
+
+
+def train_phantom_locator(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap, budget_s: float) -> dict:
+    """Synthesise, train and export OUT/phantom_locator.onnx; its summary entry."""
+    t0 = time.monotonic()
+    W, H = cfg.locator_size
+    imgs, tgts = locator_data(pc, cmap, (W, H), cfg.locator_samples, cfg.seed, cfg.max_tilt_deg,
+                              cfg.locator_max_roll_deg)
+    t_data = time.monotonic() - t0
+    print(f"phantom: {len(imgs)} locator frames in {t_data:.0f} s", file=sys.stderr)
+    net_cfg = NetConfig(kind="locator", arch="unet", base=8, levels=4, out_channels=1)
+    torch.manual_seed(cfg.seed)
+    net = build_net(net_cfg)
+    mean, std = default_normalisation(net_cfg)
+    md = contract_metadata("locator", (W, H), mean, std, ["phantom"])
+    out = Path(cfg.out)
+    res = trainer.fit(net, imgs, tgts, mask_loss, mean, std, budget_s, out, "phantom_locator", seed=cfg.seed,
+                      batch=cfg.locator_batch, max_steps=_steps(cfg, "locator"),
+                      meta={"net": net_cfg.to_dict(), "input_wh": [W, H], "onnx_metadata": md})
+    parity = export_onnx(net, out / "phantom_locator.onnx", (W, H), md)
+    return {"steps": res.steps, "seconds": round(res.seconds, 1), "samples": len(imgs), "parity": parity,
+            "synthesis_seconds": round(t_data, 1), "final": res.log[-1] if res.log else None,
+            "max_roll_deg": cfg.locator_max_roll_deg}
+
+
+def train_phantom(cfg: PhantomConfig) -> dict:
+    """Synthesise, train and export the phantom networks ``cfg.networks`` and write the phantom's map
+    (OUT/phantom_coordmap.onnx, OUT/phantom_locator.onnx, OUT/phantom_map.json); returns the summary,
+    also written to OUT/phantom_train_summary.json."""
+    unknown = set(cfg.networks) - {"coordmap", "locator"}
+    if unknown or not cfg.networks:
+        raise ValueError(f"networks {','.join(cfg.networks)}: expected coordmap and/or locator")
+    torch.set_num_threads(cfg.threads or trainer.auto_threads())
+    t0 = time.monotonic()
+    budget = cfg.budget_min * 60  # training only
+    V, F, cmap = phantom_map()
+    case = phantom_case(V, F, cfg.seed)
+    pc = prepare_phantom(case, cmap, cfg.seed)
+    out = Path(cfg.out)
+    share = {"coordmap": 0.7, "locator": 0.3} if len(cfg.networks) == 2 else {n: 1.0 for n in cfg.networks}
+    summary: dict = {}
+    if "coordmap" in cfg.networks:
+        summary["coordmap"] = train_phantom_coordmap(cfg, pc, cmap, share["coordmap"] * budget)
+    if "locator" in cfg.networks:
+        summary["locator"] = train_phantom_locator(cfg, pc, cmap, share["locator"] * budget)
     cmap.to_json(out / "phantom_map.json")
-    summary = {"coordmap": {"steps": res.steps, "seconds": round(res.seconds, 1), "samples": n, "parity": d1,
-                            "final": res.log[-1] if res.log else None},
-               "locator": {"steps": lres.steps, "seconds": round(lres.seconds, 1), "samples": len(li), "parity": d2,
-                           "final": lres.log[-1] if lres.log else None},
-               "map": {"north": cmap.north, "south": cmap.south, "region_vertices": int(len(cmap.region)),
-                       "id": cmap.id, "disk_radius_mm": DISK_RADIUS_MM},
-               "data_seconds": round(t_data, 1), "total_seconds": round(time.monotonic() - t0, 1)}
+    summary["map"] = {"north": cmap.north, "south": cmap.south, "region_vertices": int(len(cmap.region)),
+                      "id": cmap.id, "disk_radius_mm": DISK_RADIUS_MM}
+    summary["seed"] = cfg.seed
+    summary["total_seconds"] = round(time.monotonic() - t0, 1)
     (out / "phantom_train_summary.json").write_text(json.dumps(summary, indent=1))
     print(f"phantom models in {out} ({summary['total_seconds']:.0f} s)", file=sys.stderr)
     return summary
-
