@@ -10,6 +10,7 @@ the atlas vertex order, so the per-vertex map applies to each of them unchanged.
 from __future__ import annotations
 
 import json
+import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,8 @@ V2_NAME = "ossiclesCoordinateMapping_v2.json"
 # How far outside the map's image, in map units, a (μ, ν) still decodes (Rust:
 # EstimatorOptions::default().uv_tolerance, the `uv_tolerance` of incusreg.Estimator).
 UV_TOLERANCE = 0.01
+# The atlas map the shipped models were trained on, in the map-mesh JSON format.
+SHIPPED_MAP = shared.REPO / "models" / "atlas_map.json"
 
 
 @dataclass
@@ -34,6 +37,7 @@ class CoordMap:
     lat: np.ndarray  # per vertex, NaN outside the region
     lon: np.ndarray
     F: np.ndarray  # the triangle list the map belongs to
+    source: str = ""  # where the map came from (a file, or the authors' v2 map it was computed on)
 
     @property
     def region(self) -> np.ndarray:
@@ -79,7 +83,7 @@ class CoordMap:
         lon = np.array([np.nan if x is None else x for x in doc["longitude"]], dtype=np.float64)
         if len(lat) != np.asarray(F).max() + 1:
             raise ValueError(f"{path}: {len(lat)} map entries but the mesh has {np.asarray(F).max() + 1} vertices")
-        return CoordMap(int(doc["north"]), int(doc["south"]), lat, lon, np.asarray(F, dtype=np.int64))
+        return CoordMap(int(doc["north"]), int(doc["south"]), lat, lon, np.asarray(F, dtype=np.int64), str(path))
 
 
 def coordmap_id(F: np.ndarray, north: int, south: int, region: np.ndarray) -> str:
@@ -124,7 +128,22 @@ def load_v2(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 def atlas_map(v2_path: Path | None = None) -> tuple[CoordMap, np.ndarray]:
     """The project's atlas map on the v2 region; returns (map, atlas vertices)."""
-    V, F, lat2, _ = load_v2(v2_path or find_v2())
+    v2 = v2_path or find_v2()
+    V, F, lat2, _ = load_v2(v2)
     region = np.flatnonzero(lat2 >= 0)
     lat, lon = coordinate_map(V, F, NORTH, SOUTH, region=region)
-    return CoordMap(NORTH, SOUTH, np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64), F), V
+    cmap = CoordMap(NORTH, SOUTH, np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64), F,
+                    f"computed on {v2}")
+    return cmap, V
+
+
+def v2_beside(case_dirs) -> Path | None:
+    """The authors' v2 map beside the case folders (``CASE/../../coordmap/``, the shared data's
+    layout: ``ossicles/cases/5997`` → ``ossicles/coordmap/``), where one exists."""
+    for d in case_dirs:
+        # lexically (os.path.abspath): a case folder linked elsewhere is looked for where it is named
+        c = Path(os.path.abspath(d)).parent.parent / "coordmap" / V2_NAME
+        if c.is_file():
+            return c
+    return None
+

@@ -15,11 +15,15 @@ import numpy as np
 from PIL import Image
 
 from incusreg._incusreg import load_mesh
-from incusreg.data.atlas import CoordMap, atlas_map
+from incusreg.data.atlas import SHIPPED_MAP, V2_NAME, CoordMap, atlas_map, v2_beside
 
 REQUIRED = ("frame.png", "ossicles.obj", "gt_cam_T_obj.txt", "hand_mask.png")
 ATLAS_VERTICES = 2454
 ATLAS_TRIANGLES = 4908
+# A hand-mask pixel is inside when its grey value is > MASK_THRESHOLD: the CLI's rule (`incusreg pose
+# --mask`, `eval`'s hand-mask hint: incusreg_infer::Mask::from_luma), so a mask PNG selects the same
+# pixels in Python and in the CLI (a JPEG-like ramp at the edge is not counted as half in).
+MASK_THRESHOLD = 127
 
 
 class CaseError(ValueError):
@@ -97,6 +101,11 @@ def read_mesh(path: Path, case: str, kind: str = "case") -> tuple[np.ndarray, np
     return np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
 
 
+def read_mask(path: Path, case: str = "") -> np.ndarray:
+    """A mask image as H×W bool: grey value > ``MASK_THRESHOLD`` (the CLI's rule) is inside."""
+    return read_image(Path(path), case or Path(path).parent.name, "L") > MASK_THRESHOLD
+
+
 def load_case(case_dir: str | Path, atlas_F: np.ndarray | None = None, with_occluders: bool = True) -> Case:
     """Load and validate one case folder. ``atlas_F``: the atlas triangle list the ossicles mesh must
     match (same vertex order and triangles), so that the per-vertex coordinate map applies."""
@@ -114,12 +123,12 @@ def load_case(case_dir: str | Path, atlas_F: np.ndarray | None = None, with_occl
     frame = read_image(d / "frame.png", name, "RGB")
     if frame.shape[:2] != (H, W):
         raise _err(name, d / "frame.png", f"is {frame.shape[1]}x{frame.shape[0]}, but {cam} says {W}x{H}")
-    mask = read_image(d / "hand_mask.png", name, "L")
-    if mask.shape != frame.shape[:2]:
-        raise _err(name, d / "hand_mask.png", f"is {mask.shape[1]}x{mask.shape[0]}, the frame is {W}x{H}")
-    hand = mask > 127
+    hand = read_mask(d / "hand_mask.png", name)
+    if hand.shape != frame.shape[:2]:
+        raise _err(name, d / "hand_mask.png", f"is {hand.shape[1]}x{hand.shape[0]}, the frame is {W}x{H}")
     if not hand.any():
-        raise _err(name, d / "hand_mask.png", "is empty (no pixel > 127): no visible incus to learn from")
+        raise _err(name, d / "hand_mask.png",
+                   f"is empty (no pixel > {MASK_THRESHOLD}): no visible incus to learn from")
     R, t = read_pose_txt(d / "gt_cam_T_obj.txt", name)
     if t[2] <= 0:
         raise _err(name, d / "gt_cam_T_obj.txt", f"the object is behind the camera (t_z = {t[2]:.3g} mm)")
@@ -174,12 +183,25 @@ def load_anatomy(folder: str | Path, atlas_F: np.ndarray | None = None) -> Anato
 
 
 def load_inputs(case_dirs, map_path: Path | None) -> tuple[CoordMap, list[Case]]:
-    """The atlas map (``map_path``, a map-mesh JSON, or the project's atlas map) and the validated
-    cases, each in atlas correspondence with the map."""
-    if map_path is not None:
-        first = load_case(case_dirs[0], with_occluders=False)
+    """The atlas map and the validated cases, each in atlas correspondence with the map. The map is
+    ``map_path`` (a map-mesh JSON), else the project's atlas map computed on the authors' v2 map
+    beside the cases (``CASE/../../coordmap/``), else the shipped ``models/atlas_map.json``;
+    ``CoordMap.source`` says which."""
+    if map_path is None:
+        v2 = v2_beside(case_dirs)
+        if v2 is not None:
+            cmap, _ = atlas_map(v2)
+            return cmap, [load_case(d, atlas_F=cmap.F) for d in case_dirs]
+        if not SHIPPED_MAP.is_file():
+            raise CaseError(f"no atlas map: no {V2_NAME} beside the cases (../coordmap/ of "
+                            f"{Path(case_dirs[0]).resolve().parent}) and no {SHIPPED_MAP}; give one with --map")
+        map_path = SHIPPED_MAP
+    first = load_case(case_dirs[0], with_occluders=False)
+    try:
         cmap = CoordMap.from_json(map_path, first.F)
-    else:
-        cmap, _ = atlas_map()
+    except (OSError, ValueError, KeyError) as e:
+        raise CaseError(f"map {map_path}: cannot be read as a map-mesh JSON ({e})") from None
+    if map_path == SHIPPED_MAP:
+        cmap.source = f"{SHIPPED_MAP} (the shipped map; no {V2_NAME} beside the cases)"
     cases = [load_case(d, atlas_F=cmap.F) for d in case_dirs]
     return cmap, cases

@@ -172,7 +172,8 @@ def run(cfg: TrainConfig) -> dict:
     budget = cfg.budget_min * 60
     cmap, cases = load_inputs(cfg.cases, cfg.map)
     names = [c.name for c in cases]
-    log(f"training on {', '.join(names)}; map {cmap.id} ({len(cmap.region)} region vertices)", dist)
+    log(f"training on {', '.join(names)}; map {cmap.id} ({len(cmap.region)} region vertices) from {cmap.source}",
+        dist)
     patient = load_anatomy(cfg.patient, atlas_F=cmap.F) if cfg.patient is not None else None
     if patient is not None:
         log(f"patient anatomy {patient.name} ({patient.path}) in {cfg.p_patient:.0%} of the re-rendered views", dist)
