@@ -20,6 +20,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from incusreg._cli import DefaultsHelpFormatter
+
 REPO = Path(__file__).resolve().parents[2]
 
 COLUMNS = [
@@ -93,7 +95,8 @@ def main(argv=None) -> int:
     if "--" in argv:
         i = argv.index("--")
         argv, train_extra = argv[:i], argv[i + 1:]
-    ap = argparse.ArgumentParser(prog="python -m incusreg.crossval", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m incusreg.crossval", description=__doc__.splitlines()[0],
+                                 formatter_class=DefaultsHelpFormatter)
     ap.add_argument("--cases", nargs="+", type=Path, required=True)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--budget-min", type=float, default=6.0, help="training budget per fold (minutes)")

@@ -11,11 +11,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from incusreg._cli import DefaultsHelpFormatter
 from incusreg.demo.frame import write_demo
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m incusreg.demo_frame", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m incusreg.demo_frame", description=__doc__.splitlines()[0],
+                                 formatter_class=DefaultsHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("models"))
     ap.add_argument("--seed", type=int, default=4)
     a = ap.parse_args(argv)

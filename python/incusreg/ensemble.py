@@ -9,11 +9,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from incusreg._cli import DefaultsHelpFormatter
 from incusreg.export.ensemble import EnsembleError, write_ensemble
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m incusreg.ensemble", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m incusreg.ensemble", description=__doc__.splitlines()[0],
+                                 formatter_class=DefaultsHelpFormatter)
     ap.add_argument("out", type=Path)
     ap.add_argument("models", nargs="+", type=Path)
     ap.add_argument("--amodal", nargs="+", type=Path, default=[],

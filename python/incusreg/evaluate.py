@@ -17,6 +17,7 @@ import json
 import sys
 from pathlib import Path
 
+from incusreg._cli import DefaultsHelpFormatter
 from incusreg.data.cases import CaseError
 from incusreg.evaluation.evaluate import evaluate_models
 
@@ -36,7 +37,8 @@ def fmt_row(r: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m incusreg.evaluate", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m incusreg.evaluate", description=__doc__.splitlines()[0],
+                                 formatter_class=DefaultsHelpFormatter)
     ap.add_argument("--cases", nargs="+", type=Path, required=True)
     ap.add_argument("--model", type=Path, required=True, help="coordmap ONNX model to evaluate")
     ap.add_argument("--locator-model", type=Path, default=None, help="locator ONNX model (full-pipeline numbers)")

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-from incusreg._cli import size_wh
+from incusreg._cli import DefaultsHelpFormatter, size_wh
 from incusreg.data.cases import CaseError, load_inputs
 from incusreg.evaluation.evaluate import score_locator_model
 from incusreg.synthesis.ground_truth import prepare_case
@@ -36,7 +36,8 @@ SHOWN = ("fold", "role", "case", "iou", "centre_err_px", "centre_in_hand_box", "
 def parse_args(argv=None) -> tuple[argparse.Namespace, LocatorTrainConfig]:
     """The cases, output folder and --loo (a Namespace) and the training run's config."""
     d = LocatorTrainConfig()
-    ap = argparse.ArgumentParser(prog="python -m incusreg.locator", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m incusreg.locator", description=__doc__.splitlines()[0],
+                                 formatter_class=DefaultsHelpFormatter)
     ap.add_argument("--cases", nargs="+", type=Path, required=True)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--loo", action="store_true",

@@ -10,14 +10,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from incusreg._cli import size_wh
+from incusreg._cli import DefaultsHelpFormatter, size_wh
 from incusreg.demo.phantom import PhantomConfig, train_phantom
 
 
 def parse_args(argv=None) -> PhantomConfig:
     d = PhantomConfig()
     ap = argparse.ArgumentParser(prog="python -m incusreg.phantom", description=__doc__.splitlines()[0],
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                 formatter_class=DefaultsHelpFormatter)
     ap.add_argument("--out", type=Path, default=d.out, help="output folder")
     ap.add_argument("--budget-min", type=float, default=d.budget_min,
                     help="training time of both networks (data synthesis comes first; 70 %% to the coordinate-map "

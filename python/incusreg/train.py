@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from incusreg._cli import size_wh
+from incusreg._cli import DefaultsHelpFormatter, size_wh
 from incusreg.data.cases import CaseError
 from incusreg.training.nets import ENCODERS, lite_wheel
 from incusreg.training.train import TrainConfig, run
@@ -27,7 +27,8 @@ from incusreg.training.trainer import close_distributed
 def parse_args(argv=None) -> TrainConfig:
     """The options as a TrainConfig; a bad combination exits with argparse's usage error (2)."""
     d = TrainConfig(cases=[], out=Path())
-    ap = argparse.ArgumentParser(prog="python -m incusreg.train", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m incusreg.train", description=__doc__.splitlines()[0],
+                                 formatter_class=DefaultsHelpFormatter)
     ap.add_argument("--cases", nargs="+", type=Path, required=True, help="case folders to train on")
     ap.add_argument("--out", type=Path, required=True, help="output folder for the models")
     ap.add_argument("--budget-min", type=float, default=d.budget_min, help="total wall-clock budget (minutes)")

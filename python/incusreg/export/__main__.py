@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from incusreg._cli import DefaultsHelpFormatter
 from incusreg.data.cases import CaseError, load_case
 from incusreg.export.metadata import prior_metadata
 from incusreg.export.to_onnx import export_onnx
@@ -17,11 +18,13 @@ from incusreg.training.trainer import net_from_checkpoint
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m incusreg.export", description=__doc__.splitlines()[0])
-    ap.add_argument("checkpoint", type=Path)
-    ap.add_argument("out", type=Path)
+    ap = argparse.ArgumentParser(prog="python -m incusreg.export", description=__doc__.splitlines()[0],
+                                 formatter_class=DefaultsHelpFormatter)
+    ap.add_argument("checkpoint", type=Path, help="a training checkpoint (OUT/checkpoints/*.pt)")
+    ap.add_argument("out", type=Path, help="the ONNX model to write")
     ap.add_argument("--prior-cases", nargs="+", type=Path, default=None,
-                    help="case folders to (re)compute the viewing prior from: exactly the checkpoint's training cases")
+                    help="case folders to (re)compute the viewing prior from: exactly the checkpoint's training cases "
+                         "(default: none, the checkpoint's metadata kept as it is)")
     a = ap.parse_args(argv)
     if not a.checkpoint.is_file():
         print(f"incusreg.export: error: {a.checkpoint}: no such checkpoint", file=sys.stderr)
