@@ -3,6 +3,7 @@ metadata (``incusreg.export.metadata``), and a PyTorch ↔ onnxruntime parity ch
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,14 @@ def export_onnx(net: torch.nn.Module, path: Path, input_wh, metadata: dict[str, 
     W, H = int(input_wh[0]), int(input_wh[1])
     x = torch.randn(2, 3, H, W, generator=torch.Generator().manual_seed(0))
     tmp = path.with_suffix(".tmp.onnx")
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():
+        # The SAME padding of the EfficientNet encoder (training.nets.SameConv2d) is computed from the
+        # input's H and W, which the tracer warns will be frozen as constants. That is what the model
+        # contract wants: only the batch axis is dynamic, H and W are the model's fixed input size
+        # (incusreg.input_size), and the parity check below compares the exported graph with PyTorch.
+        # Only those warnings from that module are silenced; any other still shows.
+        warnings.filterwarnings("ignore", message=r"Converting a tensor to a Python (boolean|float|integer)",
+                                category=torch.jit.TracerWarning, module=r"incusreg\.training\.nets")
         torch.onnx.export(
             net, (x,), str(tmp), input_names=["image"], output_names=["output"], opset_version=OPSET,
             dynamic_axes={"image": {0: "N"}, "output": {0: "N"}}, dynamo=False,
