@@ -20,7 +20,7 @@ import numpy as np
 from incusreg._cli import DefaultsHelpFormatter, size_wh
 from incusreg.data.cases import CaseError
 from incusreg.training.nets import ENCODERS, lite_wheel
-from incusreg.training.train import TrainConfig, run
+from incusreg.training.train import MIN_BUDGET_MIN, TrainConfig, run
 from incusreg.training.trainer import close_distributed
 
 
@@ -31,7 +31,8 @@ def parse_args(argv=None) -> TrainConfig:
                                  formatter_class=DefaultsHelpFormatter)
     ap.add_argument("--cases", nargs="+", type=Path, required=True, help="case folders to train on")
     ap.add_argument("--out", type=Path, required=True, help="output folder for the models")
-    ap.add_argument("--budget-min", type=float, default=d.budget_min, help="total wall-clock budget (minutes)")
+    ap.add_argument("--budget-min", type=float, default=d.budget_min,
+                    help=f"total wall-clock budget (minutes; at least {MIN_BUDGET_MIN:g} without --max-steps)")
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--arch", choices=["unet", "effnet"], default=d.arch)
     ap.add_argument("--base", type=int, default=d.base, help="network width")
@@ -99,6 +100,10 @@ def parse_args(argv=None) -> TrainConfig:
     ap.add_argument("--map", type=Path, default=d.map, help="coordinate map JSON (default: the atlas map)")
     ap.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads (0: the idle cores)")
     a = ap.parse_args(argv)
+    if a.max_steps is None and not a.budget_min >= MIN_BUDGET_MIN:
+        ap.error(f"--budget-min {a.budget_min:g}: at least {MIN_BUDGET_MIN:g} minutes, below which the networks get too "
+                 "few steps on a CPU to give a usable model (2 minutes: 10 locator steps and a pose 21 mm from the "
+                 "camera); --max-steps N bounds a short test run instead")
     if a.members < 1:
         ap.error(f"--members {a.members}: need at least 1")
     if a.tune_encoder_stages < 0 or a.tune_encoder_stages > 4:

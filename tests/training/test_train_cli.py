@@ -14,6 +14,7 @@ torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
 from incusreg import train  # noqa: E402
+from incusreg.training import train as train_job  # noqa: E402
 from incusreg.export.reader import read_metadata  # noqa: E402
 
 
@@ -80,6 +81,30 @@ def test_train_members_ships_their_mean_as_one_model(shared_data, tmp_path):
     sessions = (ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]) for p in paths)
     a, b = (s.run(["output"], {"image": x})[0] for s in sessions)
     assert np.abs(a - b).max() > 1e-4
+    # every run checks its model on its own training frames and writes a model card
+    frames = summary["training_frames"]
+    assert [(r["case"], r["hint"]) for r in frames] == [("5997", "hand-mask"), ("6742", "hand-mask")]
+    for r in frames:
+        assert r["flagged"] is None or r["flagged"].startswith(("no pose", "pose at t_z"))
+        if r["found"]:
+            assert {"rotation_deg", "t_z_mm", "depth_percent"} <= set(r)
+            lo, hi = train_job.WORKING_DEPTH_MM
+            assert (r["flagged"] is not None) == (not lo <= r["t_z_mm"] <= hi)
+    card = (out / "MODEL_CARD.md").read_text()
+    assert "- cases: 5997, 6742" in card and "2 steps per network" in card
+    assert "not a validation" in card and "leave one" in card
+    assert "its source: computed on" in card
+
+
+def test_train_refuses_a_budget_below_its_minimum_in_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        train.parse_args(["--cases", str(tmp_path), "--out", str(tmp_path / "o"), "--budget-min", "2"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.splitlines()[-1]
+    assert f"--budget-min 2: at least {train_job.MIN_BUDGET_MIN:g} minutes" in err and "--max-steps" in err
+    # a step-bounded run (tests, reproducible runs) is the user's own choice of size
+    assert train.parse_args(["--cases", str(tmp_path), "--out", str(tmp_path / "o"), "--budget-min", "2",
+                             "--max-steps", "3"]).budget_min == 2
 
 
 def test_train_refuses_zero_members(tmp_path):

@@ -20,6 +20,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from incusreg.export.ensemble import write_ensemble
@@ -30,6 +31,9 @@ from incusreg.synthesis.locator import LocatorConfig, generate_locator
 from incusreg.training import trainer
 from incusreg.training.losses import mask_loss
 from incusreg.training.nets import NetConfig, build_net, default_normalisation
+
+# Inside a deadline, at least this many locator frames (two batches) however slow the synthesis.
+LOCATOR_MIN_SAMPLES = 16
 
 
 @dataclass
@@ -82,7 +86,18 @@ def train_locator(prepared: list[PreparedCase], cfg: LocatorTrainConfig, out: Pa
     W, H = cfg.size
     synth = LocatorConfig(width=W, height=H, seed=cfg.seed, min_scale=cfg.min_scale, max_scale=cfg.max_scale,
                           p_paste=cfg.p_paste, p_black=cfg.p_black)
-    imgs, tgts = generate_locator(prepared, synth, max(1, cfg.samples // dist.world), start=dist.rank * 10_000_000)
+    n = max(1, cfg.samples // dist.world)
+    if deadline is None or cfg.max_steps is not None:  # a step-bounded run makes all its samples
+        imgs, tgts = generate_locator(prepared, synth, n, start=dist.rank * 10_000_000)
+    else:
+        # Inside a deadline, synthesis takes at most a fifth of the time left (as the coordinate-map
+        # network's does), in chunks: sample k is the same whichever chunk makes it.
+        stop, parts, k = t0 + 0.2 * max(deadline - t0, 0.0), [], 0
+        while k < n and (k < LOCATOR_MIN_SAMPLES or time.monotonic() < stop):
+            m = min(16, n - k)
+            parts.append(generate_locator(prepared, synth, m, start=dist.rank * 10_000_000 + k))
+            k += m
+        imgs, tgts = np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
     t_syn = time.monotonic() - t0
     net_cfg = locator_net_config(cfg.arch, cfg.base, input_norm=cfg.input_norm)
     torch.manual_seed(cfg.seed)  # the decoder's initial weights: reproducible runs need them seeded too

@@ -9,6 +9,7 @@ OUT/train_summary.json, the JSON loss logs and checkpoints (OUT/checkpoints/). R
 
 from __future__ import annotations
 
+import datetime
 import functools
 import json
 import time
@@ -32,6 +33,14 @@ from incusreg.training.losses import coordmap_loss
 from incusreg.training.nets import NetConfig, build_net, default_normalisation, lite_wheel
 from incusreg.training.recipes import SHIPPED_LOCATOR
 from incusreg.training.trainer import Dist, log
+
+
+# Below this budget (without --max-steps) a run cannot train a usable model on a CPU: a 2-minute run
+# gave its locator 10 steps and a pose 21 mm from the camera on a training frame (issue 29).
+MIN_BUDGET_MIN = 5.0
+# The depths the synthetic training views span (SynthConfig.depth_mm); a pose on a training frame
+# beyond half the nearest or twice the farthest is flagged as absurd.
+WORKING_DEPTH_MM = (0.5 * SynthConfig.depth_mm[0], 2.0 * SynthConfig.depth_mm[1])
 
 
 @dataclass
@@ -172,13 +181,19 @@ def run(cfg: TrainConfig) -> dict:
     budget = cfg.budget_min * 60
     cmap, cases = load_inputs(cfg.cases, cfg.map)
     names = [c.name for c in cases]
-    log(f"training on {', '.join(names)}; map {cmap.id} ({len(cmap.region)} region vertices) from {cmap.source}",
-        dist)
+    log(f"training on {', '.join(names)}; map {cmap.id} ({len(cmap.region)} region vertices); its source: "
+        f"{cmap.source}", dist)
     patient = load_anatomy(cfg.patient, atlas_F=cmap.F) if cfg.patient is not None else None
     if patient is not None:
         log(f"patient anatomy {patient.name} ({patient.path}) in {cfg.p_patient:.0%} of the re-rendered views", dist)
     loc_frac = cfg.locator_frac if cfg.locator == "train" else 0.0
     out = Path(cfg.out)
+    if cfg.max_steps is None:
+        loc = f", then the locator {loc_frac * cfg.budget_min:.1f} min (a fifth of it synthesis)" if loc_frac else ""
+        log(f"budget {cfg.budget_min:g} min: the coordinate-map network {(1 - loc_frac) * cfg.budget_min:.1f} min "
+            f"(a fifth of it synthesis){loc}; the exports and the training-frame check come after it", dist)
+    else:
+        log(f"at most {cfg.max_steps} steps per network (or {cfg.budget_min:g} min); synthesis makes every sample", dist)
     # Each member of an ensemble is the run `--seed SEED+k` would make (its own synthesis and
     # weights) in its share of the coordinate-map budget.
     coord_end = t_start + budget * (1 - loc_frac)
@@ -221,8 +236,102 @@ def run(cfg: TrainConfig) -> dict:
                                  precision=cfg.precision, seed=cfg.seed, prefix=cfg.prefix)
         summary["locator"] = train_locator(prepared, loc, out, dist=dist, deadline=t_start + budget,
                                            write_summary=False)
+    summary["training_seconds"] = round(time.monotonic() - t_start, 1)
+    if dist.main:
+        summary["training_frames"] = check_training_frames(cfg, cases, out)
+        for r in summary["training_frames"]:
+            if r["flagged"]:
+                log(f"WARNING: case {r['case']} ({r['hint']}): {r['flagged']} on its own training frame: this model is "
+                    "not usable (train longer: a larger --budget-min)", dist)
     summary["total_seconds"] = round(time.monotonic() - t_start, 1)
     if dist.main:
         (out / f"{cfg.prefix}train_summary.json").write_text(json.dumps(summary, indent=1, default=str))
-        log(f"done in {summary['total_seconds']:.0f} s", dist)
+        write_model_card(cfg, cmap, summary, out)
+        log(f"done in {summary['total_seconds']:.0f} s; model card {out / f'{cfg.prefix}MODEL_CARD.md'}", dist)
     return summary
+
+
+def check_training_frames(cfg: TrainConfig, cases: list[Case], out: Path) -> list[dict]:
+    """The exported model's pose on each training case's own frame (the Rust pipeline,
+    ``incusreg.Estimator``): with the hand mask, and through the locator where one was trained. Not a
+    validation (the model has seen these frames); a pose that is missing or lies outside the
+    microscope's working depth ``WORKING_DEPTH_MM`` there is ``flagged``."""
+    from incusreg import Estimator  # the extension; imported late so that --help needs no Rust
+
+    model, atlas = out / f"{cfg.prefix}coordmap.onnx", out / f"{cfg.prefix}atlas_map.json"
+    locator = out / f"{cfg.prefix}locator.onnx"
+    hints = [("hand-mask", Estimator(model=str(model), map=str(atlas)))]
+    if cfg.locator == "train" and locator.is_file():
+        hints.append(("locate", Estimator(model=str(model), map=str(atlas), locator=str(locator))))
+    rows = []
+    for c in cases:
+        for hint, est in hints:
+            mask = c.hand_mask.astype(np.uint8) if hint == "hand-mask" else None
+            r = est.estimate(c.frame, c.V, c.F, c.K, mask=mask)
+            row = {"case": c.name, "hint": hint, "found": bool(r["found"]), "flagged": None}
+            if not r["found"]:
+                row["flagged"] = f"no pose ({r.get('reason', 'not found')})"
+            else:
+                R = np.asarray(r["cam_R_m2c"], float).reshape(3, 3)
+                t = np.asarray(r["cam_t_m2c"], float)
+                cos = (np.trace(R.T @ c.R) - 1) / 2
+                row.update(rotation_deg=round(float(np.degrees(np.arccos(np.clip(cos, -1, 1)))), 2),
+                           t_z_mm=round(float(t[2]), 1), depth_percent=round(float(100 * (t[2] / c.t[2] - 1)), 1),
+                           xy_mm=round(float(np.hypot(*(t[:2] - c.t[:2]))), 2))
+                lo, hi = WORKING_DEPTH_MM
+                if not lo <= t[2] <= hi:
+                    row["flagged"] = (f"pose at t_z {t[2]:.1f} mm, outside the working range {lo:.0f}–{hi:.0f} mm "
+                                      f"(the truth: {c.t[2]:.0f} mm)")
+            rows.append(row)
+    return rows
+
+
+def write_model_card(cfg: TrainConfig, cmap: CoordMap, summary: dict, out: Path) -> Path:
+    """OUT/PREFIXMODEL_CARD.md: what the models were trained on and how, for how long, and what their
+    figures on the training frames do and do not say."""
+    c = summary["coordmap"]
+    loc = summary.get("locator")
+    lines = [
+        f"# Model card: {out / (cfg.prefix + 'coordmap.onnx')}",
+        "",
+        f"Trained {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC by `python -m incusreg.train`.",
+        "",
+        "## Data",
+        f"- cases: {', '.join(summary['training_cases'])} ({', '.join(str(p) for p in cfg.cases)})",
+        f"- atlas map: {cmap.id} ({len(cmap.region)} region vertices); its source: {cmap.source}",
+        f"- coordinate-map samples: {c['members'][0]['samples'] if 'members' in c else c['samples']} per network; "
+        f"locator frames: {loc['samples'] if loc else '—'}",
+        "",
+        "## Recipe",
+        f"- coordinate map: {cfg.arch}, base {cfg.base}, levels {cfg.levels}, input {cfg.size}×{cfg.size}, "
+        f"{cfg.members} member(s){f' + {cfg.amodal_members} amodal' if cfg.amodal_members else ''}, "
+        f"batch {cfg.batch}, lr {cfg.lr:g}, seed {cfg.seed}",
+        f"- synthesis: p_real {cfg.p_real}, p_transfer {cfg.p_transfer}, max tilt {cfg.max_tilt_deg:g}°, "
+        f"appearance {cfg.appearance}, p_blob {cfg.p_blob}, p_wall {cfg.p_wall}",
+        f"- locator: {'trained, ' + str(cfg.locator_size[0]) + '×' + str(cfg.locator_size[1]) if loc else 'skipped'}",
+        "",
+        "## Training",
+        f"- budget: {cfg.budget_min:g} min{f', at most {cfg.max_steps} steps per network' if cfg.max_steps else ''}; "
+        f"trained in {summary['training_seconds']:.0f} s, {summary['total_seconds']:.0f} s with the check below",
+        f"- coordinate map: {c['steps']} steps in {c['seconds']:.0f} s"
+        + (f"; locator: {loc['steps']} steps in {loc['seconds']:.0f} s" if loc else ""),
+        "",
+        "## On its own training frames (not a validation)",
+        "",
+        "| case | hint | found | rotation (°) | xy (mm) | depth (%) | t_z (mm) | flagged |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in summary["training_frames"]:
+        lines.append(f"| {r['case']} | {r['hint']} | {'yes' if r['found'] else 'no'} | {r.get('rotation_deg', '—')} | "
+                     f"{r.get('xy_mm', '—')} | {r.get('depth_percent', '—')} | {r.get('t_z_mm', '—')} | "
+                     f"{r['flagged'] or ''} |")
+    lines += [
+        "",
+        "These frames were in the training data, so good figures here say only that training converged; a",
+        "flagged row says the model is not usable. What the model does on a new patient is measured leave one",
+        "case out (`python -m incusreg.crossval`, docs/training.md), never on the training cases.",
+        "",
+    ]
+    path = out / f"{cfg.prefix}MODEL_CARD.md"
+    path.write_text("\n".join(lines))
+    return path
