@@ -101,8 +101,8 @@ def parse_args(argv=None) -> TrainConfig:
     ap.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads (0: the idle cores)")
     a = ap.parse_args(argv)
     if a.max_steps is None and not a.budget_min >= MIN_BUDGET_MIN:
-        ap.error(f"--budget-min {a.budget_min:g}: at least {MIN_BUDGET_MIN:g} minutes, below which the networks get too "
-                 "few steps on a CPU to give a usable model (2 minutes: 10 locator steps and a pose 21 mm from the "
+        ap.error(f"--budget-min {a.budget_min:g}: at least {MIN_BUDGET_MIN:g} minutes, below which the networks get "
+                 "too few steps on a CPU to give a usable model (2 minutes: 10 locator steps and a pose 21 mm from the "
                  "camera); --max-steps N bounds a short test run instead")
     if a.members < 1:
         ap.error(f"--members {a.members}: need at least 1")

@@ -14,8 +14,8 @@ torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
 from incusreg import train  # noqa: E402
-from incusreg.training import train as train_job  # noqa: E402
 from incusreg.export.reader import read_metadata  # noqa: E402
+from incusreg.training import train as train_job  # noqa: E402
 
 
 def test_train_refuses_a_larger_encoder_without_its_imagenet_weights(monkeypatch, capsys):

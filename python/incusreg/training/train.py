@@ -34,7 +34,6 @@ from incusreg.training.nets import NetConfig, build_net, default_normalisation, 
 from incusreg.training.recipes import SHIPPED_LOCATOR
 from incusreg.training.trainer import Dist, log
 
-
 # Below this budget (without --max-steps) a run cannot train a usable model on a CPU: a 2-minute run
 # gave its locator 10 steps and a pose 21 mm from the camera on a training frame (issue 29).
 MIN_BUDGET_MIN = 5.0
@@ -193,7 +192,8 @@ def run(cfg: TrainConfig) -> dict:
         log(f"budget {cfg.budget_min:g} min: the coordinate-map network {(1 - loc_frac) * cfg.budget_min:.1f} min "
             f"(a fifth of it synthesis){loc}; the exports and the training-frame check come after it", dist)
     else:
-        log(f"at most {cfg.max_steps} steps per network (or {cfg.budget_min:g} min); synthesis makes every sample", dist)
+        log(f"at most {cfg.max_steps} steps per network (or {cfg.budget_min:g} min); synthesis makes every sample",
+            dist)
     # Each member of an ensemble is the run `--seed SEED+k` would make (its own synthesis and
     # weights) in its share of the coordinate-map budget.
     coord_end = t_start + budget * (1 - loc_frac)
