@@ -4,8 +4,8 @@
     python -m incusreg.train --cases ../shared/data/ossicles/cases/{5997,6088,6742} --out models/ \\
         [--budget-min 25] [--seed 0]
 
-Writes OUT/coordmap.onnx, OUT/locator.onnx, OUT/atlas_map.json, OUT/train_summary.json, the JSON loss
-logs and checkpoints (OUT/checkpoints/). Runs unchanged under ``torchrun --nproc_per_node=K`` (DDP).
+Writes OUT/coordmap.onnx, OUT/locator.onnx, OUT/atlas_map.json, OUT/train_summary.json, OUT/MODEL_CARD.md,
+the JSON loss logs and checkpoints (OUT/checkpoints/). Runs unchanged under ``torchrun --nproc_per_node=K`` (DDP).
 """
 
 from __future__ import annotations
