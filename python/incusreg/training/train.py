@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from incusreg._incusreg import Estimator
 from incusreg.data.atlas import CoordMap
 from incusreg.data.cases import Anatomy, Case, load_anatomy, load_inputs
 from incusreg.data.crop import CROP_SCALE
@@ -256,8 +257,6 @@ def check_training_frames(cfg: TrainConfig, cases: list[Case], out: Path) -> lis
     ``incusreg.Estimator``): with the hand mask, and through the locator where one was trained. Not a
     validation (the model has seen these frames); a pose that is missing or lies outside the
     microscope's working depth ``WORKING_DEPTH_MM`` there is ``flagged``."""
-    from incusreg import Estimator  # the extension; imported late so that --help needs no Rust
-
     model, atlas = out / f"{cfg.prefix}coordmap.onnx", out / f"{cfg.prefix}atlas_map.json"
     locator = out / f"{cfg.prefix}locator.onnx"
     hints = [("hand-mask", Estimator(model=str(model), map=str(atlas)))]
