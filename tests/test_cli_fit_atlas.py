@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import json
 
-import incusreg
 import numpy as np
 import pytest
+
+import incusreg
+
 from conftest import REPO, SHARED_DATA, assert_one_line_error
 
 TEMPLATE = REPO / "models" / "ossicles_template.ply"
