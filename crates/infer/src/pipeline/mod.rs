@@ -164,6 +164,17 @@ impl Estimator {
         Ok(())
     }
 
+    /// Put `options` in place of the estimator's (validated first) and return the ones it had: a
+    /// driver over a video (the tracker) switches between an accuracy mode for acquisition and a
+    /// fast mode for the frames it follows, with the networks loaded once.
+    pub fn swap_options(
+        &mut self,
+        options: EstimatorOptions,
+    ) -> Result<EstimatorOptions, InferError> {
+        options.validate()?;
+        Ok(std::mem::replace(&mut self.options, options))
+    }
+
     /// The render-and-compare settings, to adjust after loading (`None` with refinement off).
     pub fn refine_options_mut(&mut self) -> Option<&mut SelectOptions> {
         self.options.refine.as_mut()

@@ -63,12 +63,50 @@ impl Estimator {
         est: &mut FrameEstimate,
         probe: &mut dyn FrameProbe,
     ) -> Result<bool, InferError> {
-        let (Some(select), Some(scene), Ok(r)) =
-            (&self.options.refine, &patient.scene, &mut est.outcome)
-        else {
+        let Some(select) = &self.options.refine else {
+            return Ok(false);
+        };
+        self.refine_among(frame, patient, k, crop, allowed, est, &[], select, probe)
+    }
+
+    /// Select and refine the pose of `est` (which has a PnP pose, and a crop) among its PnP pose,
+    /// the `seeds` (e.g. a tracker's prediction) and the hypotheses generated from them, with the
+    /// selection settings `select` whatever the estimator's own; without a mapped scene, leave it.
+    /// Returns whether it ran. `est` must come from a frame without a mask (a bbox or the
+    /// locator): every crop pixel may be the incus.
+    pub fn refine_seeded(
+        &self,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        est: &mut FrameEstimate,
+        seeds: &[Pose],
+        select: &crate::select::SelectOptions,
+    ) -> Result<bool, InferError> {
+        let Some(crop) = est.crop else {
+            return Ok(false);
+        };
+        self.refine_among(frame, patient, k, &crop, None, est, seeds, select, &mut ())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn refine_among(
+        &self,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        crop: &Crop,
+        allowed: Option<&[bool]>,
+        est: &mut FrameEstimate,
+        seeds: &[Pose],
+        select: &crate::select::SelectOptions,
+        probe: &mut dyn FrameProbe,
+    ) -> Result<bool, InferError> {
+        let (Some(scene), Ok(r)) = (&patient.scene, &mut est.outcome) else {
             return Ok(false);
         };
         let c = &est.correspondences;
+        let candidates: Vec<Pose> = std::iter::once(r.pose).chain(seeds.iter().copied()).collect();
         let prior = self.prior();
         let cue = match &patient.recess {
             Some(a) => Some(RecessCue::new(frame, a)?),
@@ -85,7 +123,7 @@ impl Estimator {
                 object: &c.object,
                 pixel: &c.pixel,
             }),
-            candidates: std::slice::from_ref(&r.pose),
+            candidates: &candidates,
             prior: prior.as_ref(),
             recess: cue.as_ref(),
             options: select,

@@ -1,0 +1,117 @@
+//! ms per tracked frame against per-frame estimation (`incusreg pose`'s pipeline) on the same
+//! frames: a re-view sequence of the shared case 5997 (roll 0.3°/frame, pan 0.002°/frame), the
+//! built-in model. Per frame: the default `pose` path with the frame's box (the locator is not
+//! shipped: it would add its own time), and the accuracy mode the tracker acquires with
+//! (`--tta --refine thorough`). After criterion's runs, the medians over the sequence and the
+//! ratios are printed. Decoding and warping are outside every timing. Skipped without ../shared.
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::time::Instant;
+
+use common::{Motion, case, estimator, frame, median, skip_reason};
+use criterion::{Criterion, criterion_group};
+use incusreg_infer::{EstimatorSettings, Hint, RefineMode, SessionOptions};
+use incusreg_track::{Start, Tracker};
+
+const FRAMES: usize = 20;
+
+fn bench(c: &mut Criterion) {
+    if let Some(why) = skip_reason() {
+        eprintln!("skipping: {why}");
+        return;
+    }
+    let case = case("5997");
+    let (mut est, patient, options) = estimator(&case);
+    let motion = Motion {
+        roll_deg: 0.3,
+        pan_deg: 0.002,
+        cut_at: None,
+        cut_deg: 0.0,
+    };
+    let frames: Vec<_> = (0..FRAMES).map(|i| frame(&case, &motion, i)).collect();
+    // There and back again: the tracker never meets a jump.
+    let order: Vec<usize> = (0..FRAMES).chain((1..FRAMES - 1).rev()).collect();
+    let mut tracker = Tracker::new(Start::Mask(frames[0].mask.clone()), options.clone());
+    let mut next = 0usize;
+    let mut group = c.benchmark_group("track");
+    group.sample_size(20);
+    group.bench_function("tracked_frame", |b| {
+        b.iter(|| {
+            let f = &frames[order[next % order.len()]];
+            next += 1;
+            tracker
+                .update(&mut est, &f.image, &patient, &case.k)
+                .unwrap()
+        })
+    });
+    let default_options = est.options().clone();
+    let mut i = 0usize;
+    group.bench_function("pose_per_frame_default", |b| {
+        b.iter(|| {
+            let f = &frames[i % FRAMES];
+            i += 1;
+            est.estimate(&f.image, &patient, &case.k, Hint::BBox(f.mask_bbox.unwrap()))
+                .unwrap()
+        })
+    });
+    let accurate = EstimatorSettings {
+        tta: true,
+        refine: RefineMode::Thorough,
+        ..EstimatorSettings::default()
+    }
+    .options(SessionOptions::default())
+    .unwrap();
+    est.swap_options(accurate.clone()).unwrap();
+    group.sample_size(10);
+    group.bench_function("pose_per_frame_accurate", |b| {
+        b.iter(|| {
+            let f = &frames[i % FRAMES];
+            i += 1;
+            est.estimate(&f.image, &patient, &case.k, Hint::BBox(f.mask_bbox.unwrap()))
+                .unwrap()
+        })
+    });
+    group.finish();
+
+    // The same frames once more, each timed, for the medians and the ratios.
+    let mut tracker = Tracker::new(Start::Mask(frames[0].mask.clone()), options);
+    let mut tracked = Vec::new();
+    for (n, &j) in order.iter().enumerate() {
+        let f = tracker
+            .update(&mut est, &frames[j].image, &patient, &case.k)
+            .unwrap();
+        if n > 0 {
+            tracked.push(f.estimate.timings.total);
+        }
+    }
+    let mut per_frame = |options: &incusreg_infer::EstimatorOptions| {
+        est.swap_options(options.clone()).unwrap();
+        frames
+            .iter()
+            .map(|f| {
+                let t = Instant::now();
+                est.estimate(&f.image, &patient, &case.k, Hint::BBox(f.mask_bbox.unwrap()))
+                    .unwrap();
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect::<Vec<f64>>()
+    };
+    let default = per_frame(&default_options);
+    let accurate = per_frame(&accurate);
+    let (t, d, a) = (median(tracked), median(default), median(accurate));
+    println!(
+        "median ms per frame: tracked {t:.1}, pose default {d:.1}, pose --tta --refine thorough {a:.1}; \
+         ratio tracked/default {:.2}, tracked/accurate {:.3}",
+        t / d,
+        t / a
+    );
+}
+
+criterion_group!(benches, bench);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

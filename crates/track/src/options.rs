@@ -1,0 +1,77 @@
+//! The tracker's settings: the pipeline's options in its two modes, the refinement of tracked
+//! frames, the filter's noise and the loss thresholds.
+
+use incusreg_infer::select::SelectOptions;
+use incusreg_infer::{EstimatorOptions, EstimatorSettings, InferError, RefineMode, SessionOptions};
+
+use crate::filter::FilterOptions;
+use crate::lost::LostOptions;
+
+/// What a re-acquisition crops from after a loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reacquire {
+    /// The locator on the whole frame.
+    Locator,
+    /// The box or mask the track started from (a microscope that does not move much, without a
+    /// locator); a track started from a pose uses the locator.
+    Start,
+}
+
+#[derive(Debug, Clone)]
+pub struct TrackerOptions {
+    /// The pipeline on acquisition: its accuracy mode (test-time augmentation and the thorough
+    /// render-and-compare refinement).
+    pub acquire: EstimatorOptions,
+    /// The pipeline on a tracked frame: one network run on the predicted crop, robust PnP, no
+    /// refinement (the tracker's own refinement follows, seeded with the prediction).
+    pub follow: EstimatorOptions,
+    /// The refinement of tracked frames (the fast mode, scoring the PnP pose, the seeded fit and
+    /// the prediction; the visible silhouette, so the network skips its amodal decoders), or none.
+    pub refine: Option<SelectOptions>,
+    pub filter: FilterOptions,
+    pub lost: LostOptions,
+    pub reacquire: Reacquire,
+}
+
+impl TrackerOptions {
+    /// The tracker's options from a user's pipeline settings (thresholds, weights, prior,
+    /// threads): acquisition with `tta` and `refine = thorough` whatever they say, tracked frames
+    /// with neither, then refined in the fast mode when `refine_tracked`.
+    pub fn from_settings(
+        settings: &EstimatorSettings,
+        session: SessionOptions,
+        refine_tracked: bool,
+    ) -> Result<TrackerOptions, InferError> {
+        let acquire = EstimatorSettings {
+            tta: true,
+            refine: RefineMode::Thorough,
+            ..settings.clone()
+        }
+        .options(session.clone())?;
+        let follow = EstimatorSettings {
+            tta: false,
+            refine: RefineMode::Off,
+            ..settings.clone()
+        }
+        .options(session.clone())?;
+        let refine = match refine_tracked {
+            false => None,
+            true => EstimatorSettings {
+                tta: false,
+                refine: RefineMode::Fast,
+                visible_silhouette: true,
+                ..settings.clone()
+            }
+            .options(session)?
+            .refine,
+        };
+        Ok(TrackerOptions {
+            acquire,
+            follow,
+            refine,
+            filter: FilterOptions::default(),
+            lost: LostOptions::default(),
+            reacquire: Reacquire::Locator,
+        })
+    }
+}

@@ -1,0 +1,366 @@
+//! [`Tracker`]: acquire, follow, decide lost, re-acquire — one frame per [`Tracker::update`].
+//!
+//! Acquisition runs the pose pipeline in its accuracy mode on the start's hint (a box, a mask, or
+//! the locator). A tracked frame is: predict (the filter's constant velocity), crop the network's
+//! input around the predicted incus (`window`), one network run, robust PnP and the fit seeded by
+//! the prediction (`seeded`), the fast refinement among them and the prediction, then the loss
+//! decision (`lost`) and the filter's update. The tracker keeps the filter's state and the last
+//! box only: its memory does not grow with the video.
+
+use std::time::Instant;
+
+use image::RgbImage;
+use incusreg_infer::{BBox, Estimator, EstimatorOptions, FrameEstimate, Hint, InferError, Mask, Patient};
+use incusreg_pnp::{Intrinsics, Pose};
+use nalgebra::{Matrix6, Point3, Vector3};
+
+use crate::filter::{Innovation, Measurement, PoseFilter};
+use crate::frame::{TrackState, TrackedFrame};
+use crate::lost::lost_reason;
+use crate::options::{Reacquire, TrackerOptions};
+use crate::seeded::{KEEP_FRACTION, seeded_pnp};
+use crate::window::{predicted_box, projected_box};
+
+/// How the track starts on the first frame.
+#[derive(Debug, Clone)]
+pub enum Start {
+    /// The locator finds the incus.
+    Locate,
+    /// The incus box in the first frame.
+    BBox(BBox),
+    /// A mask of the visible incus in the first frame.
+    Mask(Mask),
+    /// The pose in the first frame: followed from there, no acquisition.
+    Pose(Pose),
+}
+
+/// The state of a track that holds.
+#[derive(Debug, Clone)]
+struct Track {
+    filter: PoseFilter,
+    /// The filtered pose and the visible box of the last frame taken.
+    last_pose: Pose,
+    last_box: BBox,
+    /// Visible crop pixels at acquisition (0: started from a pose, not yet seen).
+    visible_at_acquisition: usize,
+}
+
+/// Follows the incus through a sequence of frames.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    options: TrackerOptions,
+    start: Start,
+    track: Option<Track>,
+    /// Whether a track has been acquired before (a later acquisition is a re-acquisition).
+    acquired_once: bool,
+}
+
+impl Tracker {
+    pub fn new(start: Start, options: TrackerOptions) -> Tracker {
+        Tracker {
+            options,
+            start,
+            track: None,
+            acquired_once: false,
+        }
+    }
+
+    pub fn options(&self) -> &TrackerOptions {
+        &self.options
+    }
+
+    /// Whether re-acquisitions (and the first acquisition) need the locator.
+    pub fn uses_locator(&self) -> bool {
+        matches!(self.start, Start::Locate | Start::Pose(_))
+            || self.options.reacquire == Reacquire::Locator
+    }
+
+    /// Whether a track holds (the next frame is followed, not acquired).
+    pub fn holds(&self) -> bool {
+        self.track.is_some()
+    }
+
+    /// The next frame. Errors are bad input (a frame of another size than the camera's) or
+    /// run-time failures of the networks; a frame where the incus is lost is an `Ok`.
+    pub fn update(
+        &mut self,
+        estimator: &mut Estimator,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+    ) -> Result<TrackedFrame, InferError> {
+        self.update_hinted(estimator, frame, patient, k, None)
+    }
+
+    /// [`Tracker::update`] where an acquisition on this frame (if one is needed) crops from
+    /// `acquire_hint` instead of the start's or the locator (another detector's box).
+    pub fn update_hinted(
+        &mut self,
+        estimator: &mut Estimator,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        acquire_hint: Option<Hint<'_>>,
+    ) -> Result<TrackedFrame, InferError> {
+        if self.track.is_none()
+            && !self.acquired_once
+            && let Start::Pose(pose) = self.start
+        {
+            self.track = Some(self.track_from_pose(patient, k, &pose)?);
+        }
+        let mut why_lost = None;
+        if let Some(track) = self.track.take() {
+            let t = Instant::now();
+            let (mut est, reason, innovation, track) =
+                self.follow(estimator, frame, patient, k, track)?;
+            est.timings.total = t.elapsed().as_secs_f64() * 1e3;
+            match reason {
+                None => {
+                    let track = track.expect("a holding track");
+                    let state = if self.acquired_once {
+                        TrackState::Tracked
+                    } else {
+                        TrackState::Acquired
+                    };
+                    self.acquired_once = true;
+                    let frame = TrackedFrame {
+                        pose: Some(track.last_pose),
+                        rotation_std_deg: Some(track.filter.rotation_std_deg()),
+                        estimate: est,
+                        state,
+                        reason: None,
+                        innovation,
+                        bbox_from: "track",
+                    };
+                    self.track = Some(track);
+                    return Ok(frame);
+                }
+                Some(r) => why_lost = Some(r),
+            }
+        }
+        let first = !self.acquired_once;
+        // The start's box or mask on the first frame (and on re-acquisitions when told so), else
+        // the hint given with the frame, else the locator.
+        let use_start = first || self.options.reacquire == Reacquire::Start;
+        let (hint, bbox_from) = match (use_start, &self.start, acquire_hint) {
+            (true, Start::BBox(b), _) => (Hint::BBox(*b), "bbox"),
+            (true, Start::Mask(m), _) => (Hint::Mask(m), "mask"),
+            (_, _, Some(h)) => (h, "hint"),
+            _ => (Hint::Locate, "locator"),
+        };
+        let est = self.acquire(estimator, frame, patient, k, hint)?;
+        let reason = lost_reason(&self.options.lost, &est, est.mask_pixels, None);
+        let track = match (&reason, &est.outcome, est.visible_bbox) {
+            (None, Ok(r), Some(b)) => {
+                let anchor = inlier_centroid(&est);
+                let m = Measurement {
+                    pose: r.pose,
+                    covariance: r.covariance,
+                };
+                let filter = PoseFilter::new(anchor, &m, self.options.filter);
+                Some(Track {
+                    last_pose: filter.pose(),
+                    filter,
+                    last_box: b,
+                    visible_at_acquisition: est.mask_pixels,
+                })
+            }
+            _ => None,
+        };
+        let frame = match track {
+            Some(track) => {
+                let state = if self.acquired_once {
+                    TrackState::Reacquired
+                } else {
+                    TrackState::Acquired
+                };
+                self.acquired_once = true;
+                let f = TrackedFrame {
+                    pose: Some(track.last_pose),
+                    rotation_std_deg: Some(track.filter.rotation_std_deg()),
+                    estimate: est,
+                    state,
+                    reason: why_lost,
+                    innovation: None,
+                    bbox_from,
+                };
+                self.track = Some(track);
+                f
+            }
+            None => TrackedFrame {
+                pose: None,
+                rotation_std_deg: None,
+                reason: Some(match (why_lost, reason) {
+                    (Some(w), Some(r)) => format!("{w}; re-acquisition failed: {r}"),
+                    (Some(w), None) => format!("{w}; re-acquisition found no visible incus"),
+                    (None, Some(r)) => r,
+                    (None, None) => "the acquisition found no visible incus".into(),
+                }),
+                estimate: est,
+                state: TrackState::Lost,
+                innovation: None,
+                bbox_from,
+            },
+        };
+        Ok(frame)
+    }
+
+    /// A frame that could not be read: the track is let go (the motion since is unknown).
+    pub fn skip(&mut self) {
+        self.track = None;
+    }
+
+    fn track_from_pose(
+        &self,
+        patient: &Patient,
+        k: &Intrinsics,
+        pose: &Pose,
+    ) -> Result<Track, InferError> {
+        let n = patient.vertices.len().max(1) as f64;
+        let c = patient
+            .vertices
+            .iter()
+            .fold(Vector3::zeros(), |s, v| s + Vector3::new(v[0], v[1], v[2]))
+            / n;
+        let last_box = projected_box(k, &patient.vertices, pose).ok_or_else(|| {
+            InferError::InvalidInput("the initial pose puts the mesh behind the camera".into())
+        })?;
+        // The pose given is as uncertain as the floors allow (no fit states its covariance).
+        let m = Measurement {
+            pose: *pose,
+            covariance: Matrix6::zeros(),
+        };
+        let filter = PoseFilter::new(Point3::from(c), &m, self.options.filter);
+        Ok(Track {
+            last_pose: *pose,
+            filter,
+            last_box,
+            visible_at_acquisition: 0,
+        })
+    }
+
+    fn acquire(
+        &self,
+        estimator: &mut Estimator,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        hint: Hint<'_>,
+    ) -> Result<FrameEstimate, InferError> {
+        with_options(estimator, &self.options.acquire, |e| {
+            e.estimate(frame, patient, k, hint)
+        })
+    }
+
+    /// Follow the track into `frame`: the estimate, why the track is lost (or `None`), the
+    /// innovation, and the track when it holds.
+    #[allow(clippy::type_complexity)]
+    fn follow(
+        &self,
+        estimator: &mut Estimator,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        mut track: Track,
+    ) -> Result<(FrameEstimate, Option<String>, Option<Innovation>, Option<Track>), InferError>
+    {
+        let predicted = track.filter.predict();
+        let anchor = track.filter.reference();
+        let (fw, fh) = frame.dimensions();
+        let window = predicted_box(k, &track.last_box, &track.last_pose, &predicted, &anchor)
+            .filter(|b| b.overlaps(fw, fh));
+        let Some(window) = window else {
+            let reason = "the predicted incus leaves the frame";
+            return Ok((no_estimate(reason), Some(reason.into()), None, None));
+        };
+        let mut est = with_options(estimator, &self.options.follow, |e| {
+            e.estimate(frame, patient, k, Hint::BBox(window))
+        })?;
+        let t = Instant::now();
+        if let (Ok(r), Some(crop)) = (&mut est.outcome, est.crop) {
+            let o = &self.options.follow;
+            let threshold = o
+                .pnp
+                .threshold_px
+                .max(o.threshold_crop_px * crop.side / crop.size as f64);
+            let c = &est.correspondences;
+            if let Some(s) = seeded_pnp(&c.object, &c.image, k, &predicted, threshold)
+                && s.inlier_count as f64 >= KEEP_FRACTION * r.inlier_count as f64
+            {
+                *r = s;
+            }
+        }
+        est.timings.pnp += t.elapsed().as_secs_f64() * 1e3;
+        if let Some(select) = &self.options.refine {
+            let t = Instant::now();
+            if estimator.refine_seeded(frame, patient, k, &mut est, &[predicted], select)? {
+                est.timings.refine = t.elapsed().as_secs_f64() * 1e3;
+            }
+        }
+        let measurement = est.outcome.as_ref().ok().map(|r| Measurement {
+            pose: r.pose,
+            covariance: r.covariance,
+        });
+        let innovation = measurement.as_ref().map(|m| track.filter.innovation(m));
+        let reference = if track.visible_at_acquisition == 0 {
+            est.mask_pixels
+        } else {
+            track.visible_at_acquisition
+        };
+        let reason = lost_reason(&self.options.lost, &est, reference, innovation.as_ref());
+        if reason.is_some() {
+            return Ok((est, reason, innovation, None));
+        }
+        let m = measurement.expect("a pose when the track holds");
+        track.filter.update(&m);
+        track.last_pose = track.filter.pose();
+        track.last_box = est.visible_bbox.unwrap_or(window);
+        track.visible_at_acquisition = reference;
+        Ok((est, None, innovation, Some(track)))
+    }
+}
+
+/// Run `f` with the estimator's options set to `options`, then put its own back (whatever `f`
+/// returned).
+fn with_options<T>(
+    estimator: &mut Estimator,
+    options: &EstimatorOptions,
+    f: impl FnOnce(&mut Estimator) -> Result<T, InferError>,
+) -> Result<T, InferError> {
+    let own = estimator.swap_options(options.clone())?;
+    let out = f(estimator);
+    estimator.swap_options(own)?;
+    out
+}
+
+/// The centroid of the PnP inliers' mesh points (the visible incus), else of all correspondences.
+fn inlier_centroid(est: &FrameEstimate) -> Point3<f64> {
+    let c = &est.correspondences;
+    let inliers = est.outcome.as_ref().map(|r| r.inliers.clone()).unwrap_or_default();
+    let (mut sum, mut n) = (Vector3::zeros(), 0usize);
+    for (i, p) in c.object.iter().enumerate() {
+        if inliers.get(i).copied().unwrap_or(true) {
+            sum += p.coords;
+            n += 1;
+        }
+    }
+    Point3::from(sum / n.max(1) as f64)
+}
+
+/// A frame the pipeline did not run on.
+fn no_estimate(reason: &str) -> FrameEstimate {
+    FrameEstimate {
+        bbox: None,
+        crop: None,
+        network_output: Vec::new(),
+        mask_pixels: 0,
+        visible_bbox: None,
+        correspondences: Default::default(),
+        outcome: Err(incusreg_infer::NotFound {
+            reason: reason.into(),
+        }),
+        refinement: None,
+        located: None,
+        timings: Default::default(),
+    }
+}

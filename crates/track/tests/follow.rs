@@ -1,0 +1,98 @@
+//! The tracker on re-view sequences of the shared case 5997 (the built-in model; it was trained on
+//! the three cases, so these tests judge the tracker's following, against the truth's motion —
+//! which holds whatever the first pose's absolute error — not the network's accuracy; the
+//! leave-one-case-out numbers are in docs/video.md). Skipped, saying why, without ../shared.
+
+mod common;
+
+use common::{Motion, case, estimator, frame, median, motion_error_deg, path_error_px, skip_reason};
+use incusreg_infer::Hint;
+use incusreg_track::{Start, TrackState, Tracker};
+use nalgebra::Point3;
+
+/// Camera roll 0.3°/frame and pan 0.002°/frame (≈ 1.7 px/frame at f = 50,000 px): 25 frames; the
+/// re-acquisition's box comes from the frame's warped hand mask (the locator's job: no locator model
+/// ships).
+#[test]
+fn the_tracker_follows_smooth_motion_then_reacquires_after_a_cut() {
+    if let Some(why) = skip_reason() {
+        eprintln!("skipping: {why}");
+        return;
+    }
+    let case = case("5997");
+    let (mut est, patient, options) = estimator(&case);
+    let motion = Motion {
+        roll_deg: 0.3,
+        pan_deg: 0.002,
+        cut_at: Some(20),
+        cut_deg: 60.0,
+    };
+    let first = frame(&case, &motion, 0);
+    let mut tracker = Tracker::new(Start::Mask(first.mask.clone()), options);
+    let centroid = {
+        let n = case.mesh.vertices.len() as f64;
+        let s = case.mesh.vertices.iter().fold([0.0; 3], |a, v| {
+            [a[0] + v[0], a[1] + v[1], a[2] + v[2]]
+        });
+        Point3::new(s[0] / n, s[1] / n, s[2] / n)
+    };
+    let (mut rot, mut path, mut states) = (Vec::new(), Vec::new(), Vec::new());
+    let mut anchor = None;
+    let mut after_cut_anchor = None;
+    let mut after_cut = Vec::new();
+    for i in 0..26 {
+        let f = frame(&case, &motion, i);
+        let hint = f.mask_bbox.map(Hint::BBox);
+        let out = tracker
+            .update_hinted(&mut est, &f.image, &patient, &case.k, hint)
+            .unwrap();
+        states.push(out.state);
+        let Some(pose) = out.pose else {
+            eprintln!("frame {i:2}: {:?} ({:?})", out.state, out.reason);
+            continue;
+        };
+        if i == 0 {
+            anchor = Some((pose, f.truth));
+        }
+        if i == 20 {
+            after_cut_anchor = Some((pose, f.truth));
+        }
+        let (a, t) = if i < 20 { anchor.unwrap() } else { after_cut_anchor.unwrap_or((pose, f.truth)) };
+        let e = motion_error_deg(&a, &pose, &t, &f.truth);
+        let px = path_error_px(&case.k, &centroid, &a, &pose, &t, &f.truth);
+        eprintln!(
+            "frame {i:2}: {:?} motion error {e:.2}°, path error {px:.1} px, {:.0} ms, innovation {:?}",
+            out.state, out.estimate.timings.total, out.innovation.map(|x| x.mahalanobis)
+        );
+        if (1..20).contains(&i) {
+            rot.push(e);
+            path.push(px);
+        }
+        if i > 20 {
+            after_cut.push(e);
+        }
+    }
+    assert_eq!(states[0], TrackState::Acquired);
+    assert!(
+        states[1..20].iter().all(|s| *s == TrackState::Tracked),
+        "smooth motion keeps the track: {states:?}"
+    );
+    let (mr, mp) = (median(rot.clone()), median(path.clone()));
+    eprintln!("smooth part: median motion error {mr:.2}°, median path error {mp:.1} px");
+    assert!(mr <= 2.0, "median motion error {mr:.2}° (goal ≤ 2°)");
+    assert!(mp <= 5.0, "median path error {mp:.1} px (goal ≤ 5 px)");
+    // The 60° cut: the prediction cannot explain it — lost, and re-acquired on that frame or
+    // within the next two.
+    assert!(
+        matches!(states[20], TrackState::Reacquired | TrackState::Lost),
+        "the cut is detected: {:?}",
+        states[20]
+    );
+    let back = states[20..23].iter().position(|s| *s == TrackState::Reacquired);
+    assert!(back.is_some(), "re-acquired after the cut: {states:?}");
+    assert!(
+        states[23..].iter().all(|s| *s == TrackState::Tracked),
+        "tracked again after the re-acquisition: {states:?}"
+    );
+    assert!(median(after_cut.clone()) <= 2.0, "after the cut: {after_cut:?}");
+}
