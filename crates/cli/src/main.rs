@@ -47,6 +47,8 @@ enum Command {
     Demo(commands::demo::Args),
     /// Make or correct ground-truth cases (pose + visible-incus mask) in the browser.
     Annotate(commands::annotate::Args),
+    /// Follow the incus through a video or image sequence: acquire once, then track frame to frame.
+    Track(commands::track::Args),
     // [subcommands: add new variants above this line]
 }
 
@@ -65,6 +67,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => commands::eval::run(args),
         Command::Demo(args) => commands::demo::run(args),
         Command::Annotate(args) => commands::annotate::run(args),
+        Command::Track(args) => commands::track::run(args),
         // [dispatch: add new arms above this line]
     };
     match result {

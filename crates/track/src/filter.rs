@@ -24,7 +24,8 @@ pub struct FilterOptions {
     /// Standard deviation of the reference point's acceleration, mm per frame².
     pub position_accel_mm: f64,
     /// Floor of a measurement's rotation standard deviation, degrees: the PnP covariance states
-    /// the fit's noise only, not the network's frame-to-frame disagreement.
+    /// the fit's noise only, not the network's frame-to-frame disagreement (2–13° between
+    /// consecutive re-views 0.3° apart of case 5997 with the built-in model, 2026-12-20).
     pub min_rotation_std_deg: f64,
     /// Floor of a measurement's position standard deviation per axis, mm.
     pub min_position_std_mm: f64,
@@ -38,7 +39,7 @@ impl Default for FilterOptions {
         FilterOptions {
             rotation_accel_deg: 0.5,
             position_accel_mm: 0.2,
-            min_rotation_std_deg: 2.0,
+            min_rotation_std_deg: 8.0,
             min_position_std_mm: 0.1,
             initial_rotation_speed_deg: 2.0,
             initial_speed_mm: 1.0,

@@ -22,13 +22,14 @@ pub fn seeded_pnp(
     if object.len() < 4 || object.len() != image.len() {
         return None;
     }
-    // Principal point at the origin and the object centred at its centroid: the LM's translation is
-    // then the centroid's camera position and its covariance is of (ω, centroid), as PnpResult's.
+    // Normalised image coordinates (what `refine_lm` takes; its residuals are in pixels) and the
+    // object centred at its centroid: the LM's translation is then the centroid's camera position
+    // and its covariance is of (ω, centroid), as PnpResult's.
     let centroid = object.iter().map(|p| p.coords).sum::<Vector3<f64>>() / object.len() as f64;
     let obj: Vec<Vector3<f64>> = object.iter().map(|p| p.coords - centroid).collect();
     let img: Vec<Vector2<f64>> = image
         .iter()
-        .map(|p| Vector2::new(p.x - k.cx, p.y - k.cy))
+        .map(|p| Vector2::new((p.x - k.cx) / k.fx, (p.y - k.cy) / k.fy))
         .collect();
     let centred = |p: &Pose| Pose::new(p.rotation, p.translation + p.rotation * centroid);
     let huber = LmOptions {
@@ -83,8 +84,8 @@ pub fn seeded_pnp(
     })
 }
 
-/// Which centred correspondences `pose` (centred, principal point at 0) projects within the
-/// threshold.
+/// Which centred correspondences (normalised image coordinates) `pose` (centred) projects
+/// within the threshold (px).
 fn inliers_of(
     obj: &[Vector3<f64>],
     img: &[Vector2<f64>],
@@ -96,7 +97,8 @@ fn inliers_of(
         .zip(img)
         .map(|(o, i)| {
             let x = pose.rotation * o + pose.translation;
-            x.z > 0.0 && (Vector2::new(k.fx * x.x / x.z, k.fy * x.y / x.z) - i).norm() <= threshold_px
+            x.z > 0.0
+                && Vector2::new(k.fx * (x.x / x.z - i.x), k.fy * (x.y / x.z - i.y)).norm() <= threshold_px
         })
         .collect()
 }

@@ -10,7 +10,8 @@ use incusreg_infer::Hint;
 use incusreg_track::{Start, TrackState, Tracker};
 use nalgebra::Point3;
 
-/// Camera roll 0.3°/frame and pan 0.002°/frame (≈ 1.7 px/frame at f = 50,000 px): 25 frames; the
+/// Camera roll 0.3°/frame and pan 0.002°/frame (≈ 1.7 px/frame at f = 50,000 px), 26 frames, a cut
+/// away on frames 20–22; the
 /// re-acquisition's box comes from the frame's warped hand mask (the locator's job: no locator model
 /// ships).
 #[test]
@@ -54,21 +55,21 @@ fn the_tracker_follows_smooth_motion_then_reacquires_after_a_cut() {
         if i == 0 {
             anchor = Some((pose, f.truth));
         }
-        if i == 20 {
+        if i >= 23 && after_cut_anchor.is_none() {
             after_cut_anchor = Some((pose, f.truth));
         }
         let (a, t) = if i < 20 { anchor.unwrap() } else { after_cut_anchor.unwrap_or((pose, f.truth)) };
         let e = motion_error_deg(&a, &pose, &t, &f.truth);
         let px = path_error_px(&case.k, &centroid, &a, &pose, &t, &f.truth);
         eprintln!(
-            "frame {i:2}: {:?} motion error {e:.2}°, path error {px:.1} px, {:.0} ms, innovation {:?}",
-            out.state, out.estimate.timings.total, out.innovation.map(|x| x.mahalanobis)
+            "frame {i:2}: {:?} motion error {e:.2}°, path error {px:.1} px, {:.0} ms, innovation {:?} {:?}",
+            out.state, out.estimate.timings.total, out.innovation.map(|x| x.mahalanobis), out.reason
         );
         if (1..20).contains(&i) {
             rot.push(e);
             path.push(px);
         }
-        if i > 20 {
+        if i > 23 {
             after_cut.push(e);
         }
     }
@@ -81,17 +82,15 @@ fn the_tracker_follows_smooth_motion_then_reacquires_after_a_cut() {
     eprintln!("smooth part: median motion error {mr:.2}°, median path error {mp:.1} px");
     assert!(mr <= 2.0, "median motion error {mr:.2}° (goal ≤ 2°)");
     assert!(mp <= 5.0, "median path error {mp:.1} px (goal ≤ 5 px)");
-    // The 60° cut: the prediction cannot explain it — lost, and re-acquired on that frame or
-    // within the next two.
+    // The cut (60° of roll on frames 20–22, then back): the prediction cannot explain it — not
+    // tracked there, and re-acquired when the view returns.
     assert!(
-        matches!(states[20], TrackState::Reacquired | TrackState::Lost),
-        "the cut is detected: {:?}",
-        states[20]
+        states[20..23].iter().all(|s| *s != TrackState::Tracked),
+        "the cut is detected: {states:?}"
     );
-    let back = states[20..23].iter().position(|s| *s == TrackState::Reacquired);
-    assert!(back.is_some(), "re-acquired after the cut: {states:?}");
+    assert_eq!(states[23], TrackState::Reacquired, "{states:?}");
     assert!(
-        states[23..].iter().all(|s| *s == TrackState::Tracked),
+        states[24..].iter().all(|s| *s == TrackState::Tracked),
         "tracked again after the re-acquisition: {states:?}"
     );
     assert!(median(after_cut.clone()) <= 2.0, "after the cut: {after_cut:?}");

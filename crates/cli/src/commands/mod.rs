@@ -8,4 +8,5 @@ pub mod mesh_info;
 pub mod phantom;
 pub mod pose;
 pub mod render;
+pub mod track;
 // [modules: add new subcommand modules above this line]

@@ -103,7 +103,7 @@ fn read_frame(path: &Path) -> Result<RgbImage, String> {
     Ok(img.to_rgb8())
 }
 
-fn read_mask(path: &Path) -> Result<Mask, CliError> {
+pub(crate) fn read_mask(path: &Path) -> Result<Mask, CliError> {
     let img = image::open(path).map_err(|e| {
         CliError::input(format!(
             "{}: not a readable mask image ({e})",

@@ -69,7 +69,8 @@ pub fn estimator(case: &Case) -> (Estimator, Patient, TrackerOptions) {
 }
 
 /// The camera's rotation at frame `i`: a roll about the optical axis of `roll_deg` per frame and a
-/// pan about the camera's y axis of `pan_deg` per frame, plus `cut_deg` of roll from frame `cut_at`.
+/// pan about the camera's y axis of `pan_deg` per frame, plus `cut_deg` of roll on the three frames
+/// from `cut_at` (a cut away and back).
 #[derive(Debug, Clone, Copy)]
 pub struct Motion {
     pub roll_deg: f64,
@@ -81,7 +82,7 @@ pub struct Motion {
 impl Motion {
     pub fn camera(&self, i: usize) -> Rotation3<f64> {
         let cut = match self.cut_at {
-            Some(c) if i >= c => self.cut_deg,
+            Some(c) if (c..c + 3).contains(&i) => self.cut_deg,
             _ => 0.0,
         };
         let roll = Rotation3::from_axis_angle(
@@ -134,7 +135,7 @@ pub fn frame(case: &Case, motion: &Motion, i: usize) -> Frame {
 pub fn motion_error_deg(est0: &Pose, est: &Pose, true0: &Pose, truth: &Pose) -> f64 {
     let a = est.rotation * est0.rotation.inverse();
     let b = truth.rotation * true0.rotation.inverse();
-    (a * b.inverse()).angle().to_degrees()
+    incusreg_pnp::metrics::rotation_error_deg(&a, &b)
 }
 
 /// The distance (px) between the estimated and the true image motion of the point `c` (CT).

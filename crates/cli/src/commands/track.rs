@@ -1,0 +1,217 @@
+//! `incusreg track INPUT... --mesh M [--bbox | --mask | --init-pose] ...`: follow the incus
+//! through a video or an image sequence (`incusreg_track::Tracker`), one JSON entry per frame
+//! written as it comes (memory does not grow with the video).
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use incusreg_infer::{BBox, Estimator, SessionOptions};
+use incusreg_pnp::{Intrinsics, Pose};
+use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
+use incusreg_track::{Reacquire, Start, Tracker, TrackerOptions};
+use incusreg_video::{FrameSource, SourceOptions, VideoError};
+use serde_json::json;
+
+use super::common::{NetworkArgs, infer_err, load_estimator};
+use super::pose::{read_mask, save_overlay};
+use crate::CliError;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The frames: image files, a folder or glob of them, or an H.264 MP4 video.
+    #[arg(required = true, help_heading = "Input")]
+    pub inputs: Vec<PathBuf>,
+    /// The patient's ossicles mesh (CT frame, mm), in correspondence with the atlas.
+    #[arg(long, help_heading = "Input")]
+    pub mesh: PathBuf,
+    /// Camera intrinsics JSON; default: the microscope's f = 50,000 px, principal point centred.
+    #[arg(long, help_heading = "Input")]
+    pub camera: Option<PathBuf>,
+    /// The incus bbox `x,y,w,h` in the first frame (instead of the locator).
+    #[arg(long, allow_hyphen_values = true, conflicts_with_all = ["mask", "init_pose"], help_heading = "Input")]
+    pub bbox: Option<String>,
+    /// A mask of the visible incus in the first frame (grey PNG, > 127 = inside).
+    #[arg(long, conflicts_with = "init_pose", help_heading = "Input")]
+    pub mask: Option<PathBuf>,
+    /// The pose in the first frame (4×4 camera-from-CT text, mm): followed from there.
+    #[arg(long, help_heading = "Input")]
+    pub init_pose: Option<PathBuf>,
+    #[command(flatten)]
+    pub network: NetworkArgs,
+    /// Tracked frames keep the seeded PnP pose (no fast render-and-compare refinement).
+    #[arg(long, help_heading = "Refinement")]
+    pub no_track_refine: bool,
+    /// Write the JSON here instead of standard output.
+    #[arg(short = 'o', long, help_heading = "Output")]
+    pub output: Option<PathBuf>,
+    /// Write every frame with the registered ossicles drawn over it, `frame_000000.png`, ...
+    #[arg(long, help_heading = "Output")]
+    pub overlay_dir: Option<PathBuf>,
+}
+
+fn video_err(e: VideoError) -> CliError {
+    if e.is_bad_input() {
+        CliError::input(e)
+    } else {
+        CliError::runtime(e)
+    }
+}
+
+fn write_err(path: &str, e: impl std::fmt::Display) -> CliError {
+    CliError::runtime(format!("{path}: cannot write ({e})"))
+}
+
+pub fn run(args: Args) -> Result<(), CliError> {
+    let ossicles = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
+    let bbox = args
+        .bbox
+        .as_deref()
+        .map(|s| BBox::parse(s).map_err(|e| CliError::input(format!("--bbox {e}"))))
+        .transpose()?;
+    let camera = args
+        .camera
+        .as_ref()
+        .map(|p| Intrinsics::read_json(p).map_err(CliError::input))
+        .transpose()?;
+    let init_pose = args
+        .init_pose
+        .as_ref()
+        .map(|p| Pose::read_text(p).map_err(CliError::input))
+        .transpose()?;
+    let mask = args.mask.as_deref().map(read_mask).transpose()?;
+    let source = FrameSource::open(&args.inputs, SourceOptions::default()).map_err(video_err)?;
+    if let Some(d) = &args.overlay_dir {
+        std::fs::create_dir_all(d)
+            .map_err(|e| CliError::runtime(format!("{}: cannot create ({e})", d.display())))?;
+    }
+    let mut options = TrackerOptions::from_settings(
+        &args.network.settings(),
+        SessionOptions::default(),
+        !args.no_track_refine,
+    )
+    .map_err(infer_err)?;
+    // Without a locator a loss is re-acquired from the box or mask given.
+    let has_locator = args.network.locator.is_some() || Estimator::builtin_locator().is_ok();
+    if !has_locator && (bbox.is_some() || args.mask.is_some()) {
+        options.reacquire = Reacquire::Start;
+    }
+    let start = match (bbox, mask, init_pose) {
+        (Some(b), ..) => Start::BBox(b),
+        (None, Some(m), _) => Start::Mask(m),
+        (None, None, Some(p)) => Start::Pose(p),
+        (None, None, None) => Start::Locate,
+    };
+    let mut tracker = Tracker::new(start, options);
+    let (mut estimator, coordmap) = load_estimator(&args.network)?;
+    let patient = estimator
+        .prepare(&ossicles, &args.mesh.display().to_string())
+        .map_err(infer_err)?;
+    if tracker.uses_locator() {
+        estimator.load_locator().map_err(infer_err)?;
+    }
+    let scene = ArScene {
+        ossicles: &ossicles,
+        anatomy: &[],
+        trajectory: None,
+    };
+
+    let out_name = args
+        .output
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| "standard output".into());
+    let mut out: Box<dyn Write> = match &args.output {
+        Some(p) => Box::new(std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(|e| write_err(&out_name, e))?,
+        )),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout())),
+    };
+    write!(out, "{{\n  \"frames\": [").map_err(|e| write_err(&out_name, e))?;
+
+    let count = source.info().frame_count;
+    let progress = std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(count as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames, {per_sec}, {msg}")
+                .expect("a valid template"),
+        );
+        bar
+    });
+    let mut source = source;
+    let mut index = 0usize;
+    let mut counts = [0usize; 4];
+    loop {
+        let t = Instant::now();
+        let Some(next) = source.next() else { break };
+        let decode_ms = t.elapsed().as_secs_f64() * 1e3;
+        let entry = match next {
+            Err(e) if !e.is_bad_input() => return Err(CliError::runtime(e)),
+            Err(e) => {
+                tracker.skip();
+                json!({"frame": index, "found": false, "tracking": "lost", "reason": e.to_string(), "timings_ms": {"decode": decode_ms}})
+            }
+            Ok(frame) => {
+                let k = camera.unwrap_or_else(|| {
+                    Intrinsics::microscope(frame.image.width(), frame.image.height())
+                });
+                let f = tracker
+                    .update(&mut estimator, &frame.image, &patient, &k)
+                    .map_err(infer_err)?;
+                counts[f.state as usize] += 1;
+                if let Some(dir) = &args.overlay_dir {
+                    let mut img = frame.image;
+                    if let Some(pose) = f.pose {
+                        draw_ar(&mut img, &scene, &ArStyle::REGISTRATION, &pose, &k)
+                            .map_err(CliError::runtime)?;
+                    }
+                    save_overlay(&img, &overlay_file(dir, frame.index))?;
+                }
+                let mut e = f.to_json();
+                e["frame"] = json!(frame.index);
+                e["timestamp_s"] = json!(frame.timestamp_s);
+                e["timings_ms"]["decode"] = json!(decode_ms);
+                e
+            }
+        };
+        let sep = if index == 0 { "\n    " } else { ",\n    " };
+        write!(out, "{sep}{entry}").map_err(|e| write_err(&out_name, e))?;
+        index += 1;
+        if let Some(bar) = &progress {
+            bar.inc(1);
+            bar.set_message(format!(
+                "{} tracked, {} re-acquired, {} lost",
+                counts[1], counts[2], counts[3]
+            ));
+        }
+    }
+    if let Some(bar) = progress {
+        bar.finish_and_clear();
+    }
+    eprintln!(
+        "incusreg track: {index} frames: {} acquired, {} tracked, {} re-acquired, {} lost",
+        counts[0], counts[1], counts[2], counts[3]
+    );
+    let meta = estimator.coordmap_meta();
+    let tail = json!({
+        "model": {
+            "coordmap": coordmap.origin(),
+            "coordmap_id": meta.coordmap_id,
+            "training_cases": meta.training_cases,
+            "version": meta.version,
+            "locator": estimator.locator_origin(),
+        },
+        "pipeline": estimator.settings_json(false),
+    });
+    let tail = tail.as_object().expect("an object");
+    write!(out, "\n  ]").map_err(|e| write_err(&out_name, e))?;
+    for (key, value) in tail {
+        write!(out, ",\n  {}: {value}", json!(key)).map_err(|e| write_err(&out_name, e))?;
+    }
+    writeln!(out, "\n}}").map_err(|e| write_err(&out_name, e))?;
+    out.flush().map_err(|e| write_err(&out_name, e))
+}
+
+fn overlay_file(dir: &Path, index: usize) -> PathBuf {
+    dir.join(format!("frame_{index:06}.png"))
+}
