@@ -52,8 +52,13 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let f = &frames[i % FRAMES];
             i += 1;
-            est.estimate(&f.image, &patient, &case.k, Hint::BBox(f.mask_bbox.unwrap()))
-                .unwrap()
+            est.estimate(
+                &f.image,
+                &patient,
+                &case.k,
+                Hint::BBox(f.mask_bbox.unwrap()),
+            )
+            .unwrap()
         })
     });
     let accurate = EstimatorSettings {
@@ -69,8 +74,13 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let f = &frames[i % FRAMES];
             i += 1;
-            est.estimate(&f.image, &patient, &case.k, Hint::BBox(f.mask_bbox.unwrap()))
-                .unwrap()
+            est.estimate(
+                &f.image,
+                &patient,
+                &case.k,
+                Hint::BBox(f.mask_bbox.unwrap()),
+            )
+            .unwrap()
         })
     });
     group.finish();
@@ -92,8 +102,13 @@ fn bench(c: &mut Criterion) {
             .iter()
             .map(|f| {
                 let t = Instant::now();
-                est.estimate(&f.image, &patient, &case.k, Hint::BBox(f.mask_bbox.unwrap()))
-                    .unwrap();
+                est.estimate(
+                    &f.image,
+                    &patient,
+                    &case.k,
+                    Hint::BBox(f.mask_bbox.unwrap()),
+                )
+                .unwrap();
                 t.elapsed().as_secs_f64() * 1e3
             })
             .collect::<Vec<f64>>()

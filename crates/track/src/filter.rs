@@ -40,7 +40,7 @@ impl Default for FilterOptions {
             rotation_accel_deg: 0.5,
             position_accel_mm: 0.2,
             min_rotation_std_deg: 8.0,
-            min_position_std_mm: 0.1,
+            min_position_std_mm: 5.0,
             initial_rotation_speed_deg: 2.0,
             initial_speed_mm: 1.0,
         }
@@ -120,7 +120,10 @@ impl PoseFilter {
     /// Standard deviation of the current rotation, degrees (√tr of its covariance block).
     pub fn rotation_std_deg(&self) -> f64 {
         let c = &self.covariance;
-        (c[(0, 0)] + c[(1, 1)] + c[(2, 2)]).max(0.0).sqrt().to_degrees()
+        (c[(0, 0)] + c[(1, 1)] + c[(2, 2)])
+            .max(0.0)
+            .sqrt()
+            .to_degrees()
     }
 
     /// Standard deviations of the reference point's position, mm (camera axes).

@@ -56,14 +56,16 @@ impl TrackerOptions {
         .options(session.clone())?;
         let refine = match refine_tracked {
             false => None,
-            true => EstimatorSettings {
-                tta: false,
-                refine: RefineMode::Fast,
-                visible_silhouette: true,
-                ..settings.clone()
+            true => {
+                EstimatorSettings {
+                    tta: false,
+                    refine: RefineMode::Fast,
+                    visible_silhouette: true,
+                    ..settings.clone()
+                }
+                .options(session)?
+                .refine
             }
-            .options(session)?
-            .refine,
         };
         Ok(TrackerOptions {
             acquire,

@@ -4,7 +4,7 @@
 //! two near-equal fits the one continuous with the motion wins, which RANSAC's random samples do not
 //! know about (on these nearly orthographic views two fits a few degrees apart often tie).
 
-use incusreg_pnp::{Intrinsics, LmOptions, Pose, PnpResult, RobustLoss, refine_lm};
+use incusreg_pnp::{Intrinsics, LmOptions, PnpResult, Pose, RobustLoss, refine_lm};
 use nalgebra::{Point2, Point3, Vector2, Vector3};
 
 /// The seeded fit replaces RANSAC's when its inlier count is at least this fraction of RANSAC's.
@@ -98,7 +98,8 @@ fn inliers_of(
         .map(|(o, i)| {
             let x = pose.rotation * o + pose.translation;
             x.z > 0.0
-                && Vector2::new(k.fx * (x.x / x.z - i.x), k.fy * (x.y / x.z - i.y)).norm() <= threshold_px
+                && Vector2::new(k.fx * (x.x / x.z - i.x), k.fy * (x.y / x.z - i.y)).norm()
+                    <= threshold_px
         })
         .collect()
 }
@@ -120,7 +121,11 @@ mod tests {
         let mut image = Vec::new();
         for i in 0..200 {
             let f = i as f64;
-            let p = Point3::new((f * 0.37).sin() * 2.0, (f * 0.91).cos() * 1.5, (f * 0.13).sin());
+            let p = Point3::new(
+                (f * 0.37).sin() * 2.0,
+                (f * 0.91).cos() * 1.5,
+                (f * 0.13).sin(),
+            );
             let mut q = k.project(&truth.transform(&p).coords).unwrap();
             if i % 10 == 0 {
                 q.x += 80.0;

@@ -10,7 +10,9 @@
 use std::time::Instant;
 
 use image::RgbImage;
-use incusreg_infer::{BBox, Estimator, EstimatorOptions, FrameEstimate, Hint, InferError, Mask, Patient};
+use incusreg_infer::{
+    BBox, Estimator, EstimatorOptions, FrameEstimate, Hint, InferError, Mask, Patient,
+};
 use incusreg_pnp::{Intrinsics, Pose};
 use nalgebra::{Matrix6, Point3, Vector3};
 
@@ -262,8 +264,15 @@ impl Tracker {
         patient: &Patient,
         k: &Intrinsics,
         mut track: Track,
-    ) -> Result<(FrameEstimate, Option<String>, Option<Innovation>, Option<Track>), InferError>
-    {
+    ) -> Result<
+        (
+            FrameEstimate,
+            Option<String>,
+            Option<Innovation>,
+            Option<Track>,
+        ),
+        InferError,
+    > {
         let predicted = track.filter.predict();
         let anchor = track.filter.reference();
         let (fw, fh) = frame.dimensions();
@@ -336,7 +345,11 @@ fn with_options<T>(
 /// The centroid of the PnP inliers' mesh points (the visible incus), else of all correspondences.
 fn inlier_centroid(est: &FrameEstimate) -> Point3<f64> {
     let c = &est.correspondences;
-    let inliers = est.outcome.as_ref().map(|r| r.inliers.clone()).unwrap_or_default();
+    let inliers = est
+        .outcome
+        .as_ref()
+        .map(|r| r.inliers.clone())
+        .unwrap_or_default();
     let (mut sum, mut n) = (Vector3::zeros(), 0usize);
     for (i, p) in c.object.iter().enumerate() {
         if inliers.get(i).copied().unwrap_or(true) {

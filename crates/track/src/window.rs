@@ -23,10 +23,7 @@ pub fn predicted_box(
     let scale = (a.z / b.z).clamp(0.5, 2.0);
     let (cx, cy) = (last_box.x + last_box.w / 2.0, last_box.y + last_box.h / 2.0);
     let (w, h) = (last_box.w * scale, last_box.h * scale);
-    let (ncx, ncy) = (
-        pb.x + (cx - pa.x) * scale,
-        pb.y + (cy - pa.y) * scale,
-    );
+    let (ncx, ncy) = (pb.x + (cx - pa.x) * scale, pb.y + (cy - pa.y) * scale);
     BBox::new(ncx - w / 2.0, ncy - h / 2.0, w, h).ok()
 }
 

@@ -133,8 +133,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let progress = std::io::stderr().is_terminal().then(|| {
         let bar = indicatif::ProgressBar::new(count as u64);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames, {per_sec}, {msg}")
-                .expect("a valid template"),
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} frames, {per_sec}, {msg}",
+            )
+            .expect("a valid template"),
         );
         bar
     });

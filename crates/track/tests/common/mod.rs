@@ -64,7 +64,8 @@ pub fn estimator(case: &Case) -> (Estimator, Patient, TrackerOptions) {
     )
     .unwrap();
     let patient = est.prepare(&case.mesh, "ossicles.obj").unwrap();
-    let tracker = TrackerOptions::from_settings(&settings, SessionOptions::default(), true).unwrap();
+    let tracker =
+        TrackerOptions::from_settings(&settings, SessionOptions::default(), true).unwrap();
     (est, patient, tracker)
 }
 
@@ -154,5 +155,9 @@ pub fn path_error_px(
 pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
 }
