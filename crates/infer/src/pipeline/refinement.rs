@@ -106,7 +106,9 @@ impl Estimator {
             return Ok(false);
         };
         let c = &est.correspondences;
-        let candidates: Vec<Pose> = std::iter::once(r.pose).chain(seeds.iter().copied()).collect();
+        let candidates: Vec<Pose> = std::iter::once(r.pose)
+            .chain(seeds.iter().copied())
+            .collect();
         let prior = self.prior();
         let cue = match &patient.recess {
             Some(a) => Some(RecessCue::new(frame, a)?),
