@@ -49,6 +49,8 @@ enum Command {
     Annotate(commands::annotate::Args),
     /// Fit the atlas to a patient's own ossicles segmentation (any topology, CT frame or ear).
     FitAtlas(commands::fit_atlas::Args),
+    /// Follow the incus through a video or image sequence: acquire once, then track frame to frame.
+    Track(commands::track::Args),
     // [subcommands: add new variants above this line]
 }
 
@@ -68,6 +70,7 @@ fn main() -> ExitCode {
         Command::Demo(args) => commands::demo::run(args),
         Command::Annotate(args) => commands::annotate::run(args),
         Command::FitAtlas(args) => commands::fit_atlas::run(args),
+        Command::Track(args) => commands::track::run(args),
         // [dispatch: add new arms above this line]
     };
     match result {
