@@ -58,8 +58,8 @@ impl Canvas {
                 for (k, &kv) in kernel.iter().enumerate() {
                     let xx = (x + k as i64 - radius).clamp(0, w - 1);
                     let i = 3 * (y * w + xx) as usize;
-                    for c in 0..3 {
-                        acc[c] += kv * self.data[i + c];
+                    for (c, a) in acc.iter_mut().enumerate() {
+                        *a += kv * self.data[i + c];
                     }
                 }
                 tmp[3 * (y * w + x) as usize..][..3].copy_from_slice(&acc);

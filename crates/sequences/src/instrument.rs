@@ -76,8 +76,8 @@ impl Shaft {
                     * (-((s - HIGHLIGHT_AT) / HIGHLIGHT_WIDTH).powi(2)).exp())
                     as f32;
                 let i = 3 * (y * w + x);
-                for c in 0..3 {
-                    let v = METAL[c] * diffuse * (1.0 - spec) + HIGHLIGHT_LEVEL * spec;
+                for (c, &metal) in METAL.iter().enumerate() {
+                    let v = metal * diffuse * (1.0 - spec) + HIGHLIGHT_LEVEL * spec;
                     canvas.data[i + c] = canvas.data[i + c] * (1.0 - alpha) + v * alpha;
                 }
                 if alpha >= 0.5 {

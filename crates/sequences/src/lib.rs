@@ -49,7 +49,10 @@ pub(crate) fn check_common(
             "a sequence needs at least one frame and a frame rate of at least 1".into(),
         ));
     }
-    if downscale == 0 || camera.width % downscale != 0 || camera.height % downscale != 0 {
+    if downscale == 0
+        || !camera.width.is_multiple_of(downscale)
+        || !camera.height.is_multiple_of(downscale)
+    {
         return Err(SequenceError::Invalid(format!(
             "the downscale {downscale} must divide the frame size {}×{}",
             camera.width, camera.height
@@ -75,8 +78,8 @@ pub(crate) fn downscale(c: &Canvas, d: u32) -> Canvas {
             for yy in y * d..y * d + d {
                 for xx in x * d..x * d + d {
                     let i = 3 * (yy * src_w + xx);
-                    for k in 0..3 {
-                        acc[k] += c.data[i + k];
+                    for (k, a) in acc.iter_mut().enumerate() {
+                        *a += c.data[i + k];
                     }
                 }
             }

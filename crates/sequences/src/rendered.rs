@@ -261,12 +261,12 @@ pub fn rendered_sequence(
     // Tissue features of ~a tenth of the object's projected size.
     let object_px = k.fx * 8.0 / centroid_cam.z.max(1.0);
     let background = tissue(
-        seed ^ 0x7155_0E,
+        seed ^ 0x0071_550E,
         k.width,
         k.height,
         (object_px * 0.4).max(8.0),
     );
-    let mut rng = Pcg64::seed_from_u64(seed ^ 0x0B1E_C7);
+    let mut rng = Pcg64::seed_from_u64(seed ^ 0x000B_1EC7);
     let phases = std::array::from_fn(|_| rng.random_range(0.0..std::f64::consts::TAU));
     let instrument_axis_rad = rng.random_range(20f64..70.0).to_radians()
         + if rng.random_bool(0.5) {

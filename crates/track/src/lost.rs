@@ -60,8 +60,9 @@ pub fn lost_reason(
             100.0 * seen
         ));
     }
+    // A NaN distance (a degenerate covariance) counts as a jump, hence not `>`.
     if let Some(i) = innovation
-        && !(i.mahalanobis <= o.max_innovation_sigmas)
+        && (i.mahalanobis.is_nan() || i.mahalanobis > o.max_innovation_sigmas)
     {
         return Some(format!(
             "the pose jumped beyond the motion model ({:.1} σ, {:.1}° from the prediction)",

@@ -179,7 +179,5 @@ fn bad_inputs_name_what_is_wrong() {
         .err()
         .unwrap();
     assert!(e.to_string().contains("frame rate"), "{e}");
-    for e in [e] {
-        assert!(e.is_bad_input());
-    }
+    assert!(e.is_bad_input());
 }

@@ -160,7 +160,6 @@ fn a_video_track_that_is_not_h264_is_named() {
         media_conf: mp4::MediaConfig::HevcConfig(mp4::HevcConfig {
             width: 64,
             height: 64,
-            ..Default::default()
         }),
     })
     .unwrap();

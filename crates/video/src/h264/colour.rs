@@ -119,7 +119,10 @@ pub fn yuv420_to_rgb(p: &Yuv420<'_>, cs: ColourSpace, out: &mut [u8]) {
 /// Convert interleaved RGB of even `width × height` to planar 4:2:0 (Y plane, then U, then V,
 /// without padding), each chroma sample from the mean of its 2×2 block, rounded.
 pub fn rgb_to_yuv420(rgb: &[u8], width: usize, height: usize, cs: ColourSpace, out: &mut Vec<u8>) {
-    assert!(width % 2 == 0 && height % 2 == 0, "4:2:0 needs even sides");
+    assert!(
+        width.is_multiple_of(2) && height.is_multiple_of(2),
+        "4:2:0 needs even sides"
+    );
     assert_eq!(
         rgb.len(),
         3 * width * height,
