@@ -20,6 +20,13 @@ pub enum MeshError {
     UnknownFormat { path: PathBuf },
     #[error("vertex {index} has a non-finite coordinate")]
     NonFiniteVertex { index: usize },
+    /// A coordinate beyond ±[`crate::MAX_COORDINATE_MM`] (printed in 4 significant digits, so
+    /// a 300-digit number in the file gives a short message).
+    #[error(
+        "vertex {index} has a coordinate of {coordinate:.3e} mm, beyond the ±{max} mm (10 m) a mesh in millimetres can hold",
+        max = crate::MAX_COORDINATE_MM
+    )]
+    VertexOutOfRange { index: usize, coordinate: f64 },
     #[error(
         "triangle {triangle} refers to vertex {vertex}, but the mesh has {num_vertices} vertices"
     )]
@@ -45,6 +52,14 @@ pub enum MeshError {
     /// A syntax error at a given line of a text format.
     #[error("line {line}: {message}")]
     Syntax { line: usize, message: String },
+    /// A path-less error about the content of a given line of a text format (the typed cause
+    /// stays reachable through [`MeshError::cause`]).
+    #[error("line {line}: {source}")]
+    AtLine {
+        line: usize,
+        #[source]
+        source: Box<MeshError>,
+    },
     /// Any of the path-less errors above, found while reading or writing `path`.
     #[error("{path}: {source}")]
     File {
@@ -70,10 +85,19 @@ impl MeshError {
         }
     }
 
-    /// The underlying error, with any [`MeshError::File`] wrapping removed.
+    /// Say which line of a text file a content error is about.
+    pub fn at_line(self, line: usize) -> MeshError {
+        MeshError::AtLine {
+            line,
+            source: Box::new(self),
+        }
+    }
+
+    /// The underlying error, with any [`MeshError::File`] / [`MeshError::AtLine`] wrapping
+    /// removed.
     pub fn cause(&self) -> &MeshError {
         match self {
-            MeshError::File { source, .. } => source.cause(),
+            MeshError::File { source, .. } | MeshError::AtLine { source, .. } => source.cause(),
             other => other,
         }
     }

@@ -22,6 +22,6 @@ pub mod vanderbilt;
 
 pub use error::MeshError;
 pub use io::{MeshFormat, parse_mesh, read_mesh, write_mesh};
-pub use mesh::Mesh;
+pub use mesh::{MAX_COORDINATE_MM, Mesh, check_vertex};
 pub use summary::MeshSummary;
 pub use topology::Topology;

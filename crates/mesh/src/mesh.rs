@@ -1,9 +1,30 @@
 use crate::MeshError;
 
+/// The largest coordinate magnitude (mm) a mesh may have: 10 m. Meshes are in millimetres and
+/// the anatomy is a few centimetres across, so a coordinate beyond this is a wrong unit or a
+/// corrupt file; the bound also keeps every product of two coordinate differences (areas,
+/// cross products, squared distances) far from overflowing an f64.
+pub const MAX_COORDINATE_MM: f64 = 10_000.0;
+
+/// Check one vertex position read from a file: every coordinate finite and within
+/// ±[`MAX_COORDINATE_MM`]. `index` is the vertex's 0-based position, for the message. Every mesh
+/// reader calls this for each vertex as it reads it (so the error can name the line or element),
+/// and [`Mesh::validate`] applies it to every vertex of a mesh built any other way.
+pub fn check_vertex(index: usize, position: [f64; 3]) -> Result<(), MeshError> {
+    if !position.iter().all(|c| c.is_finite()) {
+        return Err(MeshError::NonFiniteVertex { index });
+    }
+    if let Some(&coordinate) = position.iter().find(|c| c.abs() > MAX_COORDINATE_MM) {
+        return Err(MeshError::VertexOutOfRange { index, coordinate });
+    }
+    Ok(())
+}
+
 /// An indexed triangle mesh.
 ///
-/// Invariants, checked by [`Mesh::new`]: every coordinate is finite, every triangle index is
-/// below `vertices.len()`, and the optional per-vertex arrays have one entry per vertex.
+/// Invariants, checked by [`Mesh::new`]: every coordinate is finite and within
+/// ±[`MAX_COORDINATE_MM`] (see [`check_vertex`]), every triangle index is below `vertices.len()`,
+/// and the optional per-vertex arrays have one entry per vertex.
 /// Triangle winding is not assumed consistent (the shared ossicles meshes were reflected).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Mesh {
@@ -30,12 +51,8 @@ impl Mesh {
 
     /// Check the invariants listed on [`Mesh`].
     pub fn validate(&self) -> Result<(), MeshError> {
-        if let Some(index) = self
-            .vertices
-            .iter()
-            .position(|v| !v.iter().all(|c| c.is_finite()))
-        {
-            return Err(MeshError::NonFiniteVertex { index });
+        for (index, &v) in self.vertices.iter().enumerate() {
+            check_vertex(index, v)?;
         }
         let n = self.vertices.len();
         for (t, tri) in self.triangles.iter().enumerate() {

@@ -18,7 +18,7 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::Path;
 
-use crate::{Mesh, MeshError};
+use crate::{Mesh, MeshError, check_vertex};
 
 /// Parse OBJ text. Errors carry no path; see [`read_obj`].
 pub fn parse_obj(bytes: &[u8]) -> Result<Mesh, MeshError> {
@@ -57,11 +57,9 @@ pub fn parse_obj(bytes: &[u8]) -> Result<Mesh, MeshError> {
                         values.len()
                     )));
                 }
-                let index = vertices.len();
-                if !values.iter().all(|c| c.is_finite()) {
-                    return Err(MeshError::NonFiniteVertex { index });
-                }
-                vertices.push([values[0], values[1], values[2]]);
+                let p = [values[0], values[1], values[2]];
+                check_vertex(vertices.len(), p).map_err(|e| e.at_line(line_no))?;
+                vertices.push(p);
                 if values.len() == 6 {
                     colors.push([
                         unit_to_u8(values[3]),

@@ -13,7 +13,7 @@
 use std::io::Write as _;
 use std::path::Path;
 
-use crate::{Mesh, MeshError};
+use crate::{Mesh, MeshError, check_vertex};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlyFormat {
@@ -450,9 +450,7 @@ pub fn parse_ply(bytes: &[u8]) -> Result<Mesh, MeshError> {
             instance().map_err(|e| at_instance(e, &element.name, i))?;
             if is_vertex {
                 let p = [values[xyz[0]], values[xyz[1]], values[xyz[2]]];
-                if !p.iter().all(|c| c.is_finite()) {
-                    return Err(MeshError::NonFiniteVertex { index: i as usize });
-                }
+                check_vertex(i as usize, p)?;
                 vertices.push(p);
                 if let Some([a, b, c]) = normal_slots {
                     normals.push([values[a], values[b], values[c]]);

@@ -14,7 +14,7 @@
 
 use std::path::Path;
 
-use crate::{Mesh, MeshError};
+use crate::{Mesh, MeshError, check_vertex};
 
 /// The header fields of a `.mesh` file.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -151,13 +151,12 @@ pub fn parse_vanderbilt(bytes: &[u8]) -> Result<(VanderbiltHeader, Mesh), MeshEr
     let mut vertices = Vec::with_capacity(nv);
     for i in 0..nv {
         let v = [r.f32("vertices")?, r.f32("vertices")?, r.f32("vertices")?];
-        if !v.iter().all(|c| c.is_finite()) {
-            return Err(MeshError::NonFiniteVertex { index: i });
-        }
-        vertices.push(match &volume {
+        let mm = match &volume {
             Some(frame) => frame.to_mm(v),
             None => v.map(|c| c as f64),
-        });
+        };
+        check_vertex(i, mm)?;
+        vertices.push(mm);
     }
     let mut triangles = Vec::with_capacity(nt);
     for t in 0..nt {
