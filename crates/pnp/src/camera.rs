@@ -41,6 +41,14 @@ impl Intrinsics {
         Ok(k)
     }
 
+    /// The largest image side (px) a camera file may describe: 16,384, so at most 2²⁸ pixels
+    /// (768 MiB as RGB). Checked before any buffer of the image's size is made.
+    pub const MAX_IMAGE_SIDE: u32 = 16_384;
+    /// The range of a camera file's focal lengths (px). Below 1 px a 16,384-px image would span
+    /// more than 179.99°; above 10⁸ px (2,000× the microscope's) less than 0.01° — neither is a
+    /// camera, and both push normalised image coordinates toward overflow or underflow.
+    pub const FOCAL_RANGE_PX: (f64, f64) = (1.0, 1e8);
+
     /// The microscope default for an image size: f = 50,000 px, principal point at the image centre.
     pub fn microscope(width: u32, height: u32) -> Self {
         Intrinsics {
@@ -56,7 +64,7 @@ impl Intrinsics {
     pub fn validate(&self) -> Result<(), PnpError> {
         if !(self.fx.is_finite() && self.fy.is_finite() && self.fx > 0.0 && self.fy > 0.0) {
             return Err(PnpError::InvalidCamera(format!(
-                "focal lengths must be finite and positive (fx = {}, fy = {})",
+                "focal lengths must be finite and positive (fx = {:.3e}, fy = {:.3e})",
                 self.fx, self.fy
             )));
         }
@@ -64,6 +72,40 @@ impl Intrinsics {
             return Err(PnpError::InvalidCamera(
                 "principal point is not finite".into(),
             ));
+        }
+        Ok(())
+    }
+
+    /// The checks a camera of a whole frame passes (every camera file is held to them):
+    /// [`Intrinsics::validate`], an image of 1 to [`Intrinsics::MAX_IMAGE_SIDE`] pixels a side,
+    /// focal lengths within [`Intrinsics::FOCAL_RANGE_PX`], and the principal point within one
+    /// image size of the image (`cx ∈ [−width, 2·width]`, `cy ∈ [−height, 2·height]`: a real
+    /// optical axis meets the sensor; a crop of a larger sensor may move it off the crop, not
+    /// further). Numbers in the messages are printed with 4 significant digits.
+    pub fn validate_frame(&self) -> Result<(), PnpError> {
+        self.validate()?;
+        let max = Self::MAX_IMAGE_SIDE;
+        if self.width == 0 || self.height == 0 || self.width > max || self.height > max {
+            return Err(PnpError::InvalidCamera(format!(
+                "the image size {}×{} is outside 1–{max} pixels a side",
+                self.width, self.height
+            )));
+        }
+        let (lo, hi) = Self::FOCAL_RANGE_PX;
+        for (name, f) in [("fx", self.fx), ("fy", self.fy)] {
+            if !(lo..=hi).contains(&f) {
+                return Err(PnpError::InvalidCamera(format!(
+                    "{name} = {f:.3e} px is outside [{lo}, {hi:e}] px"
+                )));
+            }
+        }
+        let (w, h) = (self.width as f64, self.height as f64);
+        for (name, c, side) in [("cx", self.cx, w), ("cy", self.cy, h)] {
+            if !(-side..=2.0 * side).contains(&c) {
+                return Err(PnpError::InvalidCamera(format!(
+                    "the principal point {name} = {c:.3e} px is more than one image size ({side} px) outside the image"
+                )));
+            }
         }
         Ok(())
     }
@@ -166,7 +208,9 @@ impl Intrinsics {
                 "no image size: expected \"width\" and \"height\" or \"image_size_wh\"".into(),
             )
         })?;
-        Self::from_matrix(&k, width, height).map_err(|e| parse_err(e.to_string()))
+        Self::from_matrix(&k, width, height)
+            .and_then(|k| k.validate_frame().map(|()| k))
+            .map_err(|e| parse_err(e.to_string()))
     }
 
     /// Intrinsics from a camera matrix, which must be `[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`
@@ -213,7 +257,7 @@ fn to_size(x: f64, what: &str, err: &dyn Fn(String) -> PnpError) -> Result<u32, 
         Ok(x as u32)
     } else {
         Err(err(format!(
-            "the image {what} must be a positive integer, got {x}"
+            "the image {what} must be a positive integer, got {x:.3e}"
         )))
     }
 }

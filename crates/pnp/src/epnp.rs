@@ -37,7 +37,8 @@ pub(crate) struct PrincipalFrame {
     pub variances: Vector3<f64>,
 }
 
-pub(crate) fn principal_frame(points: &[Vector3<f64>]) -> PrincipalFrame {
+/// Errors when the covariance overflows (points too far apart for f64 squares).
+pub(crate) fn principal_frame(points: &[Vector3<f64>]) -> Result<PrincipalFrame, PnpError> {
     let n = points.len() as f64;
     let centroid = points.iter().sum::<Vector3<f64>>() / n;
     let mut cov = Matrix3::zeros();
@@ -46,7 +47,9 @@ pub(crate) fn principal_frame(points: &[Vector3<f64>]) -> PrincipalFrame {
         cov += d * d.transpose();
     }
     cov /= n;
-    let eig = SymmetricEigen::new(cov);
+    let eig = symmetric_eigen(cov).ok_or_else(|| {
+        PnpError::InvalidInput("the object points' spread overflows (coordinates too large)".into())
+    })?;
     let mut order = [0usize, 1, 2];
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
     let axes = Matrix3::from_columns(&[
@@ -59,11 +62,26 @@ pub(crate) fn principal_frame(points: &[Vector3<f64>]) -> PrincipalFrame {
         eig.eigenvalues[order[1]].max(0.0),
         eig.eigenvalues[order[2]].max(0.0),
     );
-    PrincipalFrame {
+    Ok(PrincipalFrame {
         centroid,
         axes,
         variances,
+    })
+}
+
+/// The eigen-decomposition of a symmetric matrix with finite entries, with a bounded number of
+/// iterations (see [`crate::MAX_DECOMPOSITION_ITERATIONS`]); `None` otherwise.
+fn symmetric_eigen<D>(m: nalgebra::OMatrix<f64, D, D>) -> Option<SymmetricEigen<f64, D>>
+where
+    D: nalgebra::Dim + nalgebra::DimSub<nalgebra::U1>,
+    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<D, D>
+        + nalgebra::allocator::Allocator<nalgebra::DimDiff<D, nalgebra::U1>>
+        + nalgebra::allocator::Allocator<D>,
+{
+    if !m.iter().all(|x| x.is_finite()) {
+        return None;
     }
+    SymmetricEigen::try_new(m, f64::EPSILON, crate::MAX_DECOMPOSITION_ITERATIONS)
 }
 
 /// Reject point sets no PnP solver can use: coincident or collinear points.
@@ -104,7 +122,7 @@ pub fn epnp(
             got: n.min(img.len()),
         });
     }
-    let frame = principal_frame(obj);
+    let frame = principal_frame(obj)?;
     check_configuration(&frame)?;
     let planar = is_planar(&frame);
     let m = if planar { 3 } else { 4 };
@@ -159,7 +177,11 @@ pub fn epnp(
     }
 
     // Eq. 8: the kernel basis, the eigenvectors of MᵀM with the smallest eigenvalues.
-    let eig = SymmetricEigen::new(mtm);
+    let eig = symmetric_eigen(mtm).ok_or_else(|| {
+        PnpError::InvalidInput(
+            "EPnP's system overflows (image or object coordinates too large)".into(),
+        )
+    })?;
     let mut order: Vec<usize> = (0..dim).collect();
     order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
     let n_kernel = if planar { 3 } else { 4 };
@@ -285,11 +307,22 @@ fn initial_betas(n_beta: usize, dv: &[Vec<Vector3<f64>>], rho: &[f64]) -> Option
     }
     // Least squares by the normal equations (at most 6 unknowns, well scaled: the entries are
     // squared control-point distances of the kernel vectors); SVD only if they are singular.
+    if !l.iter().all(|x| x.is_finite()) {
+        return None;
+    }
     let b = DVector::from_column_slice(rho);
     let lt = l.transpose();
     let x = match (&lt * &l).cholesky() {
         Some(ch) => ch.solve(&(&lt * &b)),
-        None => l.svd(true, true).solve(&b, 1e-14).ok()?,
+        None => l
+            .try_svd(
+                true,
+                true,
+                f64::EPSILON,
+                crate::MAX_DECOMPOSITION_ITERATIONS,
+            )?
+            .solve(&b, 1e-14)
+            .ok()?,
     };
     let get = |i: usize, j: usize| {
         products

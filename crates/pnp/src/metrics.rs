@@ -157,10 +157,10 @@ pub fn pose_errors(
     };
     let d = est.transform(&centroid) - gt.transform(&centroid);
     let z_gt = gt.transform(&centroid).z;
-    if z_gt == 0.0 {
-        return Err(PnpError::InvalidPose(
-            "the ground-truth centroid lies in the camera plane (depth 0), so the depth error % is undefined".into(),
-        ));
+    if !(z_gt > 0.0) {
+        return Err(PnpError::InvalidPose(format!(
+            "the ground truth puts the object's centroid at depth {z_gt:.3e} mm, not in front of the camera"
+        )));
     }
     let raw = est.translation - gt.translation;
     let mspd_px = match (points, k) {

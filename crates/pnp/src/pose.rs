@@ -28,11 +28,22 @@ impl Pose {
         }
     }
 
+    /// The largest translation component (mm) a pose given as numbers may have: 10 m, the bound
+    /// meshes are held to (`incusreg_mesh::MAX_COORDINATE_MM`). Beyond it the file is in the
+    /// wrong unit or corrupt, and every distance computed from it would be meaningless.
+    pub const MAX_TRANSLATION_MM: f64 = 10_000.0;
+
     /// Build from a matrix that must be a rotation (orthonormal, det +1, within `1e-6`) and a
-    /// finite translation.
+    /// finite translation within ±[`Pose::MAX_TRANSLATION_MM`].
     pub fn from_matrix_parts(r: &Matrix3<f64>, t: &Vector3<f64>) -> Result<Self, PnpError> {
         if !r.iter().chain(t.iter()).all(|x| x.is_finite()) {
             return Err(PnpError::InvalidPose("non-finite entries".into()));
+        }
+        if let Some(x) = t.iter().find(|x| x.abs() > Self::MAX_TRANSLATION_MM) {
+            return Err(PnpError::InvalidPose(format!(
+                "a translation of {x:.3e} mm is beyond the ±{} mm (10 m) of a pose in millimetres",
+                Self::MAX_TRANSLATION_MM
+            )));
         }
         let orth = (r.transpose() * r - Matrix3::identity()).norm();
         let det = r.determinant();
@@ -101,7 +112,15 @@ impl Pose {
 /// The rotation R maximising tr(Rᵀ H), i.e. the rotation nearest to H in the Frobenius norm
 /// (Kabsch; Umeyama 1991, Eq. 39–40 without scale).
 pub(crate) fn nearest_rotation(h: &Matrix3<f64>) -> Option<Rotation3<f64>> {
-    let svd = h.svd(true, true);
+    if !h.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    let svd = h.try_svd(
+        true,
+        true,
+        f64::EPSILON,
+        crate::MAX_DECOMPOSITION_ITERATIONS,
+    )?;
     let u = svd.u?;
     let vt = svd.v_t?;
     let d = (u * vt).determinant().signum();

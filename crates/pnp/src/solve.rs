@@ -36,6 +36,15 @@ const MIRROR_SCREEN_RATIO: f64 = 1.5;
 /// fallen back into the same basin: nothing new to refine. Mirror pairs differ by tens of degrees.
 const SAME_BASIN_DEG: f64 = 1.0;
 
+/// The largest object-point coordinate [`solve_pnp`] accepts (in the caller's unit; mm here:
+/// 1,000 km). With it every product the solvers form (squared spreads, moments of EPnP's
+/// system) stays far inside f64's range.
+pub const MAX_OBJECT_COORDINATE: f64 = 1e9;
+/// The largest normalised image coordinate `|u − cx| / fx` (or `|v − cy| / fy`) [`solve_pnp`]
+/// accepts: a ray 89.99994° off the optical axis. Beyond it the camera, not the point, is wrong
+/// (a principal point of 1e308 gave coordinates of 1e303 whose squares overflow).
+pub const MAX_NORMALISED_COORDINATE: f64 = 1e6;
+
 /// Settings of [`solve_pnp`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PnpOptions {
@@ -81,7 +90,8 @@ pub struct PnpResult {
     pub inliers: Vec<bool>,
     pub inlier_count: usize,
     pub inlier_ratio: f64,
-    /// RMS reprojection error over the inliers (px).
+    /// RMS reprojection error over the inliers (px); without RANSAC, when no point is within
+    /// the threshold, over all points.
     pub rmse_px: f64,
     /// Standard deviation of the rotation (degrees, √tr of its covariance: the RMS angle error).
     pub std_rot_deg: f64,
@@ -158,6 +168,15 @@ fn validate(
             "object point {i} is not finite"
         )));
     }
+    if let Some(i) = obj
+        .iter()
+        .position(|p| p.coords.amax() > MAX_OBJECT_COORDINATE)
+    {
+        return Err(PnpError::InvalidInput(format!(
+            "object point {i} has a coordinate of {:.3e}, beyond ±{MAX_OBJECT_COORDINATE:e}",
+            obj[i].coords.amax()
+        )));
+    }
     if let Some(i) = img.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
         return Err(PnpError::InvalidInput(format!(
             "image point {i} is not finite"
@@ -209,7 +228,17 @@ pub fn solve_pnp(
         .iter()
         .map(|p| Vector2::new((p.x - k.cx) / fx, (p.y - k.cy) / fy))
         .collect();
-    let frame_all = principal_frame(&obj_c);
+    if let Some(i) = img_n
+        .iter()
+        .position(|q| q.x.abs().max(q.y.abs()) > MAX_NORMALISED_COORDINATE)
+    {
+        return Err(PnpError::InvalidInput(format!(
+            "image point {i} lies {:.3e} focal lengths off the optical axis (more than 89.9999°: \
+             the camera's principal point or focal length is off)",
+            img_n[i].x.abs().max(img_n[i].y.abs())
+        )));
+    }
+    let frame_all = principal_frame(&obj_c)?;
     check_configuration(&frame_all)?;
     let img_mean: Vector2<f64> = img_n.iter().sum::<Vector2<f64>>() / n as f64;
     let img_spread_sq = img_n
@@ -297,7 +326,7 @@ pub fn solve_pnp(
             frame_all
         } else {
             let support_obj: Vec<Vector3<f64>> = support.iter().map(|&i| obj_c[i]).collect();
-            principal_frame(&support_obj)
+            principal_frame(&support_obj)?
         };
         let candidate = mirror_pose(&best.pose, &frame);
         // Screen the mirrored basin on a strided subset first: when its local minimum is clearly
@@ -337,14 +366,42 @@ pub fn solve_pnp(
     for &i in &inl {
         inliers[i] = true;
     }
-    let rmse_px = if inl.is_empty() {
-        f64::INFINITY
-    } else {
+    let rmse_px = if !inl.is_empty() {
         (inlier_sq / inl.len() as f64).sqrt()
+    } else if !o.ransac {
+        // Without RANSAC every point was fitted: its RMS over all of them is the pose's error.
+        best.rmse_px
+    } else {
+        return Err(PnpError::NoSolution(format!(
+            "no correspondence reprojects within {} px of the final pose",
+            o.threshold_px
+        )));
     };
     let r_c = pose_c.rotation * centroid;
     let pose = Pose::new(pose_c.rotation, pose_c.translation - r_c);
     let s = best.std_translation_mm(&Vector3::zeros());
+    // The centred LM's translation is the object centroid's camera-frame position: a pose that
+    // puts it on or behind the camera plane, or any figure that is not a number, is no answer.
+    if !(pose_c.translation.z > 0.0) {
+        return Err(PnpError::NoSolution(format!(
+            "the pose puts the object's centroid behind the camera (depth {:.3e})",
+            pose_c.translation.z
+        )));
+    }
+    let finite = |x: &f64| x.is_finite();
+    if !(pose.rotation.matrix().iter().all(finite)
+        && pose.translation.iter().all(finite)
+        && rmse_px.is_finite())
+    {
+        return Err(PnpError::NoSolution(
+            "the pose or its reprojection error is not finite".into(),
+        ));
+    }
+    if !best.covariance.iter().all(finite) {
+        return Err(PnpError::NoSolution(
+            "the correspondences do not determine the pose (its covariance is singular)".into(),
+        ));
+    }
     Ok(PnpResult {
         pose,
         inlier_count: inl.len(),
