@@ -62,8 +62,20 @@ impl Case {
             .to_rgb8();
         let ossicles =
             incusreg_mesh::read_mesh(required("ossicles.obj")?).map_err(|e| err(e.to_string()))?;
-        let gt = incusreg_pnp::read_pose(required("gt_cam_T_obj.txt")?)
-            .map_err(|e| err(e.to_string()))?;
+        let gt_path = required("gt_cam_T_obj.txt")?;
+        let gt = incusreg_pnp::read_pose(&gt_path).map_err(|e| err(e.to_string()))?;
+        // Every error is measured against the truth's view (depth error relative to its depth,
+        // MSPD through its projection): a truth with the ossicles behind the camera is no truth.
+        if let Some(c) = ossicles.vertex_centroid() {
+            let z = gt.transform(&c.into()).z;
+            if !(z > 0.0) {
+                return Err(err(format!(
+                    "{}: the ground-truth pose puts the ossicles behind the camera (their \
+                     centroid at depth {z:.3e} mm)",
+                    gt_path.display()
+                )));
+            }
+        }
 
         // The shared layout keeps one camera.json beside `cases/`, two levels up.
         let (camera, camera_source) = match [
