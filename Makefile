@@ -8,7 +8,7 @@ STAMPS := .stamps
 RUST_SOURCES := $(shell find crates python/src -name '*.rs' 2>/dev/null) Cargo.toml Cargo.lock $(wildcard crates/*/Cargo.toml) python/Cargo.toml python/pyproject.toml
 MODELS := $(wildcard models/*.onnx)
 
-.PHONY: setup demo test test-rust test-python bench lint fmt clean
+.PHONY: setup demo test test-rust test-python bench lint fmt clean fuzz
 
 setup: $(STAMPS)/venv $(BIN) $(STAMPS)/python-package
 
@@ -40,6 +40,23 @@ test-python: setup
 
 bench: setup
 	cargo bench --workspace --exclude incusreg-py
+
+# Coverage-guided fuzzing (cargo-fuzz, nightly; docs/reliability.md): builds the seed corpora from
+# ../shared and models/, then runs each target for FUZZ_SECONDS, one after the other. A crash,
+# hang (-timeout, s) or memory blow-up (-rss_limit_mb) stops it with the input in
+# fuzz/artifacts/TARGET/; keep that input under the crate's tests/fuzz_regressions/TARGET/.
+FUZZ_SECONDS ?= 60
+FUZZ_TARGETS ?= obj ply vanderbilt camera_json pose_json pose_text atlas_map model_meta
+FUZZ_FLAGS ?= -timeout=10 -rss_limit_mb=2048 -max_len=16384
+fuzz: $(STAMPS)/venv
+	rm -rf fuzz/seeds && $(PY) fuzz/make_seeds.py fuzz/seeds
+	cargo +nightly fuzz build
+	@for t in $(FUZZ_TARGETS); do \
+		mkdir -p fuzz/corpus/$$t; \
+		echo "== $$t ($(FUZZ_SECONDS) s)"; \
+		cargo +nightly fuzz run $$t fuzz/corpus/$$t fuzz/seeds/$$t -- \
+			-max_total_time=$(FUZZ_SECONDS) $(FUZZ_FLAGS) -print_final_stats=1 || exit 1; \
+	done
 
 lint:
 	cargo fmt --all -- --check
