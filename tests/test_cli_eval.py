@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 
 import pytest
 
-from conftest import CASES, assert_one_line_error, REPO
+from conftest import CASES, REPO, assert_one_line_error
 
 MODELS = REPO / "models"
 
@@ -24,7 +25,7 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
     p = run_cli("eval", *cases, *_model_args(), "--hint", "hand-mask", "--views", "2", "-o", report, "--plot", plot)
     assert p.returncode == 0, p.stderr
     # The Markdown table: one real-frame row and one re-view row per case, then the paper's line.
-    rows = [l for l in p.stdout.splitlines() if l.startswith("|")]
+    rows = [ln for ln in p.stdout.splitlines() if ln.startswith("|")]
     assert len(rows) == 2 + 2 * len(CASES) + 1, p.stdout
     assert plot.stat().st_size > 10_000
     r = json.loads(report.read_text())
@@ -46,11 +47,17 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
             e = f["pose_errors"]
             assert 0.0 <= e["rotation_deg"] <= 180.0
             assert e["add_mm"] >= 0 and e["mssd_mm"] >= e["add_mm"]
+            # Signed per-axis errors at the centroid, and their length.
+            assert abs(e["translation_norm_mm"] - math.hypot(e["dx_mm"], e["dy_mm"], e["dz_mm"])) < 1e-9, e
             assert f["targets"]["facial_nerve"]["max_mm"] >= f["targets"]["facial_nerve"]["mean_mm"] >= 0
         else:
             assert f["not_found_reason"]
     real = r["summary"]["real"]
     assert real["frames"] == len(CASES) and real["found"] <= len(CASES)
+    # The summaries are of the absolute errors.
+    dx = sorted(abs(f["pose_errors"]["dx_mm"]) for f in r["frames"] if f["frame"] == "real" and f["found"])
+    if dx:
+        assert real["abs_dx_mm"]["max"] == dx[-1], real["abs_dx_mm"]
     assert r["summary"]["views"]["frames"] == 2 * len(CASES)
     assert "located box" not in p.stdout
 
@@ -69,7 +76,7 @@ def test_end_to_end_the_located_box_is_measured_against_the_hand_mask(run_cli, s
     view = r["frames"][1]["incus_box"]
     assert 0.0 <= view["iou"] <= 1.0 and view["centre_px"] >= 0.0 and view["side_ratio"] > 0.0
     assert r["summary"]["real"]["box_iou"]["median"] == real["iou"]
-    lines = [l for l in p.stdout.splitlines() if "located box IoU" in l]
+    lines = [ln for ln in p.stdout.splitlines() if "located box IoU" in ln]
     assert len(lines) == 2 and lines[0].startswith("5997 real frame:") and "in 1/1" in lines[0], p.stdout
     # the locator's choice: on its own training frame it is sure of the incus
     loc = r["frames"][0]["locator"]
@@ -139,7 +146,7 @@ def test_a_simulated_measured_depth_is_followed_and_reported(run_cli, shared_dat
     assert r["meta"]["pipeline"]["silhouette"] == "visible"
     (f,) = r["frames"]
     # The measurement is 5 % too far and known to ±2 %: the pose follows it.
-    assert 3.0 < f["pose_errors"]["z_percent"] < 7.0, f["pose_errors"]
+    assert 3.0 < f["pose_errors"]["dz_percent"] < 7.0, f["pose_errors"]
     p = run_cli("eval", case, *_model_args(), "--hint", "hand-mask", "--measured-depth", "0.1")
     assert_one_line_error(p, 2, mention="--measured-depth needs --refine")
     p = run_cli("eval", case, *_model_args(), "--refine", "fast", "--measured-depth", "0")

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import incusreg
+
 from test_cli_pose import K, Phantom, assert_close_to_truth, coordmap_model, fnv1a64_id, uv_sphere
 
 onnx = pytest.importorskip("onnx")
@@ -129,6 +130,7 @@ def test_rust_and_python_onnxruntime_agree_on_the_shipped_model(repo_root):
 
 def test_map_to_points_inverts_a_planar_map_and_flags_points_outside():
     import numpy as np
+
     import incusreg
 
     # A planar grid whose (μ, ν) map is its own (x, y), so the inverse is the identity. Its cells
@@ -167,8 +169,45 @@ def test_refinement_and_tta_from_python(phantom, tmp_path):
     for bad in ({"refine": "slow"}, {"prior": "shared"}, {"locate_candidates": 0}):
         with pytest.raises(ValueError, match="expected"):
             incusreg.Estimator(model=str(model), map=str(phantom.map), **bad)
-    with pytest.raises(ValueError, match="silhouette_weight"):
-        incusreg.Estimator(model=str(model), map=str(phantom.map), silhouette_weight=-1.0)
+    # Every option's range is checked, as `incusreg pose` checks it, and the error names the
+    # keyword and the range.
+    for kw, message in (
+        ({"silhouette_weight": -1.0}, "silhouette_weight -1: expected a finite number ≥ 0"),
+        ({"mask_threshold": 1.0}, r"mask_threshold 1: expected a probability in \[0, 1\)"),
+        ({"uv_tolerance": float("nan")}, "uv_tolerance NaN"),
+        ({"prior_weight": -0.5}, "prior_weight -0.5"),
+        ({"refine_top": 0, "refine": "fast"}, "refine_top 0: expected a count ≥ 1"),
+        ({"rendered_beyond_weight": float("inf")}, "rendered_beyond_weight inf"),
+        ({"threads": 0}, "threads 0"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            incusreg.Estimator(model=str(model), map=str(phantom.map), **kw)
+
+
+def test_the_estimator_takes_the_options_of_incusreg_pose_with_its_defaults(phantom, run_cli):
+    """Every option of `incusreg pose` that sets the pipeline is a keyword of the Estimator (the
+    flag with underscores), and the keywords' defaults are the pipeline's own, as it reports them."""
+    import inspect
+    import re
+
+    keywords = inspect.signature(incusreg.Estimator).parameters
+    help_text = run_cli("pose", "--help").stdout
+    flags = set(re.findall(r"--([a-z][a-z-]+)", help_text))
+    # The pose command's own options (frames and outputs, sequences, the measured depth passed
+    # to estimate()) are not the estimator's.
+    own = {"mesh", "camera", "mask", "bbox", "overlay", "anatomy", "trajectory", "smooth", "smooth-alpha",
+           "no-track", "depth", "output", "help", "refine", "mask-is-silhouette", "visible-silhouette",
+           "locator", "model", "map"}
+    for flag in flags - own:
+        assert flag.replace("-", "_") in keywords, flag
+    for name in ("model", "locator", "map", "refine", "mask_is_silhouette", "visible_silhouette"):
+        assert name in keywords, name
+    est = incusreg.Estimator(model=str(phantom.model), map=str(phantom.map), refine="fast")
+    reported = est.pipeline
+    for name in ("mask_threshold", "uv_tolerance", "tta", "locate_candidates", "mask_is_silhouette",
+                 "prior_weight", "refine_top", "silhouette_weight", "rendered_beyond_weight"):
+        assert reported[name] == pytest.approx(keywords[name].default), name
+    assert reported["refine"] == "fast" and keywords["refine"].default == "off"
 
 
 def test_the_contour_term_and_a_mask_as_silhouette_from_python(phantom, tmp_path):
@@ -190,7 +229,8 @@ def test_a_measured_depth_from_python(phantom, tmp_path):
     est = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1, refine="fast")
     tz = []
     for d in (400.0, 420.0):
-        r = est.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375), depth_mm=d, depth_sigma=0.01)
+        r = est.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375), depth_mm=d,
+                         depth_sigma=0.01)
         assert r["found"] and r["hypothesis"]["winner"], r
         tz.append(r["cam_t_m2c"][2])
     assert abs(tz[1] - tz[0] - 20.0) < 1.0, tz

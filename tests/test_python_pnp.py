@@ -107,9 +107,10 @@ def test_pose_errors():
     assert abs(e["add_mm"] - np.linalg.norm(d)) < 1e-12
     assert abs(e["mssd_mm"] - np.linalg.norm(d)) < 1e-12
     assert e["adds_mm"] <= e["add_mm"] + 1e-12
-    np.testing.assert_allclose(e["translation_mm"], d, atol=1e-12)
+    np.testing.assert_allclose([e["dx_mm"], e["dy_mm"], e["dz_mm"]], d, atol=1e-12)
+    np.testing.assert_allclose(e["centroid"], pts.mean(0), atol=1e-12)
     assert e["mspd_px"] > 0
-    assert abs(e["depth_error_pct"] - 100 * 1.2 / (R_gt @ pts.mean(0) + t_gt)[2]) < 1e-9
+    assert abs(e["dz_percent"] - 100 * 1.2 / (R_gt @ pts.mean(0) + t_gt)[2]) < 1e-9
 
 
 @pytest.mark.parametrize(
@@ -117,7 +118,8 @@ def test_pose_errors():
     [
         (lambda o, u: incusreg.solve_pnp(o[:3], u[:3], K_MICRO), "at least 4"),
         (lambda o, u: incusreg.solve_pnp(o, u[:-1], K_MICRO), "object points but"),
-        (lambda o, u: incusreg.solve_pnp(np.where(np.arange(len(o))[:, None] == 2, np.nan, o), u, K_MICRO), "object point 2"),
+        (lambda o, u: incusreg.solve_pnp(np.where(np.arange(len(o))[:, None] == 2, np.nan, o), u, K_MICRO),
+         "object point 2"),
         (lambda o, u: incusreg.solve_pnp(o, u, np.diag([0.0, 1.0, 1.0])), "focal"),
         (lambda o, u: incusreg.solve_pnp(o, u, np.eye(2)), r"shape \(3, 3\)"),
         (lambda o, u: incusreg.solve_pnp(o[:, :2], u, K_MICRO), r"shape \(n, 3\)"),

@@ -24,6 +24,28 @@ pub enum InferError {
     /// An argument (frame, mask, bbox, mesh, camera) is unusable.
     #[error("{0}")]
     InvalidInput(String),
+    /// An option's value lies outside its range. `option` is its name as the Python binding's
+    /// keyword; the CLI's flag is the same name with dashes.
+    #[error("{option} {value}: expected {expected}")]
+    InvalidOption {
+        option: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+    /// An option that only the refinement uses was given with refinement off (`option`: as in
+    /// [`InferError::InvalidOption`]).
+    #[error("{option} needs refinement ({why})")]
+    NeedsRefinement {
+        option: &'static str,
+        why: &'static str,
+    },
+    /// The build has no built-in model or map of this kind; the option `option` (as in
+    /// [`InferError::InvalidOption`]) gives a file instead.
+    #[error("no built-in {what} in this build")]
+    MissingBuiltin {
+        what: &'static str,
+        option: &'static str,
+    },
     /// ONNX Runtime failed while running a valid model.
     #[error("onnxruntime: {0}")]
     Inference(String),
@@ -38,6 +60,9 @@ impl InferError {
                 | InferError::Model { .. }
                 | InferError::Map { .. }
                 | InferError::InvalidInput(_)
+                | InferError::InvalidOption { .. }
+                | InferError::NeedsRefinement { .. }
+                | InferError::MissingBuiltin { .. }
         )
     }
 
