@@ -99,6 +99,17 @@ fn argument_error(e: clap::Error) -> ExitCode {
         .collect();
     let line = problem.join(" ");
     let line = line.trim_start_matches("error: ");
+    // clap quotes the value it could not parse whole; a 300-digit number is named by its start.
+    let line: Vec<String> = line
+        .split(' ')
+        .map(
+            |word| match word.char_indices().nth(incusreg_infer::QUOTED_MAX_CHARS) {
+                Some((cut, _)) => format!("{}…", &word[..cut]),
+                None => word.to_string(),
+            },
+        )
+        .collect();
+    let line = line.join(" ");
     eprintln!("incusreg: error: {line} (see --help)");
     ExitCode::from(2)
 }

@@ -35,7 +35,7 @@ pub use atlas_map::{AtlasMap, coordmap_id, fnv1a64};
 pub use bbox::BBox;
 pub use crop::Crop;
 pub use downscale::downscale_area;
-pub use error::InferError;
+pub use error::{InferError, QUOTED_MAX_CHARS, quoted, shown};
 /// The frame type of the pipeline (8-bit RGB), re-exported for the bindings.
 pub use image::RgbImage;
 pub use invert::{Hit, UvInverter};

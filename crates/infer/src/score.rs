@@ -300,24 +300,48 @@ pub struct DepthPrior {
 impl DepthPrior {
     /// The uncertainty of a measured depth when none is given: ±10 %.
     pub const DEFAULT_SIGMA: f64 = 0.1;
+    /// The distances (mm) a measured depth may state: from a contact lens to the 10 m the meshes'
+    /// coordinates are bounded by. A denormal or 1e20 mm parses and then puts the refined pose
+    /// wherever it says.
+    pub const DEPTH_RANGE_MM: std::ops::RangeInclusive<f64> = 1.0..=10_000.0;
+    /// The fractions σ may state: below 0.1 % the score is a wall, above 100 % no measurement.
+    pub const SIGMA_RANGE: std::ops::RangeInclusive<f64> = 0.001..=1.0;
+    /// The largest weight of the depth term (as the other weights, [`EstimatorOptions`](crate::EstimatorOptions)).
+    pub const MAX_WEIGHT: f64 = 1000.0;
 
-    /// Errors unless the depth and σ are positive and finite and the weight finite and ≥ 0.
+    /// Errors unless the depth lies in [`Self::DEPTH_RANGE_MM`], σ in [`Self::SIGMA_RANGE`] and
+    /// the weight in [0, [`Self::MAX_WEIGHT`]]; the error names the option (`depth`,
+    /// `depth_sigma`, `depth_weight`) with its range.
     pub fn new(depth_mm: f64, sigma: f64, weight: f64) -> Result<DepthPrior, InferError> {
-        if !(depth_mm.is_finite() && depth_mm > 0.0) {
-            return Err(InferError::InvalidInput(format!(
-                "the measured depth is {depth_mm} mm, expected a positive distance"
-            )));
-        }
-        if !(sigma.is_finite() && sigma > 0.0) {
-            return Err(InferError::InvalidInput(format!(
-                "the depth's uncertainty is {sigma}, expected a positive fraction"
-            )));
-        }
-        if !(weight.is_finite() && weight >= 0.0) {
-            return Err(InferError::InvalidInput(format!(
-                "the depth weight is {weight}, expected ≥ 0"
-            )));
-        }
+        let check = |ok: bool, option: &'static str, x: f64, expected: &'static str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(InferError::InvalidOption {
+                    option,
+                    value: crate::shown(x),
+                    expected,
+                })
+            }
+        };
+        check(
+            Self::DEPTH_RANGE_MM.contains(&depth_mm),
+            "depth",
+            depth_mm,
+            "a distance in [1, 10000] mm",
+        )?;
+        check(
+            Self::SIGMA_RANGE.contains(&sigma),
+            "depth_sigma",
+            sigma,
+            "a fraction in [0.001, 1]",
+        )?;
+        check(
+            (0.0..=Self::MAX_WEIGHT).contains(&weight),
+            "depth_weight",
+            weight,
+            "a finite number in [0, 1000]",
+        )?;
         Ok(DepthPrior {
             depth_mm,
             sigma,
@@ -334,6 +358,43 @@ impl DepthPrior {
     pub(crate) fn cost(&self, z: f64) -> f64 {
         let e = self.residual(z).unwrap_or(10.0);
         self.weight * 0.5 * e * e
+    }
+}
+
+/// `MM[,SIGMA]` (`incusreg pose --depth`): the distance in mm, and σ (default
+/// [`DepthPrior::DEFAULT_SIGMA`]), each in its range ([`DepthPrior::new`], weight 1).
+impl std::str::FromStr for DepthPrior {
+    type Err = InferError;
+
+    fn from_str(s: &str) -> Result<DepthPrior, InferError> {
+        let bad = || InferError::InvalidOption {
+            option: "depth",
+            value: crate::quoted(s),
+            expected: "MM or MM,SIGMA (e.g. 450 or 450,0.05)",
+        };
+        let v: Vec<f64> = s
+            .split(',')
+            .map(|p| p.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| bad())?;
+        let prior = match v[..] {
+            [mm] => DepthPrior::new(mm, DepthPrior::DEFAULT_SIGMA, 1.0),
+            [mm, sigma] => DepthPrior::new(mm, sigma, 1.0),
+            _ => return Err(bad()),
+        };
+        // The CLI names σ as part of `--depth MM,SIGMA`.
+        prior.map_err(|e| match e {
+            InferError::InvalidOption {
+                option: "depth_sigma",
+                value,
+                ..
+            } => InferError::InvalidOption {
+                option: "depth",
+                value: format!("SIGMA {value}"),
+                expected: "SIGMA, a fraction in [0.001, 1]",
+            },
+            e => e,
+        })
     }
 }
 

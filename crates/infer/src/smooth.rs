@@ -23,7 +23,7 @@ impl PoseSmoother {
         if !(alpha > 0.0 && alpha <= 1.0) {
             return Err(InferError::InvalidOption {
                 option: "smooth_alpha",
-                value: alpha.to_string(),
+                value: crate::shown(alpha),
                 expected: "a fraction in (0, 1]",
             });
         }

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::{BBox, Mask, Sequence};
+use incusreg_infer::{BBox, Mask, Sequence, quoted};
 use incusreg_pnp::Intrinsics;
 use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use serde_json::{Value, json};
@@ -73,18 +73,6 @@ pub struct Args {
     pub smooth_alpha: f64,
 }
 
-fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
-    let bad = |why: &str| CliError::input(format!("--depth {s:?}: {why}"));
-    let v =
-        parse_numbers(s).ok_or_else(|| bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)"))?;
-    let (mm, sigma) = match v[..] {
-        [mm] => (mm, DepthPrior::DEFAULT_SIGMA),
-        [mm, sigma] => (mm, sigma),
-        _ => return Err(bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)")),
-    };
-    DepthPrior::new(mm, sigma, 1.0).map_err(|e| bad(&e.to_string()))
-}
-
 fn read_frame(path: &Path) -> Result<RgbImage, String> {
     let img = image::ImageReader::open(path)
         .map_err(|e| format!("{}: {e}", path.display()))?
@@ -123,12 +111,14 @@ fn read_mask(path: &Path) -> Result<Mask, CliError> {
 fn parse_trajectory(s: &str) -> Result<[[f64; 3]; 2], CliError> {
     let v = parse_numbers(s).ok_or_else(|| {
         CliError::input(format!(
-            "--trajectory {s:?}: expected six numbers x,y,z,x,y,z"
+            "--trajectory {}: expected six numbers x,y,z,x,y,z",
+            quoted(s)
         ))
     })?;
     if v.len() != 6 || !v.iter().all(|x| x.is_finite()) {
         return Err(CliError::input(format!(
-            "--trajectory {s:?}: expected six finite numbers x,y,z,x,y,z"
+            "--trajectory {}: expected six finite numbers x,y,z,x,y,z",
+            quoted(s)
         )));
     }
     Ok([[v[0], v[1], v[2]], [v[3], v[4], v[5]]])
@@ -166,7 +156,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let bbox = args
         .bbox
         .as_deref()
-        .map(|s| BBox::parse(s).map_err(|e| CliError::input(format!("--bbox {e}"))))
+        .map(|s| s.parse::<BBox>().map_err(infer_err))
         .transpose()?;
     let camera = args
         .camera
@@ -178,7 +168,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "--mask-is-silhouette needs --mask (the mask it declares the silhouette)",
         ));
     }
-    let depth = args.depth.as_deref().map(parse_depth).transpose()?;
+    let depth = args
+        .depth
+        .as_deref()
+        .map(str::parse::<DepthPrior>)
+        .transpose()
+        .map_err(infer_err)?;
     let mask = args.mask.as_deref().map(read_mask).transpose()?;
     let mut sequence = Sequence::new(
         mask.as_ref(),

@@ -289,7 +289,7 @@ impl Estimator {
 }
 
 /// Errors unless the frame is usable with the camera and the hint's mask: a valid camera of
-/// the frame's size, at least 2 × 2 pixels, a mask of the frame's size.
+/// the frame's size, at least 2 × 2 pixels, a mask of the frame's size, a box inside it.
 fn check_frame(frame: &RgbImage, k: &Intrinsics, hint: &Hint<'_>) -> Result<(), InferError> {
     k.validate()
         .map_err(|e| InferError::InvalidInput(e.to_string()))?;
@@ -304,6 +304,9 @@ fn check_frame(frame: &RgbImage, k: &Intrinsics, hint: &Hint<'_>) -> Result<(), 
             "the frame is {fw}×{fh} but the camera is for {}×{}",
             k.width, k.height
         )));
+    }
+    if let Hint::BBox(b) = hint {
+        b.check_inside(fw, fh)?;
     }
     if let Some(m) = hint.mask()
         && (m.width, m.height) != (fw as usize, fh as usize)

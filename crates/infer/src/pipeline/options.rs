@@ -10,7 +10,7 @@ use incusreg_pnp::PnpOptions;
 
 use crate::prior::ViewingPrior;
 use crate::select::{Mode, SelectOptions};
-use crate::{InferError, SessionOptions};
+use crate::{InferError, SessionOptions, shown};
 
 /// Settings of the [`Estimator`](super::Estimator).
 #[derive(Debug, Clone)]
@@ -64,11 +64,21 @@ impl Default for EstimatorOptions {
     }
 }
 
-/// The ranges of the options, as the errors state them.
+/// The ranges of the options, as the errors state them. Every option has an upper bound too: a
+/// weight of 1e300 or ten million threads parses, and then overflows a score to inf or exhausts
+/// memory; the bounds lie far beyond any measured choice (docs/reliability.md).
 const PROBABILITY: &str = "a probability in [0, 1)";
-const NON_NEGATIVE: &str = "a finite number ≥ 0";
-const POSITIVE: &str = "a finite number > 0";
-const COUNT: &str = "a count ≥ 1";
+const WEIGHT: &str = "a finite number in [0, 1000]";
+const UV_DISTANCE: &str = "a (μ, ν) distance in [0, 1]";
+const CROP_PIXELS: &str = "a number of crop pixels in (0, 1000]";
+const THREADS: &str = "a count in [1, 1024]";
+const COUNT: &str = "a count in [1, 1000]";
+
+/// The largest weight of a score term, threads per operator, and count of candidates or
+/// hypotheses an option accepts.
+const MAX_WEIGHT: f64 = 1000.0;
+const MAX_THREADS: usize = 1024;
+const MAX_COUNT: usize = 1000;
 
 fn check(
     ok: bool,
@@ -87,8 +97,12 @@ fn check(
     }
 }
 
-fn non_negative(option: &'static str, x: f64) -> Result<(), InferError> {
-    check(x.is_finite() && x >= 0.0, option, x, NON_NEGATIVE)
+fn weight(option: &'static str, x: f64) -> Result<(), InferError> {
+    check((0.0..=MAX_WEIGHT).contains(&x), option, shown(x), WEIGHT)
+}
+
+fn count(option: &'static str, n: usize) -> Result<(), InferError> {
+    check((1..=MAX_COUNT).contains(&n), option, n, COUNT)
 }
 
 impl EstimatorOptions {
@@ -96,37 +110,37 @@ impl EstimatorOptions {
     /// [`EstimatorSettings`] does (the Python keyword; the CLI's flag is it with dashes).
     pub fn validate(&self) -> Result<(), InferError> {
         if let Some(n) = self.session.intra_threads {
-            check(n >= 1, "threads", n, COUNT)?;
+            check((1..=MAX_THREADS).contains(&n), "threads", n, THREADS)?;
         }
         check(
             (0.0..1.0).contains(&self.mask_threshold),
             "mask_threshold",
-            self.mask_threshold,
+            shown(self.mask_threshold.into()),
             PROBABILITY,
         )?;
-        non_negative("uv_tolerance", self.uv_tolerance)?;
         check(
-            self.threshold_crop_px.is_finite() && self.threshold_crop_px > 0.0,
+            (0.0..=1.0).contains(&self.uv_tolerance),
+            "uv_tolerance",
+            shown(self.uv_tolerance),
+            UV_DISTANCE,
+        )?;
+        check(
+            self.threshold_crop_px > 0.0 && self.threshold_crop_px <= 1000.0,
             "threshold_crop_px",
-            self.threshold_crop_px,
-            POSITIVE,
+            shown(self.threshold_crop_px),
+            CROP_PIXELS,
         )?;
-        check(
-            self.locate_candidates >= 1,
-            "locate_candidates",
-            self.locate_candidates,
-            COUNT,
-        )?;
+        count("locate_candidates", self.locate_candidates)?;
         if let Some(r) = &self.refine {
-            non_negative("prior_weight", r.score.prior_weight)?;
-            check(r.refine_top >= 1, "refine_top", r.refine_top, COUNT)?;
-            non_negative("silhouette_weight", r.refine.silhouette_weight)?;
-            non_negative("rendered_beyond_weight", r.score.rendered_beyond_weight)?;
-            non_negative("recess_weight", r.recess_weight)?;
+            weight("prior_weight", r.score.prior_weight)?;
+            count("refine_top", r.refine_top)?;
+            weight("silhouette_weight", r.refine.silhouette_weight)?;
+            weight("rendered_beyond_weight", r.score.rendered_beyond_weight)?;
+            weight("recess_weight", r.recess_weight)?;
             check(
                 (0.0..1.0).contains(&r.score.threshold),
                 "mask_threshold",
-                r.score.threshold,
+                shown(r.score.threshold.into()),
                 PROBABILITY,
             )?;
         }
@@ -407,14 +421,14 @@ mod tests {
                 locate_candidates: 0,
                 ..fast.clone()
             }),
-            "locate_candidates 0: expected a count ≥ 1"
+            "locate_candidates 0: expected a count in [1, 1000]"
         );
         assert_eq!(
             bad(EstimatorSettings {
                 threads: Some(0),
                 ..fast.clone()
             }),
-            "threads 0: expected a count ≥ 1"
+            "threads 0: expected a count in [1, 1024]"
         );
         for (s, name) in [
             (
@@ -447,17 +461,19 @@ mod tests {
             ),
         ] {
             let e = bad(s);
-            assert!(
-                e.starts_with(name) && e.ends_with("expected a finite number ≥ 0"),
-                "{e}"
-            );
+            let expected = if name == "uv_tolerance" {
+                UV_DISTANCE
+            } else {
+                WEIGHT
+            };
+            assert!(e.starts_with(name) && e.ends_with(expected), "{e}");
         }
         assert_eq!(
             bad(EstimatorSettings {
                 refine_top: 0,
                 ..fast
             }),
-            "refine_top 0: expected a count ≥ 1"
+            "refine_top 0: expected a count in [1, 1000]"
         );
         // The refinement's weights are checked with refinement off too.
         assert!(
@@ -466,6 +482,43 @@ mod tests {
                 ..EstimatorSettings::default()
             })
             .starts_with("prior_weight -1")
+        );
+    }
+
+    #[test]
+    fn huge_values_are_refused_and_quoted_short() {
+        let bad = |s: EstimatorSettings| {
+            s.options(SessionOptions::default())
+                .unwrap_err()
+                .to_string()
+        };
+        assert_eq!(
+            bad(EstimatorSettings {
+                prior_weight: 1e300,
+                ..EstimatorSettings::default()
+            }),
+            "prior_weight 1e300: expected a finite number in [0, 1000]"
+        );
+        assert_eq!(
+            bad(EstimatorSettings {
+                threads: Some(10_000_000),
+                ..EstimatorSettings::default()
+            }),
+            "threads 10000000: expected a count in [1, 1024]"
+        );
+        assert_eq!(
+            bad(EstimatorSettings {
+                uv_tolerance: 5e-324 + 2.0,
+                ..EstimatorSettings::default()
+            }),
+            "uv_tolerance 2: expected a (μ, ν) distance in [0, 1]"
+        );
+        assert!(
+            bad(EstimatorSettings {
+                locate_candidates: usize::MAX,
+                ..EstimatorSettings::default()
+            })
+            .ends_with("expected a count in [1, 1000]")
         );
     }
 }
