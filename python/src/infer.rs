@@ -412,7 +412,8 @@ fn viewing_prior<'py>(
     let mut rs = Vec::with_capacity(rotations.len());
     for (i, (r, side)) in rotations.into_iter().zip(&sides).enumerate() {
         let m = convert::matrix3(&format!("rotations[{i}]"), r)?;
-        let rot = Rotation3::from_matrix(&m);
+        let rot = incusreg_pnp::nearest_rotation(&m)
+            .ok_or_else(|| PyValueError::new_err(format!("rotations[{i}] is not finite")))?;
         if (rot.matrix() - m).amax() > 1e-4 {
             return Err(PyValueError::new_err(format!(
                 "rotations[{i}] is not a rotation matrix"

@@ -239,7 +239,16 @@ fn principal_axes(points: &[Vector3<f64>]) -> (Vector3<f64>, Matrix3<f64>, Vecto
         let d = p - c;
         cov += d * d.transpose();
     }
-    let eig = SymmetricEigen::new(cov / n);
+    // Capped: nalgebra's `SymmetricEigen::new` iterates until it converges, on NaN never.
+    let eig = SymmetricEigen::try_new(
+        cov / n,
+        f64::EPSILON,
+        incusreg_pnp::MAX_DECOMPOSITION_ITERATIONS,
+    )
+    .unwrap_or(SymmetricEigen {
+        eigenvectors: Matrix3::identity(),
+        eigenvalues: Vector3::zeros(),
+    });
     let mut order = [0usize, 1, 2];
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
     let axes = Matrix3::from_columns(&order.map(|k| eig.eigenvectors.column(k).into_owned()));
@@ -264,7 +273,9 @@ pub fn mirror_pose(pose: &Pose, points: &[Vector3<f64>]) -> Pose {
     let h = Matrix3::identity() - 2.0 * v * v.transpose();
     let d = Matrix3::identity() - 2.0 * n * n.transpose();
     // H R D is a rotation in exact arithmetic; re-orthonormalise against rounding.
-    let rotation = Rotation3::from_matrix(&(h * pose.rotation.matrix() * d));
+    let Some(rotation) = incusreg_pnp::nearest_rotation(&(h * pose.rotation.matrix() * d)) else {
+        return *pose;
+    };
     Pose::new(rotation, c_cam - rotation * c_obj)
 }
 

@@ -216,11 +216,5 @@ impl ViewingPrior {
 
 /// The rotation nearest (Frobenius) to `m`, `U diag(1, 1, det(UVᵀ)) Vᵀ`.
 fn project_to_rotation(m: &Matrix3<f64>) -> Option<Rotation3<f64>> {
-    let svd = m.svd(true, true);
-    let (u, vt) = (svd.u?, svd.v_t?);
-    let d = (u * vt).determinant().signum();
-    let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
-    r.iter()
-        .all(|x| x.is_finite())
-        .then(|| Rotation3::from_matrix_unchecked(r))
+    incusreg_pnp::nearest_rotation(m)
 }

@@ -223,14 +223,25 @@ pub(crate) fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
-/// Apply a step (ω about the region centroid, δt) to a pose.
-pub(crate) fn apply(pose: &Pose, centroid_obj: &Vector3<f64>, delta: &Vector6<f64>) -> Pose {
+/// Apply a step (ω about the region centroid, δt) to a pose; `None` for a step that is not
+/// finite or gives a pose that is not (a score that overflowed gives a NaN gradient).
+pub(crate) fn apply(
+    pose: &Pose,
+    centroid_obj: &Vector3<f64>,
+    delta: &Vector6<f64>,
+) -> Option<Pose> {
+    if !delta.iter().all(|x| x.is_finite()) {
+        return None;
+    }
     let w = Vector3::new(delta[0], delta[1], delta[2]);
     let dt = Vector3::new(delta[3], delta[4], delta[5]);
     let q = Rotation3::new(w);
     let c = pose.rotation * centroid_obj + pose.translation;
-    let rotation = Rotation3::from_matrix(&(q * pose.rotation).into_inner());
-    Pose::new(rotation, q * (pose.translation - c) + c + dt)
+    let rotation = incusreg_pnp::nearest_rotation(&(q * pose.rotation).into_inner())?;
+    let t = q * (pose.translation - c) + c + dt;
+    t.iter()
+        .all(|x| x.is_finite())
+        .then(|| Pose::new(rotation, t))
 }
 
 /// Refine `init` by Levenberg–Marquardt on the render-and-compare residuals (module docs).
@@ -419,7 +430,10 @@ fn level(
                 continue;
             };
             let delta = -ch.solve(&lin.g);
-            let trial = apply(pose, &centroid, &delta);
+            let Some(trial) = apply(pose, &centroid, &delta) else {
+                lambda *= 10.0;
+                continue;
+            };
             if model_cost(sc, &res, &trial, scale, opts.use_prior, contour) < current {
                 *pose = trial;
                 lambda = (lambda / 10.0).max(1e-9);
@@ -554,8 +568,8 @@ mod tests {
             let h = if k < 3 { 1e-6 } else { 1e-4 };
             let mut dp = Vector6::zeros();
             dp[k] = h;
-            let plus = uv_at(&apply(&pose, &centroid, &dp));
-            let minus = uv_at(&apply(&pose, &centroid, &(-dp)));
+            let plus = uv_at(&apply(&pose, &centroid, &dp).unwrap());
+            let minus = uv_at(&apply(&pose, &centroid, &(-dp)).unwrap());
             for q in 0..2 {
                 let fd = (plus[q] - minus[q]) / (2.0 * h);
                 let an = if k < 3 { jw[(q, k)] } else { jt[(q, k - 3)] };
@@ -596,7 +610,8 @@ mod tests {
             let h = if q < 3 { 1e-6 } else { 1e-5 };
             let mut dp = Vector6::zeros();
             dp[q] = h;
-            let fd = (r_at(&apply(&pose, &centroid, &dp)) - r_at(&apply(&pose, &centroid, &(-dp))))
+            let fd = (r_at(&apply(&pose, &centroid, &dp).unwrap())
+                - r_at(&apply(&pose, &centroid, &(-dp)).unwrap()))
                 / (2.0 * h);
             assert!(
                 (fd - row[q]).abs() < 1e-5 * (1.0 + row[q].abs()),

@@ -119,6 +119,48 @@ fn a_measured_depth_holds_a_partly_hidden_patch_at_its_distance() {
     assert!(rot_measured < 2.0, "{rot_measured}°");
 }
 
+/// A denormal measured depth (5e-324 mm, which `DepthPrior::new` now refuses, built here field by
+/// field as the old parser accepted it) overflows the depth term to inf and the refinement's step
+/// to NaN; nalgebra's `Rotation3::from_matrix` then iterated forever on the NaN matrix (`pose
+/// --refine thorough --depth 5e-324` spun past 40 s). The refinement must end, with a finite pose.
+#[test]
+fn a_denormal_depth_ends_the_refinement_with_a_finite_pose() {
+    let fx = fixture();
+    let obs = Observation::from_network_output(&fx.output, 64, 0.5, None).unwrap();
+    let (_, _, start) = too_far_start(&fx);
+    for depth_mm in [5e-324, 1e-300, 1e308] {
+        let depth = DepthPrior {
+            depth_mm,
+            sigma: 0.1,
+            weight: 1.0,
+        };
+        let mut sc = scorer_with(
+            &fx,
+            &fx.scene,
+            &obs,
+            ScoreOptions {
+                depth: Some(depth),
+                ..ScoreOptions::default()
+            },
+        );
+        let out = refine_pose(&mut sc, &start, &RefineOptions::default()).unwrap();
+        assert!(
+            out.pose.translation.iter().all(|x| x.is_finite())
+                && out.pose.rotation.matrix().iter().all(|x| x.is_finite()),
+            "depth {depth_mm:e}: {:?}",
+            out.pose
+        );
+    }
+    assert!(DepthPrior::new(5e-324, 0.1, 1.0).is_err());
+    assert_eq!(
+        "99999999999999999999"
+            .parse::<DepthPrior>()
+            .unwrap_err()
+            .to_string(),
+        "depth 1e20: expected a distance in [1, 10000] mm"
+    );
+}
+
 /// Tissue hides the right half of the patch, and the network also gives the amodal silhouette
 /// (the whole mapped region): compared with it, the silhouette terms no longer favour a patch
 /// shrunk by distance, and the refinement returns to the truth without a measured depth.

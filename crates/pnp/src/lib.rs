@@ -20,14 +20,14 @@ mod solve;
 /// nalgebra's plain `svd()` / `SymmetricEigen::new` iterate until convergence, which a matrix
 /// holding an infinity or NaN never reaches: a camera with a principal point of 1e308 made EPnP's
 /// SVD spin for minutes. A 12×12 decomposition converges in well under 100 sweeps.
-pub(crate) const MAX_DECOMPOSITION_ITERATIONS: usize = 10_000;
+pub const MAX_DECOMPOSITION_ITERATIONS: usize = 10_000;
 
 pub use camera::Intrinsics;
 pub use epnp::epnp;
 pub use error::PnpError;
 pub use lm::{LmOptions, LmResult, RobustLoss, refine_lm};
 pub use metrics::{PoseErrors, pose_errors};
-pub use pose::{Pose, read_pose};
+pub use pose::{Pose, nearest_rotation, read_pose};
 pub use solve::{
     MAX_NORMALISED_COORDINATE, MAX_OBJECT_COORDINATE, PnpOptions, PnpResult, solve_pnp,
 };

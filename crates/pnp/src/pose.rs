@@ -110,8 +110,11 @@ impl Pose {
 }
 
 /// The rotation R maximising tr(Rᵀ H), i.e. the rotation nearest to H in the Frobenius norm
-/// (Kabsch; Umeyama 1991, Eq. 39–40 without scale).
-pub(crate) fn nearest_rotation(h: &Matrix3<f64>) -> Option<Rotation3<f64>> {
+/// (Kabsch; Umeyama 1991, Eq. 39–40 without scale); `None` for a non-finite matrix. Its SVD is
+/// capped at [`MAX_DECOMPOSITION_ITERATIONS`](crate::MAX_DECOMPOSITION_ITERATIONS): nalgebra's
+/// `Rotation3::from_matrix` iterates until it converges, which on NaN is never (a refinement
+/// step of NaN made `pose --refine thorough --depth 5e-324` spin past 40 s).
+pub fn nearest_rotation(h: &Matrix3<f64>) -> Option<Rotation3<f64>> {
     if !h.iter().all(|x| x.is_finite()) {
         return None;
     }

@@ -1,6 +1,6 @@
 //! The `incusreg.*` metadata of a model file, parsed and checked against the contract.
 
-use nalgebra::{Matrix3, Rotation3};
+use nalgebra::Matrix3;
 
 use crate::InferError;
 use crate::prior::ViewingPrior;
@@ -265,8 +265,14 @@ fn parse_prior(origin: &str, rotation: &str, spread: &str) -> Result<ViewingPrio
             format!("metadata incusreg.prior_spread_deg = {spread:?} must be in (0, 180]"),
         ));
     }
+    let mean = incusreg_pnp::nearest_rotation(&m).ok_or_else(|| {
+        InferError::model(
+            origin,
+            format!("metadata incusreg.prior_rotation = {rotation:?} is not a rotation"),
+        )
+    })?;
     Ok(ViewingPrior {
-        mean: Rotation3::from_matrix(&m),
+        mean,
         spread_deg,
         roll_spread_deg: None,
     })
@@ -318,7 +324,7 @@ mod tests {
     #[test]
     fn the_viewing_prior_ships_in_the_metadata() {
         assert!(coordmap_meta(&[]).unwrap().viewing_prior.is_none());
-        let r = Rotation3::from_euler_angles(0.3, -1.1, 0.4);
+        let r = nalgebra::Rotation3::from_euler_angles(0.3, -1.1, 0.4);
         let text: Vec<String> = r
             .matrix()
             .transpose()
