@@ -24,6 +24,6 @@ mod raster;
 
 pub use error::RenderError;
 pub use raster::{
-    AttributeValues, Attributes, Hit, MAX_SIDE, PosedScene, Render, RenderOptions, Roi, SceneMesh,
-    Z_NEAR, render, render_into, render_posed, render_posed_into,
+    AttributeValues, Attributes, Hit, MAX_PIXELS, MAX_SIDE, PosedScene, Render, RenderOptions, Roi,
+    SceneMesh, Z_NEAR, check_pixels, render, render_into, render_posed, render_posed_into,
 };

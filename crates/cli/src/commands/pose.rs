@@ -74,12 +74,7 @@ pub struct Args {
 }
 
 fn read_frame(path: &Path) -> Result<RgbImage, String> {
-    let img = image::ImageReader::open(path)
-        .map_err(|e| format!("{}: {e}", path.display()))?
-        .with_guessed_format()
-        .map_err(|e| format!("{}: {e}", path.display()))?
-        .decode()
-        .map_err(|e| format!("{}: not a readable image ({e})", path.display()))?;
+    let img = incusreg_io::open(path).map_err(|e| e.to_string())?;
     if img.width() < 2 || img.height() < 2 {
         return Err(format!(
             "{}: the frame is {}×{} pixels, too small",
@@ -92,12 +87,7 @@ fn read_frame(path: &Path) -> Result<RgbImage, String> {
 }
 
 fn read_mask(path: &Path) -> Result<Mask, CliError> {
-    let img = image::open(path).map_err(|e| {
-        CliError::input(format!(
-            "{}: not a readable mask image ({e})",
-            path.display()
-        ))
-    })?;
+    let img = incusreg_io::open(path).map_err(CliError::input)?;
     let m = Mask::from_luma(&img.to_luma8());
     if m.count() == 0 {
         return Err(CliError::input(format!(

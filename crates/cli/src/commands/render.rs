@@ -100,10 +100,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
 
     let mut frame = match &args.frame {
-        Some(p) => image::open(p)
-            .map_err(|e| CliError::input(format!("{}: cannot read the frame: {e}", p.display())))?
-            .to_rgb8(),
-        None => image::RgbImage::new(camera.width, camera.height),
+        Some(p) => incusreg_io::open(p).map_err(CliError::input)?.to_rgb8(),
+        None => {
+            incusreg_render::check_pixels(camera.width, camera.height).map_err(CliError::input)?;
+            image::RgbImage::new(camera.width, camera.height)
+        }
     };
     if (frame.width(), frame.height()) != (camera.width, camera.height) {
         return Err(CliError::input(format!(

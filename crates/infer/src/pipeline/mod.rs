@@ -211,6 +211,15 @@ impl Estimator {
             Ok(est)
         };
 
+        // A uniform frame (black: a covered lens, a dropped video frame) has no image to
+        // register; the networks still see shapes in it (a 20,000² black PNG came back found).
+        if let Some(colour) = uniform_colour(frame) {
+            return not_found(
+                est,
+                format!("the frame is uniform (every pixel {colour:?}): no image to register"),
+            );
+        }
+
         // 1. Where is the incus?
         let t = Instant::now();
         let candidates = self.locate(frame, hint)?;
@@ -291,7 +300,9 @@ impl Estimator {
 /// Errors unless the frame is usable with the camera and the hint's mask: a valid camera of
 /// the frame's size, at least 2 × 2 pixels, a mask of the frame's size, a box inside it.
 fn check_frame(frame: &RgbImage, k: &Intrinsics, hint: &Hint<'_>) -> Result<(), InferError> {
-    k.validate()
+    // The ranges of a camera file (Python's K included): a principal point of 1e200 px made
+    // EPnP's SVD spin before its iterations were capped.
+    k.validate_frame()
         .map_err(|e| InferError::InvalidInput(e.to_string()))?;
     let (fw, fh) = frame.dimensions();
     if fw < 2 || fh < 2 {
@@ -317,6 +328,12 @@ fn check_frame(frame: &RgbImage, k: &Intrinsics, hint: &Hint<'_>) -> Result<(), 
         )));
     }
     Ok(())
+}
+
+/// The colour of every pixel when they are all the same.
+fn uniform_colour(frame: &RgbImage) -> Option<[u8; 3]> {
+    let first = frame.pixels().next()?.0;
+    frame.pixels().all(|p| p.0 == first).then_some(first)
 }
 
 /// Hooks into [`Estimator::estimate_probed`] for diagnostics that know the truth (`incusreg eval

@@ -305,7 +305,24 @@ fn a_mask_declared_the_silhouette_replaces_the_networks_visibility() {
 #[test]
 fn no_incus_gives_not_found_with_a_reason() {
     let Some(mut fx) = fixture() else { return };
-    let black = RgbImage::new(640, 480);
+    // Uniform: no image at all, whatever the hint.
+    let uniform = RgbImage::new(640, 480);
+    for hint in [
+        Hint::Locate,
+        Hint::BBox(BBox::new(10.0, 10.0, 50.0, 50.0).unwrap()),
+    ] {
+        let est = fx
+            .estimator
+            .estimate(&uniform, &fx.patient, &fx.k, hint)
+            .unwrap();
+        assert_eq!(
+            est.outcome.unwrap_err().reason,
+            "the frame is uniform (every pixel [0, 0, 0]): no image to register"
+        );
+    }
+    // Black but for one pixel: an image, with no incus in it.
+    let mut black = RgbImage::new(640, 480);
+    black.put_pixel(639, 479, image::Rgb([1, 1, 1]));
     let est = fx
         .estimator
         .estimate(&black, &fx.patient, &fx.k, Hint::Locate)

@@ -97,6 +97,12 @@ pub const Z_NEAR: f64 = 1e-3;
 /// Largest supported image side (pixel indices stay exact in i32 and f64).
 pub const MAX_SIDE: u32 = 1 << 20;
 
+/// The most pixels one render's window may have: 2²⁶ (8,192 × 8,192). A window's buffers take up
+/// to 28 bytes a pixel (hit, depth, barycentric, three attributes), so this caps one render at
+/// about 1.9 GB; checked before any buffer is made (a 2,147,483,647² camera asked for 928 GB and
+/// aborted, a 1,000,000-px-wide one took 2.9 GB and 13 s before this limit).
+pub const MAX_PIXELS: u64 = 1 << 26;
+
 /// Render `meshes` seen by the camera `camera` (whose `width × height` is the full image) into the
 /// window `roi` (the full image when `None`).
 ///
@@ -127,6 +133,7 @@ pub fn render_into(
     check_camera(camera)?;
     let roi = roi.unwrap_or(Roi::full(camera.width, camera.height));
     roi.check_inside(camera.width, camera.height)?;
+    check_pixels(roi.width, roi.height)?;
     let parallel = roi.len() >= PARALLEL_MIN_PIXELS && rayon::current_num_threads() > 1;
     // One window per pose: no per-triangle bounds (a single pass over the triangles culls as
     // cheaply as building them would).
@@ -158,7 +165,19 @@ pub fn render_posed_into(
     let camera = &scene.camera;
     let roi = roi.unwrap_or(Roi::full(camera.width, camera.height));
     roi.check_inside(camera.width, camera.height)?;
+    check_pixels(roi.width, roi.height)?;
     rasterize_window(target, scene, roi, options);
+    Ok(())
+}
+
+/// Errors when an image of `width × height` has more than [`MAX_PIXELS`] pixels (to check
+/// before making a buffer of that size).
+pub fn check_pixels(width: u32, height: u32) -> Result<(), RenderError> {
+    if width as u64 * height as u64 > MAX_PIXELS {
+        return Err(RenderError::InvalidInput(format!(
+            "a render of {width}×{height} pixels exceeds the limit of {MAX_PIXELS} pixels (8192×8192)"
+        )));
+    }
     Ok(())
 }
 
