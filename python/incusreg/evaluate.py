@@ -57,7 +57,7 @@ def main(argv=None) -> int:
         print(fmt_row(r), flush=True)
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
-        a.json.write_text(json.dumps(rows, indent=1))
+        a.json.write_text(json.dumps(rows, indent=1, allow_nan=False))
         print(f"results: {a.json}", file=sys.stderr)
     return 0
 

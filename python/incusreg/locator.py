@@ -104,8 +104,8 @@ def main(argv=None) -> int:
             r.update(role=role, fold=f"train {'+'.join(p.case.name for p in train)} / test {held.case.name}",
                      steps=s["steps"], seconds=s["seconds"])
             rows.append(r)
-            print(json.dumps({k: r[k] for k in SHOWN}), flush=True)
-    (a.out / "loo_results.json").write_text(json.dumps(rows, indent=1))
+            print(json.dumps({k: r[k] for k in SHOWN}, allow_nan=False), flush=True)
+    (a.out / "loo_results.json").write_text(json.dumps(rows, indent=1, allow_nan=False))
     print(f"results: {a.out / 'loo_results.json'}", file=sys.stderr)
     return 0
 

@@ -9,9 +9,10 @@
 use image::{GrayImage, RgbImage};
 use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{BBox, Crop, Estimator, Hint, Mask, Patient, fnv1a64};
+use incusreg_io::json;
 use incusreg_pnp::{Pose, PoseErrors, metrics, pose_errors};
 use nalgebra::Point3;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::oracle::{Oracle, OracleProbe, TrueMap, TruthStart, map_attributes};
 use crate::reviews::{random_camera_rotations, re_view};

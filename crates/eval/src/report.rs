@@ -1,7 +1,8 @@
 //! The evaluation report: per-frame rows, summaries of the real frames and of the re-views, a
 //! Markdown table and the box-plot groups.
 
-use serde_json::{Value, json};
+use incusreg_io::json;
+use serde_json::Value;
 
 use crate::evaluate::{FrameReport, column, frame_json, summarise};
 use crate::{ErrorGroup, Summary};

@@ -8,8 +8,9 @@
 //! frames; `incusreg pose FRAME...` is a loop over it.
 
 use image::RgbImage;
+use incusreg_io::json;
 use incusreg_pnp::{Intrinsics, Pose};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::smooth::PoseSmoother;
 use crate::{BBox, Estimator, FrameEstimate, Hint, InferError, Mask, Patient};

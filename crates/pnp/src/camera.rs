@@ -244,7 +244,7 @@ impl Intrinsics {
 
     /// The BOP `camera.json` layout.
     pub fn to_json(&self) -> Value {
-        serde_json::json!({
+        incusreg_io::json!({
             "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
             "width": self.width, "height": self.height,
         })

@@ -11,9 +11,10 @@
 //!   `mspd`), here without symmetries: the maximum 3D distance (mm) and the maximum 2D distance
 //!   of the projections (px) between corresponding model points.
 
+use incusreg_io::json;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Point3, Vector3};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::{Intrinsics, PnpError, Pose};
 

@@ -228,7 +228,7 @@ impl Pose {
         let rv: Vec<f64> = (0..3)
             .flat_map(|i| (0..3).map(move |j| r[(i, j)]))
             .collect();
-        serde_json::json!({
+        incusreg_io::json!({
             "cam_R_m2c": rv,
             "cam_t_m2c": [self.translation.x, self.translation.y, self.translation.z],
             "cam_T_obj": self.homogeneous_rows(),

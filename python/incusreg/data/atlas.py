@@ -70,7 +70,7 @@ class CoordMap:
             "longitude": vals(self.lon),
             "meridian": [] if meridian is None else np.asarray(meridian, dtype=float).round(6).tolist(),
         }
-        Path(path).write_text(json.dumps(doc))
+        Path(path).write_text(json.dumps(doc, allow_nan=False))
 
     @staticmethod
     def from_json(path: Path, F: np.ndarray) -> "CoordMap":

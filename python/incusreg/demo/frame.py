@@ -86,5 +86,5 @@ def write_demo(out: Path, seed: int) -> Path:
         "note": "synthetic frame of the procedural ossicles phantom (python -m incusreg.demo_frame); "
         "pose in the BOP convention x_cam = R x_obj + t, mm",
     }
-    (out / "phantom_demo.json").write_text(json.dumps(truth, indent=1) + "\n")
+    (out / "phantom_demo.json").write_text(json.dumps(truth, indent=1, allow_nan=False) + "\n")
     return path

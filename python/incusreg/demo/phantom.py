@@ -168,7 +168,7 @@ def train_phantom(cfg: PhantomConfig) -> dict:
                "map": {"north": cmap.north, "south": cmap.south, "region_vertices": int(len(cmap.region)),
                        "id": cmap.id, "disk_radius_mm": DISK_RADIUS_MM},
                "data_seconds": round(t_data, 1), "total_seconds": round(time.monotonic() - t0, 1)}
-    (out / "phantom_train_summary.json").write_text(json.dumps(summary, indent=1))
+    (out / "phantom_train_summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
     print(f"phantom models in {out} ({summary['total_seconds']:.0f} s)", file=sys.stderr)
     return summary
 

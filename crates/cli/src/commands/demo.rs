@@ -9,11 +9,12 @@ use incusreg_infer::{
     AtlasMap, BBox, Estimator, EstimatorOptions, EstimatorSettings, FrameEstimate, Hint,
     ModelSource, RefineMode, SessionOptions, builtin,
 };
+use incusreg_io::json;
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose, PoseErrors, pose_errors};
 use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use nalgebra::Point3;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use super::common::{choices, infer_err};
 use super::pose::save_overlay;
@@ -365,7 +366,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let path = args.out.join("pose.json");
     std::fs::write(
         &path,
-        serde_json::to_string_pretty(&doc).expect("JSON values serialise") + "\n",
+        incusreg_io::to_string_pretty(&doc).map_err(CliError::runtime)? + "\n",
     )
     .map_err(|e| CliError::runtime(format!("{}: cannot write ({e})", path.display())))?;
     println!();

@@ -12,7 +12,7 @@ use incusreg_eval::report::{
 use incusreg_eval::{Case, box_plot};
 use incusreg_infer::RefineMode;
 use incusreg_infer::select::SelectOptions;
-use serde_json::json;
+use incusreg_io::json;
 
 use super::common::{DIAGNOSTICS, NetworkArgs, TUNING, choices, infer_err, load_estimator};
 use crate::CliError;
@@ -175,7 +175,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         }),
     );
     if let Some(p) = &args.output {
-        let text = serde_json::to_string_pretty(&report).expect("JSON values serialise");
+        let text = incusreg_io::to_string_pretty(&report).map_err(CliError::runtime)?;
         std::fs::write(p, text + "\n")
             .map_err(|e| CliError::runtime(format!("{}: cannot write ({e})", p.display())))?;
     }

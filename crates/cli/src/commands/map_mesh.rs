@@ -191,18 +191,18 @@ fn read_region(path: &Path, n: usize) -> Result<Vec<u32>, CliError> {
 
 fn write_json(path: &Path, map: &CoordinateMap) -> Result<(), CliError> {
     let sides = match &map.sides {
-        LongitudeSides::Meridian => serde_json::json!({"kind": "meridian"}),
+        LongitudeSides::Meridian => incusreg_io::json!({"kind": "meridian"}),
         LongitudeSides::BoundaryArcs {
             north_end,
             south_end,
             left,
             right,
-        } => serde_json::json!({
+        } => incusreg_io::json!({
             "kind": "boundary_arcs", "north_end": north_end, "south_end": south_end,
             "left": left, "right": right,
         }),
     };
-    let j = serde_json::json!({
+    let j = incusreg_io::json!({
         "north": map.north,
         "south": map.south,
         "default_poles": map.default_poles,
@@ -211,6 +211,7 @@ fn write_json(path: &Path, map: &CoordinateMap) -> Result<(), CliError> {
         "meridian": map.meridian,
         "longitude_sides": sides,
     });
-    std::fs::write(path, j.to_string())
+    let text = incusreg_io::to_string(&j).map_err(CliError::runtime)?;
+    std::fs::write(path, text)
         .map_err(|e| CliError::runtime(format!("{}: cannot write: {e}", path.display())))
 }

@@ -18,8 +18,18 @@ pub struct Args {
 pub fn run(args: Args) -> Result<(), CliError> {
     let mesh = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
     let s = MeshSummary::of(&mesh);
+    // Coordinates are bounded (±10 m), so only a mesh of absurdly many huge triangles gets
+    // here: its area is bad input, not a number to print.
+    if !s.surface_area.is_finite() {
+        return Err(CliError::input(format!(
+            "{}: the surface area overflows ({}): not a mesh of the ossicles",
+            args.mesh.display(),
+            s.surface_area
+        )));
+    }
     if args.json {
-        println!("{}", to_json(&args.mesh, &s));
+        let text = incusreg_io::to_string(&to_json(&args.mesh, &s)).map_err(CliError::runtime)?;
+        println!("{text}");
     } else {
         print!("{}", table(&args.mesh, &s));
     }
@@ -29,7 +39,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
 fn to_json(path: &std::path::Path, s: &MeshSummary) -> serde_json::Value {
     let (lo, hi) = s.bounding_box.unwrap_or(([0.0; 3], [0.0; 3]));
     let size = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
-    serde_json::json!({
+    incusreg_io::json!({
         "path": path.display().to_string(),
         "vertices": s.vertices,
         "triangles": s.triangles,

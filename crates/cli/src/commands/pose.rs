@@ -8,9 +8,10 @@ use std::time::Instant;
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{BBox, Mask, Sequence, quoted};
+use incusreg_io::json;
 use incusreg_pnp::Intrinsics;
 use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use super::common::{NetworkArgs, infer_err, load_estimator, parse_numbers};
 use crate::CliError;
@@ -267,7 +268,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         },
         "pipeline": estimator.settings_json(false),
     });
-    let text = serde_json::to_string_pretty(&doc).expect("JSON values serialise");
+    let text = incusreg_io::to_string_pretty(&doc).map_err(CliError::runtime)?;
     match &args.output {
         Some(p) => std::fs::write(p, text + "\n")
             .map_err(|e| CliError::runtime(format!("{}: cannot write ({e})", p.display())))?,

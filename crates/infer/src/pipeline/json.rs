@@ -2,7 +2,7 @@
 //! `Estimator.estimate` dict; keys in docs/model_contract.md, "Outputs") and of the pipeline's
 //! settings (`pipeline` in the reports).
 
-use serde_json::json;
+use incusreg_io::json;
 
 use super::{Estimator, FrameEstimate, Located, Refinement};
 use crate::select::SelectOptions;
