@@ -12,6 +12,7 @@ import struct
 
 import numpy as np
 import pytest
+
 from conftest import assert_one_line_error
 
 MICROSCOPE = {"fx": 50000.0, "fy": 50000.0, "cx": 960.0, "cy": 540.0, "width": 1920, "height": 1080}
@@ -22,8 +23,20 @@ POSE_TXT = "1 0 0 0\n0 1 0 0\n0 0 1 400\n0 0 0 1\n"
 def cube_obj(z8: str) -> str:
     corners = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1)]
     text = "".join(f"v {x} {y} {z}\n" for x, y, z in corners) + f"v 0 1 {z8}\n"
-    faces = [(1, 3, 2), (1, 4, 3), (5, 6, 7), (5, 7, 8), (1, 2, 6), (1, 6, 5),
-             (2, 3, 7), (2, 7, 6), (3, 4, 8), (3, 8, 7), (4, 1, 5), (4, 5, 8)]
+    faces = [
+        (1, 3, 2),
+        (1, 4, 3),
+        (5, 6, 7),
+        (5, 7, 8),
+        (1, 2, 6),
+        (1, 6, 5),
+        (2, 3, 7),
+        (2, 7, 6),
+        (3, 4, 8),
+        (3, 8, 7),
+        (4, 1, 5),
+        (4, 5, 8),
+    ]
     return text + "".join(f"f {a} {b} {c}\n" for a, b, c in faces)
 
 
@@ -50,8 +63,12 @@ def write_camera(path, **fields):
 def test_a_vertex_beyond_10_m_is_refused_naming_file_line_and_vertex(run_cli, tmp_path, z):
     mesh = tmp_path / "cube.obj"
     mesh.write_text(cube_obj(z))
-    for args in (("mesh-info", mesh), ("mesh-info", mesh, "--json"), ("convert", mesh, tmp_path / "o.ply"),
-                 ("map-mesh", mesh)):
+    for args in (
+        ("mesh-info", mesh),
+        ("mesh-info", mesh, "--json"),
+        ("convert", mesh, tmp_path / "o.ply"),
+        ("map-mesh", mesh),
+    ):
         proc = run_cli(*args, timeout=120)
         short_one_line(proc, mention="cube.obj")
         assert "line 8: vertex 7" in proc.stderr and "10 m" in proc.stderr, proc.stderr
@@ -59,18 +76,26 @@ def test_a_vertex_beyond_10_m_is_refused_naming_file_line_and_vertex(run_cli, tm
 
 
 def test_binary_ply_and_vanderbilt_vertices_beyond_10_m_are_refused(run_cli, tmp_path):
-    header = ("ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-              "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n")
+    header = (
+        "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+        "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+    )
     ply = tmp_path / "far.ply"
-    ply.write_bytes(header.encode() + struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 3e38, 0) + struct.pack("<Biii", 3, 0, 1, 2))
+    ply.write_bytes(
+        header.encode() + struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 3e38, 0) + struct.pack("<Biii", 3, 0, 1, 2)
+    )
     proc = run_cli("mesh-info", ply, "--json")
     short_one_line(proc, mention="far.ply")
     assert "vertex 2" in proc.stderr, proc.stderr
     # A .mesh whose voxel size (4e4 mm) puts a vertex at 40 m once converted to millimetres.
     mesh = tmp_path / "far.mesh"
-    mesh.write_bytes(struct.pack("<10i", 7, 3, 1, -1, 1, 2, 3, 10, 10, 10) + struct.pack("<3f", 4e4, 1, 1)
-                     + struct.pack("<3i", 255, 0, 0) + struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
-                     + struct.pack("<3i", 0, 1, 2))
+    mesh.write_bytes(
+        struct.pack("<10i", 7, 3, 1, -1, 1, 2, 3, 10, 10, 10)
+        + struct.pack("<3f", 4e4, 1, 1)
+        + struct.pack("<3i", 255, 0, 0)
+        + struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)
+        + struct.pack("<3i", 0, 1, 2)
+    )
     proc = run_cli("mesh-info", mesh)
     short_one_line(proc, mention="far.mesh")
     assert "vertex 1" in proc.stderr and "4.000e4" in proc.stderr, proc.stderr
@@ -79,7 +104,9 @@ def test_binary_ply_and_vanderbilt_vertices_beyond_10_m_are_refused(run_cli, tmp
 def test_mesh_info_json_has_a_number_for_every_figure_up_to_the_bound(run_cli, tmp_path):
     # The cube stretched to ±10 m: the largest areas a readable mesh can have are finite numbers.
     text = "".join(
-        "v " + " ".join(str((float(c) * 2 - 1) * 1e4) for c in line.split()[1:]) + "\n" if line.startswith("v ") else line + "\n"
+        "v " + " ".join(str((float(c) * 2 - 1) * 1e4) for c in line.split()[1:]) + "\n"
+        if line.startswith("v ")
+        else line + "\n"
         for line in cube_obj("1").splitlines()
     )
     mesh = tmp_path / "big.obj"

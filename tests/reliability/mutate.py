@@ -18,8 +18,21 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ossicles"
-NUMBERS = ["nan", "inf", "-inf", "1e308", "-1e308", "1e200", "5e-324", "0", "-1",
-           "99999999999999999999", "9" * 300, "4294967295", "2147483647"]
+NUMBERS = [
+    "nan",
+    "inf",
+    "-inf",
+    "1e308",
+    "-1e308",
+    "1e200",
+    "5e-324",
+    "0",
+    "-1",
+    "99999999999999999999",
+    "9" * 300,
+    "4294967295",
+    "2147483647",
+]
 NUMBER = re.compile(rb"-?\d+(\.\d+)?(e-?\d+)?")
 MEMORY_BYTES = 4 << 30
 TIMEOUT_S = 60
@@ -81,21 +94,53 @@ def cases(binary: str, tmp: Path, rng: random.Random):
     if choice == 3:
         cam = tmp / "camera.json"
         cam.write_bytes(mutate((SHARED / "camera.json").read_bytes(), rng))
-        return "render", [binary, "render", str(case / "ossicles.obj"), "--pose",
-                          str(case / "gt_cam_T_obj.txt"), "--camera", str(cam),
-                          "-o", str(tmp / "r.png")]
+        return "render", [
+            binary,
+            "render",
+            str(case / "ossicles.obj"),
+            "--pose",
+            str(case / "gt_cam_T_obj.txt"),
+            "--camera",
+            str(cam),
+            "-o",
+            str(tmp / "r.png"),
+        ]
     if choice == 4:
         pose = tmp / "gt.txt"
         pose.write_bytes(mutate((case / "gt_cam_T_obj.txt").read_bytes(), rng))
-        return "render-pose", [binary, "render", str(case / "ossicles.obj"), "--pose", str(pose),
-                               "--camera", str(SHARED / "camera.json"), "-o", str(tmp / "r.png")]
-    option, value = rng.choice([("--depth", None), ("--bbox", None), ("--prior-weight", None),
-                                ("--mask-threshold", None), ("--threads", None),
-                                ("--uv-tolerance", None)])
+        return "render-pose", [
+            binary,
+            "render",
+            str(case / "ossicles.obj"),
+            "--pose",
+            str(pose),
+            "--camera",
+            str(SHARED / "camera.json"),
+            "-o",
+            str(tmp / "r.png"),
+        ]
+    option, value = rng.choice(
+        [
+            ("--depth", None),
+            ("--bbox", None),
+            ("--prior-weight", None),
+            ("--mask-threshold", None),
+            ("--threads", None),
+            ("--uv-tolerance", None),
+        ]
+    )
     value = ",".join(rng.choice(NUMBERS) for _ in range(4 if option == "--bbox" else 1))
     extra = ["--refine", "fast"] if option in ("--depth", "--prior-weight") else []
-    return "pose", [binary, "pose", str(case / "frame.png"), "--mesh", str(case / "ossicles.obj"),
-                    option, value, *extra]
+    return "pose", [
+        binary,
+        "pose",
+        str(case / "frame.png"),
+        "--mesh",
+        str(case / "ossicles.obj"),
+        option,
+        value,
+        *extra,
+    ]
 
 
 def main() -> int:
