@@ -264,7 +264,7 @@ def test_sequence_keeps_going_past_bad_frames_and_smooths(run_cli, phantom, tmp_
     a, b, c, d = doc["frames"]
     assert a["found"] and d["found"]
     assert not b["found"] and "bad.png" in b["reason"]
-    assert not c["found"] and "locator found no incus" in c["reason"] and "cam_R_m2c" not in c
+    assert not c["found"] and "the frame is uniform" in c["reason"] and "cam_R_m2c" not in c
     assert "raw_cam_R_m2c" in a and "raw_cam_t_m2c" in d
     # Identical frames: the smoothed pose equals the raw one.
     assert np.allclose(d["cam_R_m2c"], d["raw_cam_R_m2c"], atol=1e-9)
@@ -275,7 +275,7 @@ def test_single_frame_not_found_is_an_error_with_the_reason(run_cli, phantom, tm
     black = tmp_path / "black.png"
     Image.fromarray(np.zeros((H, W, 3), np.uint8)).save(black)
     proc = run_cli("pose", *phantom.args(black))
-    assert_one_line_error(proc, 2, "locator found no incus")
+    assert_one_line_error(proc, 2, "the frame is uniform")
     assert json.loads(proc.stdout)["frames"][0]["found"] is False
 
 
@@ -315,11 +315,11 @@ def _bad_inputs(phantom: Phantom, root: Path):
         ("bad bbox", [*base, "--model", phantom.model, "--bbox", "1,2,3"], '--bbox "1,2,3": expected four numbers'),
         ("bad trajectory", [*base, "--model", phantom.model, "--trajectory", "1,2,3"], "--trajectory"),
         ("silhouette without a mask", [*base, "--model", phantom.model, "--mask-is-silhouette"], "needs --mask"),
-        ("negative contour weight", [*base, "--model", phantom.model, "--silhouette-weight=-1"], "--silhouette-weight -1: expected a finite number ≥ 0"),
+        ("negative contour weight", [*base, "--model", phantom.model, "--silhouette-weight=-1"], "--silhouette-weight -1: expected a finite number in [0, 1000]"),
         # Every option's range is checked, and the error names the flag and the range.
         ("mask threshold of 1", [*base, "--model", phantom.model, "--mask-threshold", "1"], "--mask-threshold 1: expected a probability in [0, 1)"),
         ("negative uv tolerance", [*base, "--model", phantom.model, "--uv-tolerance=-0.1"], "--uv-tolerance -0.1"),
-        ("no hypothesis refined", [*base, "--model", phantom.model, "--refine", "fast", "--refine-top", "0"], "--refine-top 0: expected a count ≥ 1"),
+        ("no hypothesis refined", [*base, "--model", phantom.model, "--refine", "fast", "--refine-top", "0"], "--refine-top 0: expected a count in [1, 1000]"),
         ("a weight unused without --refine", [*base, "--model", phantom.model, "--prior-weight=-1"], "--prior-weight -1"),
         ("no locator candidate", [*base, "--model", phantom.model, "--locate-candidates", "0"], "--locate-candidates 0"),
         ("zero threads", [*base, "--model", phantom.model, "--threads", "0"], "--threads 0"),

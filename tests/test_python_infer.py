@@ -172,11 +172,11 @@ def test_refinement_and_tta_from_python(phantom, tmp_path):
     # Every option's range is checked, as `incusreg pose` checks it, and the error names the
     # keyword and the range.
     for kw, message in (
-        ({"silhouette_weight": -1.0}, "silhouette_weight -1: expected a finite number ≥ 0"),
+        ({"silhouette_weight": -1.0}, "silhouette_weight -1: expected a finite number in [0, 1000]"),
         ({"mask_threshold": 1.0}, r"mask_threshold 1: expected a probability in \[0, 1\)"),
         ({"uv_tolerance": float("nan")}, "uv_tolerance NaN"),
         ({"prior_weight": -0.5}, "prior_weight -0.5"),
-        ({"refine_top": 0, "refine": "fast"}, "refine_top 0: expected a count ≥ 1"),
+        ({"refine_top": 0, "refine": "fast"}, "refine_top 0: expected a count in [1, 1000]"),
         ({"rendered_beyond_weight": float("inf")}, "rendered_beyond_weight inf"),
         ({"threads": 0}, "threads 0"),
     ):
