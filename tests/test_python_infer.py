@@ -59,7 +59,7 @@ def test_estimate_with_mask_or_bbox(estimator, phantom):
     r = estimator.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375))
     assert_close_to_truth(r)
     r = estimator.estimate(np.zeros_like(phantom.image), phantom.V, phantom.F, K)
-    assert r["found"] is False and "locator found no incus" in r["reason"]
+    assert r["found"] is False and "the frame is uniform" in r["reason"]
     assert r["image_points"].shape == (0, 2)
 
 
