@@ -184,7 +184,7 @@ pub fn pose_errors(
     };
     let d = est.transform(&centroid) - gt.transform(&centroid);
     let z_gt = gt.transform(&centroid).z;
-    if !(z_gt > 0.0) {
+    if z_gt.is_nan() || z_gt <= 0.0 {
         return Err(PnpError::InvalidPose(format!(
             "the ground truth puts the object's centroid at depth {z_gt:.3e} mm, not in front of the camera"
         )));

@@ -382,7 +382,7 @@ pub fn solve_pnp(
     let s = best.std_translation_mm(&Vector3::zeros());
     // The centred LM's translation is the object centroid's camera-frame position: a pose that
     // puts it on or behind the camera plane, or any figure that is not a number, is no answer.
-    if !(pose_c.translation.z > 0.0) {
+    if pose_c.translation.z.is_nan() || pose_c.translation.z <= 0.0 {
         return Err(PnpError::NoSolution(format!(
             "the pose puts the object's centroid behind the camera (depth {:.3e})",
             pose_c.translation.z
