@@ -26,7 +26,7 @@ pub mod vtk;
 
 pub use error::MeshError;
 pub use io::{MeshFormat, parse_mesh, read_mesh, write_mesh};
-pub use mesh::Mesh;
+pub use mesh::{MAX_COORDINATE_MM, Mesh, check_vertex};
 pub use shared_data::{shared_data_dir, shared_data_path};
 pub use summary::MeshSummary;
 pub use topology::Topology;

@@ -11,9 +11,10 @@
 //!   `mspd`), here without symmetries: the maximum 3D distance (mm) and the maximum 2D distance
 //!   of the projections (px) between corresponding model points.
 
+use incusreg_io::json;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Point3, Vector3};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::{Intrinsics, PnpError, Pose};
 
@@ -183,10 +184,10 @@ pub fn pose_errors(
     };
     let d = est.transform(&centroid) - gt.transform(&centroid);
     let z_gt = gt.transform(&centroid).z;
-    if z_gt == 0.0 {
-        return Err(PnpError::InvalidPose(
-            "the ground-truth centroid lies in the camera plane (depth 0), so the depth error % is undefined".into(),
-        ));
+    if z_gt.is_nan() || z_gt <= 0.0 {
+        return Err(PnpError::InvalidPose(format!(
+            "the ground truth puts the object's centroid at depth {z_gt:.3e} mm, not in front of the camera"
+        )));
     }
     let raw = est.translation - gt.translation;
     let mspd_px = match (points, k) {

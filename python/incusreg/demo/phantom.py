@@ -211,6 +211,6 @@ def train_phantom(cfg: PhantomConfig) -> dict:
                       "id": cmap.id, "disk_radius_mm": DISK_RADIUS_MM}
     summary["seed"] = cfg.seed
     summary["total_seconds"] = round(time.monotonic() - t0, 1)
-    (out / "phantom_train_summary.json").write_text(json.dumps(summary, indent=1))
+    (out / "phantom_train_summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
     print(f"phantom models in {out} ({summary['total_seconds']:.0f} s)", file=sys.stderr)
     return summary

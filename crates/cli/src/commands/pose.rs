@@ -7,10 +7,11 @@ use std::time::Instant;
 
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::{BBox, Mask, Sequence};
+use incusreg_infer::{BBox, Mask, Sequence, quoted};
+use incusreg_io::json;
 use incusreg_pnp::Intrinsics;
 use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use super::common::{NetworkArgs, infer_err, load_estimator, parse_numbers};
 use crate::CliError;
@@ -73,25 +74,8 @@ pub struct Args {
     pub smooth_alpha: f64,
 }
 
-fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
-    let bad = |why: &str| CliError::input(format!("--depth {s:?}: {why}"));
-    let v =
-        parse_numbers(s).ok_or_else(|| bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)"))?;
-    let (mm, sigma) = match v[..] {
-        [mm] => (mm, DepthPrior::DEFAULT_SIGMA),
-        [mm, sigma] => (mm, sigma),
-        _ => return Err(bad("expected MM or MM,SIGMA (e.g. 450 or 450,0.05)")),
-    };
-    DepthPrior::new(mm, sigma, 1.0).map_err(|e| bad(&e.to_string()))
-}
-
 fn read_frame(path: &Path) -> Result<RgbImage, String> {
-    let img = image::ImageReader::open(path)
-        .map_err(|e| format!("{}: {e}", path.display()))?
-        .with_guessed_format()
-        .map_err(|e| format!("{}: {e}", path.display()))?
-        .decode()
-        .map_err(|e| format!("{}: not a readable image ({e})", path.display()))?;
+    let img = incusreg_io::open(path).map_err(|e| e.to_string())?;
     if img.width() < 2 || img.height() < 2 {
         return Err(format!(
             "{}: the frame is {}×{} pixels, too small",
@@ -104,12 +88,7 @@ fn read_frame(path: &Path) -> Result<RgbImage, String> {
 }
 
 pub(crate) fn read_mask(path: &Path) -> Result<Mask, CliError> {
-    let img = image::open(path).map_err(|e| {
-        CliError::input(format!(
-            "{}: not a readable mask image ({e})",
-            path.display()
-        ))
-    })?;
+    let img = incusreg_io::open(path).map_err(CliError::input)?;
     let m = Mask::from_luma(&img.to_luma8());
     if m.count() == 0 {
         return Err(CliError::input(format!(
@@ -123,12 +102,14 @@ pub(crate) fn read_mask(path: &Path) -> Result<Mask, CliError> {
 fn parse_trajectory(s: &str) -> Result<[[f64; 3]; 2], CliError> {
     let v = parse_numbers(s).ok_or_else(|| {
         CliError::input(format!(
-            "--trajectory {s:?}: expected six numbers x,y,z,x,y,z"
+            "--trajectory {}: expected six numbers x,y,z,x,y,z",
+            quoted(s)
         ))
     })?;
     if v.len() != 6 || !v.iter().all(|x| x.is_finite()) {
         return Err(CliError::input(format!(
-            "--trajectory {s:?}: expected six finite numbers x,y,z,x,y,z"
+            "--trajectory {}: expected six finite numbers x,y,z,x,y,z",
+            quoted(s)
         )));
     }
     Ok([[v[0], v[1], v[2]], [v[3], v[4], v[5]]])
@@ -166,7 +147,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let bbox = args
         .bbox
         .as_deref()
-        .map(|s| BBox::parse(s).map_err(|e| CliError::input(format!("--bbox {e}"))))
+        .map(|s| s.parse::<BBox>().map_err(infer_err))
         .transpose()?;
     let camera = args
         .camera
@@ -178,7 +159,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "--mask-is-silhouette needs --mask (the mask it declares the silhouette)",
         ));
     }
-    let depth = args.depth.as_deref().map(parse_depth).transpose()?;
+    let depth = args
+        .depth
+        .as_deref()
+        .map(str::parse::<DepthPrior>)
+        .transpose()
+        .map_err(infer_err)?;
     let mask = args.mask.as_deref().map(read_mask).transpose()?;
     let mut sequence = Sequence::new(
         mask.as_ref(),
@@ -282,7 +268,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         },
         "pipeline": estimator.settings_json(false),
     });
-    let text = serde_json::to_string_pretty(&doc).expect("JSON values serialise");
+    let text = incusreg_io::to_string_pretty(&doc).map_err(CliError::runtime)?;
     match &args.output {
         Some(p) => std::fs::write(p, text + "\n")
             .map_err(|e| CliError::runtime(format!("{}: cannot write ({e})", p.display())))?,
