@@ -10,7 +10,6 @@ use incusreg_infer::{
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::Intrinsics;
-use nalgebra::Rotation3;
 use numpy::{
     AllowTypeChange, IntoPyArray, PyArrayLike2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3,
     PyReadonlyArrayDyn,

@@ -68,7 +68,7 @@ impl Case {
         // MSPD through its projection): a truth with the ossicles behind the camera is no truth.
         if let Some(c) = ossicles.vertex_centroid() {
             let z = gt.transform(&c.into()).z;
-            if !(z > 0.0) {
+            if z.is_nan() || z <= 0.0 {
                 return Err(err(format!(
                     "{}: the ground-truth pose puts the ossicles behind the camera (their \
                      centroid at depth {z:.3e} mm)",

@@ -67,7 +67,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let bbox = args
         .bbox
         .as_deref()
-        .map(|s| BBox::parse(s).map_err(|e| CliError::input(format!("--bbox {e}"))))
+        .map(|s| s.parse::<BBox>().map_err(super::common::infer_err))
         .transpose()?;
     let camera = args
         .camera
