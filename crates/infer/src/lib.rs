@@ -30,6 +30,7 @@ mod sequence;
 mod silhouette;
 mod smooth;
 pub mod synthetic;
+pub mod trust;
 
 pub use atlas_map::{AtlasMap, coordmap_id, fnv1a64};
 pub use bbox::BBox;

@@ -4,6 +4,7 @@ use nalgebra::{Matrix3, Rotation3};
 
 use crate::InferError;
 use crate::prior::ViewingPrior;
+use crate::trust::{TRUST_KEY, TrustCalibration};
 
 /// Which network a model file holds (`incusreg.kind`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,6 +62,9 @@ pub struct ModelMeta {
     /// (`incusreg.amodal_input`; true when not fed). Fed false, the fourth plane is zeros and the
     /// model costs what one without it does.
     pub amodal_input: Option<String>,
+    /// Coordmap only: the trust calibration (`incusreg.trust`, a JSON object; docs/model_contract.md),
+    /// `None` for a model exported without one (its poses are then never trusted).
+    pub trust: Option<TrustCalibration>,
 }
 
 fn parse_floats<const N: usize>(
@@ -233,6 +237,9 @@ impl ModelMeta {
             viewing_prior,
             amodal,
             amodal_input,
+            trust: get(TRUST_KEY)
+                .map(|t| TrustCalibration::from_json(origin, &t))
+                .transpose()?,
         })
     }
 
@@ -287,6 +294,7 @@ impl ModelMeta {
             "viewing_prior": self.viewing_prior.map(|p| p.to_json()),
             "amodal": self.amodal,
             "amodal_input": self.amodal_input,
+            "trust": self.trust.as_ref().map(|t| serde_json::to_value(t).expect("serialises")),
         })
     }
 }

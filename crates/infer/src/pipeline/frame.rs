@@ -4,6 +4,7 @@ use incusreg_pnp::PnpResult;
 use nalgebra::{Point2, Point3};
 
 use super::{Located, Refinement};
+use crate::trust::Trust;
 use crate::{BBox, Crop};
 
 /// Per-stage wall-clock times of one frame, milliseconds.
@@ -57,6 +58,8 @@ pub struct FrameEstimate {
     pub refinement: Option<Refinement>,
     /// What the locator saw, when it placed the crop.
     pub located: Option<Located>,
+    /// Whether the pose may be shown as right, and why not (`crate::trust`).
+    pub trust: Trust,
     pub timings: Timings,
 }
 
@@ -81,6 +84,7 @@ impl FrameEstimate {
             }),
             refinement: None,
             located: None,
+            trust: Trust::not_found("nothing found yet"),
             timings: Timings::default(),
         }
     }

@@ -85,6 +85,8 @@ impl FrameEstimate {
         if let Some(f) = &self.refinement {
             e["hypothesis"] = f.to_json();
         }
+        e["trusted"] = json!(self.trust.trusted);
+        e["trust"] = self.trust.to_json();
         e
     }
 }

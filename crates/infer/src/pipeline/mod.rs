@@ -40,6 +40,7 @@ use crate::model::builtin;
 use crate::prior::ViewingPrior;
 use crate::score::DepthPrior;
 use crate::select::{SelectInputs, SelectOptions, SelectResult};
+use crate::trust::{self, SignalInputs, Trust};
 use crate::{AtlasMap, Crop, InferError, ModelKind, ModelSource, Network};
 
 /// The loaded networks and atlas map, reused over frames.
@@ -206,6 +207,7 @@ impl Estimator {
         let start = Instant::now();
         let mut est = FrameEstimate::empty();
         let not_found = |mut est: FrameEstimate, reason: String| {
+            est.trust = Trust::not_found(&reason);
             est.outcome = Err(NotFound { reason });
             est.timings.total = ms(start);
             Ok(est)
@@ -284,7 +286,46 @@ impl Estimator {
             est.timings.refine = ms(t);
             est.timings.total = ms(start);
         }
+
+        // 6. May the pose be shown as right?
+        est.trust = self.trust_of(&est, patient, k, allowed.as_deref())?;
         Ok(est)
+    }
+
+    /// The trust decision on a frame's estimate (`crate::trust`).
+    fn trust_of(
+        &self,
+        est: &FrameEstimate,
+        patient: &Patient,
+        k: &Intrinsics,
+        allowed: Option<&[bool]>,
+    ) -> Result<Trust, InferError> {
+        let (r, crop) = match (&est.outcome, &est.crop) {
+            (Err(nf), _) => return Ok(Trust::not_found(&nf.reason)),
+            (Ok(r), Some(crop)) => (r, crop),
+            (Ok(_), None) => return Ok(Trust::not_found("the pose has no crop")),
+        };
+        let prior = self.prior();
+        let signals = trust::measure(&SignalInputs {
+            result: r,
+            refinement: est.refinement.as_ref(),
+            located: est.located.as_ref(),
+            vertices: &patient.vertices,
+            scene: patient.scene.as_ref(),
+            network_output: &est.network_output,
+            crop,
+            allowed,
+            camera: k,
+            prior: prior.as_ref(),
+            threshold: self.options.mask_threshold,
+            amodal: self.coordmap.meta.amodal && self.uses_amodal(),
+            visible_pixels: est.mask_pixels,
+        })?;
+        Ok(Trust::decide(
+            signals,
+            self.coordmap.meta.trust.as_ref(),
+            self.options.working_range_mm,
+        ))
     }
 }
 

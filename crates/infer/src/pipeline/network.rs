@@ -32,8 +32,8 @@ impl Estimator {
         );
         let mut input = vec![0f32; 3 * s * s];
         crop.sample(frame, meta.mean, meta.std, &mut input);
-        // The amodal plane only serves the render-and-compare score: without it the model's
-        // switch skips the decoders that make it.
+        // The amodal plane serves the render-and-compare score and the trust decision's size
+        // check; with a measured depth the model's switch skips the decoders that make it.
         let amodal = meta.amodal && self.uses_amodal();
         let channels = if amodal { 4 } else { 3 };
         let out = if self.options.tta {
@@ -45,13 +45,14 @@ impl Estimator {
         Ok((crop, out))
     }
 
-    /// Whether this frame's score compares renders with the amodal silhouette (refinement on, the
-    /// amodal term allowed, no measured depth).
-    fn uses_amodal(&self) -> bool {
+    /// Whether this frame compares renders with the amodal silhouette: the trust decision's
+    /// apparent size always does (tissue hides part of the incus in the image, not in the render),
+    /// the refinement's score unless a depth is measured.
+    pub(super) fn uses_amodal(&self) -> bool {
         self.options
             .refine
             .as_ref()
-            .is_some_and(|r| r.score.uses_amodal())
+            .is_none_or(|r| r.score.uses_amodal())
     }
 
     /// The first candidate box where the network sees an incus, else the first (the most

@@ -45,6 +45,9 @@ pub struct EstimatorOptions {
     /// by it, inside the crop) instead of intersecting it with the network's. For masks that
     /// outline exactly the visible mapped incus (a hand-drawn mask, another segmenter's output).
     pub mask_is_silhouette: bool,
+    /// The depth range (mm) of the ossicles' centroid the camera works in: a pose outside it is
+    /// never trusted (`crate::trust`; a camera file may state `working_range_mm`).
+    pub working_range_mm: [f64; 2],
 }
 
 impl Default for EstimatorOptions {
@@ -58,6 +61,7 @@ impl Default for EstimatorOptions {
             refine: None,
             prior: PriorSource::Model,
             tta: false,
+            working_range_mm: crate::trust::DEFAULT_WORKING_RANGE_MM,
             locate_candidates: 3,
             mask_is_silhouette: false,
         }

@@ -15,7 +15,7 @@ pub struct Patient {
     pub vertices: Vec<[f64; 3]>,
     pub triangles: Vec<[u32; 3]>,
     pub inverter: UvInverter,
-    /// The mapped mesh for render-and-compare (built when refinement is on).
+    /// The mapped mesh for render-and-compare and the trust decision's silhouette agreement.
     pub scene: Option<MappedScene>,
     /// The patient's facial nerve and chorda, for the facial-recess cue of the refinement.
     pub recess: Option<RecessAnatomy>,
@@ -65,14 +65,11 @@ impl Estimator {
         }
         let inverter = UvInverter::new(&self.map, &mesh.triangles, self.options.uv_tolerance)
             .map_err(|e| InferError::InvalidInput(format!("{origin}: {e}")))?;
-        let scene = match self.options.refine {
-            Some(_) => Some(
-                MappedScene::new(&mesh.vertices, &mesh.triangles, &self.map)
-                    .map_err(|e| InferError::InvalidInput(format!("{origin}: {e}")))?
-                    .with_side(Side::of_atlas_mesh(&mesh.vertices, &mesh.triangles)),
-            ),
-            None => None,
-        };
+        let scene = Some(
+            MappedScene::new(&mesh.vertices, &mesh.triangles, &self.map)
+                .map_err(|e| InferError::InvalidInput(format!("{origin}: {e}")))?
+                .with_side(Side::of_atlas_mesh(&mesh.vertices, &mesh.triangles)),
+        );
         Ok(Patient {
             vertices: mesh.vertices.clone(),
             triangles: mesh.triangles.clone(),

@@ -1,0 +1,196 @@
+//! The trust decision: the physical checks, then the calibrated probability against the model's
+//! threshold.
+
+use serde_json::json;
+
+use super::calibration::TrustCalibration;
+use super::checks::physical_reasons;
+use super::signals::Signals;
+
+/// The reason a model without a calibration gives: an uncalibrated P would be a guess, and a guess
+/// is not a reason to draw anatomy over a patient.
+pub const NO_CALIBRATION: &str = "the model carries no trust calibration";
+
+/// Whether a frame's pose may be shown as right, and why not.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trust {
+    pub trusted: bool,
+    /// The calibrated probability that the pose is right (`None`: no pose, or no calibration).
+    pub p_right: Option<f64>,
+    /// The model's threshold on `p_right`.
+    pub threshold: Option<f64>,
+    /// Every failed check, physical ones first (empty when trusted).
+    pub reasons: Vec<String>,
+    /// What the decision was made from (`None` for a frame without a pose).
+    pub signals: Option<Signals>,
+}
+
+impl Trust {
+    /// A frame without a pose: untrusted, with the reason it has none.
+    pub fn not_found(reason: &str) -> Trust {
+        Trust {
+            trusted: false,
+            p_right: None,
+            threshold: None,
+            reasons: vec![format!("no pose: {reason}")],
+            signals: None,
+        }
+    }
+
+    /// The decision on a pose's signals.
+    pub fn decide(
+        signals: Signals,
+        calibration: Option<&TrustCalibration>,
+        working_range_mm: [f64; 2],
+    ) -> Trust {
+        let mut reasons = physical_reasons(&signals, working_range_mm);
+        let p_right = calibration.map(|c| c.p_right(|n| signals.feature(n)));
+        match (calibration, p_right) {
+            (Some(c), Some(p)) if p < c.threshold => reasons.push(format!(
+                "the calibrated probability that the pose is right, {p:.2}, is below the model's threshold {:.2}",
+                c.threshold
+            )),
+            (None, _) => reasons.push(NO_CALIBRATION.into()),
+            _ => {}
+        }
+        if !reasons.is_empty() && signals.locator_unsure == Some(true) {
+            reasons.push("the locator was unsure where the incus is".into());
+        }
+        Trust {
+            trusted: reasons.is_empty(),
+            p_right,
+            threshold: calibration.map(|c| c.threshold),
+            reasons,
+            signals: Some(signals),
+        }
+    }
+
+    /// The `trust` entry of the pose JSON (the frame's `trusted` sits beside it).
+    pub fn to_json(&self) -> serde_json::Value {
+        let signals = self.signals.map(|s| {
+            let mut j = serde_json::to_value(s).expect("signals serialise");
+            let num = |x: f64| x.is_finite().then_some(x);
+            for (k, v) in [
+                ("depth_mm", s.depth_mm),
+                ("rmse_px", s.rmse_px),
+                ("std_rot_deg", s.std_rot_deg),
+                ("std_centroid_mm", s.std_centroid_mm),
+            ] {
+                j[k] = json!(num(v));
+            }
+            j["margin"] = json!(s.margin.and_then(num));
+            j["features"] = s.features_json();
+            j
+        });
+        json!({
+            "p_right": self.p_right,
+            "threshold": self.threshold,
+            "reasons": self.reasons,
+            "signals": signals,
+        })
+    }
+
+    /// The first reason, for a banner.
+    pub fn first_reason(&self) -> Option<&str> {
+        self.reasons.first().map(String::as_str)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trust::checks::DEFAULT_WORKING_RANGE_MM;
+
+    fn signals() -> Signals {
+        Signals {
+            depth_mm: 476.0,
+            mask_iou: Some(0.8),
+            size_ratio: Some(1.05),
+            inlier_ratio: 0.9,
+            rmse_px: 2.0,
+            std_rot_deg: 3.0,
+            std_centroid_mm: 0.5,
+            margin: Some(0.1),
+            locator_mean_probability: Some(0.9),
+            locator_unsure: Some(false),
+            prior_deg: Some(10.0),
+            prior_spread_deg: Some(20.0),
+            visible_pixels: 3000,
+        }
+    }
+
+    /// A calibration that trusts everything (P ≈ 1 at threshold 0): only the physical checks can
+    /// refuse.
+    fn trusting() -> TrustCalibration {
+        TrustCalibration {
+            features: vec!["mask_iou".into()],
+            mean: vec![0.0],
+            scale: vec![1.0],
+            coef: vec![0.0],
+            intercept: 50.0,
+            threshold: 0.0,
+            fit_cases: vec![],
+            note: String::new(),
+        }
+    }
+
+    #[test]
+    fn a_physically_impossible_pose_is_never_trusted_whatever_p_says() {
+        let c = trusting();
+        assert!(Trust::decide(signals(), Some(&c), DEFAULT_WORKING_RANGE_MM).trusted);
+        for s in [
+            Signals {
+                depth_mm: 1500.0,
+                ..signals()
+            },
+            Signals {
+                depth_mm: 100.0,
+                ..signals()
+            },
+            Signals {
+                depth_mm: -5.0,
+                ..signals()
+            },
+            Signals {
+                size_ratio: Some(1.6),
+                ..signals()
+            },
+            Signals {
+                size_ratio: Some(0.5),
+                ..signals()
+            },
+        ] {
+            let t = Trust::decide(s, Some(&c), DEFAULT_WORKING_RANGE_MM);
+            assert!(!t.trusted && t.p_right.unwrap() > 0.99, "{t:?}");
+            assert!(!t.reasons.is_empty());
+        }
+    }
+
+    #[test]
+    fn without_a_calibration_nothing_is_trusted() {
+        let t = Trust::decide(signals(), None, DEFAULT_WORKING_RANGE_MM);
+        assert!(!t.trusted && t.p_right.is_none());
+        assert_eq!(t.reasons, [NO_CALIBRATION]);
+        let j = t.to_json();
+        assert!(j["p_right"].is_null() && j["signals"]["features"]["mask_iou"] == 0.8);
+    }
+
+    #[test]
+    fn a_low_probability_is_a_reason() {
+        let mut c = trusting();
+        c.threshold = 0.9;
+        c.intercept = -1.0;
+        let t = Trust::decide(signals(), Some(&c), DEFAULT_WORKING_RANGE_MM);
+        assert!(!t.trusted && t.reasons[0].contains("below the model's threshold 0.90"));
+    }
+
+    #[test]
+    fn a_frame_without_a_pose_is_untrusted_with_the_reason() {
+        let t = Trust::not_found("the network sees no incus in the crop");
+        assert!(!t.trusted);
+        assert_eq!(
+            t.first_reason(),
+            Some("no pose: the network sees no incus in the crop")
+        );
+    }
+}
