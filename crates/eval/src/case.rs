@@ -21,6 +21,8 @@ pub struct Case {
     /// Where the intrinsics came from: a `camera.json` in the case folder or above it, or the
     /// microscope default for the frame's size.
     pub camera_source: String,
+    /// The camera file's `working_range_mm`, when it states one (the trust decision's depth check).
+    pub working_range_mm: Option<[f64; 2]>,
     pub hand_mask: Option<GrayImage>,
     pub facial_nerve: Option<Mesh>,
     pub chorda: Option<Mesh>,
@@ -66,7 +68,7 @@ impl Case {
             .map_err(|e| err(e.to_string()))?;
 
         // The shared layout keeps one camera.json beside `cases/`, two levels up.
-        let (camera, camera_source) = match [
+        let (camera, camera_source, working_range_mm) = match [
             dir.join("camera.json"),
             dir.join("..").join("camera.json"),
             dir.join("../..").join("camera.json"),
@@ -77,11 +79,14 @@ impl Case {
             Some(p) => (
                 Intrinsics::read_json(&p).map_err(|e| err(e.to_string()))?,
                 p.display().to_string(),
+                incusreg_infer::trust::working_range_of_camera_file(&p)
+                    .map_err(|e| err(e.to_string()))?,
             ),
             None => (
                 Intrinsics::microscope(frame.width(), frame.height()),
                 "microscope default (f = 50,000 px, principal point at the image centre)"
                     .to_string(),
+                None,
             ),
         };
         if (camera.width, camera.height) != frame.dimensions() {
@@ -135,6 +140,7 @@ impl Case {
             gt,
             camera,
             camera_source,
+            working_range_mm,
             hand_mask,
         })
     }

@@ -170,6 +170,8 @@ pub struct FrameReport {
     pub located: Option<incusreg_infer::Located>,
     /// With `--oracle truth-start`: where a refinement started at the truth ended.
     pub truth_start: Option<TruthStart>,
+    /// Whether the pose may be shown as right (`incusreg_infer::trust`).
+    pub trust: incusreg_infer::trust::Trust,
 }
 
 impl FrameReport {
@@ -188,6 +190,12 @@ pub fn evaluate_case(
         case: case.name.clone(),
         message,
     };
+    estimator
+        .set_working_range(
+            case.working_range_mm
+                .unwrap_or(incusreg_infer::trust::DEFAULT_WORKING_RANGE_MM),
+        )
+        .map_err(|e| err(e.to_string()))?;
     let patient = estimator
         .prepare(
             &case.ossicles,
@@ -347,6 +355,7 @@ fn evaluate_frame(
         refinement: est.refinement.clone(),
         located: est.located,
         truth_start,
+        trust: est.trust.clone(),
     };
     match &est.outcome {
         Ok(r) => {
@@ -561,6 +570,8 @@ pub fn frame_json(r: &FrameReport) -> Value {
         "total_ms": num(r.total_ms),
         "hypothesis": r.refinement.as_ref().map(|f| f.to_json()),
         "locator": r.located.map(|l| l.to_json()),
+        "trusted": r.trust.trusted,
+        "trust": r.trust.to_json(),
         "truth_start": r.truth_start.map(|t| json!({
             "rotation_deg": num(t.rotation_deg),
             "cost": num(t.cost),

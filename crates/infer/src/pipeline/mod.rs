@@ -165,6 +165,19 @@ impl Estimator {
         Ok(())
     }
 
+    /// The camera's working range (mm, the ossicles' centroid depth) the trust decision checks
+    /// poses against; an error unless `0 < lo < hi`.
+    pub fn set_working_range(&mut self, range_mm: [f64; 2]) -> Result<(), InferError> {
+        let [lo, hi] = range_mm;
+        if !(lo > 0.0 && lo < hi && hi.is_finite()) {
+            return Err(InferError::InvalidInput(format!(
+                "the working range {lo}–{hi} mm is not 0 < lo < hi"
+            )));
+        }
+        self.options.working_range_mm = range_mm;
+        Ok(())
+    }
+
     /// The render-and-compare settings, to adjust after loading (`None` with refinement off).
     pub fn refine_options_mut(&mut self) -> Option<&mut SelectOptions> {
         self.options.refine.as_mut()

@@ -13,8 +13,10 @@ mod calibration;
 mod checks;
 mod decision;
 mod signals;
+mod working_range;
 
 pub use calibration::{TRUST_KEY, TrustCalibration};
 pub use checks::{DEFAULT_WORKING_RANGE_MM, PRIOR_SIGMAS, SIZE_TOLERANCE, physical_reasons};
 pub use decision::{NO_CALIBRATION, Trust};
 pub use signals::{FEATURES, SignalInputs, Signals, centroid_depth, measure};
+pub use working_range::working_range_of_camera_file;
