@@ -8,6 +8,7 @@ use image::RgbImage;
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose};
 
+use crate::banner::{draw_banner, draw_box};
 use crate::overlay::{MeshStyle, Polyline, default_color, draw_overlay};
 use crate::{Render, RenderError, SceneMesh};
 
@@ -102,4 +103,27 @@ pub fn draw_ar(
         })
         .collect();
     draw_overlay(frame, &meshes, &styles, &lines, camera)
+}
+
+/// The colour of the incus box on an untrusted frame.
+pub const BOX_COLOR: [u8; 3] = [255, 210, 0];
+
+/// The overlay of a frame whose pose is not trusted: no anatomy, only the banner
+/// "pose not trusted: `reason`" and, when known, the incus box `[x, y, w, h]` (frame pixels) the
+/// pipeline cropped from. A wrong overlay is worse than none: it draws the facial nerve where it
+/// is not.
+pub fn draw_untrusted(frame: &mut RgbImage, bbox: Option<[f64; 4]>, reason: &str) {
+    if let Some(b) = bbox {
+        draw_box(frame, b, BOX_COLOR, 2);
+    }
+    draw_banner(frame, &format!("pose not trusted: {reason}"));
+}
+
+/// Mark an overlay drawn at an untrusted pose on request (`--overlay-untrusted`): the banner says
+/// so, with the reason.
+pub fn mark_untrusted(frame: &mut RgbImage, reason: &str) {
+    draw_banner(
+        frame,
+        &format!("UNTRUSTED pose, drawn on request: {reason}"),
+    );
 }

@@ -15,6 +15,7 @@
 //! `(i + 0.5, j + 0.5)`.
 
 pub mod ar;
+pub mod banner;
 pub mod coordmap;
 mod error;
 mod facing;

@@ -11,7 +11,7 @@ use incusreg_infer::{
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::{Intrinsics, Pose, PoseErrors, pose_errors};
-use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
+use incusreg_render::ar::{ArScene, ArStyle, draw_ar, draw_untrusted};
 use nalgebra::Point3;
 use serde_json::{Value, json};
 
@@ -161,8 +161,29 @@ fn finish(
             .map_err(CliError::runtime)?;
         print_errors(&errs);
         e["errors"] = errs.to_json();
-        draw_ar(&mut frame, scene, &ArStyle::REGISTRATION, &r.pose, k)
-            .map_err(CliError::runtime)?;
+    }
+    let t = &est.trust;
+    match (t.trusted, &est.outcome) {
+        (true, Ok(r)) => {
+            println!(
+                "  trusted: yes (P(right) {:.2} ≥ {:.2})",
+                t.p_right.unwrap_or(f64::NAN),
+                t.threshold.unwrap_or(f64::NAN)
+            );
+            draw_ar(&mut frame, scene, &ArStyle::REGISTRATION, &r.pose, k)
+                .map_err(CliError::runtime)?;
+        }
+        _ => {
+            println!(
+                "  trusted: no — {} (the overlay draws no anatomy)",
+                t.reasons.join("; ")
+            );
+            draw_untrusted(
+                &mut frame,
+                est.bbox.map(|b| [b.x, b.y, b.w, b.h]),
+                t.first_reason().unwrap_or(""),
+            );
+        }
     }
     save_overlay(&frame, overlay)?;
     println!("  overlay: {}", overlay.display());

@@ -9,7 +9,7 @@ use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{BBox, Mask, Sequence};
 use incusreg_pnp::Intrinsics;
-use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
+use incusreg_render::ar::{ArScene, ArStyle, draw_ar, draw_untrusted, mark_untrusted};
 use serde_json::{Value, json};
 
 use super::common::{NetworkArgs, infer_err, load_estimator, parse_numbers};
@@ -71,6 +71,13 @@ pub struct Args {
         help_heading = "Output"
     )]
     pub smooth_alpha: f64,
+    /// Draw the overlay of an untrusted pose anyway, marked as untrusted (by default an untrusted
+    /// pose draws no anatomy: only a banner with the reason and the incus box).
+    #[arg(long, requires = "overlay", help_heading = "Output")]
+    pub overlay_untrusted: bool,
+    /// Exit 1 when a frame's pose is not trusted (an untrusted pose is otherwise an answer: exit 0).
+    #[arg(long, help_heading = "Output")]
+    pub require_trusted: bool,
 }
 
 fn parse_depth(s: &str) -> Result<DepthPrior, CliError> {
@@ -214,6 +221,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     });
     let mut entries = Vec::with_capacity(count);
     let mut single_failure: Option<CliError> = None;
+    let mut untrusted: Vec<String> = Vec::new();
     for (index, path) in args.frames.iter().enumerate() {
         let name = path.display().to_string();
         let t = Instant::now();
@@ -251,11 +259,29 @@ pub fn run(args: Args) -> Result<(), CliError> {
                         nf.reason
                     )));
                 }
+                let trust = &f.estimate.trust;
+                if !trust.trusted {
+                    untrusted.push(format!(
+                        "{name}: pose not trusted: {}",
+                        trust.first_reason().unwrap_or("no reason")
+                    ));
+                }
                 if let Some(out) = &args.overlay {
-                    // Without a pose, the frame as it is: nothing registered to draw.
-                    if let Some(pose) = f.pose() {
-                        draw_ar(&mut frame, &scene, &ArStyle::REGISTRATION, &pose, &k)
-                            .map_err(CliError::runtime)?;
+                    let reason = trust.first_reason().unwrap_or("");
+                    match f.pose() {
+                        Some(pose) if trust.trusted || args.overlay_untrusted => {
+                            draw_ar(&mut frame, &scene, &ArStyle::REGISTRATION, &pose, &k)
+                                .map_err(CliError::runtime)?;
+                            if !trust.trusted {
+                                mark_untrusted(&mut frame, reason);
+                            }
+                        }
+                        // Untrusted, or no pose: no anatomy, only why and where the incus was sought.
+                        _ => draw_untrusted(
+                            &mut frame,
+                            f.estimate.bbox.map(|b| [b.x, b.y, b.w, b.h]),
+                            reason,
+                        ),
                     }
                     save_overlay(&frame, &overlay_path(out, index, count))?;
                 }
@@ -290,6 +316,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     match single_failure {
         Some(e) => Err(e),
+        None if args.require_trusted && !untrusted.is_empty() => Err(CliError::runtime(format!(
+            "--require-trusted: {} of {count} frames not trusted ({})",
+            untrusted.len(),
+            untrusted[0]
+        ))),
         None => Ok(()),
     }
 }

@@ -50,12 +50,21 @@ pub fn physical_reasons(s: &Signals, working_range_mm: [f64; 2]) -> Vec<String> 
             mm(hi)
         ));
     }
+    // Against the amodal silhouette (the whole incus) the size must match both ways; against the
+    // visible part only from below: tissue hides part of the incus in the image, not in the render.
     match s.size_ratio {
-        Some(r) if (r - 1.0).abs() > SIZE_TOLERANCE => reasons.push(format!(
-            "the incus drawn at the pose is {:.0} % of the size the network sees (allowed {:.0}–{:.0} %)",
+        Some(r) if s.amodal_silhouette && (r - 1.0).abs() > SIZE_TOLERANCE => {
+            reasons.push(format!(
+                "the incus drawn at the pose is {:.0} % of the size the network sees (allowed {:.0}–{:.0} %)",
+                100.0 * r,
+                100.0 * (1.0 - SIZE_TOLERANCE),
+                100.0 * (1.0 + SIZE_TOLERANCE)
+            ))
+        }
+        Some(r) if !s.amodal_silhouette && r < 1.0 - SIZE_TOLERANCE => reasons.push(format!(
+            "the incus drawn at the pose is {:.0} % of the size of its part the network sees (at least {:.0} %)",
             100.0 * r,
-            100.0 * (1.0 - SIZE_TOLERANCE),
-            100.0 * (1.0 + SIZE_TOLERANCE)
+            100.0 * (1.0 - SIZE_TOLERANCE)
         )),
         Some(_) => {}
         None if s.mask_iou.is_some() => {
@@ -83,6 +92,7 @@ mod tests {
             depth_mm: 476.0,
             mask_iou: Some(0.8),
             size_ratio: Some(1.05),
+            amodal_silhouette: true,
             inlier_ratio: 0.9,
             rmse_px: 2.0,
             std_rot_deg: 3.0,
@@ -130,6 +140,19 @@ mod tests {
             assert_eq!(r.len(), 1, "{ratio}: {r:?}");
             assert!(r[0].contains("of the size the network sees"), "{r:?}");
         }
+        // Against the visible part only, a render larger than it is what tissue in front does; a
+        // render smaller than what is seen is impossible.
+        let visible = |ratio| Signals {
+            size_ratio: Some(ratio),
+            amodal_silhouette: false,
+            ..plausible()
+        };
+        assert!(physical_reasons(&visible(2.0), DEFAULT_WORKING_RANGE_MM).is_empty());
+        let r = physical_reasons(&visible(0.6), DEFAULT_WORKING_RANGE_MM);
+        assert!(
+            r.len() == 1 && r[0].contains("60 % of the size of its part"),
+            "{r:?}"
+        );
     }
 
     #[test]

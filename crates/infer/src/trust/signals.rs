@@ -39,6 +39,9 @@ pub struct Signals {
     /// √(rendered incus pixels / silhouette pixels): the rendered incus's linear size against what
     /// the network sees (1: the same size).
     pub size_ratio: Option<f64>,
+    /// The silhouette compared was the amodal one (the whole incus, hidden by tissue or not);
+    /// otherwise the visible part, which tissue may make smaller than the render.
+    pub amodal_silhouette: bool,
     pub inlier_ratio: f64,
     pub rmse_px: f64,
     pub std_rot_deg: f64,
@@ -123,9 +126,9 @@ pub fn centroid_depth(pose: &Pose, vertices: &[[f64; 3]]) -> f64 {
 /// Measure the signals of a frame's pose.
 pub fn measure(i: &SignalInputs<'_>) -> Result<Signals, InferError> {
     let pose = &i.result.pose;
-    let (mask_iou, size_ratio) = match i.scene {
+    let (mask_iou, size_ratio, amodal_silhouette) = match i.scene {
         Some(scene) => silhouette_agreement(i, scene, pose)?,
-        None => (None, None),
+        None => (None, None, false),
     };
     let side = i.scene.and_then(|s| s.side());
     let prior_deg = i
@@ -136,6 +139,7 @@ pub fn measure(i: &SignalInputs<'_>) -> Result<Signals, InferError> {
         depth_mm: centroid_depth(pose, i.vertices),
         mask_iou,
         size_ratio,
+        amodal_silhouette,
         inlier_ratio: i.result.inlier_ratio,
         rmse_px: i.result.rmse_px,
         std_rot_deg: i.result.std_rot_deg,
@@ -149,12 +153,13 @@ pub fn measure(i: &SignalInputs<'_>) -> Result<Signals, InferError> {
     })
 }
 
-/// The silhouette IoU and the size ratio of the incus rendered at `pose` in the crop.
+/// The silhouette IoU and the size ratio of the incus rendered at `pose` in the crop, and whether
+/// the amodal silhouette was compared.
 fn silhouette_agreement(
     i: &SignalInputs<'_>,
     scene: &MappedScene,
     pose: &Pose,
-) -> Result<(Option<f64>, Option<f64>), InferError> {
+) -> Result<(Option<f64>, Option<f64>, bool), InferError> {
     let obs =
         Observation::from_network_output(i.network_output, i.crop.size, i.threshold, i.allowed)?;
     let options = ScoreOptions {
@@ -172,5 +177,6 @@ fn silhouette_agreement(
     let score = scorer.score(pose)?;
     let ratio =
         (silhouette_pixels > 0).then(|| (score.rendered as f64 / silhouette_pixels as f64).sqrt());
-    Ok((Some(score.mask_iou), ratio))
+    let amodal = options.uses_amodal() && obs.amodal.is_some();
+    Ok((Some(score.mask_iou), ratio, amodal))
 }
