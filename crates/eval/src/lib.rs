@@ -9,6 +9,7 @@ pub mod plot;
 pub mod report;
 pub mod reviews;
 pub mod stats;
+pub mod trust;
 
 pub use case::Case;
 pub use error::EvalError;

@@ -34,7 +34,7 @@ const PANELS: [(&str, &str); 4] = [
 
 static FONT: Once = Once::new();
 
-fn register_font() {
+pub(crate) fn register_font() {
     FONT.call_once(|| {
         // DejaVu Sans is bundled (assets/LICENSE-DejaVu.txt) so that plots need no system fonts.
         let bytes: &'static [u8] = include_bytes!("../assets/DejaVuSans.ttf");

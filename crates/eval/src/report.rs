@@ -17,6 +17,7 @@ pub fn report_json(frames: &[FrameReport], meta: Value) -> Value {
             "real": summarise(&real),
             "views": if views.is_empty() { Value::Null } else { summarise(&views) },
         },
+        "trust": crate::trust::trust_report(frames).map(|t| t.to_json()),
     })
 }
 

@@ -9,6 +9,7 @@ use incusreg_eval::oracle::{Oracle, OraclePart};
 use incusreg_eval::report::{
     error_groups, locator_lines, markdown_table, report_json, truth_start_lines,
 };
+use incusreg_eval::trust::trust_report;
 use incusreg_eval::{Case, box_plot};
 use incusreg_infer::RefineMode;
 use incusreg_infer::select::SelectOptions;
@@ -179,11 +180,25 @@ pub fn run(args: Args) -> Result<(), CliError> {
         std::fs::write(p, text + "\n")
             .map_err(|e| CliError::runtime(format!("{}: cannot write ({e})", p.display())))?;
     }
+    let trust = trust_report(&frames);
     if let Some(p) = &args.plot {
         box_plot(&error_groups(&frames), p).map_err(CliError::runtime)?;
+        if let Some(t) = &trust {
+            t.plot(&risk_coverage_path(p)).map_err(CliError::runtime)?;
+        }
     }
     print!("{}", markdown_table(&frames));
+    match &trust {
+        Some(t) => print!("{}", t.markdown_row()),
+        None => println!("trust: the model carries no trust calibration (no pose is trusted)"),
+    }
     print!("{}", truth_start_lines(&frames));
     print!("{}", locator_lines(&frames));
     Ok(())
+}
+
+/// The risk–coverage plot beside the box plot: `NAME_risk_coverage.png`.
+fn risk_coverage_path(plot: &std::path::Path) -> PathBuf {
+    let stem = plot.file_stem().and_then(|s| s.to_str()).unwrap_or("plot");
+    plot.with_file_name(format!("{stem}_risk_coverage.png"))
 }
