@@ -235,8 +235,9 @@ def test_pose_through_the_locator_recovers_the_known_pose(run_cli, phantom):
 def test_pose_with_bbox_mask_overlay_and_output_file(run_cli, phantom, tmp_path):
     out = tmp_path / "out.json"
     overlay = tmp_path / "overlay.png"
+    # The test model carries no trust calibration: its pose is drawn on request.
     proc = run_cli("pose", *phantom.args(locator=False), "--bbox", "170,27.5,375,375", "-o", out, "--overlay", overlay,
-                   "--trajectory", "0,0,0,0,0,3")
+                   "--trajectory", "0,0,0,0,0,3", "--overlay-untrusted")
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == ""
     entry = json.loads(out.read_text())["frames"][0]
@@ -457,3 +458,86 @@ def test_a_measured_depth_moves_the_pose_to_it(run_cli, phantom, tmp_path):
         assert abs(entry["hypothesis"]["depth_sigmas"]) < 1.0, entry["hypothesis"]
         tz.append(entry["cam_t_m2c"][2])
     assert abs(tz[1] - tz[0] - 20.0) < 1.0, tz
+
+
+# A calibration that trusts the phantom's poses when the rendered sphere agrees with the network's
+# silhouette (IoU above 0.5): the trust decision's own logic is tested in Rust
+# (crates/infer/src/trust); here, that the model's metadata carries it to `incusreg pose`.
+TRUSTING = {"features": ["mask_iou"], "mean": [0.5], "scale": [0.1], "coef": [3.0], "intercept": 0.0,
+            "threshold": 0.5, "fit_cases": ["phantom"], "note": "test calibration"}
+
+
+def calibrated_model(phantom, tmp_path, cal=TRUSTING) -> Path:
+    from incusreg.evaluation.calibrate import write_into_model
+
+    out = tmp_path / "calibrated.onnx"
+    write_into_model(phantom.model, out, cal)
+    return out
+
+
+def with_model(args, model):
+    args = list(args)
+    args[args.index("--model") + 1] = model
+    return args
+
+
+def test_a_model_without_calibration_trusts_no_pose_and_draws_no_anatomy(run_cli, phantom, tmp_path):
+    overlay = tmp_path / "overlay.png"
+    doc = run_pose(run_cli, *phantom.args(locator=False), "--bbox", "170,27.5,375,375", "--overlay", overlay,
+                   "--anatomy", phantom.mesh)
+    (entry,) = doc["frames"]
+    assert_close_to_truth(entry)  # the pose is right, but nothing vouches for it
+    assert entry["trusted"] is False
+    assert entry["trust"]["p_right"] is None
+    assert entry["trust"]["reasons"] == ["the model carries no trust calibration"]
+    drawn = np.asarray(Image.open(overlay).convert("RGB")).astype(int)
+    changed = (drawn != phantom.image).any(axis=-1)
+    # Only the banner (top rows) and the incus box's outline changed: no anatomy pixel.
+    banner_rows = np.nonzero(changed.all(axis=1))[0]
+    assert len(banner_rows) >= 9 and banner_rows[0] == 0
+    below = changed[banner_rows[-1] + 1:]
+    x, y, w, h = entry["bbox"]
+    inside = np.zeros_like(changed)
+    inside[int(y) + 3:int(y + h) - 2, int(x) + 3:int(x + w) - 2] = True
+    assert not (below & inside[banner_rows[-1] + 1:]).any()  # nothing drawn inside the box
+    assert below.sum() > 0  # the box itself
+
+
+def test_require_trusted_exits_1_for_an_untrusted_pose(run_cli, phantom):
+    proc = run_cli("pose", *phantom.args(locator=False), "--bbox", "170,27.5,375,375", "--require-trusted")
+    assert proc.returncode == 1, proc.stderr
+    assert "not trusted" in proc.stderr and "no trust calibration" in proc.stderr
+    assert json.loads(proc.stdout)["frames"][0]["trusted"] is False  # the answer is still written
+
+
+def test_the_calibration_in_the_metadata_decides(run_cli, phantom, tmp_path):
+    model = calibrated_model(phantom, tmp_path)
+    overlay = tmp_path / "overlay.png"
+    proc = run_cli("pose", *with_model(phantom.args(locator=False), model), "--bbox", "170,27.5,375,375",
+                   "--require-trusted", "--overlay", overlay)
+    assert proc.returncode == 0, proc.stderr
+    entry = json.loads(proc.stdout)["frames"][0]
+    assert_close_to_truth(entry)
+    trust = entry["trust"]
+    iou = trust["signals"]["features"]["mask_iou"]
+    assert iou > 0.8
+    # Rust applies the stored logistic model: P = σ(b + w (x − μ)/s).
+    assert trust["p_right"] == pytest.approx(1 / (1 + math.exp(-(3.0 * (iou - 0.5) / 0.1))), rel=1e-9)
+    assert trust["threshold"] == 0.5 and entry["trusted"] is True and trust["reasons"] == []
+    drawn = np.asarray(Image.open(overlay).convert("RGB"))
+    assert (drawn != phantom.image).any(axis=-1).sum() > 1000  # a trusted pose draws the mesh
+
+
+def test_overlay_untrusted_draws_it_marked(run_cli, phantom, tmp_path):
+    strict = dict(TRUSTING, threshold=1.0)  # nothing reaches P = 1
+    model = calibrated_model(phantom, tmp_path, strict)
+    plain, marked = tmp_path / "plain.png", tmp_path / "marked.png"
+    args = with_model(phantom.args(locator=False), model) + ["--bbox", "170,27.5,375,375"]
+    doc = run_pose(run_cli, *args, "--overlay", plain)
+    assert doc["frames"][0]["trusted"] is False
+    assert "below the model's threshold 1.00" in doc["frames"][0]["trust"]["reasons"][0]
+    run_pose(run_cli, *args, "--overlay", marked, "--overlay-untrusted")
+    a = np.asarray(Image.open(plain).convert("RGB"))
+    b = np.asarray(Image.open(marked).convert("RGB"))
+    # Marked: the mesh drawn (many more pixels changed than the banner and box alone).
+    assert (b != phantom.image).any(axis=-1).sum() > (a != phantom.image).any(axis=-1).sum() + 1000

@@ -324,6 +324,26 @@ mod tests {
     }
 
     #[test]
+    fn the_trust_calibration_ships_in_the_metadata() {
+        assert!(coordmap_meta(&[]).unwrap().trust.is_none());
+        let text = r#"{"features": ["mask_iou", "margin"], "mean": [0.5, 0.1], "scale": [0.2, 0.05],
+            "coef": [2.0, 1.0], "intercept": -0.5, "threshold": 0.8, "fit_cases": ["6088", "6742"],
+            "note": "test", "reports": ["a.json"]}"#;
+        let m = coordmap_meta(&[("incusreg.trust", text)]).unwrap();
+        let t = m.trust.clone().unwrap();
+        assert_eq!(t.features, ["mask_iou", "margin"]);
+        assert_eq!((t.intercept, t.threshold), (-0.5, 0.8));
+        assert_eq!(t.fit_cases, ["6088", "6742"]);
+        // What the metadata JSON states parses back to the same calibration.
+        let back = m.to_json()["trust"].to_string();
+        assert_eq!(TrustCalibration::from_json("m.onnx", &back).unwrap(), t);
+        let e = coordmap_meta(&[("incusreg.trust", "{\"features\": []}")])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("m.onnx") && e.contains("incusreg.trust"), "{e}");
+    }
+
+    #[test]
     fn the_viewing_prior_ships_in_the_metadata() {
         assert!(coordmap_meta(&[]).unwrap().viewing_prior.is_none());
         let r = Rotation3::from_euler_angles(0.3, -1.1, 0.4);
