@@ -40,7 +40,8 @@ def test_demo_runs_the_pipeline_on_the_builtin_phantom(run_cli, tmp_path):
     assert set(ph["truth"]) == {"cam_R_m2c", "cam_t_m2c", "cam_T_obj"}
     assert ph["reprojection_rmse_px"] < 12.0, ph
     # The demo states the trust decision the pipeline made (its overlay obeys it).
-    assert isinstance(ph["trusted"], bool) and ph["trust"]["reasons"] == ([] if ph["trusted"] else ph["trust"]["reasons"])
+    assert isinstance(ph["trusted"], bool)
+    assert bool(ph["trust"]["reasons"]) != ph["trusted"], ph["trust"]  # untrusted: with reasons
     for line in ("map check: ok", "error vs truth: rotation", "timings:", "trusted: ", "overlay:"):
         assert line in proc.stdout, proc.stdout
 
