@@ -239,3 +239,23 @@ def test_a_measured_depth_from_python(phantom, tmp_path):
     plain = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1)
     with pytest.raises(ValueError, match="needs refine"):
         plain.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375), depth_mm=400.0)
+
+
+def test_the_python_trust_decision_is_rusts(phantom, tmp_path, run_cli):
+    """Estimator.estimate carries the trust decision the Rust pipeline made (the same as
+    `incusreg pose` on the same frame), never one recomputed in Python."""
+    import json
+
+    from test_cli_pose import TRUSTING, calibrated_model, with_model
+
+    model = calibrated_model(phantom, tmp_path)
+    est = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1)
+    r = est.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375))
+    assert est.metadata["trust"]["coef"] == TRUSTING["coef"]  # the round trip through the metadata
+    proc = run_cli("pose", *with_model(phantom.args(locator=False), model), "--bbox", "170,27.5,375,375")
+    assert proc.returncode == 0, proc.stderr
+    cli = json.loads(proc.stdout)["frames"][0]
+    assert r["trusted"] is cli["trusted"] is True
+    assert r["trust"]["p_right"] == pytest.approx(cli["trust"]["p_right"], rel=1e-12)
+    assert r["trust"]["reasons"] == cli["trust"]["reasons"]
+    assert r["trust"]["signals"]["features"] == pytest.approx(cli["trust"]["signals"]["features"], rel=1e-9)
