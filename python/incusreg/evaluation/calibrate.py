@@ -59,8 +59,9 @@ def physical_ok(trust: dict) -> bool:
 
 
 def load_frames(paths: list[Path]) -> list[Frame]:
-    """Every frame of ``incusreg eval -o`` reports (frames without a pose included)."""
-    out = []
+    """Every frame of ``incusreg eval -o`` reports (frames without a pose included), once: a frame
+    two reports share (the real frame of runs with other re-view seeds) counts once."""
+    out, seen = [], set()
     for p in paths:
         report = json.loads(Path(p).read_text())
         for f in report["frames"]:
@@ -69,6 +70,10 @@ def load_frames(paths: list[Path]) -> list[Frame]:
                 raise ValueError(f"{p}: frame {f.get('case')} {f.get('frame')} has no trust entry "
                                  "(a report of an incusreg without the trust decision)")
             signals = trust.get("signals") or {}
+            key = (str(f["case"]), str(f["frame"]), json.dumps(f.get("cam_T_obj")), json.dumps(signals.get("features")))
+            if key in seen:
+                continue
+            seen.add(key)
             out.append(Frame(case=str(f["case"]), frame=str(f["frame"]), source=str(p),
                              found=bool(f["found"]), right=bool(f["found"]) and is_right(f.get("pose_errors")),
                              trusted_physically=bool(f["found"]) and physical_ok(trust),
