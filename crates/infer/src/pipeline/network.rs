@@ -33,7 +33,7 @@ impl Estimator {
         let mut input = vec![0f32; 3 * s * s];
         crop.sample(frame, meta.mean, meta.std, &mut input);
         // The amodal plane serves the render-and-compare score and the trust decision's size
-        // check; with a measured depth the model's switch skips the decoders that make it.
+        // check; otherwise the model's switch skips the decoders that make it.
         let amodal = meta.amodal && self.uses_amodal();
         let channels = if amodal { 4 } else { 3 };
         let out = if self.options.tta {
@@ -45,14 +45,15 @@ impl Estimator {
         Ok((crop, out))
     }
 
-    /// Whether this frame compares renders with the amodal silhouette: the trust decision's
-    /// apparent size always does (tissue hides part of the incus in the image, not in the render),
-    /// the refinement's score unless a depth is measured.
+    /// Whether this frame compares renders with the amodal silhouette: the refinement's score
+    /// unless a depth is measured; without refinement, the trust decision's size check when the
+    /// model carries a trust calibration (without one no pose is trusted, so the check would decide
+    /// nothing and the decoders are skipped).
     pub(super) fn uses_amodal(&self) -> bool {
-        self.options
-            .refine
-            .as_ref()
-            .is_none_or(|r| r.score.uses_amodal())
+        match &self.options.refine {
+            Some(r) => r.score.uses_amodal(),
+            None => self.coordmap.meta.trust.is_some(),
+        }
     }
 
     /// The first candidate box where the network sees an incus, else the first (the most

@@ -92,6 +92,7 @@ mod tests {
             depth_mm: 476.0,
             mask_iou: Some(0.8),
             size_ratio: Some(1.05),
+            visible_size_ratio: Some(1.2),
             amodal_silhouette: true,
             inlier_ratio: 0.9,
             rmse_px: 2.0,

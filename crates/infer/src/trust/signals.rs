@@ -33,14 +33,17 @@ const MARGIN_CAP: f64 = 0.5;
 pub struct Signals {
     /// Camera-frame depth (mm) of the ossicles' centroid (the mesh's vertex mean) at the pose.
     pub depth_mm: f64,
-    /// Soft IoU of the incus (the mapped region) rendered at the pose with the network's
-    /// silhouette (its amodal silhouette when the model has one, else its visibility).
+    /// Soft IoU of the incus (the mapped region) rendered at the pose with the network's visible
+    /// silhouette (the visible one for every model, so that a calibration fit on models without an
+    /// amodal plane applies to one with it).
     pub mask_iou: Option<f64>,
-    /// √(rendered incus pixels / silhouette pixels): the rendered incus's linear size against what
-    /// the network sees (1: the same size).
+    /// √(rendered incus pixels / silhouette pixels): the rendered incus's linear size against the
+    /// network's amodal silhouette when it gives one, else its visible silhouette (1: the same size).
     pub size_ratio: Option<f64>,
-    /// The silhouette compared was the amodal one (the whole incus, hidden by tissue or not);
-    /// otherwise the visible part, which tissue may make smaller than the render.
+    /// The same against the visible silhouette, for every model (the calibration's feature).
+    pub visible_size_ratio: Option<f64>,
+    /// `size_ratio` is against the amodal silhouette (the whole incus, hidden by tissue or not);
+    /// otherwise against the visible part, which tissue may make smaller than the render.
     pub amodal_silhouette: bool,
     pub inlier_ratio: f64,
     pub rmse_px: f64,
@@ -65,7 +68,7 @@ impl Signals {
         let ln = |x: f64| (x > 0.0).then(|| x.ln());
         match name {
             "mask_iou" => self.mask_iou,
-            "abs_log_size_ratio" => self.size_ratio.and_then(ln).map(f64::abs),
+            "abs_log_size_ratio" => self.visible_size_ratio.and_then(ln).map(f64::abs),
             "inlier_ratio" => Some(self.inlier_ratio),
             "rmse_px" => Some(self.rmse_px),
             "log_std_rot_deg" => ln(self.std_rot_deg.max(1e-3)),
@@ -126,9 +129,9 @@ pub fn centroid_depth(pose: &Pose, vertices: &[[f64; 3]]) -> f64 {
 /// Measure the signals of a frame's pose.
 pub fn measure(i: &SignalInputs<'_>) -> Result<Signals, InferError> {
     let pose = &i.result.pose;
-    let (mask_iou, size_ratio, amodal_silhouette) = match i.scene {
-        Some(scene) => silhouette_agreement(i, scene, pose)?,
-        None => (None, None, false),
+    let agreement = match i.scene {
+        Some(scene) => Some(silhouette_agreement(i, scene, pose)?),
+        None => None,
     };
     let side = i.scene.and_then(|s| s.side());
     let prior_deg = i
@@ -137,9 +140,10 @@ pub fn measure(i: &SignalInputs<'_>) -> Result<Signals, InferError> {
     let s = i.result.std_centroid_mm;
     Ok(Signals {
         depth_mm: centroid_depth(pose, i.vertices),
-        mask_iou,
-        size_ratio,
-        amodal_silhouette,
+        mask_iou: agreement.map(|a| a.mask_iou),
+        size_ratio: agreement.and_then(|a| a.amodal_size_ratio.or(a.visible_size_ratio)),
+        visible_size_ratio: agreement.and_then(|a| a.visible_size_ratio),
+        amodal_silhouette: agreement.is_some_and(|a| a.amodal_size_ratio.is_some()),
         inlier_ratio: i.result.inlier_ratio,
         rmse_px: i.result.rmse_px,
         std_rot_deg: i.result.std_rot_deg,
@@ -153,30 +157,39 @@ pub fn measure(i: &SignalInputs<'_>) -> Result<Signals, InferError> {
     })
 }
 
-/// The silhouette IoU and the size ratio of the incus rendered at `pose` in the crop, and whether
-/// the amodal silhouette was compared.
+#[derive(Debug, Clone, Copy)]
+struct Agreement {
+    mask_iou: f64,
+    visible_size_ratio: Option<f64>,
+    amodal_size_ratio: Option<f64>,
+}
+
+/// The visible silhouette's IoU with the incus rendered at `pose` in the crop, and the render's
+/// size against the visible and (when the network gives it) the amodal silhouette.
 fn silhouette_agreement(
     i: &SignalInputs<'_>,
     scene: &MappedScene,
     pose: &Pose,
-) -> Result<(Option<f64>, Option<f64>, bool), InferError> {
+) -> Result<Agreement, InferError> {
     let obs =
         Observation::from_network_output(i.network_output, i.crop.size, i.threshold, i.allowed)?;
     let options = ScoreOptions {
         threshold: i.threshold,
-        amodal: i.amodal,
+        amodal: false,
         prior_weight: 0.0,
         ..ScoreOptions::default()
     };
-    let silhouette_pixels = obs
-        .silhouette(options.uses_amodal())
-        .iter()
-        .filter(|&&p| p > i.threshold)
-        .count();
+    let count = |plane: &[f32]| plane.iter().filter(|&&p| p > i.threshold).count();
     let mut scorer = Scorer::new(scene, &obs, i.camera, i.crop, None, options)?;
     let score = scorer.score(pose)?;
     let ratio =
-        (silhouette_pixels > 0).then(|| (score.rendered as f64 / silhouette_pixels as f64).sqrt());
-    let amodal = options.uses_amodal() && obs.amodal.is_some();
-    Ok((Some(score.mask_iou), ratio, amodal))
+        |pixels: usize| (pixels > 0).then(|| (score.rendered as f64 / pixels as f64).sqrt());
+    Ok(Agreement {
+        mask_iou: score.mask_iou,
+        visible_size_ratio: ratio(count(&obs.prob)),
+        amodal_size_ratio: match (&obs.amodal, i.amodal) {
+            (Some(a), true) => ratio(count(a)),
+            _ => None,
+        },
+    })
 }
