@@ -18,8 +18,14 @@ import json
 import sys
 from pathlib import Path
 
-from incusreg.evaluation.calibrate import (FEATURES_DEFAULT, fit, leave_one_case_out, load_frames,
-                                           single_feature_auroc, write_into_model)
+from incusreg.evaluation.calibrate import (
+    FEATURES_DEFAULT,
+    fit,
+    leave_one_case_out,
+    load_frames,
+    single_feature_auroc,
+    write_into_model,
+)
 
 
 def main(argv=None) -> int:
