@@ -122,7 +122,7 @@ def fit(frames: list[Frame], names: list[str], max_risk: float = 0.05, c: float 
     cal["note"] = (f"logistic regression (scikit-learn, C={c}) on {len(posed)} poses of cases "
                    f"{', '.join(cal['fit_cases'])} ({int(y.sum())} right: rotation <= 25 deg, |dx|, |dy| <= 2 mm, "
                    f"depth <= 10 %); threshold: the lowest P with <= {100 * max_risk:.0f} % of the trusted poses "
-                   "wrong on these fit poses")
+                   f"wrong, at least {int(np.ceil(1 / max_risk))} trusted, on these fit poses (1: none qualifies)")
     return cal
 
 
@@ -135,11 +135,13 @@ def predict(cal: dict, frames: list[Frame]) -> np.ndarray:
 
 
 def choose_threshold(p: np.ndarray, right: np.ndarray, physical: np.ndarray, max_risk: float) -> float:
-    """The lowest threshold whose trusted set (P ≥ t, physical checks passed) is non-empty and at
-    most ``max_risk`` wrong; 1.0 (trust nothing short of certainty) when none is."""
+    """The lowest threshold whose trusted set (P ≥ t, physical checks passed) is at most
+    ``max_risk`` wrong and holds at least 1 / ``max_risk`` poses (fewer cannot show a risk that
+    small: one right pose alone is "0 % wrong"); 1.0 (trust nothing short of certainty) when none is."""
+    need = int(np.ceil(1.0 / max_risk))
     for t in np.unique(p):
         trusted = (p >= t) & physical
-        if trusted.any() and (~right[trusted]).mean() <= max_risk:
+        if trusted.sum() >= need and (~right[trusted]).mean() <= max_risk:
             return float(t)
     return 1.0
 
