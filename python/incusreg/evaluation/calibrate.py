@@ -177,9 +177,14 @@ def leave_one_case_out(frames: list[Frame], names: list[str], max_risk: float = 
     for c in cases:
         train = [f for f in frames if f.case != c]
         test = [f for f in frames if f.case == c]
-        cal = fit(train, names, max_risk)
         posed = [f for f in test if f.found]
-        p = predict(cal, posed) if posed else np.zeros(0)
+        try:
+            cal = fit(train, names, max_risk)
+            p = predict(cal, posed) if posed else np.zeros(0)
+        except ValueError:
+            # The other cases hold no right pose (or no wrong one): nothing to fit, nothing trusted.
+            cal = {"fit_cases": sorted({f.case for f in train}), "threshold": 1.0, "features": [], "coef": []}
+            p = np.zeros(len(posed))
         # Not-found frames: never trusted (P = 0 for the curve), wrong.
         p_all = np.concatenate([p, np.zeros(len(test) - len(posed))])
         right = np.array([f.right for f in posed] + [False] * (len(test) - len(posed)))
