@@ -24,11 +24,20 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
     cases = [shared_data / "cases" / c for c in CASES]
     p = run_cli("eval", *cases, *_model_args(), "--hint", "hand-mask", "--views", "2", "-o", report, "--plot", plot)
     assert p.returncode == 0, p.stderr
-    # The Markdown table: one real-frame row and one re-view row per case, then the paper's line.
+    # The Markdown table: one real-frame row and one re-view row per case, then the paper's line, then
+    # the trust decision's operating point (the shipped model carries a calibration).
     rows = [ln for ln in p.stdout.splitlines() if ln.startswith("|")]
-    assert len(rows) == 2 + 2 * len(CASES) + 1, p.stdout
+    assert len(rows) == 2 + 2 * len(CASES) + 2, p.stdout
+    assert rows[-1].startswith("| trust (P ≥ ")
     assert plot.stat().st_size > 10_000
+    assert (tmp_path / "errors_risk_coverage.png").stat().st_size > 5_000
     r = json.loads(report.read_text())
+    t = r["trust"]
+    assert t["frames"] == 3 * len(CASES) and len(t["risk_coverage"]) >= 2
+    assert t["trusted"] == sum(f["trusted"] for f in r["frames"])
+    for f in r["frames"]:
+        assert isinstance(f["trusted"], bool) and f["trust"]["threshold"] is not None
+        assert f["trusted"] or f["trust"]["reasons"]
     assert len(r["frames"]) == 3 * len(CASES)
     assert r["meta"]["hint"] == "hand-mask" and r["meta"]["views_per_case"] == 2
     assert r["meta"]["locator"] is None  # the hand mask places the crop
