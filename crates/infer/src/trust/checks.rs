@@ -37,7 +37,7 @@ fn mm(x: f64) -> String {
 pub fn physical_reasons(s: &Signals, working_range_mm: [f64; 2]) -> Vec<String> {
     let mut reasons = Vec::new();
     let [lo, hi] = working_range_mm;
-    if !(s.depth_mm > 0.0) {
+    if s.depth_mm.is_nan() || s.depth_mm <= 0.0 {
         reasons.push(format!(
             "the ossicles are behind the camera (depth {} mm)",
             mm(s.depth_mm)
