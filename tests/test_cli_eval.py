@@ -24,11 +24,20 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
     cases = [shared_data / "cases" / c for c in CASES]
     p = run_cli("eval", *cases, *_model_args(), "--hint", "hand-mask", "--views", "2", "-o", report, "--plot", plot)
     assert p.returncode == 0, p.stderr
-    # The Markdown table: one real-frame row and one re-view row per case, then the paper's line.
+    # The Markdown table: one real-frame row and one re-view row per case, then the paper's line, then
+    # the trust decision's operating point (the shipped model carries a calibration).
     rows = [ln for ln in p.stdout.splitlines() if ln.startswith("|")]
-    assert len(rows) == 2 + 2 * len(CASES) + 1, p.stdout
+    assert len(rows) == 2 + 2 * len(CASES) + 2, p.stdout
+    assert rows[-1].startswith("| trust (P ≥ ")
     assert plot.stat().st_size > 10_000
+    assert (tmp_path / "errors_risk_coverage.png").stat().st_size > 5_000
     r = json.loads(report.read_text())
+    t = r["trust"]
+    assert t["frames"] == 3 * len(CASES) and len(t["risk_coverage"]) >= 2
+    assert t["trusted"] == sum(f["trusted"] for f in r["frames"])
+    for f in r["frames"]:
+        assert isinstance(f["trusted"], bool) and f["trust"]["threshold"] is not None
+        assert f["trusted"] or f["trust"]["reasons"]
     assert len(r["frames"]) == 3 * len(CASES)
     assert r["meta"]["hint"] == "hand-mask" and r["meta"]["views_per_case"] == 2
     assert r["meta"]["locator"] is None  # the hand mask places the crop
@@ -37,8 +46,9 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
         assert len(f["gt_cam_T_obj"]) == 4
         m = f["coordinate_map"]
         assert 0.0 <= m["mask_iou"] <= 1.0 and m["true_pixels"] > 0
-        # Without the render-and-compare score the amodal decoders are switched off.
-        assert m["amodal_iou"] is None
+        # The shipped model carries a trust calibration: its size check runs the amodal decoders even
+        # without the render-and-compare score (a model without one skips them).
+        assert m["amodal_iou"] is not None
         # The hand mask placed the crop: its box is the true box.
         b = f["incus_box"]
         assert b["iou"] == 1.0 and b["centre_px"] == 0.0 and b["side_ratio"] == 1.0

@@ -4,6 +4,7 @@ use nalgebra::Matrix3;
 
 use crate::InferError;
 use crate::prior::ViewingPrior;
+use crate::trust::{TRUST_KEY, TrustCalibration};
 
 /// Which network a model file holds (`incusreg.kind`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,6 +62,9 @@ pub struct ModelMeta {
     /// (`incusreg.amodal_input`; true when not fed). Fed false, the fourth plane is zeros and the
     /// model costs what one without it does.
     pub amodal_input: Option<String>,
+    /// Coordmap only: the trust calibration (`incusreg.trust`, a JSON object; docs/model_contract.md),
+    /// `None` for a model exported without one (its poses are then never trusted).
+    pub trust: Option<TrustCalibration>,
 }
 
 fn parse_floats<const N: usize>(
@@ -233,6 +237,9 @@ impl ModelMeta {
             viewing_prior,
             amodal,
             amodal_input,
+            trust: get(TRUST_KEY)
+                .map(|t| TrustCalibration::from_json(origin, &t))
+                .transpose()?,
         })
     }
 
@@ -293,6 +300,7 @@ impl ModelMeta {
             "viewing_prior": self.viewing_prior.map(|p| p.to_json()),
             "amodal": self.amodal,
             "amodal_input": self.amodal_input,
+            "trust": self.trust.as_ref().map(|t| serde_json::to_value(t).expect("serialises")),
         })
     }
 }
@@ -319,6 +327,26 @@ mod tests {
             md.insert(k.to_string(), v.to_string());
         }
         ModelMeta::parse("m.onnx", ModelKind::CoordMap, |k| md.get(k).cloned())
+    }
+
+    #[test]
+    fn the_trust_calibration_ships_in_the_metadata() {
+        assert!(coordmap_meta(&[]).unwrap().trust.is_none());
+        let text = r#"{"features": ["mask_iou", "margin"], "mean": [0.5, 0.1], "scale": [0.2, 0.05],
+            "coef": [2.0, 1.0], "intercept": -0.5, "threshold": 0.8, "fit_cases": ["6088", "6742"],
+            "note": "test", "reports": ["a.json"]}"#;
+        let m = coordmap_meta(&[("incusreg.trust", text)]).unwrap();
+        let t = m.trust.clone().unwrap();
+        assert_eq!(t.features, ["mask_iou", "margin"]);
+        assert_eq!((t.intercept, t.threshold), (-0.5, 0.8));
+        assert_eq!(t.fit_cases, ["6088", "6742"]);
+        // What the metadata JSON states parses back to the same calibration.
+        let back = m.to_json()["trust"].to_string();
+        assert_eq!(TrustCalibration::from_json("m.onnx", &back).unwrap(), t);
+        let e = coordmap_meta(&[("incusreg.trust", "{\"features\": []}")])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("m.onnx") && e.contains("incusreg.trust"), "{e}");
     }
 
     #[test]
