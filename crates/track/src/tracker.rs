@@ -375,5 +375,6 @@ fn no_estimate(reason: &str) -> FrameEstimate {
         refinement: None,
         located: None,
         timings: Default::default(),
+        trust: incusreg_infer::trust::Trust::not_found(reason),
     }
 }
