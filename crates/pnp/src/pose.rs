@@ -264,6 +264,38 @@ impl Pose {
                 return Self::from_matrix_parts(&r, &Vector3::new(t[0], t[1], t[2]))
                     .map_err(|e| parse_err(e.to_string()));
             }
+            // `incusreg pose -o` / `track -o` output: {"frames": [entry, ...], "model", "pipeline"}.
+            // A key `frames/N` picks a frame; without one, a file of one frame gives its pose.
+            if let Some(frames) = obj.get("frames").and_then(Value::as_array) {
+                let index = match key {
+                    Some(k) => Some(k.strip_prefix("frames/").and_then(|n| n.parse::<usize>().ok()).ok_or_else(
+                        || parse_err(format!("no pose \"{k}\": a pose output's frames are chosen as frames/N (N from 0 to {})", frames.len().saturating_sub(1))),
+                    )?),
+                    None if frames.len() == 1 => Some(0),
+                    None => {
+                        return Err(parse_err(format!(
+                            "the file holds {} frames; choose one as FILE:frames/N (N from 0 to {})",
+                            frames.len(),
+                            frames.len().saturating_sub(1)
+                        )));
+                    }
+                };
+                let i = index.expect("set above");
+                let frame = frames.get(i).ok_or_else(|| {
+                    parse_err(format!(
+                        "no frame {i}: the file holds {} frames",
+                        frames.len()
+                    ))
+                })?;
+                if frame.get("found").and_then(Value::as_bool) == Some(false) {
+                    let why = frame
+                        .get("reason")
+                        .and_then(Value::as_str)
+                        .unwrap_or("no reason given");
+                    return Err(parse_err(format!("frame {i} has no pose ({why})")));
+                }
+                return Self::from_bop_value(frame, None, path);
+            }
             let entry = match key {
                 Some(k) => obj.get(k).ok_or_else(|| {
                     parse_err(format!("no pose \"{k}\" (keys: {})", key_list(obj.keys())))
@@ -318,10 +350,28 @@ fn key_list<'a>(keys: impl Iterator<Item = &'a String>) -> String {
 /// Read a pose file of either format, told apart by content, not by extension: JSON when the first
 /// non-blank character is `{` or `[`, the 4×4 text matrix otherwise.
 pub fn read_pose(path: impl AsRef<Path>) -> Result<Pose, PnpError> {
+    read_pose_keyed(path, None)
+}
+
+/// A pose named on a command line as `FILE` or `FILE:KEY`: KEY picks one pose of a JSON file that
+/// holds several (a case key of `gt_bop_style.json`, `frames/N` of `incusreg pose -o` output). The
+/// whole argument is taken as the file when it names one, so a path with a colon still works.
+pub fn read_pose_arg(arg: &str) -> Result<Pose, PnpError> {
+    if !Path::new(arg).exists()
+        && let Some((file, key)) = arg.rsplit_once(':')
+        && Path::new(file).is_file()
+    {
+        return read_pose_keyed(file, Some(key));
+    }
+    read_pose(arg)
+}
+
+/// [`read_pose`], with `key` choosing one pose of a JSON file that holds several.
+pub fn read_pose_keyed(path: impl AsRef<Path>, key: Option<&str>) -> Result<Pose, PnpError> {
     let path = path.as_ref();
     let text = read_text_file(path)?;
     match text.trim_start().chars().next() {
-        Some('{') | Some('[') => Pose::from_bop_json_str(&text, None, path),
+        Some('{') | Some('[') => Pose::from_bop_json_str(&text, key, path),
         Some(_) => Pose::from_text(&text, path),
         None => Err(PnpError::Parse {
             path: path.to_path_buf(),

@@ -271,3 +271,45 @@ fn ossicles_project_inside_the_frame_at_the_ground_truth_pose() {
         assert!((ray * c.z - c).norm() < 1e-9);
     }
 }
+
+/// `incusreg pose -o` output chains into `render --pose`: a file of one frame needs no key,
+/// `FILE:frames/N` picks a frame of several, and a frame without a pose says why.
+#[test]
+fn a_pose_output_file_gives_its_frames_poses() {
+    use incusreg_pnp::{read_pose_arg, read_pose_keyed};
+    let dir = tempfile::tempdir().unwrap();
+    let pose = Pose::new(
+        Rotation3::from_euler_angles(0.1, -0.2, 0.3),
+        Vector3::new(1.0, 2.0, 400.0),
+    );
+    let mut found = pose.to_bop_json();
+    found["found"] = serde_json::json!(true);
+    let missing = serde_json::json!({"found": false, "reason": "incus not found"});
+    let one = dir.path().join("one.json");
+    std::fs::write(
+        &one,
+        serde_json::json!({"frames": [found], "model": {}}).to_string(),
+    )
+    .unwrap();
+    let two = dir.path().join("two.json");
+    std::fs::write(
+        &two,
+        serde_json::json!({"frames": [missing, found], "model": {}}).to_string(),
+    )
+    .unwrap();
+    let close = |p: &Pose| (p.translation - pose.translation).norm() < 1e-9;
+    assert!(close(&read_pose(&one).unwrap()));
+    assert!(close(
+        &read_pose_arg(&format!("{}:frames/1", two.display())).unwrap()
+    ));
+    let e = read_pose(&two).unwrap_err().to_string();
+    assert!(e.contains("choose one as FILE:frames/N"), "{e}");
+    let e = read_pose_keyed(&two, Some("frames/0"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("frame 0 has no pose (incus not found)"), "{e}");
+    let e = read_pose_keyed(&two, Some("frames/7"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no frame 7"), "{e}");
+}

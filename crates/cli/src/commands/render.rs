@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use incusreg_pnp::{Intrinsics, read_pose};
+use incusreg_pnp::{Intrinsics, read_pose_arg};
 use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
 use incusreg_render::coordmap::render_coordinate_map;
 use incusreg_render::overlay::save_png;
@@ -18,9 +18,11 @@ pub struct Args {
     /// the others only occlude it.
     #[arg(required = true, help_heading = "Input")]
     pub meshes: Vec<PathBuf>,
-    /// Camera-from-object pose: a 4×4 text matrix or BOP JSON (cam_R_m2c, cam_t_m2c).
+    /// Camera-from-object pose: a 4×4 text matrix or BOP JSON (cam_R_m2c, cam_t_m2c); FILE:KEY
+    /// picks one pose of a file holding several (`out.json:frames/2` of `incusreg pose -o out.json`;
+    /// a file of one frame needs no key).
     #[arg(long, help_heading = "Input")]
-    pub pose: PathBuf,
+    pub pose: String,
     /// Camera intrinsics and image size (BOP camera.json or the shared cases' camera.json).
     #[arg(long, help_heading = "Input")]
     pub camera: PathBuf,
@@ -52,7 +54,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<(), CliError> {
     let camera = Intrinsics::read_json(&args.camera).map_err(CliError::input)?;
-    let pose = read_pose(&args.pose).map_err(CliError::input)?;
+    let pose = read_pose_arg(&args.pose).map_err(CliError::input)?;
     let meshes: Vec<incusreg_mesh::Mesh> = args
         .meshes
         .iter()
