@@ -281,7 +281,10 @@ mod tests {
             Rotation3::from_euler_angles(0.0, 0.0, 60f64.to_radians()),
             p0.translation,
         );
+        // The cut must be called a jump by the lost rule (its default threshold), a 1° step not.
+        let jump = crate::lost::LostOptions::default().max_innovation_sigmas;
         assert!(f.innovation(&measured(small)).mahalanobis < 3.0);
-        assert!(f.innovation(&measured(cut)).mahalanobis > 20.0);
+        let cut_sigmas = f.innovation(&measured(cut)).mahalanobis;
+        assert!(cut_sigmas > jump, "a 60° cut is {cut_sigmas:.1} σ");
     }
 }
