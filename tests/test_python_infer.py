@@ -7,6 +7,8 @@ ONNX Runtime from Rust with ONNX Runtime from Python on the same input.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -66,7 +68,8 @@ def test_estimate_with_mask_or_bbox(estimator, phantom):
 def test_bad_input_raises_value_error(estimator, phantom, tmp_path):
     with pytest.raises(ValueError, match="shape"):
         estimator.estimate(phantom.image[..., :2], phantom.V, phantom.F, K)
-    with pytest.raises(ValueError, match="too small"):
+    # A 1×1 frame for this camera: refused, either for its size or for the camera it contradicts.
+    with pytest.raises(ValueError, match="too small|outside the image"):
         estimator.estimate(phantom.image[:1, :1], phantom.V, phantom.F, K)
     with pytest.raises(ValueError, match="focal"):
         estimator.estimate(phantom.image, phantom.V, phantom.F, np.diag([0.0, 0.0, 1.0]))
@@ -173,14 +176,14 @@ def test_refinement_and_tta_from_python(phantom, tmp_path):
     # keyword and the range.
     for kw, message in (
         ({"silhouette_weight": -1.0}, "silhouette_weight -1: expected a finite number in [0, 1000]"),
-        ({"mask_threshold": 1.0}, r"mask_threshold 1: expected a probability in \[0, 1\)"),
+        ({"mask_threshold": 1.0}, "mask_threshold 1: expected a probability in [0, 1)"),
         ({"uv_tolerance": float("nan")}, "uv_tolerance NaN"),
         ({"prior_weight": -0.5}, "prior_weight -0.5"),
         ({"refine_top": 0, "refine": "fast"}, "refine_top 0: expected a count in [1, 1000]"),
         ({"rendered_beyond_weight": float("inf")}, "rendered_beyond_weight inf"),
         ({"threads": 0}, "threads 0"),
     ):
-        with pytest.raises(ValueError, match=message):
+        with pytest.raises(ValueError, match=re.escape(message)):
             incusreg.Estimator(model=str(model), map=str(phantom.map), **kw)
 
 
@@ -197,7 +200,7 @@ def test_the_estimator_takes_the_options_of_incusreg_pose_with_its_defaults(phan
     # to estimate()) are not the estimator's.
     own = {"mesh", "camera", "mask", "bbox", "overlay", "anatomy", "trajectory", "smooth", "smooth-alpha",
            "no-track", "depth", "output", "help", "refine", "mask-is-silhouette", "visible-silhouette",
-           "locator", "model", "map"}
+           "locator", "model", "map", "overlay-untrusted", "require-trusted"}
     for flag in flags - own:
         assert flag.replace("-", "_") in keywords, flag
     for name in ("model", "locator", "map", "refine", "mask_is_silhouette", "visible_silhouette"):
@@ -258,4 +261,7 @@ def test_the_python_trust_decision_is_rusts(phantom, tmp_path, run_cli):
     assert r["trusted"] is cli["trusted"] is True
     assert r["trust"]["p_right"] == pytest.approx(cli["trust"]["p_right"], rel=1e-12)
     assert r["trust"]["reasons"] == cli["trust"]["reasons"]
-    assert r["trust"]["signals"]["features"] == pytest.approx(cli["trust"]["signals"]["features"], rel=1e-9)
+    features, cli_features = r["trust"]["signals"]["features"], cli["trust"]["signals"]["features"]
+    assert features.keys() == cli_features.keys()
+    for name, v in cli_features.items():  # a feature not measured on this frame is null in both
+        assert (features[name] is None) if v is None else features[name] == pytest.approx(v, rel=1e-9), name

@@ -9,9 +9,10 @@ __version__: str
 
 # --- mesh ---
 def load_mesh(path: str | os.PathLike[str]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
-    """Read a mesh (.obj, .ply or .mesh, by extension, any case) as (V (n, 3) float64, F (m, 3)
-    int64), vertices in the file's order and units (mm). Raises FileNotFoundError / OSError when
-    the file cannot be read and ValueError when its content is invalid; the message names the file."""
+    """Read a mesh (.obj, .ply, .stl, .vtk or .mesh, by extension, any case) as (V (n, 3) float64,
+    F (m, 3) int64), vertices in the file's order and units (mm). Raises FileNotFoundError /
+    OSError when the file cannot be read and ValueError when its content is invalid; the message
+    names the file."""
 
 def save_mesh(
     path: str | os.PathLike[str],
