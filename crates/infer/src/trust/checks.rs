@@ -84,9 +84,10 @@ pub fn physical_reasons(s: &Signals, working_range_mm: [f64; 2]) -> Vec<String> 
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
+    /// Signals of a right-looking pose, the fixture the trust tests vary one field of.
     pub(crate) fn plausible() -> Signals {
         Signals {
             depth_mm: 476.0,

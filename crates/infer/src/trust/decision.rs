@@ -102,23 +102,7 @@ mod tests {
     use crate::trust::checks::DEFAULT_WORKING_RANGE_MM;
 
     fn signals() -> Signals {
-        Signals {
-            depth_mm: 476.0,
-            mask_iou: Some(0.8),
-            size_ratio: Some(1.05),
-            visible_size_ratio: Some(1.2),
-            amodal_silhouette: true,
-            inlier_ratio: 0.9,
-            rmse_px: 2.0,
-            std_rot_deg: 3.0,
-            std_centroid_mm: 0.5,
-            margin: Some(0.1),
-            locator_mean_probability: Some(0.9),
-            locator_unsure: Some(false),
-            prior_deg: Some(10.0),
-            prior_spread_deg: Some(20.0),
-            visible_pixels: 3000,
-        }
+        crate::trust::checks::tests::plausible()
     }
 
     /// A calibration that trusts everything (P ≈ 1 at threshold 0): only the physical checks can
