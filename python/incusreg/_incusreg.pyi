@@ -79,6 +79,28 @@ def coordinate_map(
     sequence of vertex indices, `disk=(centre, radius_mm)` a geodesic disk. Raises ValueError on
     bad input (see docs/coordinate_map.md). The GIL is released while computing."""
 
+# --- fit ---
+
+def fit_atlas(
+    V: npt.ArrayLike,
+    F: npt.ArrayLike,
+    template: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
+    side: str = "auto",
+    scale: float = 1.0,
+) -> tuple[npt.NDArray[np.float64], dict[str, object]]:
+    """Fit the atlas-topology template to a patient's ossicles segmentation (V (n, 3) mm, F (m, 3),
+    any topology, CT frame), as `incusreg fit-atlas`: returns (V_atlas (2454, 3) float64 — the
+    template's vertex order, so its triangles are `atlas_template()[1]` — in the patient's CT
+    frame, report: dict with the keys of `fit-atlas --report`: surface_distance_mm, stretch,
+    alignment (side, scale), verdict, timings_ms, ...). `template`: (V, F) of an atlas-topology
+    mesh instead of the built-in mean shape; `side`: "right", "left" or "auto"; `scale`
+    multiplies V to reach millimetres. Raises ValueError for an unusable segmentation (open,
+    non-manifold, metres, a single bone, empty) and RuntimeError for a fit refused by its checks."""
+
+def atlas_template() -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """The built-in atlas-topology template (V (2454, 3) mm, F int64): the mean shape of the three
+    shared cases, a right ear; F is the triangles of every mesh `fit_atlas` returns."""
+
 # --- pnp ---
 
 def solve_pnp(

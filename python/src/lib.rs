@@ -4,6 +4,7 @@
 use pyo3::prelude::*;
 
 mod convert;
+mod fit;
 mod geodesic;
 mod infer;
 mod mesh;
@@ -15,6 +16,7 @@ fn _incusreg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     mesh::register(m)?;
     geodesic::register(m)?;
+    fit::register(m)?;
     pnp::register(m)?;
     render::register(m)?;
     infer::register(m)?;

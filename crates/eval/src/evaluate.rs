@@ -8,7 +8,9 @@
 
 use image::{GrayImage, RgbImage};
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::{BBox, Crop, Estimator, Hint, Mask, Patient, fnv1a64};
+use incusreg_infer::{
+    AtlasFit, BBox, Crop, Estimator, FitOptions, FitTemplate, Hint, Mask, Patient, fnv1a64,
+};
 use incusreg_io::json;
 use incusreg_pnp::{Pose, PoseErrors, metrics, pose_errors};
 use nalgebra::Point3;
@@ -78,6 +80,14 @@ pub struct EvalOptions {
     pub measured_depth: Option<MeasuredDepth>,
     /// Diagnostics: parts of the truth handed to the pose step (`crate::oracle`).
     pub oracle: Oracle,
+    /// The pipeline sees this mesh of each case (a path relative to the case folder, e.g. a
+    /// segmentation in its own topology) instead of its ossicles.obj, which stays the truth.
+    pub patient_mesh: Option<std::path::PathBuf>,
+    /// Fit a mesh that is not in atlas correspondence on the fly (cached beside it); refuse it
+    /// otherwise.
+    pub fit: bool,
+    /// The template of that fit (an atlas-topology mesh) instead of the built-in one.
+    pub fit_template: Option<incusreg_mesh::Mesh>,
 }
 
 /// How [`EvalOptions::measured_depth`] simulates the measurement.
@@ -99,6 +109,9 @@ impl Default for EvalOptions {
             recess: false,
             measured_depth: None,
             oracle: Oracle::default(),
+            patient_mesh: None,
+            fit: true,
+            fit_template: None,
         }
     }
 }
@@ -173,6 +186,9 @@ pub struct FrameReport {
     pub truth_start: Option<TruthStart>,
     /// Whether the pose may be shown as right (`incusreg_infer::trust`).
     pub trust: incusreg_infer::trust::Trust,
+    /// How the mesh the pipeline saw was brought into atlas correspondence, when it was fitted
+    /// on the fly (the case's ossicles.obj or [`EvalOptions::patient_mesh`]).
+    pub fitted_mesh: Option<String>,
 }
 
 impl FrameReport {
@@ -197,12 +213,58 @@ pub fn evaluate_case(
                 .unwrap_or(incusreg_infer::trust::DEFAULT_WORKING_RANGE_MM),
         )
         .map_err(|e| err(e.to_string()))?;
-    let patient = estimator
-        .prepare(
-            &case.ossicles,
-            &case.dir.join("ossicles.obj").display().to_string(),
+    let policy = match (options.fit, &options.fit_template) {
+        (false, _) => AtlasFit::Refuse,
+        (true, None) => AtlasFit::builtin(),
+        (true, Some(mesh)) => AtlasFit::Fit {
+            template: Box::new(
+                FitTemplate::from_atlas_mesh(mesh.clone(), "the fit template")
+                    .map_err(|e| err(e.to_string()))?,
+            ),
+            options: FitOptions::default(),
+        },
+    };
+    let mut quiet = |_: &str| {};
+    // The case's own ossicles.obj is the truth; with `patient_mesh` the pipeline sees another
+    // mesh of the same patient (a segmentation in its own topology, fitted on the fly) and the
+    // errors say what that costs.
+    let truth_path = case.dir.join("ossicles.obj");
+    let truth = if estimator.in_atlas_correspondence(&case.ossicles) {
+        None
+    } else {
+        Some(
+            estimator
+                .prepare_fitted(&case.ossicles, &truth_path, &policy, &mut quiet)
+                .map_err(|e| err(e.to_string()))?,
         )
-        .map_err(|e| err(e.to_string()))?;
+    };
+    let prepared = match &options.patient_mesh {
+        Some(name) => {
+            let path = case.dir.join(name);
+            let mesh = incusreg_mesh::read_mesh(&path).map_err(|e| err(e.to_string()))?;
+            Some(
+                estimator
+                    .prepare_fitted(&mesh, &path, &policy, &mut quiet)
+                    .map_err(|e| err(e.to_string()))?,
+            )
+        }
+        None => None,
+    };
+    let notes: Vec<String> = [&truth, &prepared]
+        .into_iter()
+        .flatten()
+        .filter_map(|p| p.note.clone())
+        .collect();
+    let fitted_mesh = (!notes.is_empty()).then(|| notes.join("; "));
+    // The truth in atlas topology: what the oracle and the coordinate-map errors render.
+    let truth_atlas = truth.as_ref().map_or(&case.ossicles, |t| &t.mesh);
+    let patient = match (prepared, truth.as_ref()) {
+        (Some(p), _) => p.patient,
+        (None, Some(t)) => t.patient.clone(),
+        (None, None) => estimator
+            .prepare(&case.ossicles, &truth_path.display().to_string())
+            .map_err(|e| err(e.to_string()))?,
+    };
     let patient = match (options.recess, &case.facial_nerve, &case.chorda) {
         (false, ..) => patient,
         (true, Some(n), Some(c)) => patient.with_recess(n, c),
@@ -227,6 +289,7 @@ pub fn evaluate_case(
     let map_uv = map_attributes(estimator.map());
     let mut reports = vec![evaluate_frame(
         case,
+        truth_atlas,
         estimator,
         &patient,
         &map_uv,
@@ -236,6 +299,7 @@ pub fn evaluate_case(
         "real",
         options,
     )?];
+    reports[0].fitted_mesh = fitted_mesh.clone();
     if options.views > 0 {
         let mask = hand_mask.as_ref().expect("checked above");
         let anchor = mask_centroid(mask).ok_or_else(|| err("the hand mask is empty".into()))?;
@@ -252,8 +316,9 @@ pub fn evaluate_case(
         .enumerate()
         {
             let view = re_view(&case.frame, mask, &case.camera, &case.gt, r);
-            reports.push(evaluate_frame(
+            let mut report = evaluate_frame(
                 case,
+                truth_atlas,
                 estimator,
                 &patient,
                 &map_uv,
@@ -262,7 +327,9 @@ pub fn evaluate_case(
                 &view.pose,
                 &format!("view {}", i + 1),
                 options,
-            )?);
+            )?;
+            report.fitted_mesh = fitted_mesh.clone();
+            reports.push(report);
         }
     }
     Ok(reports)
@@ -271,6 +338,7 @@ pub fn evaluate_case(
 #[allow(clippy::too_many_arguments)]
 fn evaluate_frame(
     case: &Case,
+    truth_atlas: &incusreg_mesh::Mesh,
     estimator: &mut Estimator,
     patient: &Patient,
     map_uv: &[f64],
@@ -305,7 +373,7 @@ fn evaluate_frame(
     }
     let mut probe = OracleProbe {
         oracle: options.oracle,
-        ossicles: &case.ossicles,
+        ossicles: truth_atlas,
         map_uv,
         camera: &case.camera,
         gt,
@@ -325,6 +393,7 @@ fn evaluate_frame(
     let map_errors = match (&est.crop, mask) {
         (Some(crop), Some(m)) => Some(coordinate_map_errors(
             case,
+            truth_atlas,
             map_uv,
             crop,
             m,
@@ -357,6 +426,7 @@ fn evaluate_frame(
         located: est.located,
         truth_start,
         trust: est.trust.clone(),
+        fitted_mesh: None,
     };
     match &est.outcome {
         Ok(r) => {
@@ -419,6 +489,7 @@ fn box_errors(b: &BBox, crop: &Crop, mask: &GrayImage) -> Option<BoxErrors> {
 /// pose (the whole ossicles occlude, only the mapped region counts) ∩ the hand mask.
 fn coordinate_map_errors(
     case: &Case,
+    truth_atlas: &incusreg_mesh::Mesh,
     map_uv: &[f64],
     crop: &Crop,
     mask: &GrayImage,
@@ -426,7 +497,7 @@ fn coordinate_map_errors(
     output: &[f32],
     threshold: f32,
 ) -> Result<MapErrors, EvalError> {
-    let truth_map = TrueMap::render(&case.ossicles, map_uv, &case.camera, crop, gt, Some(mask))
+    let truth_map = TrueMap::render(truth_atlas, map_uv, &case.camera, crop, gt, Some(mask))
         .map_err(|message| EvalError::Case {
             case: case.name.clone(),
             message,
@@ -543,6 +614,7 @@ pub fn frame_json(r: &FrameReport) -> Value {
     json!({
         "case": r.case,
         "frame": r.frame,
+        "fitted_mesh": r.fitted_mesh,
         "found": r.estimate.is_some(),
         "not_found_reason": r.not_found,
         "cam_T_obj": r.estimate.map(|p| p.homogeneous_rows()),

@@ -3,7 +3,8 @@
 //! the right ones), in the atlas's vertex order and triangles. A derived file, not a copy of
 //! any case.
 //!
-//! `cargo run --release -p incusreg-fit --example make_template [-- OUT.ply]`
+//! `cargo run --release -p incusreg-fit --example make_template [-- OUT.ply [CASE...]]`: with
+//! cases, the mean of those only (a leave-one-case-out template for the measurements).
 
 #[path = "../tests/support/mod.rs"]
 mod support;
@@ -22,16 +23,19 @@ fn main() {
         )
         .into()
     });
-    let meshes: Vec<_> = support::CASES
-        .iter()
-        .map(|c| support::case_mesh(&dir, c))
-        .collect();
+    let chosen: Vec<String> = std::env::args().skip(2).collect();
+    let cases: Vec<&str> = if chosen.is_empty() {
+        support::CASES.to_vec()
+    } else {
+        chosen.iter().map(String::as_str).collect()
+    };
+    let meshes: Vec<_> = cases.iter().map(|c| support::case_mesh(&dir, c)).collect();
     let mean = mean_shape(&meshes).expect("the shared cases share one topology");
     incusreg_mesh::write_mesh(&out, &mean).expect("write the template");
     eprintln!(
         "wrote {out}: {} vertices, {} triangles, the mean of cases {}",
         mean.num_vertices(),
         mean.num_triangles(),
-        support::CASES.join(", ")
+        cases.join(", ")
     );
 }

@@ -52,6 +52,22 @@ impl Side {
     }
 }
 
+impl std::str::FromStr for Side {
+    type Err = crate::FitError;
+
+    fn from_str(s: &str) -> Result<Side, crate::FitError> {
+        match s {
+            "right" => Ok(Side::Right),
+            "left" => Ok(Side::Left),
+            "auto" => Ok(Side::Auto),
+            _ => Err(crate::FitError::Input(format!(
+                "side {:?}: expected \"right\", \"left\" or \"auto\"",
+                s.chars().take(40).collect::<String>()
+            ))),
+        }
+    }
+}
+
 /// The alignment found.
 #[derive(Debug, Clone, Serialize)]
 pub struct Alignment {

@@ -22,6 +22,8 @@ pub enum Correspondence {
     Cached(PathBuf),
     /// Fitted now and stored in this cache file.
     Fitted(PathBuf),
+    /// Fitted now; the cache could not be written (why), so the next run fits again.
+    FittedUncached(String),
 }
 
 /// A mesh in atlas correspondence, with the report of its fit (none for [`Correspondence::Already`]).
@@ -55,6 +57,10 @@ impl AtlasMesh {
                 "the mesh is not in atlas correspondence: fitted the atlas to it ({}), cached in {}",
                 summary.unwrap_or_default(),
                 p.display()
+            )),
+            Correspondence::FittedUncached(why) => Some(format!(
+                "the mesh is not in atlas correspondence: fitted the atlas to it ({}); not cached: {why}",
+                summary.unwrap_or_default()
             )),
         }
     }
@@ -100,7 +106,8 @@ pub fn cache_key(mesh: &Mesh, template: &Template, options: &FitOptions) -> Stri
 
 /// `mesh` in the template's (atlas) correspondence: itself when it already is, else its fit,
 /// from `cache_dir` when a fit of the same mesh, template and options is stored there, made and
-/// stored otherwise. Errors as [`fit_atlas`]; a cache that cannot be written is an I/O error.
+/// stored otherwise (a cache that cannot be written is said in the result, not an error). Errors
+/// as [`fit_atlas`].
 pub fn ensure_atlas_correspondence(
     mesh: &Mesh,
     template: &Template,
@@ -124,28 +131,49 @@ pub fn ensure_atlas_correspondence(
         return Ok(hit);
     }
     let fit = fit_atlas(mesh, template, options, progress)?;
-    let io = |path: &Path, e: &dyn std::fmt::Display| FitError::Io {
-        path: path.to_path_buf(),
-        message: format!("cannot write the fit cache ({e})"),
-    };
-    std::fs::create_dir_all(cache_dir).map_err(|e| io(cache_dir, &e))?;
     let report = serde_json::to_value(&fit.report).expect("the report serialises");
-    // Written beside and renamed into place, so a reader never sees half a file.
-    let tmp_obj = obj.with_extension(format!("obj.tmp{}", std::process::id()));
-    incusreg_mesh::write_mesh(&tmp_obj, &fit.mesh).map_err(|e| io(&obj, &e))?;
-    let tmp_json = json.with_extension(format!("json.tmp{}", std::process::id()));
-    std::fs::write(
-        &tmp_json,
-        serde_json::to_vec_pretty(&report).expect("the report serialises"),
-    )
-    .map_err(|e| io(&json, &e))?;
-    std::fs::rename(&tmp_json, &json).map_err(|e| io(&json, &e))?;
-    std::fs::rename(&tmp_obj, &obj).map_err(|e| io(&obj, &e))?;
+    // A cache that cannot be written (a read-only folder) costs the next run a fit, not this one.
+    let source = match store(&obj, &json, &fit.mesh, &report, cache_dir) {
+        Ok(()) => Correspondence::Fitted(obj),
+        Err(why) => Correspondence::FittedUncached(why),
+    };
     Ok(AtlasMesh {
         mesh: fit.mesh,
         report: Some(report),
-        source: Correspondence::Fitted(obj),
+        source,
     })
+}
+
+/// Write a cache entry: each file beside its place and renamed into it, so a reader never sees
+/// half a file.
+fn store(
+    obj: &Path,
+    json: &Path,
+    mesh: &Mesh,
+    report: &serde_json::Value,
+    cache_dir: &Path,
+) -> Result<(), String> {
+    let io = |path: &Path, e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    std::fs::create_dir_all(cache_dir).map_err(|e| io(cache_dir, &e))?;
+    // The writer picks the format by extension: the temporary name keeps `.obj` last.
+    let tmp_obj = obj.with_extension(format!("tmp{}.obj", std::process::id()));
+    if let Err(e) = incusreg_mesh::write_mesh(&tmp_obj, mesh) {
+        let _ = std::fs::remove_file(&tmp_obj);
+        return Err(io(obj, &e));
+    }
+    let tmp_json = json.with_extension(format!("tmp{}.json", std::process::id()));
+    let written = std::fs::write(
+        &tmp_json,
+        serde_json::to_vec_pretty(report).expect("the report serialises"),
+    )
+    .and_then(|()| std::fs::rename(&tmp_json, json))
+    .and_then(|()| std::fs::rename(&tmp_obj, obj));
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp_obj);
+        let _ = std::fs::remove_file(&tmp_json);
+        return Err(io(json, &e));
+    }
+    Ok(())
 }
 
 /// A cache entry, when both files are there and the mesh is in the template's topology.
@@ -157,4 +185,89 @@ fn read_cached(obj: &Path, json: &Path, template: &Template) -> Option<AtlasMesh
         report: Some(report),
         source: Correspondence::Cached(obj.to_path_buf()),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The built-in template with its vertices permuted and triangles re-indexed: the same
+    /// surface in another topology.
+    fn permuted(template: &Template) -> Mesh {
+        let n = template.mesh.num_vertices();
+        let perm: Vec<usize> = (0..n).map(|i| (i * 7919) % n).collect();
+        let mut new_index = vec![0u32; n];
+        for (new, &old) in perm.iter().enumerate() {
+            new_index[old] = new as u32;
+        }
+        let vertices = perm
+            .iter()
+            .map(|&old| template.mesh.vertices[old])
+            .collect();
+        let triangles = template
+            .mesh
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| new_index[i as usize]))
+            .collect();
+        Mesh::new(vertices, triangles).unwrap()
+    }
+
+    #[test]
+    fn a_fit_is_cached_reused_and_still_returned_when_the_cache_cannot_be_written() {
+        let template = Template::builtin();
+        let options = FitOptions::default();
+        let mesh = permuted(&template);
+        let dir = tempfile::tempdir().unwrap();
+
+        let same = ensure_atlas_correspondence(
+            &template.mesh,
+            &template,
+            dir.path(),
+            &options,
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(same.source, Correspondence::Already);
+        assert!(same.note().is_none());
+
+        let first =
+            ensure_atlas_correspondence(&mesh, &template, dir.path(), &options, &mut |_| {})
+                .unwrap();
+        let Correspondence::Fitted(path) = &first.source else {
+            panic!("expected a fresh fit, got {:?}", first.source)
+        };
+        assert!(path.exists() && path.with_extension("json").exists());
+        assert_eq!(first.mesh.triangles, template.mesh.triangles);
+        let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().contains("tmp"))
+            .collect();
+        assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+        assert!(first.note().unwrap().contains("cached in"));
+
+        let second =
+            ensure_atlas_correspondence(&mesh, &template, dir.path(), &options, &mut |_| {})
+                .unwrap();
+        assert_eq!(second.source, Correspondence::Cached(path.clone()));
+        assert_eq!(second.mesh.vertices.len(), first.mesh.vertices.len());
+        for (a, b) in second.mesh.vertices.iter().zip(&first.mesh.vertices) {
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() < 1e-5, "{a:?} vs {b:?}");
+            }
+        }
+
+        // A cache folder that cannot be made (a file is in the way) costs the cache, not the fit.
+        let blocked = dir.path().join("blocked");
+        std::fs::write(&blocked, b"a file").unwrap();
+        let uncached =
+            ensure_atlas_correspondence(&mesh, &template, &blocked, &options, &mut |_| {}).unwrap();
+        assert!(
+            matches!(uncached.source, Correspondence::FittedUncached(_)),
+            "{:?}",
+            uncached.source
+        );
+        assert!(uncached.note().unwrap().contains("not cached"));
+    }
 }

@@ -49,6 +49,10 @@ pub enum InferError {
     /// ONNX Runtime failed while running a valid model.
     #[error("onnxruntime: {0}")]
     Inference(String),
+    /// The atlas fit of a patient's mesh ran but was refused by its checks, or its cache could
+    /// not be written (a usable mesh, a failed run).
+    #[error("{0}")]
+    Fit(String),
 }
 
 impl InferError {

@@ -39,12 +39,14 @@ pub use downscale::downscale_area;
 pub use error::{InferError, QUOTED_MAX_CHARS, quoted, shown};
 /// The frame type of the pipeline (8-bit RGB), re-exported for the bindings.
 pub use image::RgbImage;
+pub use incusreg_fit::{FitOptions, Template as FitTemplate};
 pub use invert::{Hit, UvInverter};
 pub use mask::{Component, Mask};
 pub use model::{ModelKind, ModelMeta, ModelSource, Network, SessionOptions, builtin};
 pub use pipeline::{
-    Correspondences, Estimator, EstimatorOptions, EstimatorSettings, FrameEstimate, FrameProbe,
-    Hint, Located, NotFound, Patient, PriorSource, RefineMode, Refinement, Timings,
+    AtlasFit, Correspondences, Estimator, EstimatorOptions, EstimatorSettings, FrameEstimate,
+    FrameProbe, Hint, Located, NotFound, Patient, PreparedPatient, PriorSource, RefineMode,
+    Refinement, Timings,
 };
 pub use runtime::{environment, find_library, library_available};
 pub use sequence::{BoxFrom, BoxTracker, Sequence, SequenceFrame};

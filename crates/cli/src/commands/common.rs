@@ -5,8 +5,8 @@ use std::str::FromStr;
 
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use incusreg_infer::{
-    AtlasMap, Estimator, EstimatorSettings, InferError, ModelSource, PriorSource, RefineMode,
-    SessionOptions,
+    AtlasFit, AtlasMap, Estimator, EstimatorSettings, FitOptions, FitTemplate, InferError,
+    ModelSource, PreparedPatient, PriorSource, RefineMode, SessionOptions,
 };
 
 use crate::CliError;
@@ -190,4 +190,58 @@ pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), Cl
     )
     .map_err(infer_err)?;
     Ok((estimator, coordmap))
+}
+
+/// How `pose`, `track` and `eval` treat a patient mesh that is not in atlas correspondence.
+#[derive(clap::Args, Debug, Clone)]
+pub struct FitArgs {
+    /// Refuse a mesh that is not in atlas correspondence instead of fitting the atlas to it on
+    /// the fly (the fit is cached beside the mesh, `atlas-fit-KEY.obj`; see `incusreg fit-atlas`)
+    #[arg(long, help_heading = "Input")]
+    pub no_fit: bool,
+    /// The template of the on-the-fly fit (an atlas-topology ossicles mesh, as `fit-atlas
+    /// --template`) instead of the built-in mean shape
+    #[arg(
+        long,
+        value_name = "MESH",
+        conflicts_with = "no_fit",
+        help_heading = "Input"
+    )]
+    pub fit_template: Option<PathBuf>,
+}
+
+impl FitArgs {
+    pub fn policy(&self) -> Result<AtlasFit, CliError> {
+        if self.no_fit {
+            return Ok(AtlasFit::Refuse);
+        }
+        let Some(path) = &self.fit_template else {
+            return Ok(AtlasFit::builtin());
+        };
+        let mesh = incusreg_mesh::read_mesh(path).map_err(CliError::input)?;
+        let template = FitTemplate::from_atlas_mesh(mesh, path.display().to_string())
+            .map_err(CliError::input)?;
+        Ok(AtlasFit::Fit {
+            template: Box::new(template),
+            options: FitOptions::default(),
+        })
+    }
+}
+
+/// Prepare the patient from `path` (read as `mesh`), fitting it to the atlas first when `fit`
+/// says so; the fit's progress and outcome go to stderr.
+pub fn prepare_patient(
+    estimator: &Estimator,
+    mesh: &incusreg_mesh::Mesh,
+    path: &std::path::Path,
+    fit: &FitArgs,
+) -> Result<PreparedPatient, CliError> {
+    let mut progress = |stage: &str| eprintln!("{}: fitting the atlas: {stage}", path.display());
+    let prepared = estimator
+        .prepare_fitted(mesh, path, &fit.policy()?, &mut progress)
+        .map_err(infer_err)?;
+    if let Some(note) = &prepared.note {
+        eprintln!("{note}");
+    }
+    Ok(prepared)
 }

@@ -15,7 +15,9 @@ use incusreg_infer::RefineMode;
 use incusreg_infer::select::SelectOptions;
 use incusreg_io::json;
 
-use super::common::{DIAGNOSTICS, NetworkArgs, TUNING, choices, infer_err, load_estimator};
+use super::common::{
+    DIAGNOSTICS, FitArgs, NetworkArgs, TUNING, choices, infer_err, load_estimator,
+};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -24,6 +26,13 @@ pub struct Args {
     /// up to two folders above), hand_mask.png, facial_nerve.obj, chorda.obj.
     #[arg(required = true, help_heading = "Input")]
     pub cases: Vec<PathBuf>,
+    /// The mesh the pipeline sees in each case, relative to the case folder (e.g. the patient's own
+    /// segmentation, seg.stl), instead of ossicles.obj, which stays the truth the errors are
+    /// measured against; fitted to the atlas on the fly when it is not in correspondence.
+    #[arg(long, value_name = "FILE", help_heading = "Input")]
+    pub patient_mesh: Option<PathBuf>,
+    #[command(flatten)]
+    pub fit: FitArgs,
     #[command(flatten)]
     pub network: NetworkArgs,
     /// Also evaluate N exact synthetic re-views per case (camera roll and pans: the frame warped by
@@ -132,6 +141,14 @@ pub fn run(args: Args) -> Result<(), CliError> {
             weight: 1.0,
         }),
         oracle: Oracle::of(&args.oracle),
+        patient_mesh: args.patient_mesh.clone(),
+        fit: !args.fit.no_fit,
+        fit_template: args
+            .fit
+            .fit_template
+            .as_ref()
+            .map(|p| incusreg_mesh::read_mesh(p).map_err(CliError::input))
+            .transpose()?,
         ..EvalOptions::default()
     };
     let progress = (std::io::stderr().is_terminal()).then(|| {
@@ -147,7 +164,15 @@ pub fn run(args: Args) -> Result<(), CliError> {
         if let Some(bar) = &progress {
             bar.set_message(case.name.clone());
         }
-        frames.extend(evaluate_case(case, &mut estimator, &eval_options).map_err(CliError::input)?);
+        let reports =
+            evaluate_case(case, &mut estimator, &eval_options).map_err(CliError::input)?;
+        if let Some(note) = reports.first().and_then(|r| r.fitted_mesh.as_ref()) {
+            match &progress {
+                Some(bar) => bar.println(note),
+                None => eprintln!("{note}"),
+            }
+        }
+        frames.extend(reports);
         if let Some(bar) = &progress {
             bar.inc(1);
         }

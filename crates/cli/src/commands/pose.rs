@@ -13,7 +13,9 @@ use incusreg_pnp::Intrinsics;
 use incusreg_render::ar::{ArScene, ArStyle, draw_ar, draw_untrusted, mark_untrusted};
 use serde_json::Value;
 
-use super::common::{NetworkArgs, infer_err, load_estimator, parse_numbers};
+use super::common::{
+    FitArgs, NetworkArgs, infer_err, load_estimator, parse_numbers, prepare_patient,
+};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -21,10 +23,12 @@ pub struct Args {
     /// Microscope frames (PNG, JPEG, TIFF, BMP); several = a video as an image sequence.
     #[arg(required = true, help_heading = "Input")]
     pub frames: Vec<PathBuf>,
-    /// The patient's ossicles mesh (CT frame, mm), in correspondence with the atlas (same vertices
-    /// and triangles).
+    /// The patient's ossicles mesh (CT frame, mm: OBJ, PLY, STL, VTK, .mesh); one not in atlas
+    /// correspondence (a segmentation's own topology) is fitted to the atlas first, unless --no-fit.
     #[arg(long, help_heading = "Input")]
     pub mesh: PathBuf,
+    #[command(flatten)]
+    pub fit: FitArgs,
     /// Camera intrinsics JSON (BOP camera.json or the shared cases' camera.json); default: the
     /// microscope's f = 50,000 px with the principal point at the frame's centre.
     #[arg(long, help_heading = "Input")]
@@ -182,9 +186,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     .map_err(infer_err)?;
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
     estimator.set_depth(depth).map_err(infer_err)?;
-    let patient = estimator
-        .prepare(&ossicles, &args.mesh.display().to_string())
-        .map_err(infer_err)?;
+    let prepared = prepare_patient(&estimator, &ossicles, &args.mesh, &args.fit)?;
+    let (patient, ossicles) = (prepared.patient, prepared.mesh);
     if sequence.uses_locator() {
         estimator.load_locator().map_err(infer_err)?;
     }

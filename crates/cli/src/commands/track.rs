@@ -13,7 +13,7 @@ use incusreg_track::{Reacquire, Start, Tracker, TrackerOptions};
 use incusreg_video::{FrameSource, SourceOptions, VideoError};
 use serde_json::json;
 
-use super::common::{NetworkArgs, infer_err, load_estimator};
+use super::common::{FitArgs, NetworkArgs, infer_err, load_estimator, prepare_patient};
 use super::pose::{read_mask, save_overlay};
 use crate::CliError;
 
@@ -22,9 +22,12 @@ pub struct Args {
     /// The frames: image files, a folder or glob of them, or an H.264 MP4 video.
     #[arg(required = true, help_heading = "Input")]
     pub inputs: Vec<PathBuf>,
-    /// The patient's ossicles mesh (CT frame, mm), in correspondence with the atlas.
+    /// The patient's ossicles mesh (CT frame, mm: OBJ, PLY, STL, VTK, .mesh); one not in atlas
+    /// correspondence (a segmentation's own topology) is fitted to the atlas first, unless --no-fit.
     #[arg(long, help_heading = "Input")]
     pub mesh: PathBuf,
+    #[command(flatten)]
+    pub fit: FitArgs,
     /// Camera intrinsics JSON; default: the microscope's f = 50,000 px, principal point centred.
     #[arg(long, help_heading = "Input")]
     pub camera: Option<PathBuf>,
@@ -104,9 +107,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     };
     let mut tracker = Tracker::new(start, options);
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
-    let patient = estimator
-        .prepare(&ossicles, &args.mesh.display().to_string())
-        .map_err(infer_err)?;
+    let prepared = prepare_patient(&estimator, &ossicles, &args.mesh, &args.fit)?;
+    let (patient, ossicles) = (prepared.patient, prepared.mesh);
     if tracker.uses_locator() {
         estimator.load_locator().map_err(infer_err)?;
     }

@@ -12,6 +12,7 @@
 //! `patient` prepares a patient's mesh once, `frame` holds what a frame gives, `json` writes it,
 //! `options` holds the settings.
 
+mod atlas_fit;
 mod correspond;
 mod frame;
 mod json;
@@ -30,6 +31,7 @@ use std::time::Instant;
 use image::RgbImage;
 use incusreg_pnp::Intrinsics;
 
+pub use atlas_fit::{AtlasFit, PreparedPatient};
 pub use frame::{Correspondences, FrameEstimate, NotFound, Timings};
 pub use locate::{Hint, Located};
 pub use options::{EstimatorOptions, EstimatorSettings, PriorSource, RefineMode};

@@ -1,0 +1,112 @@
+//! A patient's mesh in any topology — a user's own CT segmentation — brought into the atlas's
+//! correspondence on the fly (incusreg-fit, docs/fit_atlas.md) before it is prepared, the fit
+//! cached beside the mesh so a sequence or a second run does not fit again.
+
+use std::path::Path;
+
+use incusreg_fit::{AtlasMesh, FitError, FitOptions, Template, ensure_atlas_correspondence};
+use incusreg_mesh::Mesh;
+
+use super::Estimator;
+use super::patient::Patient;
+use crate::{InferError, coordmap_id};
+
+/// What to do with a patient's mesh that is not in atlas correspondence.
+pub enum AtlasFit {
+    /// Refuse it, naming `incusreg fit-atlas` (the CLI's `--no-fit`).
+    Refuse,
+    /// Fit `template` to it with `options`, caching the fit in the mesh file's folder.
+    Fit {
+        template: Box<Template>,
+        options: FitOptions,
+    },
+}
+
+impl AtlasFit {
+    /// Fit with the built-in template and the default options.
+    pub fn builtin() -> AtlasFit {
+        AtlasFit::Fit {
+            template: Box::new(Template::builtin()),
+            options: FitOptions::default(),
+        }
+    }
+}
+
+/// A patient prepared from a mesh file, with the mesh it was prepared from.
+pub struct PreparedPatient {
+    pub patient: Patient,
+    /// The mesh in atlas correspondence: the input itself, or its fit (same CT frame).
+    pub mesh: Mesh,
+    /// What happened, for stderr, when a fit was made or read from the cache.
+    pub note: Option<String>,
+    /// The fit's report (`fit-atlas --report`'s JSON), when there was a fit.
+    pub fit_report: Option<serde_json::Value>,
+}
+
+impl Estimator {
+    /// Whether a mesh of this topology can be prepared: the atlas map's vertex count and the
+    /// model's coordinate-map identity.
+    pub fn in_atlas_correspondence(&self, mesh: &Mesh) -> bool {
+        if mesh.vertices.len() != self.map.num_vertices() {
+            return false;
+        }
+        let id = coordmap_id(
+            &mesh.triangles,
+            self.map.north,
+            self.map.south,
+            &self.map.region(),
+        );
+        self.coordmap.meta.coordmap_id.as_deref() == Some(id.as_str())
+    }
+
+    /// [`Estimator::prepare`] for a mesh read from `path` in any topology: a mesh in atlas
+    /// correspondence is prepared as it is; another is fitted by `fit` (or its fit read from the
+    /// cache in `path`'s folder) when the template is in this model's atlas topology, and refused
+    /// as by `prepare` otherwise. Fit errors: a bad segmentation is bad input, a fit refused by
+    /// its checks a run-time failure ([`InferError::Fit`]).
+    pub fn prepare_fitted(
+        &self,
+        mesh: &Mesh,
+        path: &Path,
+        fit: &AtlasFit,
+        progress: &mut dyn FnMut(&str),
+    ) -> Result<PreparedPatient, InferError> {
+        let origin = path.display().to_string();
+        let as_is = |mesh: Mesh| -> Result<PreparedPatient, InferError> {
+            Ok(PreparedPatient {
+                patient: self.prepare(&mesh, &origin)?,
+                mesh,
+                note: None,
+                fit_report: None,
+            })
+        };
+        let (template, options) = match fit {
+            AtlasFit::Fit { template, options } if !self.in_atlas_correspondence(mesh) => {
+                (template, options)
+            }
+            _ => return as_is(mesh.clone()),
+        };
+        if !self.in_atlas_correspondence(&template.mesh) {
+            // A template of another atlas (the demo phantom's model, say) cannot help: the mesh
+            // is refused with the reason `prepare` gives.
+            return as_is(mesh.clone());
+        }
+        let cache_dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => std::path::PathBuf::from("."),
+        };
+        let fitted = ensure_atlas_correspondence(mesh, template, &cache_dir, options, progress)
+            .map_err(|e| match e {
+                FitError::Input(m) => InferError::InvalidInput(format!("{origin}: {m}")),
+                other => InferError::Fit(format!("{origin}: {other}")),
+            })?;
+        let note = fitted.note().map(|n| format!("{origin}: {n}"));
+        let AtlasMesh { mesh, report, .. } = fitted;
+        Ok(PreparedPatient {
+            patient: self.prepare(&mesh, &origin)?,
+            mesh,
+            note,
+            fit_report: report,
+        })
+    }
+}
