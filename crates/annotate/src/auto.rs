@@ -7,8 +7,9 @@ use image::{GrayImage, RgbImage};
 use incusreg_infer::{
     Estimator, EstimatorSettings, Hint, Mask, Patient, RefineMode, SessionOptions,
 };
+use incusreg_io::json;
 use incusreg_pnp::{Intrinsics, Pose};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::AnnotateError;
 use crate::case::{MeshRole, Scene};

@@ -6,10 +6,11 @@ use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use image::{GrayImage, ImageFormat, RgbImage};
+use incusreg_io::json;
 use incusreg_mesh::{Mesh, MeshFormat};
 use incusreg_pnp::{Intrinsics, Pose};
 use nalgebra::{Matrix3, Vector3};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::AnnotateError;
 use crate::folder::{CaseFile, CaseFolder};
@@ -266,13 +267,23 @@ pub fn camera_json(k: &Intrinsics) -> Value {
     })
 }
 
-/// Decode an image from bytes, naming `origin` in errors.
+/// A JSON file's text, refused (naming the file and the field) when a number in it is NaN or
+/// infinite: the project's writer, so a case never holds `null` where a number should be.
+pub fn json_text(doc: &Value, file: &Path) -> Result<String, AnnotateError> {
+    incusreg_io::to_string_pretty(doc)
+        .map(|text| text + "\n")
+        .map_err(|e| AnnotateError::Runtime(format!("{}: {e}", file.display())))
+}
+
+/// Decode an image from bytes under the project's limits (`incusreg_io`: an over-large image is
+/// refused from its header, before its pixels are allocated), naming `origin` in errors.
+pub fn decode_image(bytes: &[u8], origin: &str) -> Result<image::DynamicImage, AnnotateError> {
+    incusreg_io::decode_bytes(origin, bytes).map_err(|e| input(e.to_string()))
+}
+
+/// Decode a frame from bytes, naming `origin` in errors.
 pub fn decode_rgb(bytes: &[u8], origin: &str) -> Result<RgbImage, AnnotateError> {
-    let img = image::ImageReader::new(Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| input(format!("{origin}: {e}")))?
-        .decode()
-        .map_err(|e| input(format!("{origin}: not a readable image ({e})")))?;
+    let img = decode_image(bytes, origin)?;
     if img.width() < 2 || img.height() < 2 {
         return Err(input(format!(
             "{origin}: the frame is {}×{} pixels, too small",
@@ -643,9 +654,7 @@ pub fn load_annotation(
     let mask = match folder.read(CaseFile::HandMask)? {
         Some(bytes) => {
             let p = folder.path(CaseFile::HandMask);
-            let m = image::load_from_memory(&bytes)
-                .map_err(|e| input(format!("{}: not a readable image ({e})", p.display())))?
-                .to_luma8();
+            let m = decode_image(&bytes, &p.display().to_string())?.to_luma8();
             if m.dimensions() != (w, h) {
                 return Err(input(format!(
                     "{} is {}×{}, the frame is {w}×{h}",
@@ -719,8 +728,11 @@ pub fn save_case(
         }
     }
     if camera.write {
-        let text = serde_json::to_string_pretty(&camera_json(&camera.intrinsics)).expect("JSON");
-        folder.write(CaseFile::Camera, (text + "\n").as_bytes())?;
+        let text = json_text(
+            &camera_json(&camera.intrinsics),
+            &folder.path(CaseFile::Camera),
+        )?;
+        folder.write(CaseFile::Camera, text.as_bytes())?;
         camera.write = false;
         written.push(CaseFile::Camera.name());
     }
@@ -732,15 +744,15 @@ pub fn save_case(
     bop["height"] = json!(k.height);
     bop["rgb"] = json!(CaseFile::Frame.name());
     bop["model"] = json!(CaseFile::Ossicles.name());
-    let text = serde_json::to_string_pretty(&bop).expect("JSON");
-    folder.write(CaseFile::PoseBop, (text + "\n").as_bytes())?;
+    let text = json_text(&bop, &folder.path(CaseFile::PoseBop))?;
+    folder.write(CaseFile::PoseBop, text.as_bytes())?;
     folder.write(CaseFile::HandMask, &encode_png_gray(&a.mask))?;
     let mut doc = annotation_json(a, scene);
     doc["version"] = json!(1);
     doc["tool"] = json!("incusreg annotate");
     doc["mask_pixels"] = json!(a.mask.as_raw().iter().filter(|&&p| p > 127).count());
-    let text = serde_json::to_string_pretty(&doc).expect("JSON");
-    folder.write(CaseFile::Annotation, (text + "\n").as_bytes())?;
+    let text = json_text(&doc, &folder.path(CaseFile::Annotation))?;
+    folder.write(CaseFile::Annotation, text.as_bytes())?;
     written.extend([
         CaseFile::PoseText.name(),
         CaseFile::PoseBop.name(),
@@ -767,5 +779,40 @@ mod tests {
         assert!(mask_from_rle(&json!([20]), 7, 3).is_err());
         assert!(mask_from_rle(&json!([-1]), 7, 3).is_err());
         assert!(mask_from_rle(&json!("x"), 7, 3).is_err());
+    }
+
+    #[test]
+    fn an_over_large_frame_is_refused_from_its_header() {
+        // 20,000 × 1 black pixels: a small file whose side is beyond the decoder's limit.
+        let mut png = Vec::new();
+        image::ImageEncoder::write_image(
+            image::codecs::png::PngEncoder::new(&mut png),
+            &vec![0u8; 20_000],
+            20_000,
+            1,
+            image::ExtendedColorType::L8,
+        )
+        .unwrap();
+        let e = decode_rgb(&png, "wide.png").unwrap_err();
+        assert!(e.is_input(), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("wide.png: the image is larger than this tool decodes"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_non_finite_number_is_never_written_as_null() {
+        let t = [0.0, f64::NAN, 400.0];
+        let e = json_text(&json!({"cam_t_m2c": t}), Path::new("case/gt_bop.json")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "case/gt_bop.json: the output's cam_t_m2c is not a finite number"
+        );
+        assert_eq!(
+            json_text(&json!({"x": 1.5}), Path::new("a.json")).unwrap(),
+            "{\n  \"x\": 1.5\n}\n"
+        );
     }
 }

@@ -2,9 +2,10 @@
 //! ([`incusreg_pnp::solve_pnp`]), every pair fitted (no RANSAC: four to a few dozen pairs picked
 //! by hand, each one shown with its residual so a wrong one is seen and deleted).
 
+use incusreg_io::json;
 use incusreg_pnp::{Intrinsics, PnpOptions, Pose, solve_pnp};
 use nalgebra::{Point2, Point3};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::AnnotateError;
 use crate::case::{Pair, Scene};

@@ -5,8 +5,9 @@
 
 use std::path::{Path, PathBuf};
 
+use incusreg_io::json;
 use incusreg_pnp::Pose;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::AnnotateError;
 use crate::case::pose_from_json;

@@ -13,7 +13,8 @@ use std::sync::{Arc, Mutex};
 
 use image::ImageEncoder;
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-use serde_json::{Value, json};
+use incusreg_io::json;
+use serde_json::Value;
 use tiny_http::{Header, Request, Response};
 
 use crate::AnnotateError;
@@ -67,12 +68,18 @@ pub struct Reply {
 }
 
 impl Reply {
+    /// A JSON reply through the project's writer: a NaN or infinity in it (a failure of the
+    /// tool, never the page's) is a 500 naming the field, not a `null` the page would take as
+    /// "absent".
     fn json(status: u16, v: &Value) -> Reply {
-        Reply {
-            status,
-            content_type: "application/json",
-            body: serde_json::to_vec(v).expect("JSON values serialise"),
-            headers: Vec::new(),
+        match incusreg_io::to_string(v) {
+            Ok(text) => Reply {
+                status,
+                content_type: "application/json",
+                body: text.into_bytes(),
+                headers: Vec::new(),
+            },
+            Err(e) => Reply::error(500, e),
         }
     }
 

@@ -5,13 +5,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use image::GrayImage;
-use serde_json::{Value, json};
+use incusreg_io::json;
+use serde_json::Value;
 
 use crate::AnnotateError;
 use crate::auto::Auto;
 use crate::case::{
     Annotation, Camera, CaseInputs, Frame, MeshRole, Scene, annotation_from_json, annotation_json,
-    case_camera, load_annotation, load_frame, load_scene, mask_from_rle, mask_to_rle,
+    case_camera, json_text, load_annotation, load_frame, load_scene, mask_from_rle, mask_to_rle,
     pairs_from_json, pose_from_json, pose_to_json,
 };
 use crate::folder::{CaseFile, CaseFolder};
@@ -368,7 +369,10 @@ impl Workspace {
             .get_mut(slot)
             .ok_or_else(|| input(format!("no frame {slot}")))?;
         f.status = status;
-        let text = serde_json::to_string_pretty(&decisions_json(source, frames)).expect("JSON");
-        self.root.write(CaseFile::Review, (text + "\n").as_bytes())
+        let text = json_text(
+            &decisions_json(source, frames),
+            &self.root.path(CaseFile::Review),
+        )?;
+        self.root.write(CaseFile::Review, text.as_bytes())
     }
 }
