@@ -123,3 +123,50 @@ def key(d, *keys) -> None:
 
 def console_errors(d) -> list[str]:
     return [e["message"] for e in d.get_log("browser") if e["level"] == "SEVERE"]
+
+
+def drag(d, points, button: int = 0, modifier: str | None = None, pause: float = 0.05) -> None:
+    """Press `button` (0 left, 2 right) at window pixel points[0], move straight to each next point
+    in one step (one pointermove each, so the page sees exactly these points), release at the
+    last; with `modifier` (a selenium Keys value) held throughout."""
+    from selenium.webdriver.common.actions.action_builder import ActionBuilder
+
+    a = ActionBuilder(d, duration=0)
+    p, k = a.pointer_action, a.key_action
+
+    def tick(pointer_step):
+        pointer_step()
+        k.pause(0)
+
+    if modifier:
+        k.key_down(modifier)
+        p.pause(0)
+    tick(lambda: p.move_to_location(*points[0]))
+    tick(lambda: p.pointer_down(button=button))
+    for x, y in points[1:]:
+        tick(lambda: p.pause(pause))
+        tick(lambda x=x, y=y: p.move_to_location(x, y))
+    tick(lambda: p.pause(pause))
+    tick(lambda: p.pointer_up(button=button))
+    if modifier:
+        k.key_up(modifier)
+        p.pause(0)
+    a.perform()
+
+
+def click_at(d, x: int, y: int, modifier: str | None = None) -> None:
+    """A click at window pixel (x, y), with `modifier` held."""
+    drag(d, [(x, y)], modifier=modifier, pause=0)
+
+
+def chord(d, modifiers, key_: str) -> None:
+    """`key_` pressed with `modifiers` (selenium Keys values) held: Ctrl+Z and the like."""
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    a = ActionChains(d)
+    for m in modifiers:
+        a.key_down(m)
+    a.send_keys(key_)
+    for m in reversed(modifiers):
+        a.key_up(m)
+    a.perform()

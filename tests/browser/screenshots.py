@@ -3,13 +3,17 @@
     .venv/bin/python tests/browser/screenshots.py [--out docs/images]
 
 On a temporary copy of shared case 5997 with its pose turned 15° and moved 3 mm: the
-registration half-way (four pairs, their residuals), then after solving with the mask drawn.
+registration half-way (four pairs, their residuals), then after solving with the mask drawn
+(annotate_pairs.png, annotate_solved.png). Then review mode on an `incusreg pose` output of two
+copies of 5997's frame, the first frame open at the pipeline's pose with its trust decision
+(annotate_review.png).
 """
 
 from __future__ import annotations
 
 import argparse
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -101,7 +105,32 @@ def main() -> None:
         finally:
             d.quit()
             server.stop()
-    print("wrote", out / "annotate_pairs.png", out / "annotate_solved.png")
+        review_shot(Path(args.bin), src, Path(tmp), out)
+    print("wrote", *(out / f"annotate_{n}.png" for n in ("pairs", "solved", "review")))
+
+
+def review_shot(binary: Path, src: Path, tmp: Path, out: Path) -> None:
+    frames = tmp / "frames"
+    frames.mkdir()
+    for name in ("5997_0001.png", "5997_0002.png"):
+        shutil.copy(src / "frame.png", frames / name)
+    poses = tmp / "out.json"
+    subprocess.run([str(binary), "pose", *sorted(map(str, frames.iterdir())), "--mesh", str(src / "ossicles.obj"),
+                    "-o", str(poses)], check=True, capture_output=True)
+    meshes = [src / f for f in ("ossicles.obj", "facial_nerve.obj", "chorda.obj")]
+    server = drv.Server(binary, tmp / "review", "--review", poses, "--mesh", *meshes)
+    d = drv.browser(1680, 960)
+    try:
+        drv.open_page(d, server.url)
+        d.execute_script(
+            "const o = document.getElementById('opacity'); o.value = 0.4; o.dispatchEvent(new Event('input'));"
+        )
+        d.execute_script("window.annotator.view.fit([0, 0, 1100, 620])")
+        time.sleep(0.8)
+        d.save_screenshot(str(out / "annotate_review.png"))
+    finally:
+        d.quit()
+        server.stop()
 
 
 if __name__ == "__main__":

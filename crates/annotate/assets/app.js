@@ -4,6 +4,7 @@
 import { View } from "./view.js";
 import * as P from "./pose.js";
 import { Mask, Stroke } from "./mask.js";
+import * as Trust from "./trust.js";
 
 const $ = (id) => document.getElementById(id);
 const ROLES = [["ossicles", "Ossicles", "#eba93c"], ["facial_nerve", "Facial nerve", "#faeb28"], ["chorda", "Chorda", "#3cc8ff"]];
@@ -84,6 +85,7 @@ function setPose(p, record) {
   requestRender();
   drawMarks();
   showPairs();
+  showPipelineBanner();
 }
 
 // Consecutive key steps within a moment are one undo step.
@@ -285,8 +287,9 @@ function showPnp() {
 
 function showAuto() {
   const e = app.auto;
-  const trust = $("trust");
-  if (!e) { figures("auto-figures", []); trust.textContent = "—"; return; }
+  Trust.show($("trust"), e);
+  showPipelineBanner();
+  if (!e) { figures("auto-figures", []); return; }
   const h = e.hypothesis || {};
   const flags = (h.flags || []).join(", ");
   figures("auto-figures", [
@@ -301,10 +304,27 @@ function showAuto() {
     ["locator", e.locator ? `p = ${f2(e.locator.mean_probability)}${e.locator.unsure ? " (unsure)" : ""}` : null, e.locator && e.locator.unsure],
     ["time", e.timings_ms ? f2(e.timings_ms.total, 0) + " ms" : null],
   ]);
-  // The pipeline's trust decision (accept / review / reject) is reported by the pipeline itself
-  // where it has one; this build's may not.
-  const t = e.trust;
-  trust.textContent = t === undefined || t === null ? "— (not reported by this pipeline)" : typeof t === "string" ? t : (t.decision || JSON.stringify(t));
+}
+
+// The estimate whose pose the page may be showing: the frame's in review mode, else the last
+// "Run pipeline".
+function pipelineEstimate() {
+  if (app.session && app.session.mode === "review" && app.info && app.info.review) return app.info.review.estimate;
+  return app.auto;
+}
+
+// Over the frame, while the pose shown is the pipeline's own: whether it is trusted, and why not.
+function showPipelineBanner() {
+  const b = $("pipeline-banner");
+  const e = pipelineEstimate();
+  const d = Trust.decision(e);
+  const shown = e && e.found && e.cam_R_m2c && app.pose && P.samePose(app.pose, P.fromBop(e), 1e-9);
+  b.hidden = !(d && shown);
+  if (b.hidden) return;
+  b.dataset.state = d.state;
+  const p = d.p === null ? "" : ` · P(right) ${d.p.toFixed(2)}`;
+  b.querySelector("b").textContent = d.state === "trusted" ? "Pipeline pose: trusted" + p : d.state === "untrusted" ? "Pipeline pose: NOT trusted" + p : "Pipeline pose: no trust decision";
+  b.querySelector("span").textContent = d.state === "trusted" ? "check it before accepting" : d.reasons.join("; ");
 }
 
 async function runAuto() {
@@ -371,12 +391,31 @@ async function save(status) {
   } finally { app.saving = false; }
 }
 
+// Autosave writes the case AUTOSAVE_MS after the last change, and on leaving the page.
+const AUTOSAVE_MS = 4000;
+
+function autosaveWanted() {
+  if (!$("autosave").checked || !app.session) return false;
+  // In review mode a frame becomes a case only when accepted: autosave keeps accepted ones.
+  return app.session.mode !== "review" || app.status === "accepted" || app.status === "corrected";
+}
+
 function scheduleAutosave() {
   clearTimeout(app.autoTimer);
-  if (!$("autosave").checked) return;
-  // In review mode a frame becomes a case only when accepted: autosave keeps accepted ones.
-  if (app.session && app.session.mode === "review" && !(app.status === "accepted" || app.status === "corrected")) return;
-  app.autoTimer = setTimeout(() => { if (app.dirty) save(app.session.mode === "review" ? "corrected" : undefined); }, 4000);
+  if (!autosaveWanted()) return;
+  app.autoTimer = setTimeout(() => { if (app.dirty) save(app.session.mode === "review" ? "corrected" : undefined); }, AUTOSAVE_MS);
+}
+
+// Whether the save could be sent: keepalive bodies are limited (64 KiB in Chromium), so a larger
+// one (a very ragged mask) is not tried and the page asks before leaving instead.
+function saveOnLeaving() {
+  const body = state();
+  if (app.session.mode === "review") body.status = app.status;
+  const text = JSON.stringify(body);
+  if (text.length > 60000) return false;
+  clearTimeout(app.autoTimer);
+  fetch("/api/save", { method: "POST", keepalive: true, headers: { "Content-Type": "application/json" }, body: text });
+  return true;
 }
 
 // ---------- review ----------
@@ -391,7 +430,8 @@ async function refreshSession() {
   list.replaceChildren();
   app.session.frames.forEach((f, i) => {
     const li = document.createElement("li");
-    li.innerHTML = `${f.name} <span class="badge ${f.status}">${f.status}</span>${f.found ? "" : " <small>(no pose)</small>"}`;
+    const untrusted = f.found && f.trusted === false ? ' <small class="untrusted" title="the pipeline does not trust this pose">untrusted</small>' : "";
+    li.innerHTML = `${f.name} <span class="badge ${f.status}">${f.status}</span>${f.found ? untrusted : " <small>(no pose)</small>"}`;
     li.className = i === app.slot ? "current" : "";
     li.onclick = () => openSlot(i);
     list.appendChild(li);
@@ -420,7 +460,16 @@ async function accept() {
 
 // ---------- opening a frame ----------
 
+// `app.opened` is the slot whose frame is fully shown (null while one is loading).
 async function openSlot(slot) {
+  app.opened = null;
+  try {
+    await loadSlot(slot);
+    app.opened = slot;
+  } catch (e) { message(e.message, true); }
+}
+
+async function loadSlot(slot) {
   if (app.dirty && app.info && (app.session.mode !== "review" || app.status === "accepted" || app.status === "corrected")) await save();
   app.slot = slot;
   const info = await (await api(`/api/case?slot=${slot}`)).json();
@@ -454,6 +503,7 @@ async function openSlot(slot) {
   buildMeshToggles();
   showSaveState(info.saved ? "saved case" : "new case");
   if (app.session.mode === "review") {
+    Trust.show($("review-trust"), info.review.estimate);
     figures("review-estimate", [
       ["pipeline", info.review.estimate.found ? "found" : "nothing found", !info.review.estimate.found],
       ["reprojection RMS", info.review.estimate.reprojection_rmse_px !== undefined ? f2(info.review.estimate.reprojection_rmse_px) + " px" : null],
@@ -499,6 +549,11 @@ function setTool(t) {
   drawMarks();
 }
 
+// Pose drags (docs/annotate.md): degrees of turn per CSS pixel; Alt+wheel's depth step, a
+// fraction of the ossicles' depth per wheel notch.
+const DRAG_TURN = 0.3 * P.DEG;
+const WHEEL_DEPTH = 0.002;
+
 let drag = null;
 function pointerDown(ev) {
   $("viewport").focus();
@@ -537,10 +592,10 @@ function pointerMove(ev) {
   app.cursor = uv;
   $("cursor").textContent = `u ${uv[0].toFixed(1)}  v ${uv[1].toFixed(1)}`;
   if (!drag) { if (app.tool !== "pose" && app.tool !== "pair") drawMarks(); return; }
+  if (drag.kind === "stroke") { drag.stroke.to(uv); drawMarks(); return; }
   const here = app.view.local(ev);
   const dx = here[0] - drag.last[0], dy = here[1] - drag.last[1];
   if (drag.kind === "pan") { app.view.panBy(dx, dy); drag.last = here; return; }
-  if (drag.kind === "stroke") { drag.stroke.to(uv); drawMarks(); return; }
   const K = app.info.camera, c = centroidCam();
   let p = app.pose;
   if (drag.kind === "move") {
@@ -548,9 +603,11 @@ function pointerMove(ev) {
     const s = app.view.scale;
     p = P.translate(p, [dx / s * c[2] / K.fx, dy / s * c[2] / K.fy, 0]);
   } else if (drag.kind === "rotate") {
-    const a = 0.3 * P.DEG;
-    p = P.rotateAbout(p, P.axisAngle([0, 1, 0], dx * a), c);
-    p = P.rotateAbout(p, P.axisAngle([1, 0, 0], -dy * a), c);
+    // Trackball-like: the side facing the camera follows the cursor, 0.3° per CSS pixel. The
+    // camera looks along +z, so that side moves to +x under a turn of -dx about y, and to +y
+    // under a turn of +dy about x.
+    p = P.rotateAbout(p, P.axisAngle([0, 1, 0], -dx * DRAG_TURN), c);
+    p = P.rotateAbout(p, P.axisAngle([1, 0, 0], dy * DRAG_TURN), c);
   } else if (drag.kind === "roll") {
     const q = P.project(K, p, app.info.centroid);
     const [ox, oy] = app.view.toScreen(q[0], q[1]);
@@ -577,7 +634,7 @@ function wheel(ev) {
   ev.preventDefault();
   if (app.tool === "pose" && ev.altKey) {
     const c = centroidCam();
-    stepPose(P.translate(app.pose, [0, 0, (ev.deltaY > 0 ? 1 : -1) * 0.002 * c[2]]));
+    stepPose(P.translate(app.pose, [0, 0, (ev.deltaY > 0 ? 1 : -1) * WHEEL_DEPTH * c[2]]));
     return;
   }
   const [sx, sy] = app.view.local(ev);
@@ -648,7 +705,12 @@ function wire() {
   window.addEventListener("keydown", keyDown);
   window.addEventListener("keyup", (ev) => { if (ev.key === " ") app.spaceDown = false; });
   window.addEventListener("resize", () => drawMarks());
-  window.addEventListener("beforeunload", (ev) => { if (app.dirty) ev.preventDefault(); });
+  // Leaving the page: with autosave on, unsaved work is sent with a keepalive request (which the
+  // browser finishes after the page is gone); with it off, the browser asks first.
+  window.addEventListener("beforeunload", (ev) => {
+    if (!app.dirty) return;
+    if (!(autosaveWanted() && saveOnLeaving())) ev.preventDefault();
+  });
   for (const b of document.querySelectorAll("#tools [data-tool]")) b.onclick = () => setTool(b.dataset.tool);
   $("fit").onclick = () => app.view.fit();
   $("zoom-incus").onclick = zoomToOssicles;
@@ -681,7 +743,8 @@ async function main() {
   setBrush(app.brush);
   try {
     await refreshSession();
-    await openSlot(0);
+    await loadSlot(0);
+    app.opened = 0;
     app.ready = true;
   } catch (e) { message(e.message, true); }
 }

@@ -65,6 +65,11 @@ export function fromEuler(rx, ry, rz) {
 export function fromBop(b) { return { R: b.cam_R_m2c.slice(), t: b.cam_t_m2c.slice() }; }
 export function toBop(p) { return { cam_R_m2c: p.R.slice(), cam_t_m2c: p.t.slice() }; }
 
+// Whether two poses agree to `tol` in every entry of R and t (mm).
+export function samePose(a, b, tol) {
+  return a.R.every((x, i) => Math.abs(x - b.R[i]) <= tol) && a.t.every((x, i) => Math.abs(x - b.t[i]) <= tol);
+}
+
 export function angleBetween(a, b) {
   // angle of a^T b
   let tr = 0;

@@ -56,6 +56,11 @@ const ASSETS: &[(&str, &str, &str)] = &[
         "text/javascript; charset=utf-8",
         include_str!("../assets/mask.js"),
     ),
+    (
+        "/trust.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../assets/trust.js"),
+    ),
 ];
 
 /// What a route answers.

@@ -195,6 +195,8 @@ impl Workspace {
                 "source": source.display().to_string(),
                 "frames": frames.iter().map(|f| json!({
                     "name": f.case, "frame": f.listed, "status": f.status.key(), "found": f.pose.is_some(),
+                    // The pipeline's decision on the frame's pose (null: the output has none).
+                    "trusted": f.estimate.get("trusted").and_then(Value::as_bool),
                 })).collect::<Vec<_>>(),
             }),
         }
