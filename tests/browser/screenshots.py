@@ -99,6 +99,8 @@ def main() -> None:
                 "const o = document.getElementById('opacity'); o.value = 0.35; o.dispatchEvent(new Event('input'));"
             )
             drv.key(d, "1")
+            drv.chord(d, [Keys.CONTROL], "s")
+            drv.wait(d, "return document.getElementById('save-state').textContent.startsWith('saved ')")
             d.execute_script("window.annotator.view.fit([140, 20, 860, 500])")
             time.sleep(0.8)
             d.save_screenshot(str(out / "annotate_solved.png"))

@@ -27,7 +27,7 @@ export function show(box, e) {
   name.textContent = "Trust decision";
   const badge = document.createElement("span");
   badge.className = "trust-badge";
-  badge.textContent = d ? LABEL[d.state] : "—";
+  badge.textContent = d ? LABEL[d.state] : "not run";
   head.append(name, badge);
   box.appendChild(head);
   if (!d) return;
