@@ -5,6 +5,13 @@ again from six clicked point pairs (each frame point at the truth's projection o
 its mesh point where the perturbed pose shows that vertex), a mask polygon is drawn, and the case is
 saved; the saved pose must be the truth within 0.5° and 0.05 mm and the mask exactly the polygon's
 pixels (centres inside). A second session reopens the case and must find everything again.
+
+The tools, each on a fresh copy of 5997 at its true pose: brush, fill, eraser and Alt+fill give
+exactly the pixels their rules give (computed here in numpy), undo/redo walk through them; the pose
+drags move and turn by the documented amounts in the documented directions; autosave writes after
+its interval and when the page is left. The pipeline: "Run pipeline" starts from its pose and shows
+its trust decision; review mode on an `incusreg pose` output accepts a frame into a case and
+rejects another.
 """
 
 from __future__ import annotations
