@@ -306,20 +306,18 @@ function showAuto() {
   ]);
 }
 
-// The estimate whose pose the page may be showing: the frame's in review mode, else the last
-// "Run pipeline".
-function pipelineEstimate() {
-  if (app.session && app.session.mode === "review" && app.info && app.info.review) return app.info.review.estimate;
-  return app.auto;
+// The pipeline estimate whose pose the page is showing, if any: the last "Run pipeline", or in
+// review mode the frame's own.
+function shownEstimate() {
+  const review = app.info && app.info.review ? app.info.review.estimate : null;
+  return [app.auto, review].find((e) => e && e.found && e.cam_R_m2c && app.pose && P.samePose(app.pose, P.fromBop(e), 1e-9)) || null;
 }
 
 // Over the frame, while the pose shown is the pipeline's own: whether it is trusted, and why not.
 function showPipelineBanner() {
   const b = $("pipeline-banner");
-  const e = pipelineEstimate();
-  const d = Trust.decision(e);
-  const shown = e && e.found && e.cam_R_m2c && app.pose && P.samePose(app.pose, P.fromBop(e), 1e-9);
-  b.hidden = !(d && shown);
+  const d = Trust.decision(shownEstimate());
+  b.hidden = !d;
   if (b.hidden) return;
   b.dataset.state = d.state;
   const p = d.p === null ? "" : ` · P(right) ${d.p.toFixed(2)}`;
@@ -410,7 +408,7 @@ function scheduleAutosave() {
 // one (a very ragged mask) is not tried and the page asks before leaving instead.
 function saveOnLeaving() {
   const body = state();
-  if (app.session.mode === "review") body.status = app.status;
+  if (app.session.mode === "review") body.status = "corrected"; // as the timer's save
   const text = JSON.stringify(body);
   if (text.length > 60000) return false;
   clearTimeout(app.autoTimer);
