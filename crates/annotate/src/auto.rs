@@ -4,8 +4,10 @@
 //! otherwise. The networks load on first use, so a session that never asks needs no ONNX Runtime.
 
 use image::{GrayImage, RgbImage};
+use std::path::Path;
+
 use incusreg_infer::{
-    Estimator, EstimatorSettings, Hint, Mask, Patient, RefineMode, SessionOptions,
+    AtlasFit, Estimator, EstimatorSettings, Hint, Mask, Patient, RefineMode, SessionOptions,
 };
 use incusreg_io::json;
 use incusreg_pnp::{Intrinsics, Pose};
@@ -30,7 +32,11 @@ fn runtime(e: incusreg_infer::InferError) -> AnnotateError {
 }
 
 impl Auto {
-    fn load(&mut self, scene: &Scene) -> Result<&mut (Estimator, Patient), AnnotateError> {
+    fn load(
+        &mut self,
+        scene: &Scene,
+        cache_dir: &Path,
+    ) -> Result<&mut (Estimator, Patient), AnnotateError> {
         if self.loaded.is_none() {
             let options = EstimatorSettings {
                 refine: RefineMode::Thorough,
@@ -49,9 +55,18 @@ impl Auto {
             let ossicles = scene
                 .mesh(MeshRole::Ossicles)
                 .expect("a scene has the ossicles");
+            // A segmentation in its own topology is fitted to the atlas; the fit is cached in
+            // the case folder, the one place the server writes.
             let mut patient = estimator
-                .prepare(&ossicles.mesh, &ossicles.origin)
-                .map_err(runtime)?;
+                .prepare_fitted(
+                    &ossicles.mesh,
+                    &ossicles.origin,
+                    cache_dir,
+                    &AtlasFit::builtin(),
+                    &mut |_| {},
+                )
+                .map_err(runtime)?
+                .patient;
             if let (Some(n), Some(c)) = (
                 scene.mesh(MeshRole::FacialNerve),
                 scene.mesh(MeshRole::Chorda),
@@ -71,8 +86,9 @@ impl Auto {
         frame: &RgbImage,
         k: &Intrinsics,
         mask: Option<&GrayImage>,
+        cache_dir: &Path,
     ) -> Result<(Option<Pose>, Value), AnnotateError> {
-        let (estimator, patient) = self.load(scene)?;
+        let (estimator, patient) = self.load(scene, cache_dir)?;
         let mask = mask.map(Mask::from_luma).filter(|m| m.count() > 0);
         let hint = match &mask {
             Some(m) => Hint::Mask(m),

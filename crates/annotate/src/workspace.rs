@@ -313,7 +313,10 @@ impl Workspace {
         };
         let frame = l.frame.image.clone();
         let k = l.camera.intrinsics;
-        let (pose, estimate) = self.auto.estimate(&self.scene, &frame, &k, mask.as_ref())?;
+        let cache_dir = self.root.root().to_path_buf();
+        let (pose, estimate) =
+            self.auto
+                .estimate(&self.scene, &frame, &k, mask.as_ref(), &cache_dir)?;
         Ok(json!({"pose": pose.as_ref().map(pose_to_json), "estimate": estimate}))
     }
 

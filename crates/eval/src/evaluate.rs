@@ -9,7 +9,8 @@
 use image::{GrayImage, RgbImage};
 use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{
-    AtlasFit, BBox, Crop, Estimator, FitOptions, FitTemplate, Hint, Mask, Patient, fnv1a64,
+    AtlasFit, BBox, Crop, Estimator, FitOptions, FitTemplate, Hint, Mask, Patient, cache_dir_of,
+    fnv1a64,
 };
 use incusreg_io::json;
 use incusreg_pnp::{Pose, PoseErrors, metrics, pose_errors};
@@ -234,7 +235,13 @@ pub fn evaluate_case(
     } else {
         Some(
             estimator
-                .prepare_fitted(&case.ossicles, &truth_path, &policy, &mut quiet)
+                .prepare_fitted(
+                    &case.ossicles,
+                    &truth_path.display().to_string(),
+                    &case.dir,
+                    &policy,
+                    &mut quiet,
+                )
                 .map_err(|e| err(e.to_string()))?,
         )
     };
@@ -244,7 +251,13 @@ pub fn evaluate_case(
             let mesh = incusreg_mesh::read_mesh(&path).map_err(|e| err(e.to_string()))?;
             Some(
                 estimator
-                    .prepare_fitted(&mesh, &path, &policy, &mut quiet)
+                    .prepare_fitted(
+                        &mesh,
+                        &path.display().to_string(),
+                        &cache_dir_of(&path),
+                        &policy,
+                        &mut quiet,
+                    )
                     .map_err(|e| err(e.to_string()))?,
             )
         }

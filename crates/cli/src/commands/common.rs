@@ -6,7 +6,7 @@ use std::str::FromStr;
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use incusreg_infer::{
     AtlasFit, AtlasMap, Estimator, EstimatorSettings, FitOptions, FitTemplate, InferError,
-    ModelSource, PreparedPatient, PriorSource, RefineMode, SessionOptions,
+    ModelSource, PreparedPatient, PriorSource, RefineMode, SessionOptions, cache_dir_of,
 };
 
 use crate::CliError;
@@ -238,7 +238,13 @@ pub fn prepare_patient(
 ) -> Result<PreparedPatient, CliError> {
     let mut progress = |stage: &str| eprintln!("{}: fitting the atlas: {stage}", path.display());
     let prepared = estimator
-        .prepare_fitted(mesh, path, &fit.policy()?, &mut progress)
+        .prepare_fitted(
+            mesh,
+            &path.display().to_string(),
+            &cache_dir_of(path),
+            &fit.policy()?,
+            &mut progress,
+        )
         .map_err(infer_err)?;
     if let Some(note) = &prepared.note {
         eprintln!("{note}");

@@ -15,7 +15,7 @@ use crate::{InferError, coordmap_id};
 pub enum AtlasFit {
     /// Refuse it, naming `incusreg fit-atlas` (the CLI's `--no-fit`).
     Refuse,
-    /// Fit `template` to it with `options`, caching the fit in the mesh file's folder.
+    /// Fit `template` to it with `options`, caching the fit (`prepare_fitted`'s `cache_dir`).
     Fit {
         template: Box<Template>,
         options: FitOptions,
@@ -59,22 +59,22 @@ impl Estimator {
         self.coordmap.meta.coordmap_id.as_deref() == Some(id.as_str())
     }
 
-    /// [`Estimator::prepare`] for a mesh read from `path` in any topology: a mesh in atlas
-    /// correspondence is prepared as it is; another is fitted by `fit` (or its fit read from the
-    /// cache in `path`'s folder) when the template is in this model's atlas topology, and refused
-    /// as by `prepare` otherwise. Fit errors: a bad segmentation is bad input, a fit refused by
-    /// its checks a run-time failure ([`InferError::Fit`]).
+    /// [`Estimator::prepare`] for a mesh in any topology (`origin`: where it came from, for
+    /// messages): a mesh in atlas correspondence is prepared as it is; another is fitted by `fit`
+    /// (or its fit read from the cache in `cache_dir`) when the template is in this model's atlas
+    /// topology, and refused as by `prepare` otherwise. Fit errors: a bad segmentation is bad
+    /// input, a fit refused by its checks a run-time failure ([`InferError::Fit`]).
     pub fn prepare_fitted(
         &self,
         mesh: &Mesh,
-        path: &Path,
+        origin: &str,
+        cache_dir: &Path,
         fit: &AtlasFit,
         progress: &mut dyn FnMut(&str),
     ) -> Result<PreparedPatient, InferError> {
-        let origin = path.display().to_string();
         let as_is = |mesh: Mesh| -> Result<PreparedPatient, InferError> {
             Ok(PreparedPatient {
-                patient: self.prepare(&mesh, &origin)?,
+                patient: self.prepare(&mesh, origin)?,
                 mesh,
                 note: None,
                 fit_report: None,
@@ -91,11 +91,7 @@ impl Estimator {
             // is refused with the reason `prepare` gives.
             return as_is(mesh.clone());
         }
-        let cache_dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => std::path::PathBuf::from("."),
-        };
-        let fitted = ensure_atlas_correspondence(mesh, template, &cache_dir, options, progress)
+        let fitted = ensure_atlas_correspondence(mesh, template, cache_dir, options, progress)
             .map_err(|e| match e {
                 FitError::Input(m) => InferError::InvalidInput(format!("{origin}: {m}")),
                 other => InferError::Fit(format!("{origin}: {other}")),
@@ -103,10 +99,18 @@ impl Estimator {
         let note = fitted.note().map(|n| format!("{origin}: {n}"));
         let AtlasMesh { mesh, report, .. } = fitted;
         Ok(PreparedPatient {
-            patient: self.prepare(&mesh, &origin)?,
+            patient: self.prepare(&mesh, origin)?,
             mesh,
             note,
             fit_report: report,
         })
+    }
+}
+
+/// The cache folder of a mesh read from `path`: its own folder (the current one for a bare name).
+pub fn cache_dir_of(path: &Path) -> std::path::PathBuf {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
     }
 }

@@ -31,7 +31,7 @@ use std::time::Instant;
 use image::RgbImage;
 use incusreg_pnp::Intrinsics;
 
-pub use atlas_fit::{AtlasFit, PreparedPatient};
+pub use atlas_fit::{AtlasFit, PreparedPatient, cache_dir_of};
 pub use frame::{Correspondences, FrameEstimate, NotFound, Timings};
 pub use locate::{Hint, Located};
 pub use options::{EstimatorOptions, EstimatorSettings, PriorSource, RefineMode};
