@@ -24,11 +24,17 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
     cases = [shared_data / "cases" / c for c in CASES]
     p = run_cli("eval", *cases, *_model_args(), "--hint", "hand-mask", "--views", "2", "-o", report, "--plot", plot)
     assert p.returncode == 0, p.stderr
-    # The Markdown table: one real-frame row and one re-view row per case, then the paper's line, then
-    # the trust decision's operating point (the shipped model carries a calibration).
-    rows = [ln for ln in p.stdout.splitlines() if ln.startswith("|")]
-    assert len(rows) == 2 + 2 * len(CASES) + 2, p.stdout
-    assert rows[-1].startswith("| trust (P ≥ ")
+    # The terminal table, plain text (Markdown is for report files: no `|`, no `\|` escapes): the
+    # header, one real-frame row and one re-view row per case, the paper's line; then how many frames
+    # had a pose, counted over all of them, and the trust decision's operating point (the shipped
+    # model carries a calibration).
+    lines = p.stdout.splitlines()
+    assert not any(ln.startswith("|") for ln in lines) and "\\|" not in p.stdout, p.stdout
+    top = next(i for i, ln in enumerate(lines) if ln.startswith("case "))
+    assert "|Δμ|" in lines[top] and "rotation (°)" in lines[top], lines[top]
+    table = lines[top : top + 2 + 2 * len(CASES)]
+    assert table[-1].startswith("Zhang et al. (paper)") and "mean 0.55" in table[-1], p.stdout
+    assert sum(ln.split()[2] == "views" for ln in table[1:-1]) == len(CASES), table
     assert plot.stat().st_size > 10_000
     assert (tmp_path / "errors_risk_coverage.png").stat().st_size > 5_000
     r = json.loads(report.read_text())
@@ -69,6 +75,13 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
     if dx:
         assert real["abs_dx_mm"]["max"] == dx[-1], real["abs_dx_mm"]
     assert r["summary"]["views"]["frames"] == 2 * len(CASES)
+    found = sum(f["found"] for f in r["frames"])
+    real_found = sum(f["found"] for f in r["frames"] if f["frame"] == "real")
+    assert (
+        f"poses found in {found} of {3 * len(CASES)} frames ({real_found} of {len(CASES)} real frames, "
+        f"{found - real_found} of {2 * len(CASES)} re-views)"
+    ) in lines, p.stdout
+    assert next(ln for ln in lines if ln.startswith("trust (P ≥ ")), p.stdout
     assert "located box" not in p.stdout
 
 

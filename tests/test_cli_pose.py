@@ -273,11 +273,22 @@ def test_sequence_keeps_going_past_bad_frames_and_smooths(run_cli, phantom, tmp_
 
 
 def test_single_frame_not_found_is_an_error_with_the_reason(run_cli, phantom, tmp_path):
+    # A valid frame where the incus is not found is a failure at run time (exit 1), not bad input.
     black = tmp_path / "black.png"
     Image.fromarray(np.zeros((H, W, 3), np.uint8)).save(black)
     proc = run_cli("pose", *phantom.args(black))
-    assert_one_line_error(proc, 2, "the frame is uniform")
+    assert_one_line_error(proc, 1, "incus not found: the frame is uniform")
     assert json.loads(proc.stdout)["frames"][0]["found"] is False
+
+
+def test_a_frame_smaller_than_the_models_crop_is_bad_input_before_anything_runs(run_cli, phantom, tmp_path):
+    # Issue 29: a 10×10 frame (with the microscope camera of its size) exited 2 with "incus not found".
+    tiny = tmp_path / "tiny.png"
+    Image.fromarray(np.full((10, 10, 3), 128, np.uint8)).save(tiny)
+    args = [tiny, "--mesh", phantom.mesh, "--model", phantom.model, "--map", phantom.map]
+    proc = run_cli("pose", *args)
+    assert_one_line_error(proc, 2, "the frame is 10×10 pixels, smaller than the model's 64×64 crop")
+    assert proc.stdout == ""
 
 
 def _bad_inputs(phantom: Phantom, root: Path):

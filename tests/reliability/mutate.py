@@ -17,7 +17,8 @@ import tempfile
 from collections import Counter, defaultdict
 from pathlib import Path
 
-SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ossicles"
+SHARED = (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ossicles").resolve()
+KINDS = ["runs", "panic", "abort", "hang", "nan_accepted", "messy"]
 NUMBERS = [
     "nan",
     "inf",
@@ -143,22 +144,16 @@ def cases(binary: str, tmp: Path, rng: random.Random):
     ]
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=300)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--bin", default="target/release/incusreg")
-    a = ap.parse_args()
-    if not SHARED.is_dir():
-        print(f"skipped: {SHARED} not found", file=sys.stderr)
-        return 0
-    rng = random.Random(a.seed)
+def campaign(runs: int, seed: int, binary: str):
+    """`runs` mutated runs of `binary`, deterministic for `seed`: the counts per command (of
+    `KINDS`) and the runs that were not ok as (command, kind, argv, stderr)."""
+    rng = random.Random(seed)
     table = defaultdict(Counter)
     bad = []
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        for _ in range(a.runs):
-            command, argv = cases(a.bin, tmp, rng)
+        for _ in range(runs):
+            command, argv = cases(binary, tmp, rng)
             try:
                 p = subprocess.run(argv, capture_output=True, timeout=TIMEOUT_S, preexec_fn=limit)
                 kind, err = classify(p), p.stderr.decode(errors="replace")
@@ -168,11 +163,23 @@ def main() -> int:
             table[command][kind] += 1
             if kind != "ok":
                 bad.append((command, kind, argv[2:], err))
-    cols = ["runs", "panic", "abort", "hang", "nan_accepted", "messy"]
-    print("| command | " + " | ".join(cols) + " |")
-    print("|---|" + "---|" * len(cols))
+    return table, bad
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--bin", default="target/release/incusreg")
+    a = ap.parse_args()
+    if not SHARED.is_dir():
+        print(f"skipped: {SHARED} not found", file=sys.stderr)
+        return 0
+    table, bad = campaign(a.runs, a.seed, a.bin)
+    print("| command | " + " | ".join(KINDS) + " |")
+    print("|---|" + "---|" * len(KINDS))
     for command in sorted(table):
-        print(f"| `{command}` | " + " | ".join(str(table[command][c]) for c in cols) + " |")
+        print(f"| `{command}` | " + " | ".join(str(table[command][c]) for c in KINDS) + " |")
     for command, kind, args, err in bad[:20]:
         print(f"{kind}: {command} {' '.join(x[:60] for x in args)}: {err[:300]!r}", file=sys.stderr)
     return 1 if bad else 0

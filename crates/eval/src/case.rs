@@ -54,13 +54,10 @@ impl Case {
             }
         };
         let frame_path = required("frame.png")?;
-        let frame = image::open(&frame_path)
-            .map_err(|e| {
-                err(format!(
-                    "{}: cannot read the image: {e}",
-                    frame_path.display()
-                ))
-            })?
+        // Decoded under the tool's image limits (issue 32): a frame header claiming 20,000 ×
+        // 20,000 pixels is refused before its buffer is made.
+        let frame = incusreg_io::open(&frame_path)
+            .map_err(|e| err(e.to_string()))?
             .to_rgb8();
         let ossicles =
             incusreg_mesh::read_mesh(required("ossicles.obj")?).map_err(|e| err(e.to_string()))?;
@@ -114,8 +111,8 @@ impl Case {
 
         let hand_mask = match dir.join("hand_mask.png") {
             p if p.is_file() => {
-                let m = image::open(&p)
-                    .map_err(|e| err(format!("{}: cannot read the image: {e}", p.display())))?
+                let m = incusreg_io::open(&p)
+                    .map_err(|e| err(e.to_string()))?
                     .to_luma8();
                 if m.dimensions() != frame.dimensions() {
                     return Err(err(format!(

@@ -63,9 +63,25 @@ impl std::str::FromStr for HintKind {
     }
 }
 
+/// The most re-views per case (`eval --views`): each is one pose estimate (up to a few seconds
+/// with refinement), so 1000 bound one case's evaluation to about an hour.
+pub const MAX_VIEWS_PER_CASE: usize = 1000;
+
+/// `views` when it is a number of re-views per case this evaluation takes, else the one-line
+/// error with the range.
+pub fn check_views(views: usize) -> Result<usize, EvalError> {
+    if views <= MAX_VIEWS_PER_CASE {
+        Ok(views)
+    } else {
+        Err(EvalError::Invalid(format!(
+            "{views} re-views per case is outside [0, {MAX_VIEWS_PER_CASE}]"
+        )))
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct EvalOptions {
-    /// Synthetic re-views per case besides the real frame.
+    /// Synthetic re-views per case besides the real frame, at most [`MAX_VIEWS_PER_CASE`].
     pub views: usize,
     pub seed: u64,
     pub hint: HintKind,
@@ -187,6 +203,7 @@ pub fn evaluate_case(
     estimator: &mut Estimator,
     options: &EvalOptions,
 ) -> Result<Vec<FrameReport>, EvalError> {
+    check_views(options.views)?;
     let err = |message: String| EvalError::Case {
         case: case.name.clone(),
         message,
@@ -533,9 +550,13 @@ fn mask_centroid(mask: &GrayImage) -> Option<nalgebra::Point2<f64>> {
     (n > 0).then(|| nalgebra::Point2::new(sx / n as f64, sy / n as f64))
 }
 
-/// JSON of one frame's report (NaN and missing values as null).
+/// JSON of one frame's report. `null` is a figure the frame does not have (no pose, no mask)
+/// or one that is undefined on it (|Δμ| with no pixel in both masks, a slope with no spread of the
+/// true μ: docs/output.md); every other figure is written as computed, so a non-finite one is
+/// refused by the writer (`incusreg_io::to_string_pretty`) rather than hidden as `null`.
 pub fn frame_json(r: &FrameReport) -> Value {
-    let num = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+    let num = |x: f64| json!(x);
+    let undefined_as_null = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
     let pose = r.pose.map(|e| e.to_json());
     let target = |t: Option<TargetError>| {
         t.map(|t| json!({"mean_mm": num(t.mean_mm), "max_mm": num(t.max_mm)}))
@@ -553,10 +574,10 @@ pub fn frame_json(r: &FrameReport) -> Value {
         "pose_errors": pose,
         "coordinate_map": r.map.map(|m| json!({
             "mask_iou": num(m.iou),
-            "mean_abs_dmu": num(m.mean_abs_dmu),
-            "mean_abs_dnu": num(m.mean_abs_dnu),
-            "mu_slope": num(m.mu_slope),
-            "nu_slope": num(m.nu_slope),
+            "mean_abs_dmu": undefined_as_null(m.mean_abs_dmu),
+            "mean_abs_dnu": undefined_as_null(m.mean_abs_dnu),
+            "mu_slope": undefined_as_null(m.mu_slope),
+            "nu_slope": undefined_as_null(m.nu_slope),
             "true_pixels": m.true_pixels,
             "predicted_pixels": m.predicted_pixels,
             "amodal_iou": m.amodal_iou.map(num),

@@ -16,6 +16,9 @@ use crate::stats::quantile;
 #[derive(Debug, Clone, Default)]
 pub struct ErrorGroup {
     pub label: String,
+    /// Frames in the group; those with a pose have a sample in each error list, so
+    /// `frames - rotation_deg.len()` had none.
+    pub frames: usize,
     pub rotation_deg: Vec<f64>,
     pub x_mm: Vec<f64>,
     pub y_mm: Vec<f64>,
@@ -25,12 +28,37 @@ pub struct ErrorGroup {
 /// The levels Zhang et al. report (rotation < 25°, x < 2 mm, y < 3 mm, mean depth error 0.55 %).
 pub const PAPER_LEVELS: [f64; 4] = [25.0, 2.0, 3.0, 0.55];
 
-const PANELS: [(&str, &str); 4] = [
-    ("rotation", "°"),
-    ("x translation", "mm"),
-    ("y translation", "mm"),
-    ("depth", "% of depth"),
+/// Per panel: its caption, its y axis (with the unit) and the paper's line in the legend (the
+/// level and the unit of that axis; the depth level is a mean, the others upper bounds).
+const PANELS: [(&str, &str, &str); 4] = [
+    ("rotation", "rotation error (°)", "paper: < 25°"),
+    ("x translation", "|x| error (mm)", "paper: < 2 mm"),
+    ("y translation", "|y| error (mm)", "paper: < 3 mm"),
+    (
+        "depth",
+        "|depth| error (% of the true depth)",
+        "paper: mean 0.55 %",
+    ),
 ];
+
+/// Height of the band above the panels that holds the title and the count of frames without a pose.
+const TITLE_HEIGHT: u32 = 70;
+
+/// The line under the title: how many frames of each group had no pose (and so no sample).
+pub fn without_pose_line(groups: &[ErrorGroup]) -> String {
+    let parts: Vec<String> = groups
+        .iter()
+        .map(|g| {
+            format!(
+                "{} of {} {} without a pose",
+                g.frames.saturating_sub(g.rotation_deg.len()),
+                g.frames,
+                g.label
+            )
+        })
+        .collect();
+    parts.join("; ")
+}
 
 static FONT: Once = Once::new();
 
@@ -43,8 +71,9 @@ pub(crate) fn register_font() {
     });
 }
 
-/// Draw the four-panel box plot to a PNG file.
-pub fn box_plot(groups: &[ErrorGroup], path: &Path) -> Result<(), EvalError> {
+/// Draw the four-panel box plot to a PNG file, under `title` (the cases, the model, the mode) and
+/// the count of frames without a pose per group.
+pub fn box_plot(groups: &[ErrorGroup], title: &str, path: &Path) -> Result<(), EvalError> {
     if groups.is_empty() {
         return Err(EvalError::Invalid(
             "nothing to plot: no error samples".into(),
@@ -52,14 +81,30 @@ pub fn box_plot(groups: &[ErrorGroup], path: &Path) -> Result<(), EvalError> {
     }
     register_font();
     let width = (420 * 4).max(160 * groups.len() as u32 * 4);
-    let height = 520;
+    let height = 520 + TITLE_HEIGHT;
     // Drawn into an RGB buffer and encoded with the workspace's `image` crate (plotters' own
     // encoder would pull in a second version of it).
     let mut buffer = vec![0u8; (width * height * 3) as usize];
     let mut draw = || -> Result<(), Box<dyn std::error::Error>> {
         let root = BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area();
         root.fill(&WHITE)?;
-        let panels = root.split_evenly((1, 4));
+        let (top, body) = root.split_vertically(TITLE_HEIGHT);
+        let centred = |size: u32| {
+            ("sans-serif", size).into_font().color(&BLACK).pos(
+                plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Center,
+                    plotters::style::text_anchor::VPos::Top,
+                ),
+            )
+        };
+        let middle = (width / 2) as i32;
+        top.draw(&Text::new(title.to_string(), (middle, 10), centred(22)))?;
+        top.draw(&Text::new(
+            without_pose_line(groups),
+            (middle, 42),
+            centred(16),
+        ))?;
+        let panels = body.split_evenly((1, 4));
         for (k, area) in panels.iter().enumerate() {
             let samples: Vec<&[f64]> = groups
                 .iter()
@@ -86,7 +131,7 @@ fn draw_panel(
     groups: &[ErrorGroup],
     samples: &[&[f64]],
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let (title, unit) = PANELS[k];
+    let (title, axis, paper_label) = PANELS[k];
     let finite = |s: &&[f64]| {
         let mut v: Vec<f64> = s.iter().copied().filter(|x| x.is_finite()).collect();
         v.sort_by(f64::total_cmp);
@@ -102,7 +147,7 @@ fn draw_panel(
         .caption(title, ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(60)
-        .y_label_area_size(56)
+        .y_label_area_size(64)
         .build_cartesian_2d(-0.5f64..n as f64 - 0.5, 0f64..y_max)?;
     chart
         .configure_mesh()
@@ -110,7 +155,7 @@ fn draw_panel(
         .light_line_style(TRANSPARENT)
         .y_labels(8)
         .x_labels(n)
-        .y_desc(unit)
+        .y_desc(axis)
         .x_label_formatter(&|v| {
             let i = v.round();
             if (v - i).abs() < 1e-6 && i >= 0.0 {
@@ -132,11 +177,7 @@ fn draw_panel(
             4,
             RED.stroke_width(2),
         ))?
-        .label(format!(
-            "paper: {}{}",
-            PAPER_LEVELS[k],
-            if k == 0 { "°" } else { "" }
-        ))
+        .label(paper_label)
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], RED.stroke_width(2)));
     for (i, s) in samples.iter().enumerate() {
         let v = finite(s);
@@ -201,27 +242,44 @@ mod tests {
         let path = dir.path().join("errors.png");
         let groups = vec![
             ErrorGroup {
-                label: "real".into(),
+                label: "real frames".into(),
+                frames: 4,
                 rotation_deg: vec![3.0, 7.0, 30.0],
                 x_mm: vec![0.1, 0.3, 0.2],
                 y_mm: vec![0.2, 0.1, 0.5],
                 z_percent: vec![1.0, 2.0, f64::NAN],
             },
             ErrorGroup {
-                label: "views".into(),
+                label: "re-views".into(),
+                frames: 30,
                 rotation_deg: vec![1.0; 30],
                 x_mm: vec![0.1; 30],
                 y_mm: vec![0.1; 30],
                 z_percent: vec![0.5; 30],
             },
         ];
-        box_plot(&groups, &path).unwrap();
+        assert_eq!(
+            without_pose_line(&groups),
+            "1 of 4 real frames without a pose; 0 of 30 re-views without a pose"
+        );
+        box_plot(
+            &groups,
+            "cases 6088 · model m.onnx · locate, refine off",
+            &path,
+        )
+        .unwrap();
         let img = image::open(&path).unwrap().to_rgb8();
-        assert_eq!(img.dimensions(), (1680, 520));
+        assert_eq!(img.dimensions(), (1680, 520 + TITLE_HEIGHT));
+        // The title band holds text.
+        let title_ink = (0..1680)
+            .flat_map(|x| (0..TITLE_HEIGHT).map(move |y| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0 != [255, 255, 255])
+            .count();
+        assert!(title_ink > 500, "{title_ink}");
         // Something other than the white background was drawn in every panel.
         for k in 0..4 {
             let inked = (k * 420..(k + 1) * 420)
-                .flat_map(|x| (0..520).map(move |y| (x, y)))
+                .flat_map(|x| (TITLE_HEIGHT..520 + TITLE_HEIGHT).map(move |y| (x, y)))
                 .filter(|&(x, y)| img.get_pixel(x, y).0 != [255, 255, 255])
                 .count();
             assert!(inked > 1000, "panel {k} is blank");
@@ -230,6 +288,6 @@ mod tests {
 
     #[test]
     fn an_empty_plot_is_an_error() {
-        assert!(box_plot(&[], Path::new("unused.png")).is_err());
+        assert!(box_plot(&[], "", Path::new("unused.png")).is_err());
     }
 }

@@ -54,13 +54,25 @@ fn case_groups(frames: &[FrameReport]) -> Vec<(&str, bool, Vec<&FrameReport>)> {
     groups
 }
 
-/// A Markdown table: one row per case's real frame, one per case's re-views (medians), and the
-/// paper's levels for comparison.
-pub fn markdown_table(frames: &[FrameReport]) -> String {
-    let mut out = String::from(
-        "| case | frames | found | rotation (°) | x (mm) | y (mm) | depth (%) | ADD (mm) | facial nerve (mm) | mask IoU | \\|Δμ\\| | \\|Δν\\| |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
-    );
+const TABLE_HEADER: [&str; 12] = [
+    "case",
+    "frames",
+    "found",
+    "rotation (°)",
+    "x (mm)",
+    "y (mm)",
+    "depth (%)",
+    "ADD (mm)",
+    "facial nerve (mm)",
+    "mask IoU",
+    "|Δμ|",
+    "|Δν|",
+];
+
+/// The summary table's rows (header first): one per case's real frame, one per case's re-views
+/// (medians, `found` counting that group's frames), and the paper's levels for comparison.
+fn table_rows(frames: &[FrameReport]) -> Vec<Vec<String>> {
+    let mut rows = vec![TABLE_HEADER.iter().map(|h| h.to_string()).collect()];
     for (case, real, group) in case_groups(frames) {
         let label = if real {
             "real frame".to_string()
@@ -69,9 +81,10 @@ pub fn markdown_table(frames: &[FrameReport]) -> String {
         };
         let found = group.iter().filter(|f| f.estimate.is_some()).count();
         let m = |name: &str, d: usize| fmt(median(&group, name), d);
-        out.push_str(&format!(
-            "| {case} | {label} | {found}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-            group.len(),
+        rows.push(vec![
+            case.to_string(),
+            label,
+            format!("{found}/{}", group.len()),
             m("rotation_deg", 1),
             m("abs_dx_mm", 2),
             m("abs_dy_mm", 2),
@@ -81,12 +94,103 @@ pub fn markdown_table(frames: &[FrameReport]) -> String {
             m("mask_iou", 2),
             m("mean_abs_dmu", 3),
             m("mean_abs_dnu", 3),
-        ));
+        ]);
     }
-    out.push_str(
-        "| Zhang et al. (paper) | 30 predicted masks | | < 25 | < 2 | < 3 | 0.55 | | | | | |\n",
-    );
+    let mut paper: Vec<String> = [
+        "Zhang et al. (paper)",
+        "30 predicted masks",
+        "",
+        "< 25",
+        "< 2",
+        "< 3",
+        "mean 0.55",
+    ]
+    .iter()
+    .map(|c| c.to_string())
+    .collect();
+    paper.resize(TABLE_HEADER.len(), String::new());
+    rows.push(paper);
+    rows
+}
+
+/// The summary table in Markdown (for a report file): the cells' `|` escaped.
+pub fn markdown_table(frames: &[FrameReport]) -> String {
+    let mut out = String::new();
+    for (i, row) in table_rows(frames).iter().enumerate() {
+        let cells: Vec<String> = row.iter().map(|c| c.replace('|', "\\|")).collect();
+        out.push_str(&format!("| {} |\n", cells.join(" | ")));
+        if i == 0 {
+            out.push_str(&format!("|{}\n", "---|".repeat(row.len())));
+        }
+    }
     out
+}
+
+/// The summary table for a terminal: columns aligned with spaces, nothing escaped, then how many
+/// frames had a pose in all.
+pub fn text_table(frames: &[FrameReport]) -> String {
+    let rows = table_rows(frames);
+    let widths: Vec<usize> = (0..TABLE_HEADER.len())
+        .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
+    for row in &rows {
+        let cells: Vec<String> = row
+            .iter()
+            .zip(&widths)
+            .map(|(cell, &w)| format!("{cell}{}", " ".repeat(w - cell.chars().count())))
+            .collect();
+        out.push_str(cells.join("  ").trim_end());
+        out.push('\n');
+    }
+    out.push_str(&found_line(frames));
+    out
+}
+
+/// "poses found in K of M frames (r of R real frames, v of V re-views)".
+pub fn found_line(frames: &[FrameReport]) -> String {
+    let count = |real: bool| {
+        let group: Vec<&FrameReport> = frames.iter().filter(|f| f.is_real() == real).collect();
+        (
+            group.iter().filter(|f| f.estimate.is_some()).count(),
+            group.len(),
+        )
+    };
+    let ((rf, rn), (vf, vn)) = (count(true), count(false));
+    let views = if vn > 0 {
+        format!(", {vf} of {vn} re-views")
+    } else {
+        String::new()
+    };
+    format!(
+        "poses found in {} of {} frames ({rf} of {rn} real frames{views})\n",
+        rf + vf,
+        rn + vn
+    )
+}
+
+/// The box plot's title: the cases, the model and the mode (how the incus was found, the
+/// refinement).
+pub fn plot_title(frames: &[FrameReport], model: &str, mode: &str) -> String {
+    let mut cases: Vec<&str> = frames.iter().map(|f| f.case.as_str()).collect();
+    cases.dedup();
+    // The file and its folder (a fold's model is told by its folder, `fold_6088/coordmap.onnx`).
+    let path = std::path::Path::new(model);
+    let parts: Vec<String> = path
+        .components()
+        .rev()
+        .take(2)
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    let model = match parts.as_slice() {
+        [file, folder] if path.components().count() > 1 => format!("{folder}/{file}"),
+        _ => model.to_string(),
+    };
+    format!(
+        "{} {} · model {model} · {mode}",
+        if cases.len() == 1 { "case" } else { "cases" },
+        cases.join(", ")
+    )
 }
 
 /// With `--oracle truth-start`: per case and frame group, where refinements started at the truth
@@ -139,6 +243,7 @@ pub fn locator_lines(frames: &[FrameReport]) -> String {
 pub fn error_groups(frames: &[FrameReport]) -> Vec<ErrorGroup> {
     let to_group = |label: String, group: Vec<&FrameReport>| ErrorGroup {
         label,
+        frames: group.len(),
         rotation_deg: group
             .iter()
             .filter_map(|f| column(f, "rotation_deg"))

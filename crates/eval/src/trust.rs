@@ -4,8 +4,9 @@
 
 use std::path::Path;
 
+use incusreg_io::json;
 use plotters::prelude::*;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::EvalError;
 use crate::evaluate::FrameReport;
@@ -129,8 +130,8 @@ impl TrustReport {
         })
     }
 
-    /// The operating point's row of the Markdown table.
-    pub fn markdown_row(&self) -> String {
+    /// The operating point's figures, one cell each.
+    fn cells(&self) -> [String; 6] {
         let pct = |a: usize, b: usize| {
             if b == 0 {
                 "–".to_string()
@@ -138,16 +139,37 @@ impl TrustReport {
                 format!("{:.0} %", 100.0 * a as f64 / b as f64)
             }
         };
-        format!(
-            "| trust (P ≥ {}) | {} frames, {} right | {} trusted | wrong among trusted: {} | right poses trusted: {} | AUROC (wrong): {} |\n",
-            self.threshold.map_or("–".into(), |t| format!("{t:.2}")),
-            self.frames,
-            self.right,
-            self.trusted,
-            pct(self.trusted_wrong, self.trusted),
-            pct(self.right_trusted, self.right),
-            self.auroc_wrong.map_or("–".into(), |a| format!("{a:.2}")),
-        )
+        [
+            format!(
+                "trust (P ≥ {})",
+                self.threshold.map_or("–".into(), |t| format!("{t:.2}"))
+            ),
+            format!("{} frames, {} right", self.frames, self.right),
+            format!("{} trusted", self.trusted),
+            format!(
+                "wrong among trusted: {}",
+                pct(self.trusted_wrong, self.trusted)
+            ),
+            format!(
+                "right poses trusted: {}",
+                pct(self.right_trusted, self.right)
+            ),
+            format!(
+                "AUROC (wrong): {}",
+                self.auroc_wrong.map_or("–".into(), |a| format!("{a:.2}"))
+            ),
+        ]
+    }
+
+    /// The operating point's row of the Markdown table.
+    pub fn markdown_row(&self) -> String {
+        format!("| {} |\n", self.cells().join(" | "))
+    }
+
+    /// The operating point as a terminal line (no Markdown).
+    pub fn text_line(&self) -> String {
+        let [head, rest @ ..] = self.cells();
+        format!("{head}: {}\n", rest.join("; "))
     }
 
     /// The risk–coverage curve as a PNG.

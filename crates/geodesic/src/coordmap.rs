@@ -49,13 +49,41 @@ pub enum LongitudeSides {
     },
 }
 
+/// Where a pole of a [`CoordinateMap`] came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoleSource {
+    /// Given by the caller.
+    Given,
+    /// The vertex farthest (geodesically) from the other pole, which was given.
+    FarthestFromOther,
+    /// An end of the geodesic diameter of the region (neither pole given).
+    DiameterEnd,
+}
+
+impl PoleSource {
+    /// How a message states a default pole's choice; `None` for a given one (the caller names
+    /// what gave it).
+    pub fn default_description(self, other: &str) -> Option<String> {
+        match self {
+            PoleSource::Given => None,
+            PoleSource::FarthestFromOther => {
+                Some(format!("the vertex farthest from the {other} pole"))
+            }
+            PoleSource::DiameterEnd => Some("an end of the geodesic diameter".into()),
+        }
+    }
+}
+
 /// The (μ, ν) map of every vertex, `None` where undefined.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CoordinateMap {
     pub north: u32,
     pub south: u32,
-    /// True when the poles were chosen as the ends of the geodesic diameter.
+    /// True when a pole was not given (the other's farthest vertex, or both the ends of the
+    /// geodesic diameter): see `north_source` and `south_source`.
     pub default_poles: bool,
+    pub north_source: PoleSource,
+    pub south_source: PoleSource,
     pub latitude: Vec<Option<f64>>,
     pub longitude: Vec<Option<f64>>,
     /// The prime meridian from the south pole to the north pole, a polyline on the surface.
@@ -152,6 +180,12 @@ pub fn coordinate_map(
     }
     let fm = FastMarching::from_parts(verts.clone(), tris.clone(), FrontModel::default())?;
     let default_poles = north.is_none() || south.is_none();
+    let (north_source, south_source) = match (north, south) {
+        (Some(_), Some(_)) => (PoleSource::Given, PoleSource::Given),
+        (Some(_), None) => (PoleSource::Given, PoleSource::FarthestFromOther),
+        (None, Some(_)) => (PoleSource::FarthestFromOther, PoleSource::Given),
+        (None, None) => (PoleSource::DiameterEnd, PoleSource::DiameterEnd),
+    };
     let (north, south) = match (north, south) {
         (Some(a), Some(b)) => (a, b),
         (Some(a), None) => (a, farthest_from(&fm, a)?),
@@ -221,6 +255,8 @@ pub fn coordinate_map(
         north,
         south,
         default_poles,
+        north_source,
+        south_source,
         latitude,
         longitude,
         meridian: path.positions,

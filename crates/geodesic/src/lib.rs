@@ -18,7 +18,9 @@ mod fmm;
 mod path;
 pub mod topology;
 
-pub use coordmap::{CoordinateMap, LongitudeSides, Region, coordinate_map, geodesic_diameter};
+pub use coordmap::{
+    CoordinateMap, LongitudeSides, PoleSource, Region, coordinate_map, geodesic_diameter,
+};
 pub use cut::{CutSurface, cut_along};
 pub use error::GeodesicError;
 pub use fmm::{Distances, FastMarching, FrontModel, Source, great_circle};

@@ -1,6 +1,6 @@
 mod support;
 
-use incusreg_geodesic::{LongitudeSides, Region, coordinate_map};
+use incusreg_geodesic::{LongitudeSides, PoleSource, Region, coordinate_map};
 use incusreg_mesh::shapes::icosphere;
 
 /// Longitude measured westwards from the meridian: the walker's left going north.
@@ -173,6 +173,16 @@ fn default_poles_are_the_ends_of_the_diameter() {
     }
     let map = coordinate_map(&m, None, None, &Region::Whole).unwrap();
     assert!(map.default_poles);
+    assert_eq!(
+        (map.north_source, map.south_source),
+        (PoleSource::DiameterEnd, PoleSource::DiameterEnd)
+    );
+    // One pole given: that one is the caller's, the other the vertex farthest from it.
+    let given = coordinate_map(&m, Some(map.north), None, &Region::Whole).unwrap();
+    assert_eq!(
+        (given.north_source, given.south_source),
+        (PoleSource::Given, PoleSource::FarthestFromOther)
+    );
     let (n, s) = (
         m.vertices[map.north as usize],
         m.vertices[map.south as usize],

@@ -8,9 +8,11 @@
 
 pub mod image_limits;
 pub mod json;
+pub mod text;
 
 pub use image_limits::{ImageReadError, MAX_ALLOC_BYTES, MAX_SIDE, decode_bytes, limits, open};
 pub use json::{NonFinite, ensure_finite, leaf, to_string, to_string_pretty};
+pub use text::{QUOTED_MAX_CHARS, quoted, shown};
 
 /// What the [`json!`] macro expands to; not part of the API.
 #[doc(hidden)]

@@ -18,6 +18,8 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::Path;
 
+use incusreg_io::quoted;
+
 use crate::{Mesh, MeshError, check_vertex};
 
 /// Parse OBJ text. Errors carry no path; see [`read_obj`].
@@ -47,8 +49,9 @@ pub fn parse_obj(bytes: &[u8]) -> Result<Mesh, MeshError> {
             "v" => {
                 let values: Vec<f64> = words
                     .map(|w| {
-                        w.parse::<f64>()
-                            .map_err(|_| syntax(format!("'{w}' is not a number in a vertex")))
+                        w.parse::<f64>().map_err(|_| {
+                            syntax(format!("{} is not a number in a vertex", quoted(w)))
+                        })
                     })
                     .collect::<Result<_, _>>()?;
                 if values.len() < 3 {
@@ -76,7 +79,7 @@ pub fn parse_obj(bytes: &[u8]) -> Result<Mesh, MeshError> {
                     let first = w.split('/').next().unwrap_or("");
                     let i: i64 = first
                         .parse()
-                        .map_err(|_| syntax(format!("'{w}' is not a face corner")))?;
+                        .map_err(|_| syntax(format!("{} is not a face corner", quoted(w))))?;
                     let resolved = match i {
                         0 => return Err(syntax("face index 0 (OBJ indices start at 1)".into())),
                         i if i > 0 => i - 1,

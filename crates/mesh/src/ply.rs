@@ -13,6 +13,8 @@
 use std::io::Write as _;
 use std::path::Path;
 
+use incusreg_io::quoted;
+
 use crate::{Mesh, MeshError, check_vertex};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -143,13 +145,13 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
                     "ascii" => PlyFormat::Ascii,
                     "binary_little_endian" => PlyFormat::BinaryLittleEndian,
                     "binary_big_endian" => PlyFormat::BinaryBigEndian,
-                    other => return Err(syntax(format!("unknown PLY format '{other}'"))),
+                    other => return Err(syntax(format!("unknown PLY format {}", quoted(other)))),
                 });
             }
             ["element", name, count] => {
                 let count: u64 = count
                     .parse()
-                    .map_err(|_| syntax(format!("bad element count '{count}'")))?;
+                    .map_err(|_| syntax(format!("bad element count {}", quoted(count))))?;
                 elements.push(Element {
                     name: name.to_string(),
                     count,
@@ -162,9 +164,9 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
                     .ok_or_else(|| syntax("property before any element".into()))?;
                 let count = Scalar::parse(count)
                     .filter(|s| s.is_integer())
-                    .ok_or_else(|| syntax(format!("bad list count type '{count}'")))?;
+                    .ok_or_else(|| syntax(format!("bad list count type {}", quoted(count))))?;
                 let item = Scalar::parse(item)
-                    .ok_or_else(|| syntax(format!("unknown property type '{item}'")))?;
+                    .ok_or_else(|| syntax(format!("unknown property type {}", quoted(item))))?;
                 element.properties.push(Property::List {
                     name: name.to_string(),
                     count,
@@ -176,14 +178,19 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
                     .last_mut()
                     .ok_or_else(|| syntax("property before any element".into()))?;
                 let ty = Scalar::parse(ty)
-                    .ok_or_else(|| syntax(format!("unknown property type '{ty}'")))?;
+                    .ok_or_else(|| syntax(format!("unknown property type {}", quoted(ty))))?;
                 element.properties.push(Property::Scalar {
                     name: name.to_string(),
                     ty,
                 });
             }
             ["end_header"] => break,
-            _ => return Err(syntax(format!("unexpected PLY header line '{line}'"))),
+            _ => {
+                return Err(syntax(format!(
+                    "unexpected PLY header line {}",
+                    quoted(line)
+                )));
+            }
         }
     }
     let format =
@@ -251,12 +258,13 @@ impl Body<'_> {
     fn read(&mut self, ty: Scalar, what: &str) -> Result<f64, MeshError> {
         if self.format == PlyFormat::Ascii {
             let token = self.next_token(what)?;
-            let value: f64 = token
-                .parse()
-                .map_err(|_| MeshError::Invalid(format!("'{token}' is not a number ('{what}')")))?;
+            let value: f64 = token.parse().map_err(|_| {
+                MeshError::Invalid(format!("{} is not a number ('{what}')", quoted(token)))
+            })?;
             if ty.is_integer() && value.fract() != 0.0 {
                 return Err(MeshError::Invalid(format!(
-                    "'{token}' is not an integer ('{what}')"
+                    "{} is not an integer ('{what}')",
+                    quoted(token)
                 )));
             }
             return Ok(value);

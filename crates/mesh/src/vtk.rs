@@ -19,6 +19,8 @@
 
 use std::path::Path;
 
+use incusreg_io::quoted;
+
 use crate::{Mesh, MeshError};
 
 /// Parse a legacy VTK polydata file.
@@ -41,7 +43,7 @@ pub fn parse_vtk(bytes: &[u8]) -> Result<Mesh, MeshError> {
         .split('.')
         .next()
         .and_then(|m| m.parse().ok())
-        .ok_or_else(|| MeshError::Invalid(format!("unreadable VTK version {version:?}")))?;
+        .ok_or_else(|| MeshError::Invalid(format!("unreadable VTK version {}", quoted(version))))?;
     r.line()?; // title
     let encoding = r.line()?;
     let binary = match encoding.trim().to_ascii_uppercase().as_str() {
@@ -49,7 +51,8 @@ pub fn parse_vtk(bytes: &[u8]) -> Result<Mesh, MeshError> {
         "BINARY" => true,
         other => {
             return Err(MeshError::Invalid(format!(
-                "VTK encoding {other:?} (expected ASCII or BINARY)"
+                "VTK encoding {} (expected ASCII or BINARY)",
+                quoted(other)
             )));
         }
     };
@@ -58,7 +61,8 @@ pub fn parse_vtk(bytes: &[u8]) -> Result<Mesh, MeshError> {
     let mut words = dataset.split_whitespace();
     if words.next().map(str::to_ascii_uppercase).as_deref() != Some("DATASET") {
         return Err(MeshError::Invalid(format!(
-            "expected a DATASET line, found {dataset:?}"
+            "expected a DATASET line, found {}",
+            quoted(&dataset)
         )));
     }
     let kind = words.next().unwrap_or("").to_ascii_uppercase();
@@ -109,8 +113,8 @@ pub fn parse_vtk(bytes: &[u8]) -> Result<Mesh, MeshError> {
             "POINT_DATA" | "CELL_DATA" => break,
             _ => {
                 return Err(MeshError::Invalid(format!(
-                    "unexpected VTK section {:?}",
-                    fields[0]
+                    "unexpected VTK section {}",
+                    quoted(fields[0])
                 )));
             }
         }
@@ -132,7 +136,9 @@ fn count(fields: &[&str], i: usize, line: &str) -> Result<usize, MeshError> {
     fields
         .get(i)
         .and_then(|s| s.parse::<usize>().ok())
-        .ok_or_else(|| MeshError::Invalid(format!("VTK section line {line:?} lacks its count")))
+        .ok_or_else(|| {
+            MeshError::Invalid(format!("VTK section line {} lacks its count", quoted(line)))
+        })
 }
 
 /// Bytes per value of a VTK data type (binary), `None` for a type the format does not have.
@@ -193,8 +199,9 @@ impl<'a> Reader<'a> {
 
     /// `n` values of type `ty`, as text tokens or big-endian binary.
     fn numbers(&mut self, n: usize, ty: &str) -> Result<Vec<f64>, MeshError> {
-        let size = type_size(ty)
-            .ok_or_else(|| MeshError::Invalid(format!("unsupported VTK data type {ty:?}")))?;
+        let size = type_size(ty).ok_or_else(|| {
+            MeshError::Invalid(format!("unsupported VTK data type {}", quoted(ty)))
+        })?;
         if self.binary {
             self.binary_numbers(n, size, &ty.to_ascii_lowercase())
         } else {
@@ -222,7 +229,7 @@ impl<'a> Reader<'a> {
             let token = std::str::from_utf8(&self.bytes[start..self.pos]).unwrap_or("?");
             let value: f64 = token
                 .parse()
-                .map_err(|_| MeshError::Invalid(format!("{token:?} is not a number")))?;
+                .map_err(|_| MeshError::Invalid(format!("{} is not a number", quoted(token))))?;
             out.push(value);
         }
         Ok(out)
@@ -288,7 +295,9 @@ impl<'a> Reader<'a> {
                 let f: Vec<&str> = l.split_whitespace().collect();
                 if f.first().map(|s| s.to_ascii_uppercase()).as_deref() != Some(what) {
                     return Err(MeshError::Invalid(format!(
-                        "expected {what} after {line:?}, found {l:?}"
+                        "expected {what} after {}, found {}",
+                        quoted(line),
+                        quoted(&l)
                     )));
                 }
                 let ty = f.get(1).copied().unwrap_or("vtktypeint64");
@@ -334,7 +343,8 @@ impl<'a> Reader<'a> {
             }
             if cells.len() != first {
                 return Err(MeshError::Invalid(format!(
-                    "{line:?} declares {first} cells but its data holds {}",
+                    "{} declares {first} cells but its data holds {}",
+                    quoted(line),
                     cells.len()
                 )));
             }

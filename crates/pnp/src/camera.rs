@@ -209,9 +209,20 @@ impl Intrinsics {
                 parse_err("\"K\" / \"cam_K\" must be a 3×3 array or 9 numbers (row-major)".into())
             })?
         } else {
-            return Err(parse_err(
-                "no intrinsics found: expected \"fx\", \"fy\", \"cx\", \"cy\" or a \"K\" / \"cam_K\" matrix".into(),
-            ));
+            // Some of fx, fy, cx, cy given: the ones left out are the mistake, named.
+            let missing: Vec<String> = ["fx", "fy", "cx", "cy"]
+                .into_iter()
+                .filter(|key| !obj.contains_key(*key))
+                .map(|key| format!("\"{key}\""))
+                .collect();
+            return Err(parse_err(if missing.len() < 4 {
+                format!(
+                    "no intrinsics found: {} missing (expected \"fx\", \"fy\", \"cx\", \"cy\" or a \"K\" / \"cam_K\" matrix)",
+                    missing.join(", ")
+                )
+            } else {
+                "no intrinsics found: expected \"fx\", \"fy\", \"cx\", \"cy\" or a \"K\" / \"cam_K\" matrix".into()
+            }));
         };
         let (width, height) = size("width", "height")?.ok_or_else(|| {
             parse_err(

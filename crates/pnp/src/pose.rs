@@ -1,5 +1,6 @@
 use std::path::Path;
 
+use incusreg_io::quoted;
 use nalgebra::{Matrix3, Matrix4, Point3, Rotation3, Vector3};
 use serde_json::Value;
 
@@ -48,8 +49,14 @@ impl Pose {
         let orth = (r.transpose() * r - Matrix3::identity()).norm();
         let det = r.determinant();
         if orth > 1e-6 || (det - 1.0).abs() > 1e-6 {
+            // A determinant of 1e300 in `{:.6}` is 300 digits: large ones in exponent form.
+            let det = if det.abs() < 1e6 {
+                format!("{det:.6}")
+            } else {
+                format!("{det:.3e}")
+            };
             return Err(PnpError::InvalidPose(format!(
-                "the 3×3 block is not a rotation (|RᵀR − I| = {orth:.2e}, det = {det:.6})"
+                "the 3×3 block is not a rotation (|RᵀR − I| = {orth:.2e}, det = {det})"
             )));
         }
         // Re-orthonormalise so that accumulated text rounding does not leak into later maths.
@@ -269,7 +276,7 @@ impl Pose {
             if let Some(frames) = obj.get("frames").and_then(Value::as_array) {
                 let index = match key {
                     Some(k) => Some(k.strip_prefix("frames/").and_then(|n| n.parse::<usize>().ok()).ok_or_else(
-                        || parse_err(format!("no pose \"{k}\": a pose output's frames are chosen as frames/N (N from 0 to {})", frames.len().saturating_sub(1))),
+                        || parse_err(format!("no pose {}: a pose output's frames are chosen as frames/N (N from 0 to {})", quoted(k), frames.len().saturating_sub(1))),
                     )?),
                     None if frames.len() == 1 => Some(0),
                     None => {
@@ -298,7 +305,11 @@ impl Pose {
             }
             let entry = match key {
                 Some(k) => obj.get(k).ok_or_else(|| {
-                    parse_err(format!("no pose \"{k}\" (keys: {})", key_list(obj.keys())))
+                    parse_err(format!(
+                        "no pose {} (keys: {})",
+                        quoted(k),
+                        key_list(obj.keys())
+                    ))
                 })?,
                 None if obj.len() == 1 => obj.values().next().expect("one entry"),
                 None if obj.is_empty() => {
@@ -343,8 +354,16 @@ impl Pose {
     }
 }
 
-fn key_list<'a>(keys: impl Iterator<Item = &'a String>) -> String {
-    keys.map(|k| k.as_str()).collect::<Vec<_>>().join(", ")
+/// The keys of a JSON object as a message lists them: each quoted short, the first few only, so a
+/// file of many (or long) keys still gives one line.
+fn key_list<'a>(keys: impl ExactSizeIterator<Item = &'a String>) -> String {
+    const SHOWN: usize = 5;
+    let n = keys.len();
+    let mut list: Vec<String> = keys.take(SHOWN).map(|k| quoted(k)).collect();
+    if n > SHOWN {
+        list.push(format!("… {} more", n - SHOWN));
+    }
+    list.join(", ")
 }
 
 /// Read a pose file of either format, told apart by content, not by extension: JSON when the first

@@ -171,7 +171,7 @@ fn bop_json_with_several_entries_and_lists() {
     let e = Pose::from_bop_value(&v, Some("1234"), path).unwrap_err();
     assert!(
         e.to_string()
-            .contains("no pose \"1234\" (keys: 5997, 6088)")
+            .contains(r#"no pose "1234" (keys: "5997", "6088")"#)
     );
     let list = serde_json::json!([p.to_bop_json()]);
     assert!(Pose::from_bop_value(&list, None, path).is_ok());

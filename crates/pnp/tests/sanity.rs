@@ -225,3 +225,32 @@ fn metrics_refuse_a_ground_truth_behind_the_camera() {
         Pose::from_matrix_parts(&Matrix3::identity(), &Vector3::new(0.0, 0.0, f64::NAN)).is_err()
     );
 }
+
+#[test]
+fn a_camera_file_missing_one_intrinsic_names_it() {
+    let e = Intrinsics::from_json_str(
+        r#"{"fx": 50000, "fy": 50000, "cx": 960, "width": 1920, "height": 1080}"#,
+        Path::new("camera.json"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.starts_with("camera.json:") && e.contains("no intrinsics found: \"cy\" missing"),
+        "{e}"
+    );
+    // None of them: the layouts expected, as before.
+    let e = Intrinsics::from_json_str(r#"{"width": 1920, "height": 1080}"#, Path::new("c.json"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no intrinsics found: expected \"fx\""), "{e}");
+}
+
+#[test]
+fn a_pose_whose_determinant_is_huge_is_refused_in_one_short_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("gt.txt");
+    std::fs::write(&p, "1e100 0 0 0\n0 1e100 0 0\n0 0 1e100 500\n0 0 0 1\n").unwrap();
+    let e = incusreg_pnp::read_pose(&p).unwrap_err().to_string();
+    assert!(e.contains("det = 1.000e300"), "{e}");
+    assert!(e.len() < 200, "{} characters: {e}", e.len());
+}

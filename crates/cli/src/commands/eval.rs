@@ -4,10 +4,12 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
-use incusreg_eval::evaluate::{EvalOptions, HintKind, MeasuredDepth, evaluate_case};
+use incusreg_eval::evaluate::{
+    EvalOptions, HintKind, MAX_VIEWS_PER_CASE, MeasuredDepth, check_views, evaluate_case,
+};
 use incusreg_eval::oracle::{Oracle, OraclePart};
 use incusreg_eval::report::{
-    error_groups, locator_lines, markdown_table, report_json, truth_start_lines,
+    error_groups, locator_lines, plot_title, report_json, text_table, truth_start_lines,
 };
 use incusreg_eval::trust::trust_report;
 use incusreg_eval::{Case, box_plot};
@@ -28,7 +30,7 @@ pub struct Args {
     pub network: NetworkArgs,
     /// Also evaluate N exact synthetic re-views per case (camera roll and pans: the frame warped by
     /// K R K⁻¹, the truth R·R_gt, R·t_gt), reported separately from the real frame.
-    #[arg(long, default_value_t = 0, help_heading = "Input")]
+    #[arg(long, default_value_t = 0, value_parser = parse_views, help_heading = "Input")]
     pub views: usize,
     /// Seed of the re-views.
     #[arg(long, default_value_t = 0, help_heading = "Input")]
@@ -59,6 +61,16 @@ pub struct Args {
     /// pose"). These numbers bound what better networks would give; they are not results.
     #[arg(long, value_delimiter = ',', value_parser = choices::<OraclePart>(&OraclePart::CHOICES), help_heading = DIAGNOSTICS)]
     pub oracle: Vec<OraclePart>,
+}
+
+fn parse_views(s: &str) -> Result<usize, String> {
+    let n = s.trim().parse::<usize>().map_err(|_| {
+        format!(
+            "{} is not a whole number of re-views in [0, {MAX_VIEWS_PER_CASE}]",
+            incusreg_io::quoted(s)
+        )
+    })?;
+    check_views(n).map_err(|e| e.to_string())
 }
 
 fn parse_measured_depth(s: &str) -> Result<(f64, f64), String> {
@@ -182,14 +194,20 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     let trust = trust_report(&frames);
     if let Some(p) = &args.plot {
-        box_plot(&error_groups(&frames), p).map_err(CliError::runtime)?;
+        let mode = format!(
+            "hint {}, refine {}",
+            hint.name(),
+            args.network.refine.name()
+        );
+        let title = plot_title(&frames, &coordmap.origin(), &mode);
+        box_plot(&error_groups(&frames), &title, p).map_err(CliError::runtime)?;
         if let Some(t) = &trust {
             t.plot(&risk_coverage_path(p)).map_err(CliError::runtime)?;
         }
     }
-    print!("{}", markdown_table(&frames));
+    print!("{}", text_table(&frames));
     match &trust {
-        Some(t) => print!("{}", t.markdown_row()),
+        Some(t) => print!("{}", t.text_line()),
         None => println!("trust: the model carries no trust calibration (no pose is trusted)"),
     }
     print!("{}", truth_start_lines(&frames));

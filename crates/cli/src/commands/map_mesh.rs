@@ -3,7 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use incusreg_geodesic::{CoordinateMap, GeodesicError, LongitudeSides, Region, coordinate_map};
+use incusreg_geodesic::{
+    CoordinateMap, GeodesicError, LongitudeSides, PoleSource, Region, coordinate_map,
+};
 
 use crate::CliError;
 
@@ -86,13 +88,21 @@ pub fn run(args: Args) -> Result<(), CliError> {
         );
         incusreg_mesh::write_mesh(ply, &colored).map_err(|e| CliError::runtime(e.to_string()))?;
     }
-    let how = if map.default_poles {
-        " (default: ends of the geodesic diameter)"
-    } else {
-        ""
-    };
-    println!("north pole: vertex {}{how}", map.north);
-    println!("south pole: vertex {}{how}", map.south);
+    let how =
+        |source: PoleSource, option: &str, other: &str| match source.default_description(other) {
+            Some(d) => format!("default: {d}"),
+            None => format!("given by {option}"),
+        };
+    println!(
+        "north pole: vertex {} ({})",
+        map.north,
+        how(map.north_source, "--north", "south")
+    );
+    println!(
+        "south pole: vertex {} ({})",
+        map.south,
+        how(map.south_source, "--south", "north")
+    );
     match &map.sides {
         LongitudeSides::Meridian => println!(
             "longitude: sides of the prime meridian ({} points)",

@@ -240,7 +240,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 e["frame"] = json!(name);
                 e["timings_ms"]["decode"] = json!(decode_ms);
                 if let (Err(nf), 1) = (&f.estimate.outcome, count) {
-                    single_failure = Some(CliError::input(format!(
+                    // A valid frame where the incus is not seen is a result, not bad input.
+                    single_failure = Some(CliError::runtime(format!(
                         "{name}: incus not found: {}",
                         nf.reason
                     )));

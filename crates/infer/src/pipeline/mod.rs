@@ -228,6 +228,18 @@ impl Estimator {
     ) -> Result<FrameEstimate, InferError> {
         check_frame(frame, k, &hint)?;
         let (fw, fh) = frame.dimensions();
+        // A frame smaller than the patch the network sees holds less than one crop of detail:
+        // refused as bad input before any stage runs (a 10×10 frame used to end in "incus not
+        // found").
+        let (iw, ih) = (
+            self.coordmap.meta.input_width,
+            self.coordmap.meta.input_height,
+        );
+        if (fw as usize) < iw || (fh as usize) < ih {
+            return Err(InferError::InvalidInput(format!(
+                "the frame is {fw}×{fh} pixels, smaller than the model's {iw}×{ih} crop"
+            )));
+        }
         let start = Instant::now();
         let mut est = FrameEstimate::empty();
         let not_found = |mut est: FrameEstimate, reason: String| {

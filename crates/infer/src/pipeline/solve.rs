@@ -44,6 +44,9 @@ pub(super) fn robust_pnp(
         Err(e @ PnpError::InvalidCamera(_)) => {
             return Err(InferError::InvalidInput(e.to_string()));
         }
+        // "incus not found: PnP failed: no pose found: RANSAC found no pose…" said the same thing
+        // three times and, after a long path, ran past one line: RANSAC's reason says it once.
+        Err(PnpError::NoSolution(why)) => Err(NotFound { reason: why }),
         Err(e) => Err(NotFound {
             reason: format!("PnP failed: {e}"),
         }),

@@ -367,6 +367,25 @@ fn bad_input_is_an_error() {
         e.is_input() && e.to_string().contains("camera is for 640×480"),
         "{e}"
     );
+    // A frame of its camera's size but smaller than the network's crop: refused by its size.
+    let (iw, ih) = (
+        fx.estimator.coordmap_meta().input_width as u32,
+        fx.estimator.coordmap_meta().input_height as u32,
+    );
+    let (sw, sh) = (iw - 1, ih - 1);
+    let k_small = Intrinsics::microscope(sw, sh);
+    let e = fx
+        .estimator
+        .estimate(&RgbImage::new(sw, sh), &fx.patient, &k_small, Hint::Locate)
+        .unwrap_err();
+    assert!(
+        e.is_input()
+            && e.to_string()
+                == format!(
+                    "the frame is {sw}×{sh} pixels, smaller than the model's {iw}×{ih} crop"
+                ),
+        "{e}"
+    );
     let tiny = RgbImage::new(1, 1);
     assert!(
         fx.estimator

@@ -1,7 +1,7 @@
 //! The trust decision: the physical checks, then the calibrated probability against the model's
 //! threshold.
 
-use serde_json::json;
+use incusreg_io::json;
 
 use super::calibration::TrustCalibration;
 use super::checks::physical_reasons;
@@ -65,20 +65,33 @@ impl Trust {
         }
     }
 
-    /// The `trust` entry of the pose JSON (the frame's `trusted` sits beside it).
+    /// The `trust` entry of the pose JSON (the frame's `trusted` sits beside it). Every number is
+    /// written through `incusreg_io`'s `json!`, so a non-finite one is refused by the writer (naming
+    /// it) like the rest of the output. `null` means not measured: an absent signal (no
+    /// refinement's margin, no locator), a σ the pose's singular Jacobian leaves unbounded, a
+    /// calibration feature that cannot be formed (docs/output.md).
     pub fn to_json(&self) -> serde_json::Value {
         let signals = self.signals.map(|s| {
             let mut j = serde_json::to_value(s).expect("signals serialise");
-            let num = |x: f64| x.is_finite().then_some(x);
+            // serde_json wrote a NaN as null: every number is put back through `json!`.
             for (k, v) in [
-                ("depth_mm", s.depth_mm),
-                ("rmse_px", s.rmse_px),
-                ("std_rot_deg", s.std_rot_deg),
-                ("std_centroid_mm", s.std_centroid_mm),
+                ("depth_mm", Some(s.depth_mm)),
+                ("mask_iou", s.mask_iou),
+                ("size_ratio", s.size_ratio),
+                ("visible_size_ratio", s.visible_size_ratio),
+                ("inlier_ratio", Some(s.inlier_ratio)),
+                ("rmse_px", Some(s.rmse_px)),
+                ("margin", s.margin),
+                ("locator_mean_probability", s.locator_mean_probability),
+                ("prior_deg", s.prior_deg),
+                ("prior_spread_deg", s.prior_spread_deg),
             ] {
-                j[k] = json!(num(v));
+                j[k] = json!(v);
             }
-            j["margin"] = json!(s.margin.and_then(num));
+            // LM's covariance is infinite where JᵀJ is singular: the σ is not measured.
+            let sigma = |x: f64| (x != f64::INFINITY).then_some(x);
+            j["std_rot_deg"] = json!(sigma(s.std_rot_deg));
+            j["std_centroid_mm"] = json!(sigma(s.std_centroid_mm));
             j["features"] = s.features_json();
             j
         });
@@ -159,6 +172,61 @@ mod tests {
         assert_eq!(t.reasons, [NO_CALIBRATION]);
         let j = t.to_json();
         assert!(j["p_right"].is_null() && j["signals"]["features"]["mask_iou"] == 0.8);
+    }
+
+    #[test]
+    fn a_non_finite_signal_is_refused_by_the_writer_and_an_unmeasured_one_is_null() {
+        // A singular Jacobian: σ unbounded, not measured; written as null.
+        let unmeasured = Signals {
+            std_rot_deg: f64::INFINITY,
+            std_centroid_mm: f64::INFINITY,
+            margin: None,
+            ..signals()
+        };
+        let j = Trust::decide(unmeasured, None, DEFAULT_WORKING_RANGE_MM).to_json();
+        let text = incusreg_io::to_string(&json!({ "trust": j })).unwrap();
+        let back: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let s = &back["trust"]["signals"];
+        assert!(
+            s["std_rot_deg"].is_null() && s["std_centroid_mm"].is_null() && s["margin"].is_null()
+        );
+        assert!(s["features"]["log_std_rot_deg"].is_null(), "{s}");
+        assert_eq!(s["rmse_px"], unmeasured.rmse_px);
+        // A NaN where a number was measured is no "null": the writer names it.
+        for (field, bad) in [
+            (
+                "rmse_px",
+                Signals {
+                    rmse_px: f64::NAN,
+                    ..signals()
+                },
+            ),
+            (
+                "mask_iou",
+                Signals {
+                    mask_iou: Some(f64::NAN),
+                    ..signals()
+                },
+            ),
+            (
+                "std_rot_deg",
+                Signals {
+                    std_rot_deg: f64::NAN,
+                    ..signals()
+                },
+            ),
+            (
+                "depth_mm",
+                Signals {
+                    depth_mm: f64::NEG_INFINITY,
+                    ..signals()
+                },
+            ),
+        ] {
+            let j = Trust::decide(bad, None, DEFAULT_WORKING_RANGE_MM).to_json();
+            let e = incusreg_io::to_string(&j).unwrap_err();
+            assert_eq!(e.field, format!("signals.{field}"), "{e}");
+        }
     }
 
     #[test]
