@@ -367,7 +367,8 @@ def test_fewer_than_four_usable_correspondences(run_cli, tmp_path):
     frame = tmp_path / "outside.png"
     Image.fromarray(img).save(frame)
     proc = run_cli("pose", *ph.args(frame, locator=False), "--bbox", "300,200,60,60")
-    assert_one_line_error(proc, 2, "only 0 usable correspondences")
+    # A valid frame whose incus gives no pose: a run-time outcome (exit 1), not bad input.
+    assert_one_line_error(proc, 1, "incus not found: only 0 usable correspondences")
 
 
 def test_missing_onnxruntime_is_a_one_line_error(run_cli, phantom):

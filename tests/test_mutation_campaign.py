@@ -16,9 +16,9 @@ mutate = importlib.util.module_from_spec(spec)
 sys.modules["mutate"] = mutate
 spec.loader.exec_module(mutate)
 
-# About 30 s on the shared 2-core machine (300 runs took 32 s there); the seed differs from the
+# About 30 s on the shared 2-core machine (300 runs took 26–29 s there); the seed differs from the
 # documented campaigns' so that this run adds inputs they did not try.
-RUNS = 120
+RUNS = 300
 SEED = 32
 
 

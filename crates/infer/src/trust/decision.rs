@@ -81,7 +81,8 @@ impl Trust {
                 ("visible_size_ratio", s.visible_size_ratio),
                 ("inlier_ratio", Some(s.inlier_ratio)),
                 ("rmse_px", Some(s.rmse_px)),
-                ("margin", s.margin),
+                // Infinite without a distinct runner-up (signals.rs): nothing to measure.
+                ("margin", s.margin.filter(|m| *m != f64::INFINITY)),
                 ("locator_mean_probability", s.locator_mean_probability),
                 ("prior_deg", s.prior_deg),
                 ("prior_spread_deg", s.prior_spread_deg),
@@ -180,7 +181,7 @@ mod tests {
         let unmeasured = Signals {
             std_rot_deg: f64::INFINITY,
             std_centroid_mm: f64::INFINITY,
-            margin: None,
+            margin: Some(f64::INFINITY),
             ..signals()
         };
         let j = Trust::decide(unmeasured, None, DEFAULT_WORKING_RANGE_MM).to_json();
