@@ -154,7 +154,7 @@ fn out_of_range_and_negative_face_indices_are_rejected() {
         ("f 1 2 4\n", "vertex 3"),
         ("f 0 1 2\n", "index 0"),
         ("f -1 -2 -4\n", "relative face index -4"),
-        ("f 1 2 x\n", "'x'"),
+        ("f 1 2 x\n", "\"x\" is not a face corner"),
         ("f 1 2\n", "at least 3"),
     ] {
         let e = error_of("bad.obj", format!("{tri}{face}").as_bytes());

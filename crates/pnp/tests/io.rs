@@ -135,7 +135,7 @@ fn pose_errors_name_the_file() {
         ),
         (
             "{\"a\": {\"cam_R_m2c\": [1,0,0,0,1,0,0,0,1], \"cam_t_m2c\": [0,0,1]}, \"b\": {}}",
-            "holds 2 poses (a, b)",
+            r#"holds 2 poses ("a", "b")"#,
         ),
         ("[]", "exactly one pose"),
         (
