@@ -12,11 +12,11 @@ import json
 
 import numpy as np
 import pytest
+from test_cli_fit_atlas import subdivide
 
 import incusreg
 
 from conftest import REPO, assert_one_line_error
-from test_cli_fit_atlas import subdivide
 
 TEMPLATE = REPO / "models" / "ossicles_template.ply"
 
