@@ -112,7 +112,7 @@ def timed(fn):
 
 def ours(obj, uv, K, ransac):
     r = incusreg.solve_pnp(obj, uv, K, ransac=ransac, threshold_px=8.0, confidence=0.999, max_iterations=1000, seed=0)
-    return r["R"], r["t"]
+    return r["cam_R_m2c"], r["cam_t_m2c"]
 
 
 def cv_ransac(flag):

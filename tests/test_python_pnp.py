@@ -46,25 +46,26 @@ def rot_err(R, R_gt):
 def test_solve_pnp_keys_and_accuracy():
     obj, uv, R, t, bad = scene(outliers=0.3, noise=2.0)
     r = incusreg.solve_pnp(obj, uv, K_MICRO)
-    assert set(r) >= {"R", "t", "inliers", "inlier_count", "rmse_px", "std_rot_deg", "std_t_mm", "iterations"}
-    assert r["R"].shape == (3, 3) and r["t"].shape == (3,) and r["std_t_mm"].shape == (3,)
-    assert r["inliers"].dtype == bool and r["inliers"].shape == (len(obj),)
-    assert r["inlier_count"] == int(r["inliers"].sum())
-    assert rot_err(r["R"], R) < 2.0
-    assert r["inliers"][bad].mean() < 0.05
-    assert 0 < r["rmse_px"] < 4 and r["std_rot_deg"] > 0 and r["iterations"] >= 1
+    assert set(r) >= {"cam_R_m2c", "cam_t_m2c", "inliers", "inlier_mask", "reprojection_rmse_px", "std_rot_deg",
+                      "std_t_mm", "iterations"}
+    assert r["cam_R_m2c"].shape == (3, 3) and r["cam_t_m2c"].shape == (3,) and r["std_t_mm"].shape == (3,)
+    assert r["inlier_mask"].dtype == bool and r["inlier_mask"].shape == (len(obj),)
+    assert r["inliers"] == int(r["inlier_mask"].sum())
+    assert rot_err(r["cam_R_m2c"], R) < 2.0
+    assert r["inlier_mask"][bad].mean() < 0.05
+    assert 0 < r["reprojection_rmse_px"] < 4 and r["std_rot_deg"] > 0 and r["iterations"] >= 1
 
 
 def test_exact_and_reproducible():
     obj, uv, R, t, _ = scene(noise=0.0, n=100)
     r = incusreg.solve_pnp(obj, uv, K_MICRO, ransac=False)
-    assert rot_err(r["R"], R) < 1e-6
-    np.testing.assert_allclose(r["t"], t, atol=1e-6)
+    assert rot_err(r["cam_R_m2c"], R) < 1e-6
+    np.testing.assert_allclose(r["cam_t_m2c"], t, atol=1e-6)
     obj, uv, *_ = scene(outliers=0.3, seed=3)
     a = incusreg.solve_pnp(obj, uv, K_MICRO, seed=7)
     b = incusreg.solve_pnp(obj, uv, K_MICRO, seed=7)
-    np.testing.assert_array_equal(a["R"], b["R"])
-    np.testing.assert_array_equal(a["inliers"], b["inliers"])
+    np.testing.assert_array_equal(a["cam_R_m2c"], b["cam_R_m2c"])
+    np.testing.assert_array_equal(a["inlier_mask"], b["inlier_mask"])
 
 
 def test_no_flip_where_opencv_iterative_flips():
@@ -73,7 +74,7 @@ def test_no_flip_where_opencv_iterative_flips():
     for seed in range(30):
         obj, uv, R, t, _ = scene(n=300, noise=2.0, seed=100 + seed, depth=400 + 18 * seed)
         r = incusreg.solve_pnp(obj, uv, K_MICRO, ransac=False)
-        ours_flips += rot_err(r["R"], R) > 90
+        ours_flips += rot_err(r["cam_R_m2c"], R) > 90
         ok, rvec, _ = cv2.solvePnP(obj, uv, K_MICRO, None, flags=cv2.SOLVEPNP_ITERATIVE)
         cv_flips += (not ok) or rot_err(cv2.Rodrigues(rvec)[0], R) > 90
     assert ours_flips == 0
@@ -89,8 +90,8 @@ def test_ordinary_camera_matches_opencv_refine_lm():
     ok, rvec, tvec = cv2.solvePnP(obj, uv, K, None, flags=cv2.SOLVEPNP_EPNP)
     rvec, tvec = cv2.solvePnPRefineLM(obj, uv, K, None, rvec, tvec)
     # Both reach the same least-squares minimum.
-    assert rot_err(r["R"], cv2.Rodrigues(rvec)[0]) < 1e-3
-    np.testing.assert_allclose(r["t"], tvec.ravel(), atol=1e-2)
+    assert rot_err(r["cam_R_m2c"], cv2.Rodrigues(rvec)[0]) < 1e-3
+    np.testing.assert_allclose(r["cam_t_m2c"], tvec.ravel(), atol=1e-2)
 
 
 def test_pose_errors():

@@ -103,10 +103,12 @@ def solve_pnp(
     "huber", "cauchy"; scale ``loss_scale_px``, default threshold/2) applies to the final fit.
     The GIL is released while solving.
 
-    Returns a dict: ``R`` (3, 3), ``t`` (3,), ``inliers`` (n,) bool, ``inlier_count``,
-    ``inlier_ratio``, ``rmse_px`` (over inliers), ``std_rot_deg``, ``std_t_mm`` (3,),
-    ``std_centroid_mm`` (3,), ``iterations`` (RANSAC hypotheses, 0 without RANSAC),
-    ``lm_iterations``, ``mirror_chosen``. Raises ValueError on bad input or when no pose is found."""
+    Returns a dict, its keys those of a pose everywhere (``Estimator.estimate``, ``incusreg pose``'s
+    JSON): ``cam_R_m2c`` (3, 3) float64, ``cam_t_m2c`` (3,) float64 (mm), ``inliers`` (their
+    count), ``inlier_mask`` (n,) bool, ``inlier_ratio``, ``reprojection_rmse_px`` (over the
+    inliers), ``std_rot_deg``, ``std_t_mm`` (3,), ``std_centroid_mm`` (3,), ``iterations``
+    (RANSAC hypotheses, 0 without RANSAC), ``lm_iterations``, ``mirror_chosen``. Any numeric
+    dtypes in. Raises ValueError on bad input (naming the argument) or when no pose is found."""
 
 def pose_errors(
     R: npt.ArrayLike,
@@ -215,27 +217,32 @@ class Estimator:
     ) -> None: ...
     def estimate(
         self,
-        frame: npt.NDArray[np.uint8],
+        frame: npt.ArrayLike,
         V: npt.ArrayLike,
         F: npt.ArrayLike,
-        K: npt.NDArray[np.float64],
-        mask: npt.NDArray[np.uint8] | None = None,
+        K: npt.ArrayLike,
+        mask: npt.ArrayLike | None = None,
         bbox: tuple[float, float, float, float] | None = None,
         depth_mm: float | None = None,
         depth_sigma: float = 0.1,
     ) -> dict:
-        """Estimate the incus pose in `frame` ((H, W, 3) uint8 RGB) for the patient mesh (V, F) and
-        camera matrix K. `mask` ((H, W), nonzero = incus) or `bbox` (x, y, w, h) replace the locator.
-        Returns the fields of `incusreg pose`'s JSON entry (`found`, `cam_R_m2c`, `cam_t_m2c`,
-        `cam_T_obj`, `inliers`, `correspondences`, `reprojection_rmse_px`, `std_rot_deg`,
-        `std_t_mm`, `std_centroid_mm`, `locator`, `hypothesis`, `timings_ms`, or `reason`), plus
+        """Estimate the incus pose in `frame` ((H, W, 3) RGB, values 0–255: uint8, or any integer or
+        float dtype, rounded) for the patient mesh (V, F) and camera matrix K (any numeric dtype).
+        `mask` ((H, W) of any numeric dtype or bool, nonzero = incus) or `bbox` (x, y, w, h)
+        replace the locator. A wrong shape or dtype is a ValueError / TypeError naming the argument.
+        Returns the fields of `incusreg pose`'s JSON entry (docs/output.md: `found`, `cam_R_m2c`,
+        `cam_t_m2c`, `cam_T_obj`, `inliers`, `correspondences`, `visible_pixels`,
+        `reprojection_rmse_px`, `std_rot_deg`, `std_t_mm`, `std_centroid_mm`, `mirror_chosen`,
+        `trusted` and `trust` (the trust decision and its reasons), `locator`, `hypothesis`,
+        `timings_ms`, or `reason`), plus
         `image_points` / `object_points` (the 2D–3D correspondences, (n, 2) and (n, 3)) and
         `inlier_mask` (n,). `depth_mm`: with refinement, the measured distance of the ossicles from
         the camera (e.g. the microscope's focus distance), known to ±`depth_sigma` (a fraction);
         ValueError without refinement."""
         ...
-    def run_coordmap(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-        """Run the coordinate-map network on a normalised (N, 3, S, S) float32 batch; returns
+    def run_coordmap(self, x: npt.ArrayLike) -> npt.NDArray[np.float32]:
+        """Run the coordinate-map network on a normalised (N, 3, S, S) batch (any numeric dtype, run as
+        float32); returns
         (N, C, S, S): visibility, μ, ν, and the amodal silhouette when the model has one."""
         ...
     @property
@@ -250,7 +257,7 @@ def mesh_side(V: npt.ArrayLike, F: npt.ArrayLike) -> str | None:
     the volume its shared triangle list encloses; None for a mesh enclosing no volume."""
     ...
 
-def viewing_prior(rotations: list[npt.NDArray[np.float64]], sides: list[str]) -> tuple[npt.NDArray[np.float64], float]:
+def viewing_prior(rotations: list[npt.ArrayLike], sides: list[str]) -> tuple[npt.NDArray[np.float64], float]:
     """The viewing prior of training cases: the chordal mean of their camera-from-CT rotations in
     the right-ear convention (left ears mirrored, `R → S R S`) and the RMS angle to it.
     Returns `(mean (3, 3), spread_deg)`."""

@@ -2,22 +2,19 @@
 
 use incusreg_geodesic::{FastMarching, GeodesicError, Region, Source};
 use incusreg_mesh::Mesh;
-use numpy::{AllowTypeChange, PyArray1, PyArrayLike1, PyArrayLike2};
+use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use crate::convert;
+use crate::args::{self, Axis};
 
 fn to_py_err(e: GeodesicError) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-fn mesh_from(
-    v: PyArrayLike2<'_, f64, AllowTypeChange>,
-    f: PyArrayLike2<'_, i64, AllowTypeChange>,
-) -> PyResult<Mesh> {
-    let vertices = convert::points3("V", v)?;
-    let triangles = convert::triangles(f)?;
+fn mesh_from(v: &Bound<'_, PyAny>, f: &Bound<'_, PyAny>) -> PyResult<Mesh> {
+    let vertices = args::points3("V", v)?;
+    let triangles = args::triangles("F", f)?;
     Ok(Mesh {
         vertices,
         triangles,
@@ -28,22 +25,19 @@ fn mesh_from(
 
 /// An int or a 1-D sequence of ints as vertex indices (range-checked by the core).
 fn indices(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<u32>> {
-    let to_u32 = |x: i64| {
-        u32::try_from(x)
-            .map_err(|_| PyValueError::new_err(format!("{name}: {x} is not a vertex index")))
-    };
     if let Ok(x) = obj.extract::<i64>() {
-        return Ok(vec![to_u32(x)?]);
+        return u32::try_from(x)
+            .map(|v| vec![v])
+            .map_err(|_| PyValueError::new_err(format!("{name}: {x} is not a vertex index")));
     }
-    let a: PyArrayLike1<'_, i64, AllowTypeChange> = obj.extract()?;
-    a.as_array().iter().map(|&x| to_u32(x)).collect()
+    args::indices(name, obj, "vertex index")
 }
 
 /// Vertex sources plus points inside triangles, as the core's sources.
 fn sources_from(
     sources: Option<&Bound<'_, PyAny>>,
-    triangles: Option<PyArrayLike1<'_, i64, AllowTypeChange>>,
-    barycentric: Option<PyArrayLike2<'_, f64, AllowTypeChange>>,
+    triangles: Option<&Bound<'_, PyAny>>,
+    barycentric: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Vec<Source>> {
     let mut srcs: Vec<Source> = match sources {
         Some(s) if !s.is_none() => indices("sources", s)?
@@ -55,18 +49,9 @@ fn sources_from(
     match (triangles, barycentric) {
         (None, None) => {}
         (Some(t), Some(b)) => {
-            let (t, b) = (t.as_array(), b.as_array());
-            if b.ncols() != 3 || b.nrows() != t.len() {
-                return Err(PyValueError::new_err(format!(
-                    "barycentric must have shape ({}, 3), got {:?}",
-                    t.len(),
-                    b.shape()
-                )));
-            }
-            for (i, &tri) in t.iter().enumerate() {
-                let triangle = u32::try_from(tri).map_err(|_| {
-                    PyValueError::new_err(format!("triangles[{i}] = {tri} is not a triangle index"))
-                })?;
+            let t = args::indices("triangles", t, "triangle index")?;
+            let b = args::f64_array("barycentric", b, &[Axis::Len(t.len()), Axis::Len(3)])?;
+            for (i, &triangle) in t.iter().enumerate() {
                 srcs.push(Source::Point {
                     triangle,
                     bary: [b[[i, 0]], b[[i, 1]], b[[i, 2]]],
@@ -91,11 +76,11 @@ fn sources_from(
 #[allow(non_snake_case)]
 fn geodesic_distance<'py>(
     py: Python<'py>,
-    V: PyArrayLike2<'py, f64, AllowTypeChange>,
-    F: PyArrayLike2<'py, i64, AllowTypeChange>,
+    V: &Bound<'py, PyAny>,
+    F: &Bound<'py, PyAny>,
     sources: Option<&Bound<'py, PyAny>>,
-    triangles: Option<PyArrayLike1<'py, i64, AllowTypeChange>>,
-    barycentric: Option<PyArrayLike2<'py, f64, AllowTypeChange>>,
+    triangles: Option<&Bound<'py, PyAny>>,
+    barycentric: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let mesh = mesh_from(V, F)?;
     let srcs = sources_from(sources, triangles, barycentric)?;
@@ -116,11 +101,7 @@ struct GeodesicSolver {
 impl GeodesicSolver {
     #[new]
     #[allow(non_snake_case)]
-    fn new(
-        py: Python<'_>,
-        V: PyArrayLike2<'_, f64, AllowTypeChange>,
-        F: PyArrayLike2<'_, i64, AllowTypeChange>,
-    ) -> PyResult<Self> {
+    fn new(py: Python<'_>, V: &Bound<'_, PyAny>, F: &Bound<'_, PyAny>) -> PyResult<Self> {
         let mesh = mesh_from(V, F)?;
         let fm = py.detach(|| FastMarching::new(&mesh)).map_err(to_py_err)?;
         Ok(GeodesicSolver { fm })
@@ -132,8 +113,8 @@ impl GeodesicSolver {
         &self,
         py: Python<'py>,
         sources: Option<&Bound<'py, PyAny>>,
-        triangles: Option<PyArrayLike1<'py, i64, AllowTypeChange>>,
-        barycentric: Option<PyArrayLike2<'py, f64, AllowTypeChange>>,
+        triangles: Option<&Bound<'py, PyAny>>,
+        barycentric: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let srcs = sources_from(sources, triangles, barycentric)?;
         let d = py.detach(|| self.fm.distances(&srcs)).map_err(to_py_err)?;
@@ -160,8 +141,8 @@ type LatLon<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 #[allow(non_snake_case)]
 fn coordinate_map<'py>(
     py: Python<'py>,
-    V: PyArrayLike2<'py, f64, AllowTypeChange>,
-    F: PyArrayLike2<'py, i64, AllowTypeChange>,
+    V: &Bound<'py, PyAny>,
+    F: &Bound<'py, PyAny>,
     north: Option<i64>,
     south: Option<i64>,
     region: Option<&Bound<'py, PyAny>>,

@@ -10,13 +10,11 @@ use incusreg_infer::{
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::Intrinsics;
-use numpy::{
-    AllowTypeChange, IntoPyArray, PyArrayLike2, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3,
-    PyReadonlyArrayDyn,
-};
+use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
+use crate::args::{self, Axis};
 use crate::convert;
 
 /// ValueError for bad input, RuntimeError for a failure at run time; errors about an option
@@ -137,11 +135,15 @@ impl Estimator {
         })
     }
 
-    /// Estimate the incus pose in `frame` ((H, W, 3) uint8 RGB) for the patient mesh (V, F) and
-    /// camera matrix K. `mask` ((H, W), nonzero = incus) or `bbox` (x, y, w, h) replace the locator.
-    /// Returns the fields of `incusreg pose`'s JSON entry (`found`, `cam_R_m2c`, `cam_t_m2c`,
-    /// `cam_T_obj`, `inliers`, `correspondences`, `reprojection_rmse_px`, `std_rot_deg`,
-    /// `std_t_mm`, `std_centroid_mm`, `locator`, `hypothesis`, `timings_ms`, or `reason`), plus
+    /// Estimate the incus pose in `frame` ((H, W, 3) RGB, values 0–255: uint8, or any integer or
+    /// float dtype, rounded) for the patient mesh (V, F) and camera matrix K (any numeric dtype).
+    /// `mask` ((H, W) of any numeric dtype or bool, nonzero = incus) or `bbox` (x, y, w, h)
+    /// replace the locator. A wrong shape or dtype is a ValueError / TypeError naming the argument.
+    /// Returns the fields of `incusreg pose`'s JSON entry (docs/output.md: `found`, `cam_R_m2c`,
+    /// `cam_t_m2c`, `cam_T_obj`, `inliers`, `correspondences`, `visible_pixels`,
+    /// `reprojection_rmse_px`, `std_rot_deg`, `std_t_mm`, `std_centroid_mm`, `mirror_chosen`,
+    /// `trusted` and `trust` (the trust decision and its reasons), `locator`, `hypothesis`,
+    /// `timings_ms`, or `reason`), plus
     /// `image_points` / `object_points` (the 2D–3D correspondences, (n, 2) and (n, 3)) and
     /// `inlier_mask` (n,). `depth_mm`: with refinement, the measured distance of the ossicles from
     /// the camera (e.g. the microscope's focus distance), known to ±`depth_sigma` (a fraction);
@@ -151,11 +153,11 @@ impl Estimator {
     fn estimate<'py>(
         &mut self,
         py: Python<'py>,
-        frame: PyReadonlyArray3<'py, u8>,
-        V: PyArrayLike2<'py, f64, AllowTypeChange>,
-        F: PyArrayLike2<'py, i64, AllowTypeChange>,
-        K: PyReadonlyArray2<'py, f64>,
-        mask: Option<PyReadonlyArrayDyn<'py, u8>>,
+        frame: &Bound<'py, PyAny>,
+        V: &Bound<'py, PyAny>,
+        F: &Bound<'py, PyAny>,
+        K: &Bound<'py, PyAny>,
+        mask: Option<&Bound<'py, PyAny>>,
         bbox: Option<(f64, f64, f64, f64)>,
         depth_mm: Option<f64>,
         depth_sigma: f64,
@@ -165,35 +167,19 @@ impl Estimator {
             .transpose()
             .map_err(to_py)?;
         self.core.set_depth(depth).map_err(to_py)?;
-        let f = frame.as_array();
-        let (h, w, c) = f.dim();
-        if c != 3 {
-            return Err(PyValueError::new_err(format!(
-                "frame must have shape (H, W, 3), got {:?}",
-                f.shape()
-            )));
-        }
-        let img = RgbImage::from_raw(w as u32, h as u32, f.iter().copied().collect())
+        let (w, h, pixels) = args::rgb_frame("frame", frame)?;
+        let img = RgbImage::from_raw(w as u32, h as u32, pixels)
             .ok_or_else(|| PyValueError::new_err("frame size overflow"))?;
-        let k = Intrinsics::from_matrix(&convert::matrix3("K", K)?, w as u32, h as u32)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        let vertices = convert::points3("V", V)?;
-        let triangles = convert::triangles(F)?;
+        let k = Intrinsics::from_matrix(&args::matrix3("K", K)?, w as u32, h as u32)
+            .map_err(|e| PyValueError::new_err(format!("K: {e}")))?;
+        let vertices = args::points3("V", V)?;
+        let triangles = args::triangles("F", F)?;
         let user_mask = match mask {
-            Some(m) => {
-                let m = m.as_array();
-                if m.shape() != [h, w] {
-                    return Err(PyValueError::new_err(format!(
-                        "mask must have the frame's shape ({h}, {w}), got {:?}",
-                        m.shape()
-                    )));
-                }
-                Some(Mask {
-                    width: w,
-                    height: h,
-                    data: m.iter().map(|&x| x != 0).collect(),
-                })
-            }
+            Some(m) => Some(Mask {
+                width: w,
+                height: h,
+                data: args::mask("mask", m, h, w)?,
+            }),
             None => None,
         };
         let bbox = bbox
@@ -241,21 +227,16 @@ impl Estimator {
         Ok(out)
     }
 
-    /// Run the coordinate-map network on a normalised (N, 3, S, S) float32 batch; returns
+    /// Run the coordinate-map network on a normalised (N, 3, S, S) batch (any numeric dtype, run as
+    /// float32); returns
     /// (N, C, S, S): visibility, μ, ν, and the amodal silhouette when the model has one.
-    fn run_coordmap<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: PyReadonlyArrayDyn<'py, f32>,
-    ) -> PyResult<Py<PyAny>> {
-        let a = x.as_array();
+    fn run_coordmap<'py>(&mut self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
         let s = self.core.coordmap_meta().input_width;
-        if a.ndim() != 4 || a.shape()[1..] != [3, s, s] {
-            return Err(PyValueError::new_err(format!(
-                "input must have shape (N, 3, {s}, {s}), got {:?}",
-                a.shape()
-            )));
-        }
+        let a = args::f32_array(
+            "x",
+            x,
+            &[Axis::Any("N"), Axis::Len(3), Axis::Len(s), Axis::Len(s)],
+        )?;
         let n = a.shape()[0];
         let data: Vec<f32> = a.iter().copied().collect();
         let core = &mut self.core;
@@ -285,13 +266,8 @@ impl Estimator {
 /// the sorted region and the triangles, as 16 lowercase hex digits.
 #[pyfunction]
 #[allow(non_snake_case)]
-fn coordmap_id(
-    F: PyArrayLike2<'_, i64, AllowTypeChange>,
-    north: u32,
-    south: u32,
-    region: Vec<i64>,
-) -> PyResult<String> {
-    let f = convert::triangles(F)?;
+fn coordmap_id(F: &Bound<'_, PyAny>, north: u32, south: u32, region: Vec<i64>) -> PyResult<String> {
+    let f = args::triangles("F", F)?;
     let region: Vec<u32> = region
         .iter()
         .map(|&v| {
@@ -317,8 +293,8 @@ type PointsAndFlags<'py> = (
 #[allow(non_snake_case, clippy::too_many_arguments)]
 fn map_to_points<'py>(
     py: Python<'py>,
-    V: PyArrayLike2<'_, f64, AllowTypeChange>,
-    F: PyArrayLike2<'_, i64, AllowTypeChange>,
+    V: &Bound<'py, PyAny>,
+    F: &Bound<'py, PyAny>,
     lat: Vec<f64>,
     lon: Vec<f64>,
     north: u32,
@@ -327,8 +303,8 @@ fn map_to_points<'py>(
     nu: Vec<f64>,
     tolerance: f64,
 ) -> PyResult<PointsAndFlags<'py>> {
-    let v = convert::points3("V", V)?;
-    let f = convert::triangles(F)?;
+    let v = args::points3("V", V)?;
+    let f = args::triangles("F", F)?;
     if lat.len() != v.len() || lon.len() != v.len() {
         return Err(PyValueError::new_err(format!(
             "lat and lon need one value per vertex ({}), got {} and {}",
@@ -374,12 +350,9 @@ fn map_to_points<'py>(
 /// the volume its shared triangle list encloses; None for a mesh enclosing no volume.
 #[pyfunction]
 #[allow(non_snake_case)]
-fn mesh_side(
-    V: PyArrayLike2<'_, f64, AllowTypeChange>,
-    F: PyArrayLike2<'_, i64, AllowTypeChange>,
-) -> PyResult<Option<&'static str>> {
-    let v = convert::points3("V", V)?;
-    let f = convert::triangles(F)?;
+fn mesh_side(V: &Bound<'_, PyAny>, F: &Bound<'_, PyAny>) -> PyResult<Option<&'static str>> {
+    let v = args::points3("V", V)?;
+    let f = args::triangles("F", F)?;
     if let Some(bad) = f.iter().flatten().find(|&&i| i as usize >= v.len()) {
         return Err(PyValueError::new_err(format!(
             "F refers to vertex {bad}, but V has {} vertices",
@@ -398,7 +371,7 @@ fn mesh_side(
 #[pyfunction]
 fn viewing_prior<'py>(
     py: Python<'py>,
-    rotations: Vec<PyReadonlyArray2<'py, f64>>,
+    rotations: Vec<Bound<'py, PyAny>>,
     sides: Vec<String>,
 ) -> PyResult<(Bound<'py, numpy::PyArray2<f64>>, f64)> {
     if rotations.len() != sides.len() {
@@ -410,7 +383,7 @@ fn viewing_prior<'py>(
     }
     let mut rs = Vec::with_capacity(rotations.len());
     for (i, (r, side)) in rotations.into_iter().zip(&sides).enumerate() {
-        let m = convert::matrix3(&format!("rotations[{i}]"), r)?;
+        let m = args::matrix3(&format!("rotations[{i}]"), &r)?;
         let rot = incusreg_pnp::nearest_rotation(&m)
             .ok_or_else(|| PyValueError::new_err(format!("rotations[{i}] is not finite")))?;
         if (rot.matrix() - m).amax() > 1e-4 {

@@ -3,6 +3,7 @@
 
 use pyo3::prelude::*;
 
+mod args;
 mod convert;
 mod geodesic;
 mod infer;

@@ -3,11 +3,12 @@
 use std::path::PathBuf;
 
 use incusreg_mesh::{Mesh, MeshError, MeshSummary};
-use numpy::{AllowTypeChange, PyArray2, PyArrayLike2};
+use numpy::PyArray2;
 use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use crate::args::{self, Axis};
 use crate::convert;
 
 /// OS failures become OSError (FileNotFoundError for a missing file), bad content ValueError;
@@ -31,12 +32,9 @@ fn arrays<'py>(py: Python<'py>, mesh: &Mesh) -> Arrays<'py> {
     )
 }
 
-fn mesh_from(
-    v: PyArrayLike2<'_, f64, AllowTypeChange>,
-    f: PyArrayLike2<'_, i64, AllowTypeChange>,
-) -> PyResult<Mesh> {
-    let vertices = convert::points3("V", v)?;
-    let triangles = convert::triangles(f)?;
+fn mesh_from(v: &Bound<'_, PyAny>, f: &Bound<'_, PyAny>) -> PyResult<Mesh> {
+    let vertices = args::points3("V", v)?;
+    let triangles = args::triangles("F", f)?;
     Mesh::new(vertices, triangles).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
@@ -60,20 +58,14 @@ fn load_mesh<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Arrays<'py>> {
 fn save_mesh(
     py: Python<'_>,
     path: PathBuf,
-    V: PyArrayLike2<'_, f64, AllowTypeChange>,
-    F: PyArrayLike2<'_, i64, AllowTypeChange>,
-    colors: Option<PyArrayLike2<'_, i64, AllowTypeChange>>,
+    V: &Bound<'_, PyAny>,
+    F: &Bound<'_, PyAny>,
+    colors: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<()> {
     let mut mesh = mesh_from(V, F)?;
     if let Some(c) = colors {
-        let c = c.as_array();
-        if c.shape() != [mesh.num_vertices(), 3] {
-            return Err(PyValueError::new_err(format!(
-                "colors must have shape ({}, 3), got {:?}",
-                mesh.num_vertices(),
-                c.shape()
-            )));
-        }
+        let n = mesh.num_vertices();
+        let c = args::f64_array("colors", c, &[Axis::Len(n), Axis::Len(3)])?;
         let rgb = c
             .rows()
             .into_iter()
@@ -81,9 +73,20 @@ fn save_mesh(
             .map(|(i, r)| {
                 let mut out = [0u8; 3];
                 for k in 0..3 {
-                    out[k] = u8::try_from(r[k]).map_err(|_| {
-                        PyValueError::new_err(format!("colors[{i}] = {} is outside 0..=255", r[k]))
-                    })?;
+                    let why = if !(0.0..=255.0).contains(&r[k]) {
+                        "is outside 0..=255"
+                    } else if r[k].fract() != 0.0 {
+                        "is not a whole number"
+                    } else {
+                        ""
+                    };
+                    if !why.is_empty() {
+                        return Err(PyValueError::new_err(format!(
+                            "colors[{i}] = {} {why}",
+                            r[k]
+                        )));
+                    }
+                    out[k] = r[k] as u8;
                 }
                 Ok(out)
             })
@@ -108,8 +111,8 @@ fn ossicles_phantom(py: Python<'_>) -> Arrays<'_> {
 #[allow(non_snake_case)]
 fn mesh_summary<'py>(
     py: Python<'py>,
-    V: PyArrayLike2<'py, f64, AllowTypeChange>,
-    F: PyArrayLike2<'py, i64, AllowTypeChange>,
+    V: &Bound<'py, PyAny>,
+    F: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let mesh = mesh_from(V, F)?;
     let s = py.detach(|| MeshSummary::of(&mesh));

@@ -1,68 +1,32 @@
 //! Bindings of incusreg-pnp: `solve_pnp` and `pose_errors`.
 
 use incusreg_pnp::{Intrinsics, PnpOptions, Pose, RobustLoss};
-use nalgebra::{Matrix3, Point2, Point3, Vector3};
-use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2};
+use nalgebra::{Point2, Point3};
+use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+
+use crate::args;
 
 fn value_error(e: incusreg_pnp::PnpError) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-fn rows<const D: usize>(
-    name: &str,
-    a: &PyArrayLike2<'_, f64, AllowTypeChange>,
-) -> PyResult<Vec<[f64; D]>> {
-    let a = a.as_array();
-    if a.ncols() != D {
-        return Err(PyValueError::new_err(format!(
-            "{name} must have shape (n, {D}), got {:?}",
-            a.shape()
-        )));
-    }
-    Ok(a.rows()
-        .into_iter()
-        .map(|r| std::array::from_fn(|k| r[k]))
-        .collect())
-}
-
-fn mat3(name: &str, a: &PyArrayLike2<'_, f64, AllowTypeChange>) -> PyResult<Matrix3<f64>> {
-    let a = a.as_array();
-    if a.shape() != [3, 3] {
-        return Err(PyValueError::new_err(format!(
-            "{name} must have shape (3, 3), got {:?}",
-            a.shape()
-        )));
-    }
-    Ok(Matrix3::from_fn(|i, j| a[[i, j]]))
-}
-
-fn vec3(name: &str, a: &PyArrayLike1<'_, f64, AllowTypeChange>) -> PyResult<Vector3<f64>> {
-    let a = a.as_array();
-    if a.len() != 3 {
-        return Err(PyValueError::new_err(format!(
-            "{name} must have shape (3,), got {:?}",
-            a.shape()
-        )));
-    }
-    Ok(Vector3::new(a[0], a[1], a[2]))
-}
-
+/// The pose `name` ("estimated", "ground-truth") from its arguments `(R name, R)`, `(t name, t)`.
 fn pose(
     name: &str,
-    r: &PyArrayLike2<'_, f64, AllowTypeChange>,
-    t: &PyArrayLike1<'_, f64, AllowTypeChange>,
+    (r_name, r): (&str, &Bound<'_, PyAny>),
+    (t_name, t): (&str, &Bound<'_, PyAny>),
 ) -> PyResult<Pose> {
-    let r = mat3(&format!("{name} R"), r)?;
-    let t = vec3(&format!("{name} t"), t)?;
+    let r = args::matrix3(r_name, r)?;
+    let t = args::vector3(t_name, t)?;
     Pose::from_matrix_parts(&r, &t).map_err(|e| PyValueError::new_err(format!("{name} pose: {e}")))
 }
 
-fn intrinsics(k: &PyArrayLike2<'_, f64, AllowTypeChange>) -> PyResult<Intrinsics> {
+fn intrinsics(k: &Bound<'_, PyAny>) -> PyResult<Intrinsics> {
     // The image size plays no part in solving or in the metrics.
-    Intrinsics::from_matrix(&mat3("K", k)?, 0, 0).map_err(value_error)
+    Intrinsics::from_matrix(&args::matrix3("K", k)?, 0, 0).map_err(value_error)
 }
 
 fn rotation_array<'py>(py: Python<'py>, p: &Pose) -> Bound<'py, PyArray2<f64>> {
@@ -81,10 +45,12 @@ fn rotation_array<'py>(py: Python<'py>, p: &Pose) -> Bound<'py, PyArray2<f64>> {
 /// "huber", "cauchy"; scale ``loss_scale_px``, default threshold/2) applies to the final fit.
 /// The GIL is released while solving.
 ///
-/// Returns a dict: ``R`` (3, 3), ``t`` (3,), ``inliers`` (n,) bool, ``inlier_count``,
-/// ``inlier_ratio``, ``rmse_px`` (over inliers), ``std_rot_deg``, ``std_t_mm`` (3,),
-/// ``std_centroid_mm`` (3,), ``iterations`` (RANSAC hypotheses, 0 without RANSAC),
-/// ``lm_iterations``, ``mirror_chosen``. Raises ValueError on bad input or when no pose is found.
+/// Returns a dict, its keys those of a pose everywhere (``Estimator.estimate``, ``incusreg pose``'s
+/// JSON): ``cam_R_m2c`` (3, 3) float64, ``cam_t_m2c`` (3,) float64 (mm), ``inliers`` (their
+/// count), ``inlier_mask`` (n,) bool, ``inlier_ratio``, ``reprojection_rmse_px`` (over the
+/// inliers), ``std_rot_deg``, ``std_t_mm`` (3,), ``std_centroid_mm`` (3,), ``iterations``
+/// (RANSAC hypotheses, 0 without RANSAC), ``lm_iterations``, ``mirror_chosen``. Any numeric
+/// dtypes in. Raises ValueError on bad input (naming the argument) or when no pose is found.
 #[pyfunction]
 #[pyo3(signature = (object_points, image_points, K, ransac=true, threshold_px=8.0, confidence=0.999,
                     max_iterations=1000, seed=0, loss="squared", loss_scale_px=None, sample_size=6,
@@ -92,9 +58,9 @@ fn rotation_array<'py>(py: Python<'py>, p: &Pose) -> Bound<'py, PyArray2<f64>> {
 #[allow(non_snake_case, clippy::too_many_arguments)]
 fn solve_pnp<'py>(
     py: Python<'py>,
-    object_points: PyArrayLike2<'py, f64, AllowTypeChange>,
-    image_points: PyArrayLike2<'py, f64, AllowTypeChange>,
-    K: PyArrayLike2<'py, f64, AllowTypeChange>,
+    object_points: &Bound<'py, PyAny>,
+    image_points: &Bound<'py, PyAny>,
+    K: &Bound<'py, PyAny>,
     ransac: bool,
     threshold_px: f64,
     confidence: f64,
@@ -105,15 +71,15 @@ fn solve_pnp<'py>(
     sample_size: i64,
     disambiguate_mirror: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let obj: Vec<Point3<f64>> = rows::<3>("object_points", &object_points)?
+    let obj: Vec<Point3<f64>> = args::rows::<3>("object_points", object_points)?
         .into_iter()
         .map(Point3::from)
         .collect();
-    let img: Vec<Point2<f64>> = rows::<2>("image_points", &image_points)?
+    let img: Vec<Point2<f64>> = args::rows::<2>("image_points", image_points)?
         .into_iter()
         .map(Point2::from)
         .collect();
-    let k = intrinsics(&K)?;
+    let k = intrinsics(K)?;
     let scale = loss_scale_px.unwrap_or(threshold_px / 2.0);
     let loss = match loss {
         "squared" | "linear" => RobustLoss::Squared,
@@ -145,13 +111,13 @@ fn solve_pnp<'py>(
         .detach(|| incusreg_pnp::solve_pnp(&obj, &img, &k, &opts))
         .map_err(value_error)?;
     let d = PyDict::new(py);
-    d.set_item("R", rotation_array(py, &res.pose))?;
+    d.set_item("cam_R_m2c", rotation_array(py, &res.pose))?;
     let t = res.pose.translation;
-    d.set_item("t", PyArray1::from_vec(py, vec![t.x, t.y, t.z]))?;
-    d.set_item("inliers", PyArray1::from_vec(py, res.inliers.clone()))?;
-    d.set_item("inlier_count", res.inlier_count)?;
+    d.set_item("cam_t_m2c", PyArray1::from_vec(py, vec![t.x, t.y, t.z]))?;
+    d.set_item("inliers", res.inlier_count)?;
+    d.set_item("inlier_mask", PyArray1::from_vec(py, res.inliers.clone()))?;
     d.set_item("inlier_ratio", res.inlier_ratio)?;
-    d.set_item("rmse_px", res.rmse_px)?;
+    d.set_item("reprojection_rmse_px", res.rmse_px)?;
     d.set_item("std_rot_deg", res.std_rot_deg)?;
     d.set_item("std_t_mm", PyArray1::from_vec(py, res.std_t_mm.to_vec()))?;
     d.set_item(
@@ -175,25 +141,25 @@ fn solve_pnp<'py>(
 #[allow(non_snake_case)]
 fn pose_errors<'py>(
     py: Python<'py>,
-    R: PyArrayLike2<'py, f64, AllowTypeChange>,
-    t: PyArrayLike1<'py, f64, AllowTypeChange>,
-    R_gt: PyArrayLike2<'py, f64, AllowTypeChange>,
-    t_gt: PyArrayLike1<'py, f64, AllowTypeChange>,
-    points: Option<PyArrayLike2<'py, f64, AllowTypeChange>>,
-    K: Option<PyArrayLike2<'py, f64, AllowTypeChange>>,
+    R: &Bound<'py, PyAny>,
+    t: &Bound<'py, PyAny>,
+    R_gt: &Bound<'py, PyAny>,
+    t_gt: &Bound<'py, PyAny>,
+    points: Option<&Bound<'py, PyAny>>,
+    K: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let est = pose("estimated", &R, &t)?;
-    let gt = pose("ground-truth", &R_gt, &t_gt)?;
-    let pts: Option<Vec<Point3<f64>>> = match &points {
+    let est = pose("estimated", ("R", R), ("t", t))?;
+    let gt = pose("ground-truth", ("R_gt", R_gt), ("t_gt", t_gt))?;
+    let pts: Option<Vec<Point3<f64>>> = match points {
         Some(p) => Some(
-            rows::<3>("points", p)?
+            args::rows::<3>("points", p)?
                 .into_iter()
                 .map(Point3::from)
                 .collect(),
         ),
         None => None,
     };
-    let k = match &K {
+    let k = match K {
         Some(k) => Some(intrinsics(k)?),
         None => None,
     };

@@ -4,34 +4,19 @@
 use incusreg_pnp::{Intrinsics, Pose};
 use incusreg_render::{Attributes, Render, RenderError, RenderOptions, Roi, SceneMesh};
 use ndarray::Array;
-use numpy::{AllowTypeChange, IntoPyArray, PyArrayLike1, PyArrayLike2, PyReadonlyArrayDyn};
+use numpy::IntoPyArray;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
-use crate::convert;
+use crate::args;
 
 fn to_py_err(e: RenderError) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-/// A 3×3 matrix from any (3, 3) numeric array.
-fn matrix3(
-    name: &str,
-    a: PyArrayLike2<'_, f64, AllowTypeChange>,
-) -> PyResult<nalgebra::Matrix3<f64>> {
-    let a = a.as_array();
-    if a.shape() != [3, 3] {
-        return Err(PyValueError::new_err(format!(
-            "{name} must have shape (3, 3), got {:?}",
-            a.shape()
-        )));
-    }
-    Ok(nalgebra::Matrix3::from_fn(|i, j| a[[i, j]]))
-}
-
-fn intrinsics(k: PyArrayLike2<'_, f64, AllowTypeChange>, size: (u32, u32)) -> PyResult<Intrinsics> {
-    let k = matrix3("K", k)?;
+fn intrinsics(k: &Bound<'_, PyAny>, size: (u32, u32)) -> PyResult<Intrinsics> {
+    let k = args::matrix3("K", k)?;
     if k[(0, 1)] != 0.0
         || k[(1, 0)] != 0.0
         || k[(2, 0)] != 0.0
@@ -52,40 +37,16 @@ fn intrinsics(k: PyArrayLike2<'_, f64, AllowTypeChange>, size: (u32, u32)) -> Py
         .map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
-fn pose(
-    r: PyArrayLike2<'_, f64, AllowTypeChange>,
-    t: PyArrayLike1<'_, f64, AllowTypeChange>,
-) -> PyResult<Pose> {
-    let r = matrix3("R", r)?;
-    let t = t.as_array();
-    if t.len() != 3 {
-        return Err(PyValueError::new_err(format!(
-            "t must have shape (3,), got {:?}",
-            t.shape()
-        )));
-    }
-    Pose::from_matrix_parts(&r, &nalgebra::Vector3::new(t[0], t[1], t[2]))
-        .map_err(|e| PyValueError::new_err(e.to_string()))
+fn pose(r: &Bound<'_, PyAny>, t: &Bound<'_, PyAny>) -> PyResult<Pose> {
+    let r = args::matrix3("R", r)?;
+    let t = args::vector3("t", t)?;
+    Pose::from_matrix_parts(&r, &t).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
 /// Per-vertex attributes, (n,) or (n, c), as f64 values and a channel count.
 fn attributes(name: &str, a: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, usize)> {
-    let a: PyReadonlyArrayDyn<'_, f64> = a
-        .py()
-        .import("numpy")?
-        .call_method1("ascontiguousarray", (a, "float64"))?
-        .extract()?;
-    let view = a.as_array();
-    let channels = match view.ndim() {
-        1 => 1,
-        2 => view.shape()[1],
-        _ => {
-            return Err(PyValueError::new_err(format!(
-                "{name} must have shape (n,) or (n, c), got {:?}",
-                view.shape()
-            )));
-        }
-    };
+    let view = args::f64_array_ndim(name, a, &[1, 2], "(n,) or (n, c)")?;
+    let channels = if view.ndim() == 1 { 1 } else { view.shape()[1] };
     Ok((view.iter().copied().collect(), channels))
 }
 
@@ -163,17 +124,17 @@ fn result_dict<'py>(
 #[allow(non_snake_case, clippy::too_many_arguments)]
 fn render_py<'py>(
     py: Python<'py>,
-    V: PyArrayLike2<'py, f64, AllowTypeChange>,
-    F: PyArrayLike2<'py, i64, AllowTypeChange>,
-    K: PyArrayLike2<'py, f64, AllowTypeChange>,
-    R: PyArrayLike2<'py, f64, AllowTypeChange>,
-    t: PyArrayLike1<'py, f64, AllowTypeChange>,
+    V: &Bound<'py, PyAny>,
+    F: &Bound<'py, PyAny>,
+    K: &Bound<'py, PyAny>,
+    R: &Bound<'py, PyAny>,
+    t: &Bound<'py, PyAny>,
     size: (u32, u32),
     attributes: Option<Bound<'py, PyAny>>,
     roi: Option<(u32, u32, u32, u32)>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let vertices = convert::points3("V", V)?;
-    let triangles = convert::triangles(F)?;
+    let vertices = args::points3("V", V)?;
+    let triangles = args::triangles("F", F)?;
     let camera = intrinsics(K, size)?;
     let pose = pose(R, t)?;
     let attrs = attributes
@@ -206,7 +167,7 @@ fn render_py<'py>(
 fn render_scene<'py>(
     py: Python<'py>,
     meshes: Bound<'py, PyList>,
-    K: PyArrayLike2<'py, f64, AllowTypeChange>,
+    K: &Bound<'py, PyAny>,
     size: (u32, u32),
     roi: Option<(u32, u32, u32, u32)>,
 ) -> PyResult<Bound<'py, PyDict>> {
@@ -231,13 +192,9 @@ fn render_scene<'py>(
             )));
         }
         let ctx = |e: PyErr| PyValueError::new_err(format!("meshes[{i}]: {e}"));
-        let v = convert::points3("V", tuple.get_item(0)?.extract().map_err(ctx)?).map_err(ctx)?;
-        let f = convert::triangles(tuple.get_item(1)?.extract().map_err(ctx)?).map_err(ctx)?;
-        let p = pose(
-            tuple.get_item(2)?.extract().map_err(ctx)?,
-            tuple.get_item(3)?.extract().map_err(ctx)?,
-        )
-        .map_err(ctx)?;
+        let v = args::points3("V", &tuple.get_item(0)?).map_err(ctx)?;
+        let f = args::triangles("F", &tuple.get_item(1)?).map_err(ctx)?;
+        let p = pose(&tuple.get_item(2)?, &tuple.get_item(3)?).map_err(ctx)?;
         let a = tuple.get_item(4)?;
         let a = if a.is_none() {
             None
