@@ -2,11 +2,11 @@
 
 use incusreg_fit::{FitError, FitOptions, Side, Template};
 use incusreg_mesh::Mesh;
-use numpy::{AllowTypeChange, PyArray2, PyArrayLike2};
+use numpy::PyArray2;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
-use crate::convert;
+use crate::{args, convert};
 
 /// A bad segmentation or template is the caller's ValueError; a fit refused by its checks a
 /// RuntimeError (its report is in the message's figures).
@@ -17,14 +17,10 @@ fn to_py_err(e: FitError) -> PyErr {
     }
 }
 
-fn mesh_from(
-    name: &str,
-    v: PyArrayLike2<'_, f64, AllowTypeChange>,
-    f: PyArrayLike2<'_, i64, AllowTypeChange>,
-) -> PyResult<Mesh> {
-    let vertices = convert::points3(name, v)?;
-    let triangles = convert::triangles(f)?;
-    Mesh::new(vertices, triangles).map_err(|e| PyValueError::new_err(format!("{name}: {e}")))
+fn mesh_from(names: (&str, &str), v: &Bound<'_, PyAny>, f: &Bound<'_, PyAny>) -> PyResult<Mesh> {
+    let vertices = args::points3(names.0, v)?;
+    let triangles = args::triangles(names.1, f)?;
+    Mesh::new(vertices, triangles).map_err(|e| PyValueError::new_err(format!("{}: {e}", names.0)))
 }
 
 /// Fit the atlas-topology template to a patient's ossicles segmentation (V (n, 3) mm, F (m, 3),
@@ -40,19 +36,19 @@ fn mesh_from(
 #[allow(non_snake_case)]
 fn fit_atlas<'py>(
     py: Python<'py>,
-    V: PyArrayLike2<'py, f64, AllowTypeChange>,
-    F: PyArrayLike2<'py, i64, AllowTypeChange>,
-    template: Option<(
-        PyArrayLike2<'py, f64, AllowTypeChange>,
-        PyArrayLike2<'py, i64, AllowTypeChange>,
-    )>,
+    V: &Bound<'py, PyAny>,
+    F: &Bound<'py, PyAny>,
+    template: Option<(Bound<'py, PyAny>, Bound<'py, PyAny>)>,
     side: &str,
     scale: f64,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Py<PyAny>)> {
-    let patient = mesh_from("V", V, F)?;
+    let patient = mesh_from(("V", "F"), V, F)?;
     let template = match template {
-        Some((tv, tf)) => Template::from_atlas_mesh(mesh_from("template", tv, tf)?, "template")
-            .map_err(to_py_err)?,
+        Some((tv, tf)) => Template::from_atlas_mesh(
+            mesh_from(("template[0]", "template[1]"), &tv, &tf)?,
+            "template",
+        )
+        .map_err(to_py_err)?,
         None => Template::builtin(),
     };
     let options = FitOptions {

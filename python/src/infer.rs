@@ -41,8 +41,10 @@ fn keyword(option: &str) -> &str {
     }
 }
 
-/// `json.loads` of the core's JSON text: the dict has exactly the fields of the CLI's JSON.
-fn json_to_py(py: Python<'_>, text: String) -> PyResult<Py<PyAny>> {
+/// `json.loads` of the core's JSON, written by the CLI's writer: the dict has exactly the fields
+/// of the CLI's JSON, and a NaN or infinity is refused naming its field, as there.
+fn json_to_py(py: Python<'_>, doc: &serde_json::Value) -> PyResult<Py<PyAny>> {
+    let text = incusreg_io::to_string(doc).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     Ok(py.import("json")?.call_method1("loads", (text,))?.unbind())
 }
 
@@ -207,7 +209,7 @@ impl Estimator {
                 core.estimate(&img, patient, &k, hint)
             })
             .map_err(to_py)?;
-        let out = json_to_py(py, est.to_json().to_string())?;
+        let out = json_to_py(py, &est.to_json())?;
         let d = out.bind(py);
         let c = &est.correspondences;
         let img_pts: Vec<Vec<f64>> = c.image.iter().map(|p| vec![p.x, p.y]).collect();
@@ -252,13 +254,13 @@ impl Estimator {
     /// The pipeline's settings as `incusreg pose` reports them (its JSON's `pipeline`).
     #[getter]
     fn pipeline(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        json_to_py(py, self.core.settings_json(false).to_string())
+        json_to_py(py, &self.core.settings_json(false))
     }
 
     /// The coordinate-map model's `incusreg.*` metadata as a dict.
     #[getter]
     fn metadata(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        json_to_py(py, self.core.coordmap_meta().to_json().to_string())
+        json_to_py(py, &self.core.coordmap_meta().to_json())
     }
 }
 

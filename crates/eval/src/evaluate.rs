@@ -517,6 +517,7 @@ fn box_errors(b: &BBox, crop: &Crop, mask: &GrayImage) -> Option<BoxErrors> {
 
 /// The network's (mask, μ, ν) against the truth in the same crop: the map rendered at the true
 /// pose (the whole ossicles occlude, only the mapped region counts) ∩ the hand mask.
+#[allow(clippy::too_many_arguments)]
 fn coordinate_map_errors(
     case: &Case,
     truth_atlas: &incusreg_mesh::Mesh,
