@@ -21,6 +21,7 @@ pub mod pick;
 pub mod register;
 pub mod review;
 pub mod server;
+pub mod video;
 pub mod workspace;
 
 pub use error::AnnotateError;

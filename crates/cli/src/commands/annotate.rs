@@ -18,10 +18,11 @@ pub struct Args {
     /// The microscope frame (PNG, JPEG, TIFF, BMP), when the case folder holds no frame.png yet.
     #[arg(long, conflicts_with = "review")]
     pub frame: Option<PathBuf>,
-    /// A frame of a video: needs --at.
+    /// A recording (MP4/H.264, or a folder or glob of frames) to take the case's frame from, at
+    /// --at; the frame is written into the case folder as frame.png.
     #[arg(long, requires = "at", conflicts_with_all = ["frame", "review"])]
     pub video: Option<PathBuf>,
-    /// With --video: the time of the frame, seconds.
+    /// With --video: the time of the frame, seconds (the frame shown then).
     #[arg(long, requires = "video")]
     pub at: Option<f64>,
     /// The patient's meshes (OBJ, PLY, .mesh; CT frame, mm): the ossicles, then the facial nerve,
@@ -85,16 +86,22 @@ fn annotate_err(e: AnnotateError) -> CliError {
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
-    if let Some(v) = &args.video {
-        return Err(CliError::input(format!(
-            "{}: this build reads no video; extract the frame first, e.g. `ffmpeg -ss {} -i {} -frames:v 1 frame.png`, and pass --frame frame.png",
-            v.display(),
-            args.at.unwrap_or(0.0),
-            v.display()
-        )));
-    }
+    // A video's frame becomes the case's frame.png: the case then stands without the video.
+    let frame = match (&args.video, args.at) {
+        (Some(v), Some(at)) => {
+            let (path, t) = incusreg_annotate::video::extract_frame(&args.case_dir, v, at)
+                .map_err(annotate_err)?;
+            eprintln!(
+                "incusreg annotate: the frame of {} at {t:.3} s written to {}",
+                v.display(),
+                path.display()
+            );
+            Some(path)
+        }
+        _ => args.frame.clone(),
+    };
     let inputs = CaseInputs {
-        frame: args.frame.clone(),
+        frame,
         meshes: meshes(&args.mesh)?,
         camera: args.camera.clone(),
     };
