@@ -46,20 +46,23 @@ bench: setup
 	cargo bench --workspace --exclude incusreg-py
 
 # Coverage-guided fuzzing (cargo-fuzz, nightly; docs/reliability.md): builds the seed corpora from
-# ../shared and models/, then runs each target for FUZZ_SECONDS, one after the other. A crash,
+# ../shared and models/, then runs each target for FUZZ_SECONDS or FUZZ_RUNS executions, whichever
+# comes first (-1: no run limit), one after the other; issue 32's bar is
+# `make fuzz FUZZ_SECONDS=3600 FUZZ_RUNS=1000000`. A crash,
 # hang (-timeout, s) or memory blow-up (-rss_limit_mb) stops it with the input in
 # fuzz/artifacts/TARGET/; keep that input under the crate's tests/fuzz_regressions/TARGET/.
 FUZZ_SECONDS ?= 60
-FUZZ_TARGETS ?= obj ply vanderbilt camera_json pose_json pose_text atlas_map model_meta
+FUZZ_RUNS ?= -1
+FUZZ_TARGETS ?= obj ply vanderbilt stl vtk camera_json pose_json pose_text atlas_map model_meta
 FUZZ_FLAGS ?= -timeout=10 -rss_limit_mb=2048 -max_len=16384
 fuzz: $(STAMPS)/venv
 	rm -rf fuzz/seeds && $(PY) fuzz/make_seeds.py fuzz/seeds
 	cargo +nightly fuzz build
 	@for t in $(FUZZ_TARGETS); do \
 		mkdir -p fuzz/corpus/$$t; \
-		echo "== $$t ($(FUZZ_SECONDS) s)"; \
+		echo "== $$t ($(FUZZ_SECONDS) s or $(FUZZ_RUNS) runs)"; \
 		cargo +nightly fuzz run $$t fuzz/corpus/$$t fuzz/seeds/$$t -- \
-			-max_total_time=$(FUZZ_SECONDS) $(FUZZ_FLAGS) -print_final_stats=1 || exit 1; \
+			-max_total_time=$(FUZZ_SECONDS) -runs=$(FUZZ_RUNS) $(FUZZ_FLAGS) -print_final_stats=1 || exit 1; \
 	done
 
 lint:

@@ -4,7 +4,8 @@
 Seeds come from the shared cases (../shared/data/ossicles, read in place, never copied into the
 repository) cut down to small inputs — libFuzzer mutates small inputs many times faster — and from
 the models shipped in models/; a few hand-written seeds cover layouts the data do not (negative OBJ
-indices, polygons, big-endian PLY, the other camera and pose layouts). Without ../shared only the
+indices, polygons, big-endian PLY, STL binary with a "solid" header, VTK strips and skipped
+sections, the other camera and pose layouts). Without ../shared only the
 hand-written and models/ seeds are written, and the script says so.
 
     python fuzz/make_seeds.py OUT_DIR [--shared ../shared/data/ossicles]
@@ -114,6 +115,57 @@ def read_vanderbilt(path: Path):
     return {"id": ident, "n": n, "rest": rest}, verts, faces, opacity
 
 
+def stl_bytes(verts, faces, ascii_: bool, solid_header=False) -> bytes:
+    """STL, a triangle soup: every facet repeats its corners (the reader welds them back)."""
+    if ascii_:
+        lines = ["solid seed"]
+        for f in faces:
+            lines += ["  facet normal 0 0 0", "    outer loop"]
+            lines += ["      vertex " + " ".join(f"{x:.6e}" for x in verts[i]) for i in f]
+            lines += ["    endloop", "  endfacet"]
+        return ("\n".join(lines + ["endsolid seed"]) + "\n").encode()
+    # Exporters often start the binary header with "solid" too: the size rule must win.
+    header = (b"solid seed binary" if solid_header else b"seed binary STL").ljust(80, b" ")
+    body = b"".join(
+        struct.pack("<3f", 0.0, 0.0, 0.0) + b"".join(struct.pack("<3f", *verts[i]) for i in f)
+        + b"\0\0"
+        for f in faces
+    )
+    return header + struct.pack("<I", len(faces)) + body
+
+
+def vtk_bytes(verts, faces, layout: str) -> bytes:
+    """Legacy VTK polydata in one of the layouts the reader takes: `ascii42` (POLYGONS n size,
+    what incusreg writes), `ascii51` (OFFSETS / CONNECTIVITY), `binary42` (big-endian float
+    points, int cells) or `strips` (ASCII, a TRIANGLE_STRIPS section, FIELD and METADATA blocks
+    to skip, POINT_DATA that ends the geometry)."""
+    head = "# vtk DataFile Version {}\nseed\n{}\nDATASET POLYDATA\n"
+    n, m = len(verts), len(faces)
+    if layout == "binary42":
+        out = head.format("4.2", "BINARY").encode() + f"POINTS {n} float\n".encode()
+        out += b"".join(struct.pack(">3f", *v) for v in verts) + b"\n"
+        out += f"POLYGONS {m} {4 * m}\n".encode()
+        out += b"".join(struct.pack(">4i", 3, *f) for f in faces) + b"\n"
+        return out
+    points = "".join(f"{x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in verts)
+    if layout == "ascii42":
+        cells = f"POLYGONS {m} {4 * m}\n" + "".join("3 {} {} {}\n".format(*f) for f in faces)
+        return (head.format("4.2", "ASCII") + f"POINTS {n} double\n" + points + cells).encode()
+    if layout == "ascii51":
+        cells = f"POLYGONS {m + 1} {3 * m}\nOFFSETS vtktypeint64\n"
+        cells += " ".join(str(3 * i) for i in range(m + 1)) + "\nCONNECTIVITY vtktypeint64\n"
+        cells += " ".join(str(i) for f in faces for i in f) + "\n"
+        return (head.format("5.1", "ASCII") + f"POINTS {n} float\n" + points + cells).encode()
+    assert layout == "strips"
+    strip = list(faces[0]) + [i for f in faces[1:] for i in f[2:]]
+    text = head.format("3.0", "ASCII") + "FIELD FieldData 1\nTIME 1 1 double\n0\n"
+    text += f"POINTS {n} float\n" + points + "METADATA\nINFORMATION 0\n\n"
+    text += f"VERTICES 1 2\n1 0\nLINES 1 3\n2 0 1\n"
+    text += f"TRIANGLE_STRIPS 1 {len(strip) + 1}\n{len(strip)} " + " ".join(map(str, strip))
+    text += f"\nPOINT_DATA {n}\nSCALARS s float 1\nLOOKUP_TABLE default\n" + "0\n" * n
+    return text.encode()
+
+
 def model_metadata(path: Path):
     import onnx  # in the project's .venv (requirements.txt)
 
@@ -133,6 +185,10 @@ def hand_written(out: Path) -> None:
     tet = [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)]
     for fmt in ("ascii", "binary_little_endian", "binary_big_endian"):
         write(out, "ply", f"tet_{fmt}.ply", ply_bytes(tri, tet, fmt, normals=True, colors=True))
+    write(out, "stl", "tet_ascii.stl", stl_bytes(tri, tet, True))
+    write(out, "stl", "tet_binary_solid_header.stl", stl_bytes(tri, tet, False, solid_header=True))
+    for layout in ("ascii42", "ascii51", "binary42", "strips"):
+        write(out, "vtk", f"tet_{layout}.vtk", vtk_bytes(tri, tet, layout))
     hdr = {"id": 1, "n": 200, "rest": struct.pack("<ii", 100, 50)}
     write(out, "vanderbilt", "tet_plain.mesh", vanderbilt_bytes(hdr, tri, tet, None))
     write(out, "camera_json", "bop.json", json.dumps(
@@ -163,6 +219,10 @@ def from_shared(out: Path, shared: Path) -> int:
             for fmt in ("ascii", "binary_little_endian", "binary_big_endian"):
                 write(out, "ply", f"ossicles_{case}_{n}_{fmt}.ply",
                       ply_bytes(v, f, fmt, normals=(n == 12), colors=(n == 64)))
+            write(out, "stl", f"ossicles_{case}_{n}_binary.stl", stl_bytes(v, f, False))
+            write(out, "stl", f"ossicles_{case}_{n}_ascii.stl", stl_bytes(v, f, True))
+            for layout in ("ascii42", "ascii51", "binary42"):
+                write(out, "vtk", f"ossicles_{case}_{n}_{layout}.vtk", vtk_bytes(v, f, layout))
         cv, cf = read_obj(d / "chorda.obj")
         v, f = submesh(cv, cf, 24)
         write(out, "obj", f"chorda_{case}_24.obj", obj_text(v, f))

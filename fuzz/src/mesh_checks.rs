@@ -1,4 +1,4 @@
-//! The mesh readers' fuzz invariants. Shared by the fuzz targets `obj`, `ply`, `vanderbilt` and
+//! The mesh readers' fuzz invariants. Shared by the fuzz targets `obj`, `ply`, `vanderbilt`, `stl`, `vtk` and
 //! by `crates/mesh/tests/fuzz_regressions.rs` (included there by path, so the kept inputs are
 //! held to exactly what the fuzzer asserts).
 
