@@ -19,7 +19,7 @@
 
 use std::path::Path;
 
-use incusreg_io::quoted;
+use incusreg_io::{quoted, shown};
 
 use crate::{Mesh, MeshError};
 
@@ -326,10 +326,14 @@ impl<'a> Reader<'a> {
             let mut i = 0;
             while i < values.len() {
                 let k = values[i];
-                if !(k >= 0.0 && k.fract() == 0.0) || i + 1 + k as usize > values.len() {
+                // Compared as f64 against what is left: `i + 1 + k as usize` overflows for a
+                // count such as 1e30 (found by the `vtk` fuzz target's regression input).
+                let left = values.len() - i - 1;
+                if !(k >= 0.0 && k.fract() == 0.0 && k <= left as f64) {
                     return Err(MeshError::Invalid(format!(
-                        "VTK cell {} declares {k} points past the end of its section",
-                        cells.len()
+                        "VTK cell {} declares {} points past the end of its section",
+                        cells.len(),
+                        shown(k)
                     )));
                 }
                 let k = k as usize;

@@ -29,6 +29,7 @@ fn kept_inputs_hold_the_fuzz_invariants() {
         ("obj", MeshFormat::Obj),
         ("ply", MeshFormat::Ply),
         ("vanderbilt", MeshFormat::Vanderbilt),
+        ("vtk", MeshFormat::Vtk),
     ] {
         for path in kept(target) {
             let bytes = std::fs::read(&path).unwrap();
