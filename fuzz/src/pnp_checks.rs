@@ -57,5 +57,12 @@ pub fn check_pose(parsed: Result<Pose, PnpError>) {
         p.translation
     );
     let again = Pose::from_text(&p.to_text(), Path::new(ORIGIN)).expect("to_text reads back");
-    assert_eq!(p, again);
+    // The text holds every bit (shortest round-trip form), but the reader projects R onto the
+    // nearest rotation, which moves an already orthonormal R by a few ulps: equal to round-off.
+    let dr = (again.rotation.matrix() - p.rotation.matrix()).norm();
+    let dt = (again.translation - p.translation).norm();
+    assert!(
+        dr < 1e-12 && dt <= 1e-12 * (1.0 + p.translation.norm()),
+        "to_text reads back {dr:e} / {dt:e} off"
+    );
 }
