@@ -200,7 +200,9 @@ def test_the_estimator_takes_the_options_of_incusreg_pose_with_its_defaults(phan
     # to estimate()) are not the estimator's.
     own = {"mesh", "camera", "mask", "bbox", "overlay", "anatomy", "trajectory", "smooth", "smooth-alpha",
            "no-track", "depth", "output", "help", "refine", "mask-is-silhouette", "visible-silhouette",
-           "locator", "model", "map", "overlay-untrusted", "require-trusted"}
+           "locator", "model", "map", "overlay-untrusted", "require-trusted",
+           # the patient mesh's atlas fit: Python fits with incusreg.fit_atlas, the Estimator takes (V, F)
+           "no-fit", "fit-template", "template"}
     for flag in flags - own:
         assert flag.replace("-", "_") in keywords, flag
     for name in ("model", "locator", "map", "refine", "mask_is_silhouette", "visible_silhouette"):
