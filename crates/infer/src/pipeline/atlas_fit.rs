@@ -9,7 +9,7 @@ use incusreg_mesh::Mesh;
 
 use super::Estimator;
 use super::patient::Patient;
-use crate::{InferError, coordmap_id};
+use crate::InferError;
 
 /// What to do with a patient's mesh that is not in atlas correspondence.
 pub enum AtlasFit {
@@ -50,12 +50,7 @@ impl Estimator {
         if mesh.vertices.len() != self.map.num_vertices() {
             return false;
         }
-        let id = coordmap_id(
-            &mesh.triangles,
-            self.map.north,
-            self.map.south,
-            &self.map.region(),
-        );
+        let id = self.coordmap_id_of(&mesh.triangles);
         self.coordmap.meta.coordmap_id.as_deref() == Some(id.as_str())
     }
 

@@ -38,6 +38,17 @@ impl Patient {
 }
 
 impl Estimator {
+    /// The coordinate-map identity of a mesh with these triangles under this estimator's atlas
+    /// map (what the model's `coordmap_id` must equal).
+    pub(crate) fn coordmap_id_of(&self, triangles: &[[u32; 3]]) -> String {
+        coordmap_id(
+            triangles,
+            self.map.north,
+            self.map.south,
+            &self.map.region(),
+        )
+    }
+
     /// Check a patient's mesh against the map and the model (same vertex count as the atlas, same
     /// coordinate-map identity) and index it for the inversion.
     pub fn prepare(&self, mesh: &Mesh, origin: &str) -> Result<Patient, InferError> {
@@ -49,12 +60,7 @@ impl Estimator {
                 self.map_origin
             )));
         }
-        let id = coordmap_id(
-            &mesh.triangles,
-            self.map.north,
-            self.map.south,
-            &self.map.region(),
-        );
+        let id = self.coordmap_id_of(&mesh.triangles);
         let model_id = self.coordmap.meta.coordmap_id.as_deref().unwrap_or("");
         if id != model_id {
             return Err(InferError::InvalidInput(format!(
