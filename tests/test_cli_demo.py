@@ -2,12 +2,12 @@
 
 Thresholds come from the shipped phantom models (models/phantom_*.onnx, `python -m incusreg.phantom`, seed 0)
 on the shipped demo frame (`python -m incusreg.demo_frame --out models/`, seed 4), measured with
-`incusreg demo --out /tmp/demo/out`: locator → crop → UNet → PnP gave rotation 27.2°, centroid x −0.53 mm,
-y +0.10 mm, depth −58.4 mm (−6.6 % of 884 mm), reprojection RMSE 4.4 px; after a later change of the PnP /
-pipeline code (same models and frame) rotation 20.1°, x −0.30 mm, y −0.30 mm, depth −81.1 mm (−9.2 %),
-RMSE 7.9 px. The phantom models are small and briefly trained (models/phantom_train_summary.json), so
-rotation and depth are coarse; the lateral position is what a single view determines well, and is tested
-tightly. Margins: rotation 35°, lateral 2 mm, depth 15 %, RMSE 12 px.
+`incusreg demo --out /tmp/demo/out` (locator → crop → UNet → PnP). The models of 2026-12-21 (3,775
+coordinate-map and 1,262 locator steps, models/phantom_train_summary.json) give rotation 10.3°, centroid
+x −0.02 mm, y +0.09 mm, depth +24.2 mm (+2.7 % of 884 mm), reprojection RMSE 5.0 px, the locator sure
+(one blob, mean probability 0.98); the earlier 386-step models gave 20.1°, −0.30 / −0.30 mm, −9.2 %.
+The lateral position is what a single view determines well, and is tested tightly. Margins: rotation
+15°, lateral 0.3 mm, depth 5 %, RMSE 8 px.
 """
 
 from __future__ import annotations
@@ -32,13 +32,13 @@ def test_demo_runs_the_pipeline_on_the_builtin_phantom(run_cli, tmp_path):
     assert ph["bbox_from"] == "locator", ph["bbox_from"]
     assert ph["seed"] == 4
     err = ph["errors"]
-    assert err["rotation_deg"] < 35.0, err
-    assert abs(err["dx_mm"]) < 2.0 and abs(err["dy_mm"]) < 2.0, err
-    assert abs(err["dz_percent"]) < 15.0, err
+    assert err["rotation_deg"] < 15.0, err
+    assert abs(err["dx_mm"]) < 0.3 and abs(err["dy_mm"]) < 0.3, err
+    assert abs(err["dz_percent"]) < 5.0, err
     assert abs(err["translation_norm_mm"] - math.hypot(err["dx_mm"], err["dy_mm"], err["dz_mm"])) < 1e-9, err
     # The truth is written the way every pose is.
     assert set(ph["truth"]) == {"cam_R_m2c", "cam_t_m2c", "cam_T_obj"}
-    assert ph["reprojection_rmse_px"] < 12.0, ph
+    assert ph["reprojection_rmse_px"] < 8.0, ph
     # The demo states the trust decision the pipeline made (its overlay obeys it).
     assert isinstance(ph["trusted"], bool)
     assert bool(ph["trust"]["reasons"]) != ph["trusted"], ph["trust"]  # untrusted: with reasons
