@@ -2,26 +2,12 @@
 //! found, and the inputs of issue 32's external campaign) through the readers, held to exactly
 //! the fuzz targets' invariants (`fuzz/src/mesh_checks.rs`, included here by path).
 
-use std::path::{Path, PathBuf};
-
 use incusreg_mesh::{MeshFormat, parse_mesh};
 
+#[path = "../../../fuzz/src/kept.rs"]
+mod kept;
 #[path = "../../../fuzz/src/mesh_checks.rs"]
 mod mesh_checks;
-
-fn kept(target: &str) -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fuzz_regressions")
-        .join(target);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_file())
-        .collect();
-    files.sort();
-    assert!(!files.is_empty(), "no kept inputs in {}", dir.display());
-    files
-}
 
 #[test]
 fn kept_inputs_hold_the_fuzz_invariants() {
@@ -31,7 +17,7 @@ fn kept_inputs_hold_the_fuzz_invariants() {
         ("vanderbilt", MeshFormat::Vanderbilt),
         ("vtk", MeshFormat::Vtk),
     ] {
-        for path in kept(target) {
+        for path in kept::kept(env!("CARGO_MANIFEST_DIR"), target) {
             let bytes = std::fs::read(&path).unwrap();
             eprintln!("{}", path.display());
             mesh_checks::check_mesh(parse_mesh(&bytes, format));

@@ -6,24 +6,17 @@ use std::path::{Path, PathBuf};
 
 use incusreg_pnp::Pose;
 
+#[path = "../../../fuzz/src/kept.rs"]
+mod kept;
 #[path = "../../../fuzz/src/pnp_checks.rs"]
 mod pnp_checks;
 
-fn kept(target: &str) -> Vec<(PathBuf, String)> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fuzz_regressions")
-        .join(target);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_file())
-        .collect();
-    files.sort();
-    assert!(!files.is_empty(), "no kept inputs in {}", dir.display());
-    files
+/// The kept inputs of `target` that are UTF-8, with their text: the targets skip the others, and
+/// so does the replay.
+fn kept_text(target: &str) -> Vec<(PathBuf, String)> {
+    kept::kept(env!("CARGO_MANIFEST_DIR"), target)
         .into_iter()
         .filter_map(|p| {
-            // The targets skip inputs that are not UTF-8; so does the replay.
             let text = String::from_utf8(std::fs::read(&p).unwrap()).ok()?;
             Some((p, text))
         })
@@ -32,7 +25,7 @@ fn kept(target: &str) -> Vec<(PathBuf, String)> {
 
 #[test]
 fn kept_camera_files_hold_the_fuzz_invariants() {
-    for (path, text) in kept("camera_json") {
+    for (path, text) in kept_text("camera_json") {
         eprintln!("{}", path.display());
         pnp_checks::check_camera(&text);
     }
@@ -41,12 +34,12 @@ fn kept_camera_files_hold_the_fuzz_invariants() {
 #[test]
 fn kept_pose_files_hold_the_fuzz_invariants() {
     let origin = Path::new(pnp_checks::ORIGIN);
-    for (path, text) in kept("pose_json") {
+    for (path, text) in kept_text("pose_json") {
         eprintln!("{}", path.display());
         pnp_checks::check_pose(Pose::from_bop_json_str(&text, None, origin));
         pnp_checks::check_pose(Pose::from_bop_json_str(&text, Some("5997"), origin));
     }
-    for (path, text) in kept("pose_text") {
+    for (path, text) in kept_text("pose_text") {
         eprintln!("{}", path.display());
         pnp_checks::check_pose(Pose::from_text(&text, origin));
     }
