@@ -63,16 +63,15 @@ impl TrackerOptions {
         .options(session.clone())?;
         let refine = match refine_tracked {
             false => None,
-            true => {
-                EstimatorSettings {
-                    tta: false,
-                    refine: RefineMode::Fast,
-                    visible_silhouette: true,
-                    ..settings.clone()
-                }
-                .options(session)?
-                .refine
+            true => EstimatorSettings {
+                tta: false,
+                refine: RefineMode::Fast,
+                visible_silhouette: true,
+                ..settings.clone()
             }
+            .options(session)?
+            .refine
+            .map(tracked_hypotheses),
         };
         Ok(TrackerOptions {
             acquire,
@@ -87,4 +86,15 @@ impl TrackerOptions {
             reacquire: Reacquire::Locator,
         })
     }
+}
+
+/// The fast refinement of a tracked frame leaves out the viewing prior's mean placed at 12 rolls
+/// about the optical axis (and their mirror partners): a start from nothing, which acquisition
+/// has, while a tracked frame has the prediction. They were 24 of a frame's 36 hypotheses and cost
+/// 72 of its ~118 renders (4 renders to place each roll, one to score each hypothesis); on the
+/// follow test's re-views (`tests/follow.rs`) none of them ever won: the tracked poses are the
+/// same to the last digit.
+fn tracked_hypotheses(mut select: SelectOptions) -> SelectOptions {
+    select.hypotheses.prior_pose = false;
+    select
 }

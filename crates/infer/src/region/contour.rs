@@ -38,9 +38,20 @@ pub struct ContourPoint {
     pub inside_px: f64,
     /// Pixels along +normal from the centre before the silhouette is met again (capped).
     pub outside_px: f64,
+    /// The side of the rendered pixel the point was found on, in frame pixels (the render's
+    /// downscale; 1 at the frame's resolution): the silhouette's edge lies within one such pixel
+    /// beyond `centre`.
+    pub pixel_px: f64,
 }
 
 impl ContourPoint {
+    /// How far (px along the normal) the silhouette's edge lies beyond `centre`: between it and
+    /// the next rendered pixel outwards, on average half a step, `n̄ p/2` with n̄ =
+    /// max(|n_x|, |n_y|) and p = `pixel_px`.
+    pub fn edge_offset(&self) -> f64 {
+        0.5 * self.normal[0].abs().max(self.normal[1].abs()) * self.pixel_px
+    }
+
     /// The point carried to `pose`: its mesh point projected, its normal rotated with the pose
     /// and projected onto the image plane; `None` behind the camera or for a normal seen edge-on.
     pub fn at(&self, k: &Intrinsics, pose: &Pose) -> Option<ContourPoint> {
@@ -61,28 +72,55 @@ pub(crate) const EXTENT_CAP_PX: f64 = 96.0;
 /// The window radius of the normal estimate (px).
 const NORMAL_RADIUS: i64 = 3;
 
-/// Renders the silhouette of one mesh into the window around its projection, reusing buffers.
+/// Renders the silhouette of one mesh into the window around its projection, reusing buffers
+/// (one set per render resolution).
 #[derive(Debug, Clone, Default)]
 pub struct SilhouetteRenderer {
+    renders: Vec<Resolution>,
+}
+
+/// The buffers of one render resolution.
+#[derive(Debug, Clone)]
+struct Resolution {
+    /// Frame pixels per render pixel.
+    downscale: u32,
     render: Option<Render>,
-    /// The window's size (px), grown to the largest projection seen (by a quarter, capped at the
-    /// image) and never shrunk: a window that followed each pose's projection would reallocate
-    /// the render's buffers whenever the object moved.
+    /// The window's size (render pixels), grown to the largest projection seen (by a quarter,
+    /// capped at the image) and never shrunk: a window that followed each pose's projection would
+    /// reallocate the render's buffers whenever the object moved.
     size: (u32, u32),
+    /// Covered pixels of the window (reused).
+    inside: Vec<bool>,
+}
+
+/// `k` seen at 1/`f` of its resolution: render pixel (i, j) covers frame pixels
+/// [f i, f (i + 1)) × [f j, f (j + 1)), so a frame point u projects to u/f (the image is padded to
+/// whole render pixels).
+pub(crate) fn downscaled_camera(k: &Intrinsics, f: u32) -> Intrinsics {
+    let s = f as f64;
+    Intrinsics {
+        fx: k.fx / s,
+        fy: k.fy / s,
+        cx: k.cx / s,
+        cy: k.cy / s,
+        width: k.width.div_ceil(f),
+        height: k.height.div_ceil(f),
+    }
 }
 
 impl SilhouetteRenderer {
     pub fn new() -> SilhouetteRenderer {
         SilhouetteRenderer {
-            render: None,
-            size: (0, 0),
+            renders: Vec::new(),
         }
     }
 
     /// Up to `count` contour points of the mesh at `pose`, spread evenly over the contour
-    /// (every ⌈n/count⌉-th contour pixel in scan order). Empty when the mesh does not project
-    /// into the image. Errors on invalid input to the renderer (a bad camera, indices out of
-    /// range, a pose that is not finite).
+    /// (every ⌈n/count⌉-th contour pixel in scan order), from the silhouette rendered at
+    /// 1/`downscale` of the frame's resolution (1: the frame's own pixels). Positions, normals
+    /// and extents are in frame pixels whatever the resolution; each point's `pixel_px` says how
+    /// coarse it is. Empty when the mesh does not project into the image. Errors on invalid input
+    /// to the renderer (a bad camera, indices out of range, a pose that is not finite).
     pub fn contour(
         &mut self,
         vertices: &[[f64; 3]],
@@ -90,10 +128,26 @@ impl SilhouetteRenderer {
         k: &Intrinsics,
         pose: &Pose,
         count: usize,
+        downscale: u32,
     ) -> Result<Vec<ContourPoint>, InferError> {
-        let Some(tight) = window(vertices, k, pose) else {
+        let f = downscale.max(1);
+        let kr = downscaled_camera(k, f);
+        let Some(tight) = window(vertices, &kr, pose) else {
             return Ok(Vec::new());
         };
+        let slot = match self.renders.iter().position(|r| r.downscale == f) {
+            Some(i) => i,
+            None => {
+                self.renders.push(Resolution {
+                    downscale: f,
+                    render: None,
+                    size: (0, 0),
+                    inside: Vec::new(),
+                });
+                self.renders.len() - 1
+            }
+        };
+        let res = &mut self.renders[slot];
         let grow = |need: u32, have: u32, limit: u32| {
             if need > have {
                 (need + need / 4).min(limit)
@@ -101,9 +155,9 @@ impl SilhouetteRenderer {
                 have
             }
         };
-        self.size = (
-            grow(tight.width, self.size.0, k.width),
-            grow(tight.height, self.size.1, k.height),
+        res.size = (
+            grow(tight.width, res.size.0, kr.width),
+            grow(tight.height, res.size.1, kr.height),
         );
         // The fixed-size window centred on the projection, shifted to lie inside the image.
         let place = |start: u32, len: u32, size: u32, limit: u32| {
@@ -111,10 +165,10 @@ impl SilhouetteRenderer {
             (centre - size as i64 / 2).clamp(0, (limit - size) as i64) as u32
         };
         let roi = Roi::new(
-            place(tight.x, tight.width, self.size.0, k.width),
-            place(tight.y, tight.height, self.size.1, k.height),
-            self.size.0,
-            self.size.1,
+            place(tight.x, tight.width, res.size.0, kr.width),
+            place(tight.y, tight.height, res.size.1, kr.height),
+            res.size.0,
+            res.size.1,
         );
         let meshes = [SceneMesh {
             vertices,
@@ -129,32 +183,38 @@ impl SilhouetteRenderer {
         let err = |e: incusreg_render::RenderError| {
             InferError::InvalidInput(format!("rendering the silhouette: {e}"))
         };
-        match &mut self.render {
-            Some(r) => render_into(r, &meshes, k, Some(roi), opts).map_err(err)?,
+        match &mut res.render {
+            Some(r) => render_into(r, &meshes, &kr, Some(roi), opts).map_err(err)?,
             None => {
-                self.render =
-                    Some(incusreg_render::render(&meshes, k, Some(roi), opts).map_err(err)?)
+                res.render =
+                    Some(incusreg_render::render(&meshes, &kr, Some(roi), opts).map_err(err)?)
             }
         }
-        let r = self.render.as_ref().expect("rendered above");
-        let (w, h) = (roi.width as i64, roi.height as i64);
-        let mask = r.mask();
-        let inside =
-            |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && mask[(y * w + x) as usize];
+        let r = res.render.as_ref().expect("rendered above");
+        let (w, h) = (roi.width as usize, roi.height as usize);
+        res.inside.clear();
+        res.inside.extend((0..w * h).map(|i| r.is_covered(i)));
+        let mask = &res.inside;
+        let inside = |x: i64, y: i64| {
+            x >= 0
+                && y >= 0
+                && (x as usize) < w
+                && (y as usize) < h
+                && mask[y as usize * w + x as usize]
+        };
+        // A contour pixel is covered with a 4-neighbour that is not. The window has a margin: a
+        // covered pixel on its border is the image's edge cutting the silhouette, not a contour,
+        // so the border rows and columns are not scanned.
         let mut pixels = Vec::new();
-        for y in 0..h {
-            for x in 0..w {
-                // The window has a margin: a covered pixel on its border is the image's edge
-                // cutting the silhouette, not a contour.
-                let border = x == 0 || y == 0 || x == w - 1 || y == h - 1;
-                if inside(x, y)
-                    && !border
-                    && !(inside(x - 1, y)
-                        && inside(x + 1, y)
-                        && inside(x, y - 1)
-                        && inside(x, y + 1))
-                {
-                    pixels.push((x, y));
+        for y in 1..h.saturating_sub(1) {
+            let (up, row, down) = (
+                &mask[(y - 1) * w..y * w],
+                &mask[y * w..(y + 1) * w],
+                &mask[(y + 1) * w..(y + 2) * w],
+            );
+            for x in 1..w - 1 {
+                if row[x] && !(row[x - 1] && row[x + 1] && up[x] && down[x]) {
+                    pixels.push((x as i64, y as i64));
                 }
             }
         }
@@ -163,9 +223,10 @@ impl SilhouetteRenderer {
         }
         let stride = pixels.len().div_ceil(count).max(1);
         let bary = r.barycentric();
+        let scale = f as f64;
         let mut out = Vec::with_capacity(count);
         for &(x, y) in pixels.iter().step_by(stride) {
-            let i = (y * w + x) as usize;
+            let i = y as usize * w + x as usize;
             let Some(hit) = r.hit(i) else { continue };
             let (mut mx, mut my) = (0.0f64, 0.0f64);
             for dy in -NORMAL_RADIUS..=NORMAL_RADIUS {
@@ -187,9 +248,11 @@ impl SilhouetteRenderer {
                 s + Vector3::from(vertices[tri[c] as usize]) * b[c] as f64
             });
             let (cx, cy) = (x as f64 + 0.5, y as f64 + 0.5);
+            // In render pixels, capped at the frame pixels' cap.
+            let cap = EXTENT_CAP_PX / scale;
             let march = |sign: f64, want_inside: bool| {
                 let mut r = 1.0;
-                while r < EXTENT_CAP_PX {
+                while r < cap {
                     let px = (cx + sign * normal[0] * r).floor() as i64;
                     let py = (cy + sign * normal[1] * r).floor() as i64;
                     if inside(px, py) != want_inside {
@@ -197,15 +260,16 @@ impl SilhouetteRenderer {
                     }
                     r += 1.0;
                 }
-                r
+                r * scale
             };
             out.push(ContourPoint {
                 object,
-                centre: [cx + roi.x as f64, cy + roi.y as f64],
+                centre: [(cx + roi.x as f64) * scale, (cy + roi.y as f64) * scale],
                 normal,
                 normal_object: pose.rotation.inverse() * Vector3::new(normal[0], normal[1], 0.0),
                 inside_px: march(-1.0, true),
                 outside_px: march(1.0, false),
+                pixel_px: scale,
             });
         }
         Ok(out)

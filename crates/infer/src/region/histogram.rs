@@ -103,6 +103,14 @@ impl ColourHistograms {
         };
         let (mut nf, mut nb) = (0usize, 0usize);
         for p in points {
+            // The samples keep their distances from the silhouette's edge whatever the
+            // resolution the point was found at: from a coarser render the edge lies
+            // `(p − 1) n̄/2` px farther out than from the frame's own pixels.
+            let shift = p.edge_offset() - 0.5 * p.normal[0].abs().max(p.normal[1].abs());
+            let c = [
+                p.centre[0] + p.normal[0] * shift,
+                p.centre[1] + p.normal[1] * shift,
+            ];
             // Half of the extent on each side: the other half belongs to the contour on the
             // opposite side of a thin part.
             let steps_f = (p.inside_px - 2.0 * skip_px)
@@ -115,22 +123,14 @@ impl ColourHistograms {
                 .round() as usize;
             for s in 0..steps_f {
                 let r = skip_px + s as f64;
-                if !add(
-                    &mut f,
-                    p.centre[0] - p.normal[0] * r,
-                    p.centre[1] - p.normal[1] * r,
-                ) {
+                if !add(&mut f, c[0] - p.normal[0] * r, c[1] - p.normal[1] * r) {
                     break;
                 }
                 nf += 1;
             }
             for s in 0..steps_b {
                 let r = skip_px + s as f64;
-                if !add(
-                    &mut b,
-                    p.centre[0] + p.normal[0] * r,
-                    p.centre[1] + p.normal[1] * r,
-                ) {
+                if !add(&mut b, c[0] + p.normal[0] * r, c[1] + p.normal[1] * r) {
                     break;
                 }
                 nb += 1;
@@ -182,6 +182,7 @@ mod tests {
                 normal_object: nalgebra::Vector3::zeros(),
                 inside_px: 40.0,
                 outside_px: 40.0,
+                pixel_px: 1.0,
             })
             .collect();
         let mut h = ColourHistograms::new(32).unwrap();

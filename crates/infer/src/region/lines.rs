@@ -80,10 +80,10 @@ pub(crate) struct Line {
 
 impl Line {
     /// The offset (px along the normal) of the contour itself beyond the contour pixel's centre:
-    /// the silhouette's edge lies between that centre and the next pixel outwards, on average
-    /// half a step, `n̄/2` px.
+    /// the silhouette's edge lies between that centre and the next rendered pixel outwards, on
+    /// average half a step, `n̄ p/2` px for rendered pixels of p frame pixels.
     pub(crate) fn edge_offset(&self) -> f64 {
-        0.5 * self.point.normal[0].abs().max(self.point.normal[1].abs())
+        self.point.edge_offset()
     }
 
     /// The contour position (segments from the line's midpoint) that the image point `u` on the
@@ -226,6 +226,7 @@ mod tests {
             normal_object: Vector3::zeros(),
             inside_px: 30.0,
             outside_px: 60.0,
+            pixel_px: 1.0,
         };
         assert!(hist.learn(&frame, &[learn_at], 1.0, 18.0, 0.2, 0.2));
         let step = StepFunction::new(8, 0.36, 0.0);

@@ -70,7 +70,15 @@ pub struct RegionOptions {
     pub distribution_length: usize,
     /// Pixels a segment per correspondence iteration; later iterations use 1.
     pub scales: Vec<usize>,
-    /// Correspondence iterations (each renders the contour and computes new lines).
+    /// Frame pixels per pixel of the silhouette render, per correspondence iteration (paired
+    /// with `scales`; later iterations use the last): a coarse iteration, whose segments span
+    /// several pixels, finds its contour points on a coarser render (a render costs its window's
+    /// pixels: the ossicles' silhouette spans about 1000 × 1000 px at f = 50,000 px).
+    pub silhouette_downscale: Vec<u32>,
+    /// The same for the render the histograms are learnt from.
+    pub learn_downscale: u32,
+    /// Correspondence iterations (each computes new lines; a change of scale or resolution
+    /// renders the contour again, otherwise the last render's points are carried to the pose).
     pub iterations: usize,
     /// Pose updates per correspondence iteration: the first global, the rest local.
     pub updates_per_iteration: usize,
@@ -102,6 +110,11 @@ impl Default for RegionOptions {
             function_length: 8,
             distribution_length: 12,
             scales: vec![5, 2, 2, 1],
+            // The frame's own resolution throughout: rendering the coarse iterations' contours
+            // at 1/4, 1/2, 1/2 (scales 5, 2, 2) took the follow test's median motion error from
+            // 2.29° to 2.87° (tests/follow.rs, 2026-12-21).
+            silhouette_downscale: vec![1],
+            learn_downscale: 1,
             iterations: 7,
             // SRT3D's second, local update (the distribution's own slope) added 0.2–0.6° of noise
             // on the rendered phantom started at the truth (0.02° without it): one global update.
@@ -196,11 +209,15 @@ impl RegionTerm {
             options.histogram_skip_px,
             options.histogram_length_px,
         ];
-        if finite.iter().any(|x| !(x.is_finite() && *x >= 0.0)) || options.scales.contains(&0) {
+        if finite.iter().any(|x| !(x.is_finite() && *x >= 0.0))
+            || options.scales.contains(&0)
+            || options.silhouette_downscale.contains(&0)
+            || options.learn_downscale == 0
+        {
             return bad(
                 "region",
                 format!("{options:?}"),
-                "finite, non-negative weights and lengths and scales ≥ 1",
+                "finite, non-negative weights and lengths, and scales and downscales ≥ 1",
             );
         }
         let step = StepFunction::new(
@@ -236,10 +253,10 @@ impl RegionTerm {
         pose: &Pose,
     ) -> Result<bool, InferError> {
         check_frame(frame, k)?;
-        let points = self
-            .renderer
-            .contour(vertices, triangles, k, pose, self.options.lines)?;
         let o = &self.options;
+        let points =
+            self.renderer
+                .contour(vertices, triangles, k, pose, o.lines, o.learn_downscale)?;
         Ok(self.histograms.learn(
             frame,
             &points,
@@ -281,15 +298,22 @@ impl RegionTerm {
             iterations: 0,
         };
         let mut points = Vec::new();
-        let mut rendered_scale = 0;
+        let mut rendered = (0, 0);
         for it in 0..o.iterations {
             let scale = o.scales.get(it).copied().unwrap_or(1);
-            // One render a scale; within it the points are carried to the current pose.
-            let carried: Vec<ContourPoint> = if scale != rendered_scale {
-                rendered_scale = scale;
+            let downscale = o
+                .silhouette_downscale
+                .get(it)
+                .or(o.silhouette_downscale.last())
+                .copied()
+                .unwrap_or(1);
+            // One render a scale and resolution; within it the points are carried to the
+            // current pose.
+            let carried: Vec<ContourPoint> = if (scale, downscale) != rendered {
+                rendered = (scale, downscale);
                 points = self
                     .renderer
-                    .contour(vertices, triangles, k, &pose, o.lines)?;
+                    .contour(vertices, triangles, k, &pose, o.lines, downscale)?;
                 points.clone()
             } else {
                 points.iter().filter_map(|p| p.at(k, &pose)).collect()

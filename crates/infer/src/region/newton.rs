@@ -172,6 +172,7 @@ mod tests {
                 normal_object: Vector3::zeros(),
                 inside_px: 50.0,
                 outside_px: 50.0,
+                pixel_px: 1.0,
             },
             delta_r: 0.3,
             to_segments: normal[0].abs().max(normal[1].abs()) / 2.0,
