@@ -176,8 +176,11 @@ impl SilhouetteRenderer {
             pose: *pose,
             attributes: None,
         }];
+        // Coverage and the visible triangle only: the ~200 sampled points' surface points come
+        // from their triangles' planes (`surface_point`), not from a barycentric buffer of the
+        // whole window (12 bytes a pixel, 14 MB for the ossicles' window at f = 50,000 px).
         let opts = RenderOptions {
-            barycentric: true,
+            barycentric: false,
             attributes: false,
         };
         let err = |e: incusreg_render::RenderError| {
@@ -222,7 +225,6 @@ impl SilhouetteRenderer {
             return Ok(Vec::new());
         }
         let stride = pixels.len().div_ceil(count).max(1);
-        let bary = r.barycentric();
         let scale = f as f64;
         let mut out = Vec::with_capacity(count);
         for &(x, y) in pixels.iter().step_by(stride) {
@@ -242,12 +244,16 @@ impl SilhouetteRenderer {
                 continue;
             }
             let normal = [-mx / norm, -my / norm];
-            let tri = triangles[hit.face];
-            let b = bary[i];
-            let object = (0..3).fold(Vector3::zeros(), |s, c| {
-                s + Vector3::from(vertices[tri[c] as usize]) * b[c] as f64
-            });
             let (cx, cy) = (x as f64 + 0.5, y as f64 + 0.5);
+            let tri = triangles[hit.face].map(|v| Vector3::from(vertices[v as usize]));
+            let ray = Vector3::new(
+                (cx + roi.x as f64 - kr.cx) / kr.fx,
+                (cy + roi.y as f64 - kr.cy) / kr.fy,
+                1.0,
+            );
+            let Some(object) = surface_point(&tri, pose, &ray) else {
+                continue;
+            };
             // In render pixels, capped at the frame pixels' cap.
             let cap = EXTENT_CAP_PX / scale;
             let march = |sign: f64, want_inside: bool| {
@@ -274,6 +280,25 @@ impl SilhouetteRenderer {
         }
         Ok(out)
     }
+}
+
+/// Where the camera ray `ray` (direction, camera frame) meets the plane of the triangle `tri`
+/// (object frame) at `pose`, in the object frame: the visible surface point of a pixel whose
+/// centre the ray passes through (the barycentric interpolation the renderer would do, from
+/// Möller–Trumbore's barycentrics). `None` for a ray parallel to the plane.
+fn surface_point(tri: &[Vector3<f64>; 3], pose: &Pose, ray: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let v = tri.map(|x| pose.rotation * x + pose.translation);
+    let (e1, e2) = (v[1] - v[0], v[2] - v[0]);
+    let p = ray.cross(&e2);
+    let det = e1.dot(&p);
+    if det.abs() < 1e-300 {
+        return None;
+    }
+    let o = -v[0];
+    let b1 = o.dot(&p) / det;
+    let b2 = ray.dot(&o.cross(&e1)) / det;
+    let point = tri[0] * (1.0 - b1 - b2) + tri[1] * b1 + tri[2] * b2;
+    point.iter().all(|x| x.is_finite()).then_some(point)
 }
 
 /// The window of the image the mesh projects into at `pose`, with a margin of 2 px; `None` when
