@@ -1,6 +1,6 @@
 //! ms per tracked frame against per-frame estimation (`incusreg pose`'s pipeline) on the same
 //! frames: a re-view sequence of the shared case 5997 (roll 0.3°/frame, pan 0.002°/frame), the
-//! built-in model. Per frame: the default `pose` path with the frame's box (the locator is not
+//! built-in model; tracked with the region term (the default) and without it. Per frame: the default `pose` path with the frame's box (the locator is not
 //! shipped: it would add its own time), and the accuracy mode the tracker acquires with
 //! (`--tta --refine thorough`). After criterion's runs, the medians over the sequence and the
 //! ratios are printed. Decoding and warping are outside every timing. Skipped without ../shared.
@@ -13,7 +13,7 @@ use std::time::Instant;
 use common::{Motion, case, estimator, frame, median, skip_reason};
 use criterion::{Criterion, criterion_group};
 use incusreg_infer::{EstimatorSettings, Hint, RefineMode, SessionOptions};
-use incusreg_track::{Start, Tracker};
+use incusreg_track::{FilterOptions, Start, Tracker, TrackerOptions};
 
 const FRAMES: usize = 20;
 
@@ -33,19 +33,30 @@ fn bench(c: &mut Criterion) {
     let frames: Vec<_> = (0..FRAMES).map(|i| frame(&case, &motion, i)).collect();
     // There and back again: the tracker never meets a jump.
     let order: Vec<usize> = (0..FRAMES).chain((1..FRAMES - 1).rev()).collect();
-    let mut tracker = Tracker::new(Start::Mask(frames[0].mask.clone()), options.clone());
-    let mut next = 0usize;
+    // Without the region term, the tracker as it was: the filter's floors for the network's pose.
+    let without_region = TrackerOptions {
+        region: None,
+        filter: FilterOptions::default(),
+        ..options.clone()
+    };
     let mut group = c.benchmark_group("track");
     group.sample_size(20);
-    group.bench_function("tracked_frame", |b| {
-        b.iter(|| {
-            let f = &frames[order[next % order.len()]];
-            next += 1;
-            tracker
-                .update(&mut est, &f.image, &patient, &case.k)
-                .unwrap()
-        })
-    });
+    for (name, o) in [
+        ("tracked_frame", &options),
+        ("tracked_frame_without_region_term", &without_region),
+    ] {
+        let mut tracker = Tracker::new(Start::Mask(frames[0].mask.clone()), o.clone());
+        let mut next = 0usize;
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let f = &frames[order[next % order.len()]];
+                next += 1;
+                tracker
+                    .update(&mut est, &f.image, &patient, &case.k)
+                    .unwrap()
+            })
+        });
+    }
     let default_options = est.options().clone();
     let mut i = 0usize;
     group.bench_function("pose_per_frame_default", |b| {
@@ -86,16 +97,21 @@ fn bench(c: &mut Criterion) {
     group.finish();
 
     // The same frames once more, each timed, for the medians and the ratios.
-    let mut tracker = Tracker::new(Start::Mask(frames[0].mask.clone()), options);
-    let mut tracked = Vec::new();
-    for (n, &j) in order.iter().enumerate() {
-        let f = tracker
-            .update(&mut est, &frames[j].image, &patient, &case.k)
-            .unwrap();
-        if n > 0 {
-            tracked.push(f.estimate.timings.total);
+    let mut tracked_with = |o: TrackerOptions| {
+        let mut tracker = Tracker::new(Start::Mask(frames[0].mask.clone()), o);
+        let mut tracked = Vec::new();
+        for (n, &j) in order.iter().enumerate() {
+            let f = tracker
+                .update(&mut est, &frames[j].image, &patient, &case.k)
+                .unwrap();
+            if n > 0 {
+                tracked.push(f.estimate.timings.total);
+            }
         }
-    }
+        median(tracked)
+    };
+    let t = tracked_with(options);
+    let t_without = tracked_with(without_region);
     let mut per_frame = |options: &incusreg_infer::EstimatorOptions| {
         est.swap_options(options.clone()).unwrap();
         frames
@@ -115,11 +131,13 @@ fn bench(c: &mut Criterion) {
     };
     let default = per_frame(&default_options);
     let accurate = per_frame(&accurate);
-    let (t, d, a) = (median(tracked), median(default), median(accurate));
+    let (d, a) = (median(default), median(accurate));
     println!(
-        "median ms per frame: tracked {t:.1}, pose default {d:.1}, pose --tta --refine thorough {a:.1}; \
-         ratio tracked/default {:.2}, tracked/accurate {:.3}",
+        "median ms per frame: tracked {t:.1} (without the region term {t_without:.1}), pose default {d:.1}, \
+         pose --tta --refine thorough {a:.1}; ratio tracked/default {:.2} (without the term {:.2}), \
+         tracked/accurate {:.3}",
         t / d,
+        t_without / d,
         t / a
     );
 }
