@@ -17,7 +17,7 @@ use nalgebra::Point3;
 /// re-acquisition's box comes from the frame's warped hand mask (the locator's job: no locator model
 /// ships).
 #[test]
-#[ignore = "fails (2026-12-21): with the region term all 19 smooth frames are tracked and the cut is detected and re-acquired, but the median motion error is 2.29° (goal ≤ 2°) and the median path error 11.9 px (goal ≤ 5 px); without it 9.6° / 77 px with 7 of 19 frames re-acquired; see docs/video.md"]
+#[ignore = "fails (2026-12-21): with the region term all 19 smooth frames are tracked, the cut is detected and re-acquired and the median motion error is 1.88° (goal ≤ 2°), but the median path error is 12.2 px (goal ≤ 5 px); without it 9.6° / 77 px with 7 of 19 frames re-acquired; see docs/video.md"]
 fn the_tracker_follows_smooth_motion_then_reacquires_after_a_cut() {
     if let Some(why) = skip_reason() {
         eprintln!("skipping: {why}");
