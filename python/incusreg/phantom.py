@@ -8,6 +8,7 @@ Writes models/phantom_coordmap.onnx, models/phantom_locator.onnx and models/phan
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from incusreg._cli import DefaultsHelpFormatter, size_wh
@@ -45,6 +46,11 @@ def parse_args(argv=None) -> PhantomConfig:
                     help="largest roll of the locator's frames")
     ap.add_argument("--batch", type=int, default=d.batch, help="coordinate-map batch size")
     ap.add_argument("--locator-batch", type=int, default=d.locator_batch, help="locator batch size")
+    ap.add_argument("--coordmap-init", type=Path, default=d.coordmap_init,
+                    help="continue the coordinate-map network from this checkpoint (a previous run's "
+                         "checkpoints/phantom_coordmap.pt): a new warm-up and cosine schedule")
+    ap.add_argument("--coordmap-lr", type=float, default=d.coordmap_lr,
+                    help="the coordinate-map network's peak learning rate")
     ap.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads (0: the idle cores)")
     a = ap.parse_args(argv)
     if not a.networks or set(a.networks) - {"coordmap", "locator"}:
@@ -53,7 +59,12 @@ def parse_args(argv=None) -> PhantomConfig:
 
 
 def main(argv=None) -> int:
-    train_phantom(parse_args(argv))
+    cfg = parse_args(argv)
+    try:
+        train_phantom(cfg)
+    except ValueError as e:  # bad input (a checkpoint that is not the phantom's network): one line
+        print(f"python -m incusreg.phantom: {e}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -62,6 +62,11 @@ class PhantomConfig:
     locator_max_roll_deg: float = 30.0
     batch: int = 16
     locator_batch: int = 8
+    # Continue the coordinate-map network from a previous run's checkpoint (its
+    # checkpoints/phantom_coordmap.pt) instead of fresh weights: a new warm-up and cosine schedule
+    # from `coordmap_lr`, on this run's crops (another `seed` draws new ones).
+    coordmap_init: Path | None = None
+    coordmap_lr: float = 2e-3
     threads: int = 0  # torch CPU threads (0: the idle cores)
 
 
@@ -135,6 +140,11 @@ def _steps(cfg: PhantomConfig, which: str) -> int | None:
     return own if own is not None else cfg.max_steps
 
 
+def coordmap_net_config() -> NetConfig:
+    """The phantom's coordinate-map network (small: the demo's model stays a few MB)."""
+    return NetConfig(kind="coordmap", arch="unet", base=16, levels=3, out_channels=3)
+
+
 def train_phantom_coordmap(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap, budget_s: float) -> dict:
     """Synthesise, train and export OUT/phantom_coordmap.onnx; its summary entry."""
     t0 = time.monotonic()
@@ -145,22 +155,49 @@ def train_phantom_coordmap(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap,
     imgs, tgts = generate([pc], cmap, synth, cfg.samples)
     t_data = time.monotonic() - t0
     print(f"phantom: {len(imgs)} coordinate-map samples in {t_data:.0f} s", file=sys.stderr)
-    net_cfg = NetConfig(kind="coordmap", arch="unet", base=16, levels=3, out_channels=3)
+    net_cfg = coordmap_net_config()
     # Seeded before the weights are drawn (torch's own seed differs per process), so that a run is
     # reproducible.
     torch.manual_seed(cfg.seed)
     net = build_net(net_cfg)
+    init_steps = 0
+    if cfg.coordmap_init is not None:
+        init_steps = _load_init(net, Path(cfg.coordmap_init))
     mean, std = default_normalisation(net_cfg)
     md = contract_metadata("coordmap", (cfg.size, cfg.size), mean, std, ["phantom"], crop_scale=synth.crop_scale,
                            coordmap_id=cmap.id)
     out = Path(cfg.out)
     meta = {"net": net_cfg.to_dict(), "synth": synth.to_dict(), "input_wh": [cfg.size, cfg.size], "onnx_metadata": md}
     res = trainer.fit(net, imgs, tgts, coordmap_loss, mean, std, budget_s, out, "phantom_coordmap", seed=cfg.seed,
-                      batch=cfg.batch, max_steps=_steps(cfg, "coordmap"), meta=meta)
+                      batch=cfg.batch, lr=cfg.coordmap_lr, max_steps=_steps(cfg, "coordmap"), meta=meta)
     parity = export_onnx(net, out / "phantom_coordmap.onnx", (cfg.size, cfg.size), md)
-    return {"steps": res.steps, "seconds": round(res.seconds, 1), "samples": len(imgs), "parity": parity,
-            "synthesis_seconds": round(t_data, 1), "final": res.log[-1] if res.log else None,
-            "max_roll_deg": cfg.max_roll_deg, "p_mirror": cfg.p_mirror}
+    entry = {"steps": res.steps, "seconds": round(res.seconds, 1), "samples": len(imgs), "parity": parity,
+             "synthesis_seconds": round(t_data, 1), "final": res.log[-1] if res.log else None,
+             "max_roll_deg": cfg.max_roll_deg, "p_mirror": cfg.p_mirror, "lr": cfg.coordmap_lr, "seed": cfg.seed}
+    if cfg.coordmap_init is not None:
+        entry["init"] = {"checkpoint": str(cfg.coordmap_init), "steps": init_steps}
+    return entry
+
+
+def _read_init(path: Path) -> dict:
+    """A previous run's coordinate-map checkpoint. One of another architecture is refused
+    (ValueError naming the file), not loaded partly."""
+    if not path.is_file():
+        raise ValueError(f"{path}: no such checkpoint (a previous run's checkpoints/phantom_coordmap.pt)")
+    ck = torch.load(str(path), map_location="cpu", weights_only=False)
+    theirs = (ck.get("meta") or {}).get("net")
+    ours = coordmap_net_config().to_dict()
+    if theirs != ours:
+        raise ValueError(f"{path}: a checkpoint of another network ({theirs}), not the phantom's "
+                         f"coordinate-map network ({ours})")
+    return ck
+
+
+def _load_init(net: torch.nn.Module, path: Path) -> int:
+    """Load a previous run's coordinate-map weights into ``net``; the steps they had."""
+    ck = _read_init(path)
+    net.load_state_dict(ck["state_dict"])
+    return int(ck.get("step", 0))
 
 
 def train_phantom_locator(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap, budget_s: float) -> dict:
@@ -193,6 +230,8 @@ def train_phantom(cfg: PhantomConfig) -> dict:
     unknown = set(cfg.networks) - {"coordmap", "locator"}
     if unknown or not cfg.networks:
         raise ValueError(f"networks {','.join(cfg.networks)}: expected coordmap and/or locator")
+    if cfg.coordmap_init is not None and "coordmap" in cfg.networks:
+        _read_init(Path(cfg.coordmap_init))  # refused before minutes of synthesis, not after
     torch.set_num_threads(cfg.threads or trainer.auto_threads())
     t0 = time.monotonic()
     budget = cfg.budget_min * 60  # training only
