@@ -145,8 +145,10 @@ def coordmap_net_config() -> NetConfig:
     return NetConfig(kind="coordmap", arch="unet", base=16, levels=3, out_channels=3)
 
 
-def train_phantom_coordmap(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap, budget_s: float) -> dict:
-    """Synthesise, train and export OUT/phantom_coordmap.onnx; its summary entry."""
+def train_phantom_coordmap(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap, budget_s: float,
+                           init: dict | None = None) -> dict:
+    """Synthesise, train and export OUT/phantom_coordmap.onnx, from the weights of the checkpoint
+    `init` (read by `read_init`) when given; its summary entry."""
     t0 = time.monotonic()
     # a smooth, nearly symmetric patch: the crop's context (the processes, the malleus) tells its
     # orientation; the roll and mirroring of the views are cfg's
@@ -160,9 +162,8 @@ def train_phantom_coordmap(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap,
     # reproducible.
     torch.manual_seed(cfg.seed)
     net = build_net(net_cfg)
-    init_steps = 0
-    if cfg.coordmap_init is not None:
-        init_steps = _load_init(net, Path(cfg.coordmap_init))
+    if init is not None:
+        net.load_state_dict(init["state_dict"])
     mean, std = default_normalisation(net_cfg)
     md = contract_metadata("coordmap", (cfg.size, cfg.size), mean, std, ["phantom"], crop_scale=synth.crop_scale,
                            coordmap_id=cmap.id)
@@ -174,12 +175,12 @@ def train_phantom_coordmap(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap,
     entry = {"steps": res.steps, "seconds": round(res.seconds, 1), "samples": len(imgs), "parity": parity,
              "synthesis_seconds": round(t_data, 1), "final": res.log[-1] if res.log else None,
              "max_roll_deg": cfg.max_roll_deg, "p_mirror": cfg.p_mirror, "lr": cfg.coordmap_lr, "seed": cfg.seed}
-    if cfg.coordmap_init is not None:
-        entry["init"] = {"checkpoint": str(cfg.coordmap_init), "steps": init_steps}
+    if init is not None:
+        entry["init"] = {"checkpoint": str(cfg.coordmap_init), "steps": int(init.get("step", 0))}
     return entry
 
 
-def _read_init(path: Path) -> dict:
+def read_init(path: Path) -> dict:
     """A previous run's coordinate-map checkpoint. One of another architecture is refused
     (ValueError naming the file), not loaded partly."""
     if not path.is_file():
@@ -191,13 +192,6 @@ def _read_init(path: Path) -> dict:
         raise ValueError(f"{path}: a checkpoint of another network ({theirs}), not the phantom's "
                          f"coordinate-map network ({ours})")
     return ck
-
-
-def _load_init(net: torch.nn.Module, path: Path) -> int:
-    """Load a previous run's coordinate-map weights into ``net``; the steps they had."""
-    ck = _read_init(path)
-    net.load_state_dict(ck["state_dict"])
-    return int(ck.get("step", 0))
 
 
 def train_phantom_locator(cfg: PhantomConfig, pc: PreparedCase, cmap: CoordMap, budget_s: float) -> dict:
@@ -230,8 +224,9 @@ def train_phantom(cfg: PhantomConfig) -> dict:
     unknown = set(cfg.networks) - {"coordmap", "locator"}
     if unknown or not cfg.networks:
         raise ValueError(f"networks {','.join(cfg.networks)}: expected coordmap and/or locator")
+    init = None
     if cfg.coordmap_init is not None and "coordmap" in cfg.networks:
-        _read_init(Path(cfg.coordmap_init))  # refused before minutes of synthesis, not after
+        init = read_init(Path(cfg.coordmap_init))  # refused before minutes of synthesis, not after
     torch.set_num_threads(cfg.threads or trainer.auto_threads())
     t0 = time.monotonic()
     budget = cfg.budget_min * 60  # training only
@@ -242,7 +237,7 @@ def train_phantom(cfg: PhantomConfig) -> dict:
     share = {"coordmap": 0.7, "locator": 0.3} if len(cfg.networks) == 2 else {n: 1.0 for n in cfg.networks}
     summary: dict = {}
     if "coordmap" in cfg.networks:
-        summary["coordmap"] = train_phantom_coordmap(cfg, pc, cmap, share["coordmap"] * budget)
+        summary["coordmap"] = train_phantom_coordmap(cfg, pc, cmap, share["coordmap"] * budget, init)
     if "locator" in cfg.networks:
         summary["locator"] = train_phantom_locator(cfg, pc, cmap, share["locator"] * budget)
     cmap.to_json(out / "phantom_map.json")
