@@ -18,6 +18,7 @@ mod model;
 #[cfg(test)]
 mod onnx_fixture;
 mod pipeline;
+mod plane_hit;
 pub mod prior;
 #[cfg(test)]
 mod real_cases_tests;

@@ -26,6 +26,7 @@ use incusreg_pnp::{Intrinsics, Pose};
 use nalgebra::{Cholesky, Matrix3, Matrix6, Rotation3, Vector3, Vector6};
 
 use crate::InferError;
+use crate::plane_hit::ray_plane_barycentrics;
 use crate::score::{MappedScene, Score, Scorer, wrap};
 use crate::silhouette::SignedDistance;
 
@@ -341,19 +342,11 @@ fn model_cost(
             tri.map(|q| pose.rotation * Vector3::from(s.vertices[q as usize]) + pose.translation);
         let (col, row) = ((i % size) as f64 + 0.5, (i / size) as f64 + 0.5);
         let d = Vector3::new((col - k.cx) / k.fx, (row - k.cy) / k.fy, 1.0);
-        // Möller–Trumbore without the inside test: barycentrics of the ray's hit on the plane.
-        let (e1, e2) = (v[1] - v[0], v[2] - v[0]);
-        let pv = d.cross(&e2);
-        let det = e1.dot(&pv);
-        if det.abs() < 1e-300 {
+        let Some(b) = ray_plane_barycentrics(&v, &d) else {
             sum += 1.0;
             continue;
-        }
-        let tv = -v[0];
-        let b1 = tv.dot(&pv) / det;
-        let b2 = d.dot(&tv.cross(&e1)) / det;
+        };
         let uv = s.tri_uv[r.face as usize].expect("residual pixels are on mapped triangles");
-        let b = [1.0 - b1 - b2, b1, b2];
         let mu = b[0] * uv[0][0] + b[1] * uv[1][0] + b[2] * uv[2][0];
         let nu = b[0] * uv[0][1] + b[1] * uv[1][1] + b[2] * uv[2][1];
         let (dm, dn) = (r.pred[0] - mu, wrap(r.pred[1] - nu));

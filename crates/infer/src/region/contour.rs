@@ -21,6 +21,7 @@ use incusreg_render::{Render, RenderOptions, Roi, SceneMesh, render_into};
 use nalgebra::Vector3;
 
 use crate::InferError;
+use crate::plane_hit::ray_plane_barycentrics;
 
 /// One sampled contour point.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -284,20 +285,11 @@ impl SilhouetteRenderer {
 
 /// Where the camera ray `ray` (direction, camera frame) meets the plane of the triangle `tri`
 /// (object frame) at `pose`, in the object frame: the visible surface point of a pixel whose
-/// centre the ray passes through (the barycentric interpolation the renderer would do, from
-/// Möller–Trumbore's barycentrics). `None` for a ray parallel to the plane.
+/// centre the ray passes through (the barycentric interpolation the renderer would do). `None`
+/// for a ray parallel to the plane.
 fn surface_point(tri: &[Vector3<f64>; 3], pose: &Pose, ray: &Vector3<f64>) -> Option<Vector3<f64>> {
-    let v = tri.map(|x| pose.rotation * x + pose.translation);
-    let (e1, e2) = (v[1] - v[0], v[2] - v[0]);
-    let p = ray.cross(&e2);
-    let det = e1.dot(&p);
-    if det.abs() < 1e-300 {
-        return None;
-    }
-    let o = -v[0];
-    let b1 = o.dot(&p) / det;
-    let b2 = ray.dot(&o.cross(&e1)) / det;
-    let point = tri[0] * (1.0 - b1 - b2) + tri[1] * b1 + tri[2] * b2;
+    let b = ray_plane_barycentrics(&tri.map(|x| pose.rotation * x + pose.translation), ray)?;
+    let point = tri[0] * b[0] + tri[1] * b[1] + tri[2] * b[2];
     point.iter().all(|x| x.is_finite()).then_some(point)
 }
 
