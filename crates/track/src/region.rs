@@ -1,24 +1,12 @@
 //! The region term on tracked frames (`incusreg_infer::region`, SRT3D): the frame's own colours
-//! along the patient mesh's projected contour, joined with the network's (μ, ν) fit.
-//!
-//! Joint, not in sequence: starting from the filter's prediction, the Newton steps maximise the
-//! region term's log-likelihood plus a Gaussian on the pose centred on the network's pose (the
-//! seeded PnP, after the fast refinement) with the PnP covariance — the (μ, ν) correspondences'
-//! reprojection cost linearised at its optimum — plus a floor for the network's own
-//! frame-to-frame disagreement, which the fit's covariance does not state (30° and 0.5 mm). On the
-//! follow test's re-views (`tests/follow.rs`) with 2° and 0.1 mm, started from the network's pose,
-//! the joint pose jumped 6–13° from the prediction and the first 5 tracked frames were lost; from
-//! the prediction with 10° the median motion error was 3.13°, with 30° 2.29° (the network's
-//! rotation mostly hurts; its position and depth hold). Chosen on that one sequence. The
-//! joint covariance (the inverse of both terms' information) is the filter's measurement
-//! covariance. The region term pins what the silhouette shows (in-plane rotation
-//! and position, the tilts through the outline's change); the network's term holds the depth,
-//! which moves the contour by a fraction of a pixel a millimetre at the microscope's distance.
-//! The colour histograms are learnt on acquisition at the acquired pose and blended in after
-//! every tracked frame at the accepted (filtered) pose.
+//! along the patient mesh's projected contour, joined with the network's (μ, ν) fit
+//! (`incusreg_infer::region::refine_joint`, whose documentation says how the floors were chosen),
+//! started from the filter's prediction. The joint covariance is the filter's measurement
+//! covariance. The colour histograms are learnt on acquisition at the acquired pose and blended in
+//! after every tracked frame at the accepted (filtered) pose.
 
 use image::RgbImage;
-use incusreg_infer::region::{PoseAnchor, RegionOptions, RegionRefined, RegionTerm};
+use incusreg_infer::region::{JointOptions, RegionRefined, RegionTerm, refine_joint};
 use incusreg_infer::{InferError, Patient};
 use incusreg_pnp::{Intrinsics, PnpResult, Pose};
 
@@ -28,14 +16,8 @@ use nalgebra::{Matrix6, Vector3};
 /// The tracker's settings of the region term.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RegionTracking {
-    pub term: RegionOptions,
-    /// Floors of the network pose's standard deviations in the joint term: rotation (degrees)
-    /// and the reference point's position per axis (mm).
-    pub network_rotation_std_deg: f64,
-    pub network_position_std_mm: f64,
-    /// Fewer lines than this and the region term is not used on the frame (the network's pose
-    /// stands).
-    pub min_lines: usize,
+    /// The term and its join with the network's pose.
+    pub joint: JointOptions,
     /// The filter's measurement floors with the region term ([`RegionTracking::filter`]).
     pub measurement_rotation_std_deg: f64,
     pub measurement_position_std_mm: f64,
@@ -44,10 +26,7 @@ pub struct RegionTracking {
 impl Default for RegionTracking {
     fn default() -> Self {
         RegionTracking {
-            term: RegionOptions::default(),
-            network_rotation_std_deg: 30.0,
-            network_position_std_mm: 0.5,
-            min_lines: 50,
+            joint: JointOptions::default(),
             measurement_rotation_std_deg: 1.0,
             measurement_position_std_mm: 0.05,
         }
@@ -77,7 +56,7 @@ pub(crate) struct TrackRegion {
 impl TrackRegion {
     pub(crate) fn new(settings: &RegionTracking) -> Result<TrackRegion, InferError> {
         Ok(TrackRegion {
-            term: RegionTerm::new(settings.term.clone())?,
+            term: RegionTerm::new(settings.joint.term.clone())?,
             settings: settings.clone(),
         })
     }
@@ -111,37 +90,18 @@ impl TrackRegion {
         network: &PnpResult,
         reference: &Vector3<f64>,
     ) -> Result<Option<(RegionRefined, Matrix6<f64>)>, InferError> {
-        let s = &self.settings;
-        let mut floored = network.covariance;
-        let (r2, p2) = (
-            s.network_rotation_std_deg.to_radians().powi(2),
-            s.network_position_std_mm.powi(2),
-        );
-        for i in 0..3 {
-            floored[(i, i)] += r2;
-            floored[(i + 3, i + 3)] += p2;
-        }
-        let Some(information) = floored.try_inverse() else {
-            return Ok(None);
-        };
-        let anchor = PoseAnchor {
-            pose: network.pose,
-            information,
-        };
-        let r = self.term.refine(
+        let joined = refine_joint(
+            &mut self.term,
             frame,
             &patient.vertices,
             &patient.triangles,
             k,
             start,
+            &network.pose,
+            &network.covariance,
             reference,
-            Some(&anchor),
+            &self.settings.joint,
         )?;
-        if r.lines < s.min_lines {
-            return Ok(None);
-        }
-        Ok((r.information + information)
-            .try_inverse()
-            .map(|covariance| (r, covariance)))
+        Ok(joined.map(|j| (j.refined, j.covariance)))
     }
 }

@@ -19,7 +19,9 @@
 //! 4. `newton`: the Gaussian log-likelihood of the lines' positions, its analytic gradient and
 //!    Hessian in the refinement's own pose variation (rotation about the centroid), and the
 //!    Tikhonov-regularised Newton step, with an optional Gaussian anchor (the network's pose)
-//!    as a second term.
+//!    as a second term;
+//! 5. `joint`: that anchor set from the network's pose and PnP covariance with floors, the one
+//!    refinement of the single-frame pipeline (`--refine region`) and the tracker.
 //!
 //! Coarse to fine as SRT3D: correspondence iterations at scales 5, 2, 2, 1, 1, … pixels a
 //! segment, each re-rendering the contour and computing new lines, then a pose update on them
@@ -29,13 +31,15 @@
 
 mod contour;
 mod histogram;
+mod joint;
 mod lines;
 mod newton;
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
 
 pub use contour::{ContourPoint, SilhouetteRenderer};
 pub use histogram::ColourHistograms;
+pub use joint::{Joined, JointOptions, refine_joint};
 pub use newton::PoseAnchor;
 
 use image::RgbImage;
@@ -94,6 +98,13 @@ pub struct RegionOptions {
     /// f = 50,000 px and millimetres.
     pub tikhonov_rotation_px2: f64,
     pub tikhonov_translation_px2: f64,
+    /// λ_z, the same along the optical axis (px² a millimetre of lateral motion causes, as
+    /// `tikhonov_translation_px2`). SRT3D's isotropic weight (= λ_t) damps each step's depth
+    /// change to almost nothing: a millimetre of depth moves the contour by a fraction of a pixel
+    /// (f ρ / z²), so the depth stays where it started (the tracker's, whose anchor and filter
+    /// hold it). A single frame's refinement, run to convergence over rounds, sets it near 0 and
+    /// lets the silhouette's scale measure the depth.
+    pub tikhonov_depth_px2: f64,
 }
 
 impl Default for RegionOptions {
@@ -123,6 +134,7 @@ impl Default for RegionOptions {
             min_continuous_segments: 6.0,
             tikhonov_rotation_px2: 0.9,
             tikhonov_translation_px2: 0.4,
+            tikhonov_depth_px2: 0.4,
         }
     }
 }
@@ -206,6 +218,7 @@ impl RegionTerm {
             options.min_continuous_segments,
             options.tikhonov_rotation_px2,
             options.tikhonov_translation_px2,
+            options.tikhonov_depth_px2,
             options.histogram_skip_px,
             options.histogram_length_px,
         ];
@@ -403,7 +416,8 @@ fn tikhonov(
     // the lines' sub-pixel noise cannot resolve, so the weight holds the depth (the anchor moves
     // it).
     let lt = o.tikhonov_translation_px2 * px_per_mm.powi(2);
-    Vector6::new(lr, lr, lr, lt, lt, lt)
+    let lz = o.tikhonov_depth_px2 * px_per_mm.powi(2);
+    Vector6::new(lr, lr, lr, lt, lt, lz)
 }
 
 /// RMS of `(d − μ)/σ` over the lines at `pose`.
