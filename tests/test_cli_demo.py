@@ -8,6 +8,11 @@ x −0.02 mm, y +0.09 mm, depth +24.2 mm (+2.7 % of 884 mm), reprojection RMSE 5
 (one blob, mean probability 0.98); the earlier 386-step models gave 20.1°, −0.30 / −0.30 mm, −9.2 %.
 The lateral position is what a single view determines well, and is tested tightly. Margins: rotation
 15°, lateral 0.3 mm, depth 5 %, RMSE 8 px.
+
+The demo then runs the same frame with `--refine region` (the frame's colours along the mesh's contour
+refine the network's pose, docs/pose_refinement.md): 0.10°, x +0.009 mm, y −0.001 mm, depth +0.32 %
+(2026-12-21). Its margins are the demo's goals (docs/results.md, "The phantom demo"): 1°, 0.05 mm
+lateral, 1 % depth.
 """
 
 from __future__ import annotations
@@ -44,6 +49,16 @@ def test_demo_runs_the_pipeline_on_the_builtin_phantom(run_cli, tmp_path):
     assert bool(ph["trust"]["reasons"]) != ph["trusted"], ph["trust"]  # untrusted: with reasons
     for line in ("map check: ok", "error vs truth: rotation", "timings:", "trusted: ", "overlay:"):
         assert line in proc.stdout, proc.stdout
+
+    region = ph["refine_region"]
+    assert region["found"] and region["bbox_from"] == "locator", region
+    e = region["errors"]
+    assert e["rotation_deg"] < 1.0, e
+    assert abs(e["dx_mm"]) < 0.05 and abs(e["dy_mm"]) < 0.05, e
+    assert abs(e["dz_percent"]) < 1.0, e
+    assert region["region_term"]["rounds"] >= 1, region["region_term"]
+    assert (out / "overlay_region.png").stat().st_size > 10_000
+    assert "--refine region" in proc.stdout, proc.stdout
 
 
 def test_demo_real_case_part_when_shared_data_is_present(run_cli, tmp_path, shared_data):

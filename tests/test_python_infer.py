@@ -169,6 +169,14 @@ def test_refinement_and_tta_from_python(phantom, tmp_path):
     r = plain.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375))
     assert_close_to_truth(r)
     assert r["hypothesis"]["prior_deg"] is None
+    # The region term after the fast refinement: the sphere's outline keeps the pose the network
+    # gave (its rotation the network's alone) and says what it did.
+    region = incusreg.Estimator(model=str(model), map=str(phantom.map), threads=1, refine="region")
+    r = region.estimate(phantom.image, phantom.V, phantom.F, K, bbox=(170, 27.5, 375, 375))
+    assert_close_to_truth(r)
+    g = r["region_term"]
+    assert g["rounds"] >= 1 and g["lines"] >= 50 and g["moved_deg"] < 0.5, g
+    assert region.pipeline["refine"] == "region"
     for bad in ({"refine": "slow"}, {"prior": "shared"}, {"locate_candidates": 0}):
         with pytest.raises(ValueError, match="expected"):
             incusreg.Estimator(model=str(model), map=str(phantom.map), **bad)

@@ -208,7 +208,8 @@ class Estimator:
     says what each does), with the same defaults: `tta`: average the coordinate-map network
     over the 8 rotations and flips of the crop; `refine`: "off", "fast" or "thorough"
     render-and-compare selection among pose hypotheses (the result then has a `hypothesis`
-    entry); `prior`: "model" (the viewing prior in the model's metadata) or "off";
+    entry), or "region": "fast", then the frame's own colours along the mesh's contour (the
+    result then has a `region_term` entry too); `prior`: "model" (the viewing prior in the model's metadata) or "off";
     `locate_candidates`: without a mask or bbox, how many of the locator's blobs may be tried,
     most confident first, until the coordinate-map network sees an incus in the crop;
     `mask_is_silhouette`: with a `mask`, take it as the visible incus instead of only

@@ -103,7 +103,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--views", type=int, default=30)
     ap.add_argument("--hint", choices=["hand-mask", "locate"], default="hand-mask")
-    ap.add_argument("--refine", choices=["off", "fast", "thorough"], default="off")
+    ap.add_argument("--refine", choices=["off", "fast", "thorough", "region"], default="off")
     ap.add_argument("--tta", action="store_true", help="test-time augmentation in `incusreg eval`")
     ap.add_argument("--retrain", action="store_true", help="train again even where a fold's model exists")
     ap.add_argument("--results", type=Path, default=None, help="write the Markdown table here")

@@ -197,6 +197,8 @@ pub struct FrameReport {
     pub total_ms: f64,
     /// The render-and-compare selection's outcome, with refinement on.
     pub refinement: Option<incusreg_infer::Refinement>,
+    /// What the region term did (`--refine region`).
+    pub region: Option<incusreg_infer::RegionSummary>,
     /// The locator's blobs and the one chosen (with `--hint locate`).
     pub located: Option<incusreg_infer::Located>,
     /// With `--oracle truth-start`: where a refinement started at the truth ended.
@@ -453,6 +455,7 @@ fn evaluate_frame(
         chorda: None,
         total_ms: est.timings.total,
         refinement: est.refinement.clone(),
+        region: est.region,
         located: est.located,
         truth_start,
         trust: est.trust.clone(),
@@ -677,6 +680,7 @@ pub fn frame_json(r: &FrameReport) -> Value {
         "targets": {"facial_nerve": target(r.facial_nerve), "chorda": target(r.chorda)},
         "total_ms": num(r.total_ms),
         "hypothesis": r.refinement.as_ref().map(|f| f.to_json()),
+        "region_term": r.region.as_ref().map(|g| g.to_json()),
         "locator": r.located.map(|l| l.to_json()),
         "trusted": r.trust.trusted,
         "trust": r.trust.to_json(),

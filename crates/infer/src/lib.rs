@@ -48,7 +48,7 @@ pub use model::{ModelKind, ModelMeta, ModelSource, Network, SessionOptions, buil
 pub use pipeline::{
     AtlasFit, Correspondences, Estimator, EstimatorOptions, EstimatorSettings, FrameEstimate,
     FrameProbe, Hint, Located, NotFound, Patient, PreparedPatient, PriorSource, RefineMode,
-    Refinement, Timings, cache_dir_of,
+    Refinement, RegionStage, RegionSummary, Timings, cache_dir_of,
 };
 pub use runtime::{environment, find_library, library_available};
 pub use sequence::{BoxFrom, BoxTracker, Sequence, SequenceFrame};

@@ -481,6 +481,7 @@ fn no_estimate(reason: &str) -> FrameEstimate {
             reason: reason.into(),
         }),
         refinement: None,
+        region: None,
         located: None,
         timings: Default::default(),
         trust: incusreg_infer::trust::Trust::not_found(reason),

@@ -136,10 +136,10 @@ fn vertices(mesh: &Mesh) -> Vec<Point3<f64>> {
         .collect()
 }
 
-fn options(args: &Args) -> Result<EstimatorOptions, CliError> {
+fn options(args: &Args, refine: RefineMode) -> Result<EstimatorOptions, CliError> {
     EstimatorSettings {
         threads: args.threads,
-        refine: args.refine,
+        refine,
         ..EstimatorSettings::default()
     }
     .options(SessionOptions::default())
@@ -224,7 +224,7 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
             bytes: locator,
         }),
         (map, map_origin),
-        options(args)?,
+        options(args, args.refine)?,
     )
     .map_err(infer_err)?;
     // The map check: same vertex count as the phantom mesh built here, and the model's
@@ -243,8 +243,53 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
             .unwrap_or("?")
     );
     estimator.load_locator().map_err(infer_err)?;
+    let scene = ArScene {
+        ossicles: &mesh,
+        anatomy: &[],
+        trajectory: None,
+    };
+    println!("  -- --refine {} --", args.refine);
+    let mut e = phantom_estimate(
+        &mut estimator,
+        &frame,
+        &patient,
+        &truth,
+        &scene,
+        &args.out.join("overlay.png"),
+    )?;
+    if args.refine != RefineMode::Region {
+        // What the network's pose becomes when the frame's own colours along the mesh's contour
+        // refine it: the default path above is the real-time one.
+        println!("  -- --refine region (the frame's colours along the mesh's contour) --");
+        estimator
+            .swap_options(options(args, RefineMode::Region)?)
+            .map_err(infer_err)?;
+        e["refine_region"] = phantom_estimate(
+            &mut estimator,
+            &frame,
+            &patient,
+            &truth,
+            &scene,
+            &args.out.join("overlay_region.png"),
+        )?;
+    }
+    e["seed"] = json!(truth.seed);
+    e["truth"] = truth.pose.to_bop_json();
+    Ok(e)
+}
+
+/// One estimate of the phantom frame, end to end (the locator's box; the true box, said loudly,
+/// when the locator's gives no pose), printed and drawn into `overlay`; its JSON entry.
+fn phantom_estimate(
+    estimator: &mut Estimator,
+    frame: &RgbImage,
+    patient: &incusreg_infer::Patient,
+    truth: &DemoTruth,
+    scene: &ArScene<'_>,
+    overlay: &Path,
+) -> Result<Value, CliError> {
     let mut est = estimator
-        .estimate(&frame, &patient, &truth.k, Hint::Locate)
+        .estimate(frame, patient, &truth.k, Hint::Locate)
         .map_err(infer_err)?;
     let mut bbox_from = "locator";
     let mut locator_attempt = Value::Null;
@@ -264,29 +309,15 @@ fn run_phantom(args: &Args) -> Result<Value, CliError> {
         );
         locator_attempt = est.to_json();
         est = estimator
-            .estimate(&frame, &patient, &truth.k, Hint::BBox(b))
+            .estimate(frame, patient, &truth.k, Hint::BBox(b))
             .map_err(infer_err)?;
         bbox_from = "truth (no pose with the locator)";
     }
-    let scene = ArScene {
-        ossicles: &mesh,
-        anatomy: &[],
-        trajectory: None,
-    };
-    let mut e = finish(
-        frame,
-        &est,
-        &truth.pose,
-        &scene,
-        &truth.k,
-        &args.out.join("overlay.png"),
-    )?;
+    let mut e = finish(frame.clone(), &est, &truth.pose, scene, &truth.k, overlay)?;
     e["bbox_from"] = json!(bbox_from);
     if !locator_attempt.is_null() {
         e["locator_attempt"] = locator_attempt;
     }
-    e["seed"] = json!(truth.seed);
-    e["truth"] = truth.pose.to_bop_json();
     Ok(e)
 }
 
@@ -330,7 +361,7 @@ fn run_real(args: &Args, dir: &Path) -> Result<Value, CliError> {
         &Estimator::builtin_coordmap().map_err(infer_err)?,
         None,
         Estimator::builtin_map().map_err(infer_err)?,
-        options(args)?,
+        options(args, args.refine)?,
     )
     .map_err(infer_err)?;
     let patient = estimator

@@ -3,7 +3,7 @@
 use incusreg_pnp::PnpResult;
 use nalgebra::{Point2, Point3};
 
-use super::{Located, Refinement};
+use super::{Located, Refinement, RegionSummary};
 use crate::trust::Trust;
 use crate::{BBox, Crop};
 
@@ -18,7 +18,7 @@ pub struct Timings {
     /// Per-pixel thresholding and (μ, ν) → 3D inversion.
     pub correspond: f64,
     pub pnp: f64,
-    /// Hypotheses, render-and-compare scoring and refinement (0 when off).
+    /// Hypotheses, render-and-compare scoring and refinement, and the region term (0 when off).
     pub refine: f64,
     /// Everything above (no decoding or file I/O).
     pub total: f64,
@@ -56,6 +56,8 @@ pub struct FrameEstimate {
     pub outcome: Result<PnpResult, NotFound>,
     /// Which hypothesis won the render-and-compare selection, when refinement is on.
     pub refinement: Option<Refinement>,
+    /// What the region term did, when `refine = region` and there was a pose to refine.
+    pub region: Option<RegionSummary>,
     /// What the locator saw, when it placed the crop.
     pub located: Option<Located>,
     /// Whether the pose may be shown as right, and why not (`crate::trust`).
@@ -83,6 +85,7 @@ impl FrameEstimate {
                 reason: String::new(),
             }),
             refinement: None,
+            region: None,
             located: None,
             trust: Trust::not_found("nothing found yet"),
             timings: Timings::default(),

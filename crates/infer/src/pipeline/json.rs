@@ -4,7 +4,7 @@
 
 use incusreg_io::json;
 
-use super::{Estimator, FrameEstimate, Located, Refinement};
+use super::{Estimator, FrameEstimate, Located, Refinement, RegionSummary};
 use crate::select::SelectOptions;
 
 impl Located {
@@ -41,6 +41,19 @@ impl Refinement {
             "prior_deg": self.prior_deg.map(num),
             "recess": self.recess.map(num),
             "depth_sigmas": self.depth_sigmas.map(num),
+        })
+    }
+}
+
+impl RegionSummary {
+    /// The `region_term` entry of the pose JSON (non-finite numbers as null).
+    pub fn to_json(&self) -> serde_json::Value {
+        json!({
+            "rounds": self.rounds,
+            "lines": self.lines,
+            "rms_sigmas": self.rms_sigmas.is_finite().then_some(self.rms_sigmas),
+            "moved_deg": self.moved_deg,
+            "moved_mm": self.moved_mm,
         })
     }
 }
@@ -85,6 +98,9 @@ impl FrameEstimate {
         if let Some(f) = &self.refinement {
             e["hypothesis"] = f.to_json();
         }
+        if let Some(g) = &self.region {
+            e["region_term"] = g.to_json();
+        }
         e["trusted"] = json!(self.trust.trusted);
         e["trust"] = self.trust.to_json();
         e
@@ -99,7 +115,11 @@ impl Estimator {
         let o = &self.options;
         let measured = |r: &SelectOptions| per_frame_depth || r.score.depth.is_some();
         json!({
-            "refine": o.refine.as_ref().map(|r| format!("{:?}", r.mode).to_lowercase()).unwrap_or_else(|| "off".into()),
+            "refine": match (&o.refine, &o.region) {
+                (Some(_), Some(_)) => "region".to_string(),
+                (Some(r), None) => format!("{:?}", r.mode).to_lowercase(),
+                (None, _) => "off".into(),
+            },
             "tta": o.tta,
             "locate_candidates": o.locate_candidates,
             "mask_is_silhouette": o.mask_is_silhouette,

@@ -7,7 +7,8 @@
 //! 2. `network` (with `tta`): the zoomed crop and the coordinate-map network on it;
 //! 3. `correspond`: visible pixels → (μ, ν) → 3D points;
 //! 4. `solve`: robust PnP;
-//! 5. `refinement`: hypotheses scored by render-and-compare, the best refined.
+//! 5. `refinement`: hypotheses scored by render-and-compare, the best refined;
+//! 6. `region` (with `refine = region`): the frame's colours along the mesh's contour.
 //!
 //! `patient` prepares a patient's mesh once, `frame` holds what a frame gives, `json` writes it,
 //! `options` holds the settings.
@@ -21,6 +22,7 @@ mod network;
 mod options;
 mod patient;
 mod refinement;
+mod region;
 mod solve;
 #[cfg(test)]
 mod tests;
@@ -37,6 +39,7 @@ pub use locate::{Hint, Located, MIN_BLOB_SHARE, smallest_apparent_side_px};
 pub use options::{EstimatorOptions, EstimatorSettings, PriorSource, RefineMode};
 pub use patient::Patient;
 pub use refinement::Refinement;
+pub use region::{RegionStage, RegionSummary};
 
 use crate::model::builtin;
 use crate::prior::ViewingPrior;
@@ -340,7 +343,14 @@ impl Estimator {
             est.timings.total = ms(start);
         }
 
-        // 6. May the pose be shown as right?
+        // 6. The region term on the frame's own colours.
+        let t = Instant::now();
+        if self.region_frame(frame, patient, k, &mut est)? {
+            est.timings.refine += ms(t);
+            est.timings.total = ms(start);
+        }
+
+        // 7. May the pose be shown as right?
         est.trust = self.trust_of(&est, patient, k, allowed.as_deref())?;
         Ok(est)
     }

@@ -8,6 +8,7 @@ use std::str::FromStr;
 
 use incusreg_pnp::PnpOptions;
 
+use super::RegionStage;
 use crate::prior::ViewingPrior;
 use crate::select::{Mode, SelectOptions};
 use crate::{InferError, SessionOptions, shown};
@@ -30,6 +31,8 @@ pub struct EstimatorOptions {
     /// Render-and-compare selection among pose hypotheses and refinement of the winner
     /// (`crate::select`); `None` keeps the PnP pose.
     pub refine: Option<SelectOptions>,
+    /// After it, the region term on the frame's colours (`super::region`); `None`: off.
+    pub region: Option<RegionStage>,
     /// The viewing prior used to rank hypotheses (only with `refine`). It must come from the
     /// training cases only: a prior that saw the evaluated case leaks its pose.
     pub prior: PriorSource,
@@ -59,6 +62,7 @@ impl Default for EstimatorOptions {
             threshold_crop_px: 2.0,
             pnp: PnpOptions::default(),
             refine: None,
+            region: None,
             prior: PriorSource::Model,
             tta: false,
             working_range_mm: crate::trust::DEFAULT_WORKING_RANGE_MM,
@@ -213,11 +217,13 @@ pub enum RefineMode {
     Fast,
     /// [`Mode::Thorough`].
     Thorough,
+    /// [`Mode::Fast`], then the region term on the frame's colours ([`RegionStage`]).
+    Region,
 }
 
 impl RefineMode {
     /// The modes a user names (`--refine`, `refine=`), with what each does.
-    pub const CHOICES: [(&'static str, &'static str); 3] = [
+    pub const CHOICES: [(&'static str, &'static str); 4] = [
         ("off", "Keep the robust PnP pose."),
         (
             "fast",
@@ -227,6 +233,10 @@ impl RefineMode {
             "thorough",
             "Also perturbations; refine every hypothesis (about a second).",
         ),
+        (
+            "region",
+            "Fast, then the frame's colours along the mesh's contour (SRT3D).",
+        ),
     ];
 
     pub fn name(self) -> &'static str {
@@ -234,14 +244,20 @@ impl RefineMode {
             RefineMode::Off => "off",
             RefineMode::Fast => "fast",
             RefineMode::Thorough => "thorough",
+            RefineMode::Region => "region",
         }
+    }
+
+    /// The region term's settings in this mode (`None`: not used).
+    pub fn region_stage(self) -> Option<RegionStage> {
+        (self == RefineMode::Region).then(RegionStage::default)
     }
 
     /// The selection's default settings in this mode (`None`: off).
     pub fn select_options(self) -> Option<SelectOptions> {
         let mode = match self {
             RefineMode::Off => return None,
-            RefineMode::Fast => Mode::Fast,
+            RefineMode::Fast | RefineMode::Region => Mode::Fast,
             RefineMode::Thorough => Mode::Thorough,
         };
         Some(SelectOptions {
@@ -259,10 +275,11 @@ impl FromStr for RefineMode {
             "off" => Ok(RefineMode::Off),
             "fast" => Ok(RefineMode::Fast),
             "thorough" => Ok(RefineMode::Thorough),
+            "region" => Ok(RefineMode::Region),
             _ => Err(InferError::InvalidOption {
                 option: "refine",
                 value: format!("{s:?}"),
-                expected: "\"off\", \"fast\" or \"thorough\"",
+                expected: "\"off\", \"fast\", \"thorough\" or \"region\"",
             }),
         }
     }
@@ -357,6 +374,7 @@ impl EstimatorSettings {
         };
         options.validate()?;
         options.refine = refine(self.refine);
+        options.region = self.refine.region_stage();
         Ok(options)
     }
 }
@@ -377,7 +395,7 @@ mod tests {
         assert!(e.is_input());
         assert_eq!(
             e.to_string(),
-            "refine \"slow\": expected \"off\", \"fast\" or \"thorough\""
+            "refine \"slow\": expected \"off\", \"fast\", \"thorough\" or \"region\""
         );
         assert!("given".parse::<PriorSource>().is_err());
     }

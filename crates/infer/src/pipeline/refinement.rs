@@ -154,7 +154,12 @@ impl Estimator {
 }
 
 /// RMS reprojection error (px) of `pose` over the inlier correspondences.
-fn inlier_rmse(pose: &Pose, c: &Correspondences, inliers: &[bool], k: &Intrinsics) -> f64 {
+pub(super) fn inlier_rmse(
+    pose: &Pose,
+    c: &Correspondences,
+    inliers: &[bool],
+    k: &Intrinsics,
+) -> f64 {
     let (mut sum, mut n) = (0.0, 0usize);
     for ((img, obj), &inlier) in c.image.iter().zip(&c.object).zip(inliers) {
         if let (true, Some(p)) = (inlier, k.project(&pose.transform(obj).coords)) {
