@@ -121,16 +121,9 @@ impl<'a> RecessCue<'a> {
         if self.median.is_nan() {
             return Ok(None);
         }
-        let s = Self::DOWNSCALE as f64;
-        let cam = Intrinsics::new(
-            k.fx / s,
-            k.fy / s,
-            k.cx / s,
-            k.cy / s,
-            self.width as u32,
-            self.height as u32,
-        )
-        .map_err(|e| InferError::InvalidInput(e.to_string()))?;
+        let cam = k.downscaled(Self::DOWNSCALE, self.width as u32, self.height as u32);
+        cam.validate()
+            .map_err(|e| InferError::InvalidInput(e.to_string()))?;
         let mask = |m: &Structure| -> Result<Vec<bool>, InferError> {
             let r = render(
                 &[SceneMesh {

@@ -126,6 +126,22 @@ impl Intrinsics {
         ))
     }
 
+    /// The camera of the image resampled at 1/`factor` of its resolution, output pixel (i, j)
+    /// covering input pixels [f i, f (i + 1)) × [f j, f (j + 1)): continuous coordinates scale by
+    /// exactly 1/f (K becomes diag(1/f, 1/f, 1) K), whatever whole-pixel size the resampled image
+    /// has, which the caller states (`width`, `height`: padded up or cut down).
+    pub fn downscaled(&self, factor: u32, width: u32, height: u32) -> Intrinsics {
+        let f = factor as f64;
+        Intrinsics {
+            fx: self.fx / f,
+            fy: self.fy / f,
+            cx: self.cx / f,
+            cy: self.cy / f,
+            width,
+            height,
+        }
+    }
+
     /// The normalised ray direction `(x/z, y/z, 1)` through continuous pixel coordinates.
     pub fn unproject(&self, uv: &Point2<f64>) -> Vector3<f64> {
         Vector3::new((uv.x - self.cx) / self.fx, (uv.y - self.cy) / self.fy, 1.0)
@@ -302,4 +318,37 @@ pub(crate) fn json_matrix3(v: &Value) -> Option<Matrix3<f64>> {
         json_numbers(v)?
     };
     (flat.len() == 9).then(|| Matrix3::from_row_slice(&flat))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+    /// A frame point u lands at u/f in the image resampled at 1/f (output pixel i covers input
+    /// pixels [f i, f i + f)): the pixel centre (f i + f/2) of a block is the centre (i + ½) of its
+    /// output pixel, for every point in front of the camera.
+    #[test]
+    fn a_downscaled_camera_projects_every_point_to_its_frame_position_over_the_factor() {
+        let k = Intrinsics::microscope(1920, 1080);
+        for f in [1u32, 2, 4, 7] {
+            let d = k.downscaled(f, k.width.div_ceil(f), k.height.div_ceil(f));
+            assert_eq!(
+                (d.width, d.height),
+                (1920u32.div_ceil(f), 1080u32.div_ceil(f))
+            );
+            for p in [
+                Vector3::new(0.3, -0.2, 400.0),
+                Vector3::new(-4.0, 2.5, 900.0),
+            ] {
+                let (a, b) = (k.project(&p).unwrap(), d.project(&p).unwrap());
+                assert!(
+                    (a.coords / f as f64 - b.coords).norm() < 1e-9,
+                    "{a} / {f} vs {b}"
+                );
+            }
+            let centre = k.unproject(&Point2::new(f as f64 * 3.5, f as f64 * 8.5));
+            let back = d.project(&centre).unwrap();
+            assert!((back.coords - Vector2::new(3.5, 8.5)).norm() < 1e-9);
+        }
+    }
 }

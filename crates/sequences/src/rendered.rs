@@ -248,16 +248,12 @@ pub fn rendered_sequence(
         .start
         .transform(&nalgebra::Point3::from(centroid))
         .coords;
-    let d = options.downscale as f64;
     let k = &scene.camera;
-    let out_camera = Intrinsics {
-        fx: k.fx / d,
-        fy: k.fy / d,
-        cx: k.cx / d,
-        cy: k.cy / d,
-        width: k.width / options.downscale,
-        height: k.height / options.downscale,
-    };
+    let out_camera = k.downscaled(
+        options.downscale,
+        k.width / options.downscale,
+        k.height / options.downscale,
+    );
     // Tissue features of ~a tenth of the object's projected size.
     let object_px = k.fx * 8.0 / centroid_cam.z.max(1.0);
     let background = tissue(

@@ -143,15 +143,11 @@ pub fn review_sequence(
             path: case.dir.clone(),
             message: "the ossicles mesh has no vertices".into(),
         })?;
-    let d = options.downscale as f64;
-    let out_camera = Intrinsics {
-        fx: k.fx / d,
-        fy: k.fy / d,
-        cx: k.cx / d,
-        cy: k.cy / d,
-        width: k.width / options.downscale,
-        height: k.height / options.downscale,
-    };
+    let out_camera = k.downscaled(
+        options.downscale,
+        k.width / options.downscale,
+        k.height / options.downscale,
+    );
     Ok(ReviewSequence {
         case,
         mask,

@@ -94,19 +94,9 @@ struct Resolution {
     inside: Vec<bool>,
 }
 
-/// `k` seen at 1/`f` of its resolution: render pixel (i, j) covers frame pixels
-/// [f i, f (i + 1)) × [f j, f (j + 1)), so a frame point u projects to u/f (the image is padded to
-/// whole render pixels).
+/// `k` seen at 1/`f` of its resolution, the image padded to whole render pixels.
 pub(crate) fn downscaled_camera(k: &Intrinsics, f: u32) -> Intrinsics {
-    let s = f as f64;
-    Intrinsics {
-        fx: k.fx / s,
-        fy: k.fy / s,
-        cx: k.cx / s,
-        cy: k.cy / s,
-        width: k.width.div_ceil(f),
-        height: k.height.div_ceil(f),
-    }
+    k.downscaled(f, k.width.div_ceil(f), k.height.div_ceil(f))
 }
 
 impl SilhouetteRenderer {
