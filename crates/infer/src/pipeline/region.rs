@@ -52,6 +52,19 @@ impl Default for RegionStage {
     }
 }
 
+impl RegionStage {
+    /// These settings with the depth held where the start has it, as the tracker holds it (λ_z
+    /// = λ_t, no depth floor): with a measured depth (`pose --depth`), which the fast refinement
+    /// before this stage has already weighed against the image, the silhouette's scale must not
+    /// move it.
+    pub fn holding_depth(&self) -> RegionStage {
+        let mut o = self.clone();
+        o.joint.term.tikhonov_depth_px2 = o.joint.term.tikhonov_translation_px2;
+        o.joint.network_depth_std_fraction = 0.0;
+        o
+    }
+}
+
 /// What the region refinement did on a frame (the pose JSON's `region_term`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RegionSummary {
@@ -79,6 +92,18 @@ impl Estimator {
     ) -> Result<bool, InferError> {
         let (Some(o), Ok(r)) = (&self.options.region, &mut est.outcome) else {
             return Ok(false);
+        };
+        let measured_depth = self
+            .options
+            .refine
+            .as_ref()
+            .is_some_and(|s| s.score.depth.is_some());
+        let held;
+        let o = if measured_depth {
+            held = o.holding_depth();
+            &held
+        } else {
+            o
         };
         let reference = inlier_centroid(&est.correspondences.object, &r.inliers);
         let (pose, summary) = refine_in_rounds(

@@ -89,7 +89,9 @@ fn the_rounds_find_the_rotation_and_the_depth_of_a_pose_the_network_got_wrong() 
             (summary.moved_deg - rotation_error_deg(&start.rotation, &pose.rotation)).abs() < 1e-6
         );
 
-        // The tracker's settings hold the depth where it started.
+        // The tracker's settings hold the depth where it started, and so does the stage with a
+        // measured depth.
+        assert_eq!(stage.holding_depth().joint, JointOptions::default());
         let held = RegionStage {
             joint: JointOptions::default(),
             rounds: stage.rounds,
