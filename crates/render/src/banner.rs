@@ -68,11 +68,15 @@ fn glyph(c: char) -> [u8; 7] {
 }
 
 /// Draw `text` in a banner across the top of `frame`, glyphs scaled so the banner is about 1/20
-/// of the frame's height (at least 1 × 1 font pixels); text beyond the frame's width is cut.
+/// of the frame's height, smaller when the text would not fit the frame's width (at least 1 × 1
+/// font pixels; only what does not fit even then is cut: a reason cut mid-word read as another).
 /// Returns the banner's height (pixels).
 pub fn draw_banner(frame: &mut RgbImage, text: &str) -> u32 {
     let (w, h) = frame.dimensions();
-    let scale = (h / 20 / 9).max(1);
+    // A glyph advances 6 font pixels, and the text starts one in.
+    let chars = text.chars().count() as u32;
+    let fits = w / (6 * chars + 1).max(1);
+    let scale = (h / 20 / 9).min(fits).max(1);
     let height = (9 * scale).min(h);
     for y in 0..height {
         for x in 0..w {
@@ -142,6 +146,25 @@ mod tests {
             f.enumerate_pixels()
                 .filter(|(_, y, _)| *y >= h)
                 .all(|(_, _, p)| p.0 == [0, 0, 0])
+        );
+    }
+
+    /// A reason longer than the frame is wide at the usual size is drawn smaller, whole: its last
+    /// glyph's pixels are in the frame.
+    #[test]
+    fn a_long_reason_is_drawn_smaller_not_cut() {
+        let text = "pose not trusted: the model carries no trust calibration";
+        let mut f = RgbImage::from_pixel(1920, 1080, image::Rgb([0, 0, 0]));
+        let h = draw_banner(&mut f, text);
+        let scale = h / 9;
+        assert!(scale < 1080 / 20 / 9, "{scale}");
+        let n = text.chars().count() as u32;
+        // The last glyph, 'n', spans font columns 0–4 of the last cell.
+        let last = (scale + (n - 1) * 6 * scale)..(scale + (n - 1) * 6 * scale + 5 * scale);
+        assert!(last.end <= 1920);
+        assert!(
+            f.enumerate_pixels()
+                .any(|(x, y, p)| last.contains(&x) && y < h && p.0 == BANNER_TEXT)
         );
     }
 
