@@ -5,19 +5,10 @@
 //! do not find the depth.
 
 use incusreg_pnp::metrics::rotation_error_deg;
-use nalgebra::{Matrix6, Unit, Vector6};
+use nalgebra::{Matrix6, Vector6};
 
 use super::*;
-use crate::refine::apply;
-use crate::region::tests::{phantom_pose, rendered_frame};
-
-fn mesh_centroid(mesh: &incusreg_mesh::Mesh) -> Vector3<f64> {
-    mesh.vertices
-        .iter()
-        .map(|v| Vector3::from(*v))
-        .sum::<Vector3<f64>>()
-        / mesh.vertices.len() as f64
-}
+use crate::region::tests::{centroid, perturbed, phantom_pose, rendered_frame};
 
 /// A PnP-like covariance: 0.5° in rotation, 0.01 mm laterally, 2 mm in depth.
 fn confident() -> Matrix6<f64> {
@@ -31,7 +22,7 @@ fn the_rounds_find_the_rotation_and_the_depth_of_a_pose_the_network_got_wrong() 
     let k = Intrinsics::microscope(1920, 1080);
     let truth = phantom_pose();
     let frame = rendered_frame(&mesh, &k, &truth, 11);
-    let c = mesh_centroid(&mesh);
+    let c = centroid(&mesh);
     let depth = truth.transform(&c.into()).z;
     let starts: [(Vector3<f64>, f64, Vector3<f64>); 3] = [
         (
@@ -47,13 +38,7 @@ fn the_rounds_find_the_rotation_and_the_depth_of_a_pose_the_network_got_wrong() 
         (Vector3::y(), 3.0, Vector3::new(0.2, 0.0, 0.025 * depth)),
     ];
     for (axis, deg, shift) in starts {
-        let w = Unit::new_normalize(axis).into_inner() * deg.to_radians();
-        let start = apply(
-            &truth,
-            &c,
-            &Vector6::new(w.x, w.y, w.z, shift.x, shift.y, shift.z),
-        )
-        .unwrap();
+        let start = perturbed(&truth, &c, axis, deg, shift);
         let err = |p: &Pose| {
             let d = p.transform(&c.into()) - truth.transform(&c.into());
             (
@@ -62,18 +47,21 @@ fn the_rounds_find_the_rotation_and_the_depth_of_a_pose_the_network_got_wrong() 
                 100.0 * d.z / depth,
             )
         };
+        let run = |stage: &RegionStage| {
+            refine_in_rounds(
+                &frame,
+                &mesh.vertices,
+                &mesh.triangles,
+                &k,
+                &start,
+                &confident(),
+                &c,
+                stage,
+            )
+            .unwrap()
+        };
         let stage = RegionStage::default();
-        let (pose, summary) = refine_in_rounds(
-            &frame,
-            &mesh.vertices,
-            &mesh.triangles,
-            &k,
-            &start,
-            &confident(),
-            &c,
-            &stage,
-        )
-        .unwrap();
+        let (pose, summary) = run(&stage);
         let (rot, lateral, dz) = err(&pose);
         eprintln!("start {deg}°, {shift:?}: {rot:.3}°, {lateral:.4} mm, {dz:+.3} % ({summary:?})");
         assert_eq!(summary.rounds, stage.rounds);
@@ -96,17 +84,7 @@ fn the_rounds_find_the_rotation_and_the_depth_of_a_pose_the_network_got_wrong() 
             joint: JointOptions::default(),
             rounds: stage.rounds,
         };
-        let (pose, _) = refine_in_rounds(
-            &frame,
-            &mesh.vertices,
-            &mesh.triangles,
-            &k,
-            &start,
-            &confident(),
-            &c,
-            &held,
-        )
-        .unwrap();
+        let (pose, _) = run(&held);
         let (_, _, dz_held) = err(&pose);
         assert!(dz_held.abs() > 1.5, "the held depth moved: {dz_held:+.3} %");
     }
@@ -123,7 +101,7 @@ fn nothing_to_see_leaves_the_pose() {
         truth.rotation,
         truth.translation + Vector3::new(500.0, 0.0, 0.0),
     );
-    let c = mesh_centroid(&mesh);
+    let c = centroid(&mesh);
     let (pose, summary) = refine_in_rounds(
         &frame,
         &mesh.vertices,

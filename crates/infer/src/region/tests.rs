@@ -74,7 +74,7 @@ pub(crate) fn rendered_frame(
     img
 }
 
-fn centroid(mesh: &incusreg_mesh::Mesh) -> Vector3<f64> {
+pub(crate) fn centroid(mesh: &incusreg_mesh::Mesh) -> Vector3<f64> {
     mesh.vertices
         .iter()
         .map(|v| Vector3::from(*v))
@@ -84,7 +84,7 @@ fn centroid(mesh: &incusreg_mesh::Mesh) -> Vector3<f64> {
 
 /// The pose turned by `deg` about `axis` (camera frame) through the centroid and shifted by
 /// `shift` mm.
-fn perturbed(
+pub(crate) fn perturbed(
     pose: &Pose,
     c: &Vector3<f64>,
     axis: Vector3<f64>,
