@@ -3,13 +3,14 @@
 //! mottled tissue, pixel noise), the histograms learnt there; one refinement with the default
 //! settings (7 correspondence iterations at scales 5, 2, 2, 1, 1, 1, 1, 200 lines, one render of
 //! the silhouette each) from a start 3° and 0.2 mm off, and one histogram update (what a tracked
-//! frame adds).
+//! frame adds); with the contour from the rendered silhouette's pixels and from the mesh's edges
+//! (seen through a silhouette at 1/4 of the resolution).
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use image::RgbImage;
-use incusreg_infer::region::{RegionOptions, RegionTerm};
+use incusreg_infer::region::{ContourSource, RegionOptions, RegionTerm};
 use incusreg_pnp::{Intrinsics, Pose};
 use incusreg_render::{RenderOptions, SceneMesh, render};
 use nalgebra::{Rotation3, Unit, Vector3};
@@ -68,38 +69,53 @@ fn bench(c: &mut Criterion) {
         turn * truth.rotation,
         turn * (truth.translation - c_cam) + c_cam + Vector3::new(0.2, -0.1, 0.0),
     );
-    let mut term = RegionTerm::new(RegionOptions::default()).unwrap();
-    term.learn(&img, &mesh.vertices, &mesh.triangles, &k, &truth)
-        .unwrap();
     let mut g = c.benchmark_group(format!(
         "region (phantom, {} triangles)",
         mesh.triangles.len()
     ));
     g.sample_size(20);
-    g.bench_function("refine from 3 deg 0.2 mm", |b| {
-        b.iter(|| {
-            black_box(
-                term.refine(
-                    &img,
-                    &mesh.vertices,
-                    &mesh.triangles,
-                    &k,
-                    black_box(&start),
-                    &centroid,
-                    None,
-                )
-                .unwrap(),
-            )
+    let sources = [
+        ("rendered contour", ContourSource::Rendered),
+        (
+            "mesh-edge contour, 1/4 visibility",
+            ContourSource::MeshEdges {
+                visibility_downscale: 4,
+            },
+        ),
+    ];
+    for (name, contour) in sources {
+        let mut term = RegionTerm::new(RegionOptions {
+            contour,
+            ..RegionOptions::default()
         })
-    });
-    g.bench_function("learn the histograms", |b| {
-        b.iter(|| {
-            black_box(
-                term.learn(&img, &mesh.vertices, &mesh.triangles, &k, black_box(&truth))
+        .unwrap();
+        term.learn(&img, &mesh.vertices, &mesh.triangles, &k, &truth)
+            .unwrap();
+        g.bench_function(format!("{name}: refine from 3 deg 0.2 mm"), |b| {
+            b.iter(|| {
+                black_box(
+                    term.refine(
+                        &img,
+                        &mesh.vertices,
+                        &mesh.triangles,
+                        &k,
+                        black_box(&start),
+                        &centroid,
+                        None,
+                    )
                     .unwrap(),
-            )
-        })
-    });
+                )
+            })
+        });
+        g.bench_function(format!("{name}: learn the histograms"), |b| {
+            b.iter(|| {
+                black_box(
+                    term.learn(&img, &mesh.vertices, &mesh.triangles, &k, black_box(&truth))
+                        .unwrap(),
+                )
+            })
+        });
+    }
     g.finish();
 }
 

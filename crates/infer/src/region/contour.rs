@@ -20,6 +20,7 @@ use incusreg_pnp::{Intrinsics, Pose};
 use incusreg_render::{Render, RenderOptions, Roi, SceneMesh, render_into};
 use nalgebra::Vector3;
 
+use super::edges::EdgeAdjacency;
 use crate::InferError;
 use crate::plane_hit::ray_plane_barycentrics;
 
@@ -78,6 +79,9 @@ const NORMAL_RADIUS: i64 = 3;
 #[derive(Debug, Clone, Default)]
 pub struct SilhouetteRenderer {
     renders: Vec<Resolution>,
+    /// The mesh's edges with their triangles, for [`SilhouetteRenderer::contour_from_edges`]
+    /// (kept while the triangles stay the same).
+    pub(crate) edges: Option<EdgeAdjacency>,
 }
 
 /// The buffers of one render resolution.
@@ -103,28 +107,26 @@ impl SilhouetteRenderer {
     pub fn new() -> SilhouetteRenderer {
         SilhouetteRenderer {
             renders: Vec::new(),
+            edges: None,
         }
     }
 
-    /// Up to `count` contour points of the mesh at `pose`, spread evenly over the contour
-    /// (every ⌈n/count⌉-th contour pixel in scan order), from the silhouette rendered at
-    /// 1/`downscale` of the frame's resolution (1: the frame's own pixels). Positions, normals
-    /// and extents are in frame pixels whatever the resolution; each point's `pixel_px` says how
-    /// coarse it is. Empty when the mesh does not project into the image. Errors on invalid input
-    /// to the renderer (a bad camera, indices out of range, a pose that is not finite).
-    pub fn contour(
+    /// The mesh's silhouette at `pose` rendered at 1/`downscale` of the frame's resolution in a
+    /// window around its projection (buffers reused per resolution); `None` when the mesh does
+    /// not project into the image. Errors on invalid input to the renderer (a bad camera,
+    /// indices out of range, a pose that is not finite).
+    pub(crate) fn silhouette(
         &mut self,
         vertices: &[[f64; 3]],
         triangles: &[[u32; 3]],
         k: &Intrinsics,
         pose: &Pose,
-        count: usize,
         downscale: u32,
-    ) -> Result<Vec<ContourPoint>, InferError> {
+    ) -> Result<Option<Silhouette<'_>>, InferError> {
         let f = downscale.max(1);
         let kr = downscaled_camera(k, f);
         let Some(tight) = window(vertices, &kr, pose) else {
-            return Ok(Vec::new());
+            return Ok(None);
         };
         let slot = match self.renders.iter().position(|r| r.downscale == f) {
             Some(i) => i,
@@ -168,8 +170,9 @@ impl SilhouetteRenderer {
             attributes: None,
         }];
         // Coverage and the visible triangle only: the ~200 sampled points' surface points come
-        // from their triangles' planes (`surface_point`), not from a barycentric buffer of the
-        // whole window (12 bytes a pixel, 14 MB for the ossicles' window at f = 50,000 px).
+        // from their triangles' planes (`surface_point`) or the mesh's edges, not from a
+        // barycentric buffer of the whole window (12 bytes a pixel, 14 MB for the ossicles'
+        // window at f = 50,000 px).
         let opts = RenderOptions {
             barycentric: false,
             attributes: false,
@@ -188,14 +191,37 @@ impl SilhouetteRenderer {
         let (w, h) = (roi.width as usize, roi.height as usize);
         res.inside.clear();
         res.inside.extend((0..w * h).map(|i| r.is_covered(i)));
-        let mask = &res.inside;
-        let inside = |x: i64, y: i64| {
-            x >= 0
-                && y >= 0
-                && (x as usize) < w
-                && (y as usize) < h
-                && mask[y as usize * w + x as usize]
+        Ok(Some(Silhouette {
+            render: r,
+            inside: &res.inside,
+            roi,
+            camera: kr,
+            scale: f as f64,
+        }))
+    }
+
+    /// Up to `count` contour points of the mesh at `pose`, spread evenly over the contour
+    /// (every ⌈n/count⌉-th contour pixel in scan order), from the silhouette rendered at
+    /// 1/`downscale` of the frame's resolution (1: the frame's own pixels). Positions, normals
+    /// and extents are in frame pixels whatever the resolution; each point's `pixel_px` says how
+    /// coarse it is. Empty when the mesh does not project into the image. Errors as
+    /// [`SilhouetteRenderer::silhouette`].
+    pub fn contour(
+        &mut self,
+        vertices: &[[f64; 3]],
+        triangles: &[[u32; 3]],
+        k: &Intrinsics,
+        pose: &Pose,
+        count: usize,
+        downscale: u32,
+    ) -> Result<Vec<ContourPoint>, InferError> {
+        let Some(sil) = self.silhouette(vertices, triangles, k, pose, downscale)? else {
+            return Ok(Vec::new());
         };
+        let (r, roi, kr, scale) = (sil.render, sil.roi, sil.camera, sil.scale);
+        let (w, h) = (roi.width as usize, roi.height as usize);
+        let mask = sil.inside;
+        let inside = |x: i64, y: i64| sil.covered(x, y);
         // A contour pixel is covered with a 4-neighbour that is not. The window has a margin: a
         // covered pixel on its border is the image's edge cutting the silhouette, not a contour,
         // so the border rows and columns are not scanned.
@@ -216,7 +242,6 @@ impl SilhouetteRenderer {
             return Ok(Vec::new());
         }
         let stride = pixels.len().div_ceil(count).max(1);
-        let scale = f as f64;
         let mut out = Vec::with_capacity(count);
         for &(x, y) in pixels.iter().step_by(stride) {
             let i = y as usize * w + x as usize;
@@ -245,31 +270,76 @@ impl SilhouetteRenderer {
             let Some(object) = surface_point(&tri, pose, &ray) else {
                 continue;
             };
-            // In render pixels, capped at the frame pixels' cap.
-            let cap = EXTENT_CAP_PX / scale;
-            let march = |sign: f64, want_inside: bool| {
-                let mut r = 1.0;
-                while r < cap {
-                    let px = (cx + sign * normal[0] * r).floor() as i64;
-                    let py = (cy + sign * normal[1] * r).floor() as i64;
-                    if inside(px, py) != want_inside {
-                        break;
-                    }
-                    r += 1.0;
-                }
-                r * scale
-            };
+            let centre = [(cx + roi.x as f64) * scale, (cy + roi.y as f64) * scale];
             out.push(ContourPoint {
                 object,
-                centre: [(cx + roi.x as f64) * scale, (cy + roi.y as f64) * scale],
+                centre,
                 normal,
                 normal_object: pose.rotation.inverse() * Vector3::new(normal[0], normal[1], 0.0),
-                inside_px: march(-1.0, true),
-                outside_px: march(1.0, false),
+                inside_px: sil.extent(centre, normal, -1.0, true, 1.0),
+                outside_px: sil.extent(centre, normal, 1.0, false, 1.0),
                 pixel_px: scale,
             });
         }
         Ok(out)
+    }
+}
+
+/// A rendered silhouette: coverage of a window of the frame at 1/`scale` of its resolution.
+pub(crate) struct Silhouette<'a> {
+    render: &'a Render,
+    inside: &'a [bool],
+    roi: Roi,
+    /// The camera at the render's resolution.
+    camera: Intrinsics,
+    /// Frame pixels per render pixel.
+    scale: f64,
+}
+
+impl Silhouette<'_> {
+    /// Whether the render pixel (x, y) of the window is covered (outside the window: not).
+    pub(crate) fn covered(&self, x: i64, y: i64) -> bool {
+        let (w, h) = (self.roi.width as i64, self.roi.height as i64);
+        x >= 0 && y >= 0 && x < w && y < h && self.inside[(y * w + x) as usize]
+    }
+
+    /// Whether the frame point `u` (frame pixels) falls on a covered render pixel.
+    pub(crate) fn covers(&self, u: [f64; 2]) -> bool {
+        self.covered(
+            (u[0] / self.scale - self.roi.x as f64).floor() as i64,
+            (u[1] / self.scale - self.roi.y as f64).floor() as i64,
+        )
+    }
+
+    /// Frame pixels per render pixel.
+    pub(crate) fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// How far (frame px, capped at [`EXTENT_CAP_PX`]) from the frame point `from` along
+    /// `sign · normal` the coverage stays `want_inside`, starting `start` render pixels out and
+    /// stepping one render pixel at a time: SRT3D's foreground / background distance.
+    pub(crate) fn extent(
+        &self,
+        from: [f64; 2],
+        normal: [f64; 2],
+        sign: f64,
+        want_inside: bool,
+        start: f64,
+    ) -> f64 {
+        let cap = EXTENT_CAP_PX / self.scale;
+        let mut r = start;
+        while r < cap {
+            let u = [
+                from[0] + sign * normal[0] * r * self.scale,
+                from[1] + sign * normal[1] * r * self.scale,
+            ];
+            if self.covers(u) != want_inside {
+                break;
+            }
+            r += 1.0;
+        }
+        r * self.scale
     }
 }
 

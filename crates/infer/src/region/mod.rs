@@ -11,9 +11,10 @@
 //! 1. `histogram`: foreground / background colour histograms (32³ RGB bins), learnt at a known
 //!    pose (the tracker's acquisition) and blended in with a learning rate after every tracked
 //!    frame, give each pixel a posterior of being the object;
-//! 2. `contour`: the mesh's silhouette rendered at the current pose gives contour points with
-//!    their 3D points and outward normals (rendered per iteration instead of SRT3D's pre-rendered
-//!    sparse viewpoint model);
+//! 2. `contour` (the default) or `edges` (the tracker's): the contour pixels of a silhouette
+//!    rendered at the frame's resolution, or the mesh's occluding-contour edges seen through a
+//!    coarse silhouette render, give contour points with their 3D points and outward normals at the current
+//!    pose (instead of SRT3D's pre-rendered sparse viewpoint model);
 //! 3. `lines`: along each normal, segments of s pixels and the smoothed step functions give the
 //!    discrete posterior of where the contour lies, its mean and variance;
 //! 4. `newton`: the Gaussian log-likelihood of the lines' positions, its analytic gradient and
@@ -30,6 +31,7 @@
 //! phantom at f = 50,000 px it added 0.2–0.6° of noise from the truth itself, so it is off.
 
 mod contour;
+mod edges;
 mod histogram;
 mod joint;
 mod lines;
@@ -51,12 +53,26 @@ use crate::refine::apply;
 use lines::{Line, StepFunction, correspondence_line};
 use newton::{newton_step, normal_equations};
 
+/// Where the region term's contour points come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ContourSource {
+    /// The contour pixels of the silhouette rendered at the pose (`contour.rs`), at the
+    /// resolutions of `RegionOptions::silhouette_downscale` and `learn_downscale`.
+    Rendered,
+    /// The mesh's occluding-contour edges (`edges.rs`): points exactly on the projected
+    /// silhouette, seen or not by a silhouette rendered at 1/`visibility_downscale` of the
+    /// frame's resolution (the only render, for any scale).
+    MeshEdges { visibility_downscale: u32 },
+}
+
 /// Settings of the region term (defaults: SRT3D's, from the authors' released code, except the
 /// Tikhonov weights, which are stated per px² of image motion; see the fields).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RegionOptions {
     /// Correspondence lines (contour points) per iteration.
     pub lines: usize,
+    /// Where the contour points come from.
+    pub contour: ContourSource,
     /// Histogram bins per colour channel (a power of two, 2–64).
     pub histogram_bins: u32,
     /// Learning rates α_f, α_b of the histograms' update after each frame.
@@ -111,6 +127,13 @@ impl Default for RegionOptions {
     fn default() -> Self {
         RegionOptions {
             lines: 200,
+            // The tracker takes the mesh's edges (`incusreg_track::RegionTracking`); a single
+            // frame's `--refine region` keeps the rendered contour it was measured with: the
+            // edges' sub-pixel positions also follow a coarse mesh's facets (a sphere meshed at
+            // 7.5° against its smooth image turned the pose by 1.3°, the rendered contour by
+            // < 0.5°), and on the phantom's 20 held-out views the two are alike (0.24° / 0.11 %
+            // against 0.27° / 0.17 % end to end, docs/video.md).
+            contour: ContourSource::Rendered,
             histogram_bins: 32,
             learning_rate_foreground: 0.2,
             learning_rate_background: 0.2,
@@ -226,6 +249,12 @@ impl RegionTerm {
             || options.scales.contains(&0)
             || options.silhouette_downscale.contains(&0)
             || options.learn_downscale == 0
+            || matches!(
+                options.contour,
+                ContourSource::MeshEdges {
+                    visibility_downscale: 0
+                }
+            )
         {
             return bad(
                 "region",
@@ -266,10 +295,16 @@ impl RegionTerm {
         pose: &Pose,
     ) -> Result<bool, InferError> {
         check_frame(frame, k)?;
+        let points = contour_points(
+            &mut self.renderer,
+            &self.options,
+            vertices,
+            triangles,
+            k,
+            pose,
+            self.options.learn_downscale,
+        )?;
         let o = &self.options;
-        let points =
-            self.renderer
-                .contour(vertices, triangles, k, pose, o.lines, o.learn_downscale)?;
         Ok(self.histograms.learn(
             frame,
             &points,
@@ -324,9 +359,15 @@ impl RegionTerm {
             // current pose.
             let carried: Vec<ContourPoint> = if (scale, downscale) != rendered {
                 rendered = (scale, downscale);
-                points = self
-                    .renderer
-                    .contour(vertices, triangles, k, &pose, o.lines, downscale)?;
+                points = contour_points(
+                    &mut self.renderer,
+                    &o,
+                    vertices,
+                    triangles,
+                    k,
+                    &pose,
+                    downscale,
+                )?;
                 points.clone()
             } else {
                 points.iter().filter_map(|p| p.at(k, &pose)).collect()
@@ -373,6 +414,29 @@ impl RegionTerm {
         }
         out.pose = pose;
         Ok(out)
+    }
+}
+
+/// The contour points at `pose` from the options' source (`downscale`: the rendered source's
+/// resolution).
+fn contour_points(
+    renderer: &mut SilhouetteRenderer,
+    o: &RegionOptions,
+    vertices: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    k: &Intrinsics,
+    pose: &Pose,
+    downscale: u32,
+) -> Result<Vec<ContourPoint>, InferError> {
+    match o.contour {
+        ContourSource::Rendered => {
+            renderer.contour(vertices, triangles, k, pose, o.lines, downscale)
+        }
+        ContourSource::MeshEdges {
+            visibility_downscale,
+        } => {
+            renderer.contour_from_edges(vertices, triangles, k, pose, o.lines, visibility_downscale)
+        }
     }
 }
 

@@ -125,12 +125,28 @@ fn refine_from(
 /// network's anchor gives it in the tracker) and still finds its rotation within 0.5°.
 #[test]
 fn the_region_term_alone_brings_a_perturbed_pose_back_to_the_truth() {
+    brings_a_perturbed_pose_back(RegionOptions::default());
+}
+
+/// The same with the tracker's contour: the mesh's edges, seen through a silhouette at 1/4 of
+/// the frame's resolution.
+#[test]
+fn the_mesh_edge_contour_brings_a_perturbed_pose_back_to_the_truth() {
+    brings_a_perturbed_pose_back(RegionOptions {
+        contour: ContourSource::MeshEdges {
+            visibility_downscale: 4,
+        },
+        ..RegionOptions::default()
+    });
+}
+
+fn brings_a_perturbed_pose_back(options: RegionOptions) {
     let mesh = incusreg_mesh::shapes::ossicles_phantom();
     let k = Intrinsics::microscope(1920, 1080);
     let truth = phantom_pose();
     let frame = rendered_frame(&mesh, &k, &truth, 7);
     let c = centroid(&mesh);
-    let mut term = RegionTerm::new(RegionOptions::default()).unwrap();
+    let mut term = RegionTerm::new(options).unwrap();
     assert!(
         term.learn(&frame, &mesh.vertices, &mesh.triangles, &k, &truth)
             .unwrap()
@@ -240,5 +256,86 @@ fn bad_input_is_an_error_and_an_unseen_mesh_leaves_the_pose() {
             ..RegionOptions::default()
         })
         .is_err()
+    );
+}
+
+/// The mesh-edge contour's points lie on the silhouette of a render at the frame's own
+/// resolution (covered half a pixel and more inside, not outside), their normals point out of
+/// it, and they spread over the whole outline: as many as asked, from every side.
+#[test]
+fn mesh_edge_contour_points_lie_on_the_rendered_silhouette() {
+    let mesh = incusreg_mesh::shapes::ossicles_phantom();
+    let k = Intrinsics::microscope(1920, 1080);
+    let pose = phantom_pose();
+    let full = render(
+        &[SceneMesh::new(&mesh, pose)],
+        &k,
+        None,
+        RenderOptions::visibility(),
+    )
+    .unwrap();
+    let covered = |u: [f64; 2]| {
+        let (x, y) = (u[0].floor() as i64, u[1].floor() as i64);
+        x >= 0
+            && y >= 0
+            && (x as u32) < k.width
+            && (y as u32) < k.height
+            && full.is_covered((y as u32 * k.width + x as u32) as usize)
+    };
+    let mut renderer = SilhouetteRenderer::new();
+    let points = renderer
+        .contour_from_edges(&mesh.vertices, &mesh.triangles, &k, &pose, 200, 4)
+        .unwrap();
+    assert!(points.len() >= 180, "{} points", points.len());
+    let mut on_edge = 0;
+    for p in &points {
+        let at = |r: f64| [p.centre[0] + p.normal[0] * r, p.centre[1] + p.normal[1] * r];
+        if covered(at(-1.5)) && !covered(at(1.5)) {
+            on_edge += 1;
+        }
+        assert_eq!(p.pixel_px, 0.0);
+        let y = pose.rotation * p.object + pose.translation;
+        let u = k.project(&y).unwrap();
+        assert!((u.x - p.centre[0]).abs() < 1e-6 && (u.y - p.centre[1]).abs() < 1e-6);
+        assert!(p.inside_px >= 1.0 && p.outside_px >= 1.0);
+    }
+    // A point where another part's outline lies within 1.5 px (two bones touching) may miss.
+    assert!(
+        on_edge as f64 >= 0.97 * points.len() as f64,
+        "{on_edge} of {} points on the full-resolution silhouette's edge",
+        points.len()
+    );
+    // Every side of the outline, as the rendered contour's pixels spread over it: the normals'
+    // quadrants hold at least half the rendered contour's share each.
+    let rendered = SilhouetteRenderer::new()
+        .contour(&mesh.vertices, &mesh.triangles, &k, &pose, 200, 1)
+        .unwrap();
+    let quadrants = |points: &[ContourPoint]| {
+        let mut n = [0usize; 4];
+        for p in points {
+            let a = p.normal[1].atan2(p.normal[0]);
+            n[(((a + std::f64::consts::PI) / std::f64::consts::FRAC_PI_2) as usize).min(3)] += 1;
+        }
+        n.map(|c| c as f64 / points.len() as f64)
+    };
+    let (edges, pixels) = (quadrants(&points), quadrants(&rendered));
+    for q in 0..4 {
+        assert!(
+            edges[q] >= 0.5 * pixels[q],
+            "quadrant {q}: {:.2} of the points against the rendered contour's {:.2}",
+            edges[q],
+            pixels[q]
+        );
+    }
+    // The same mesh again reuses the adjacency; other triangles are not taken for it.
+    let again = renderer
+        .contour_from_edges(&mesh.vertices, &mesh.triangles, &k, &pose, 200, 4)
+        .unwrap();
+    assert_eq!(again, points);
+    let bad = [[0u32, 1, mesh.vertices.len() as u32]];
+    assert!(
+        renderer
+            .contour_from_edges(&mesh.vertices, &bad, &k, &pose, 200, 4)
+            .is_err()
     );
 }
