@@ -254,8 +254,8 @@ def test_the_tracker_makes_the_commands_decisions_on_a_real_sequence(shared_data
 
 def test_the_tracker_takes_the_options_of_incusreg_track_with_its_defaults(run_cli):
     """Every option of `incusreg track` that sets the pipeline or the tracker is a keyword of the Tracker
-    (the flag with underscores; `--no-track-refine` is `track_refine=False`, `--no-region-term`
-    `region_term=False`), with the Estimator's
+    (the flag with underscores; `--track-refine` / `--no-track-refine` are `track_refine=True` / `False`,
+    `--no-region-term` `region_term=False`), with the Estimator's
     defaults for the Estimator's keywords."""
     import inspect
     import re
@@ -264,11 +264,11 @@ def test_the_tracker_takes_the_options_of_incusreg_track_with_its_defaults(run_c
     flags = set(re.findall(r"--([a-z][a-z-]+)", run_cli("track", "--help").stdout))
     # The command's own: inputs, outputs, the mesh file and its atlas fit (Python takes (V, F) and fits
     # with incusreg.fit_atlas), the camera file (Python takes K).
-    own = {"mesh", "camera", "output", "overlay-dir", "help", "no-fit", "fit-template", "template", "no-track-refine",
-           "no-region-term"}
+    own = {"mesh", "camera", "output", "overlay-dir", "help", "no-fit", "fit-template", "template", "track-refine",
+           "no-track-refine", "no-region-term"}
     for flag in flags - own:
         assert flag.replace("-", "_") in keywords, flag
-    assert keywords["track_refine"].default is True and keywords["region_term"].default is True
+    assert keywords["track_refine"].default is None and keywords["region_term"].default is True
     estimator = inspect.signature(incusreg.Estimator).parameters
     for name, p in estimator.items():
         assert keywords[name].default == p.default, name

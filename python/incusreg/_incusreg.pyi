@@ -280,8 +280,8 @@ class Tracker:
     """Follows the incus through a video, one frame per `update`, with the decisions of
     `incusreg track`: acquire on the first frame (and after a loss) with the pipeline in its
     accuracy mode, then predict, crop around the predicted incus, one network run, seeded PnP,
-    the fast refinement and the filter per frame; lost when the frame's figures or its jump from
-    the prediction say so.
+    the region term (or, without it, the fast refinement) and the filter per frame; lost
+    when the frame's figures or its jump from the prediction say so.
 
     `V`, `F`: the patient's ossicles mesh in atlas correspondence ((n, 3) and (m, 3), any
     numeric dtype; `incusreg.fit_atlas` brings another segmentation into it); `K`: the camera
@@ -289,8 +289,9 @@ class Tracker:
     `bbox` (x, y, w, h: the incus box in the first frame), `mask` ((H, W) of any numeric dtype
     or bool, nonzero = the visible incus in the first frame), `init_pose` ((4, 4) camera-from-CT,
     mm: the first frame is followed from it); none: the locator. Without a locator (none built
-    in, none given) a loss is re-acquired from the box or mask. `track_refine=False` is
-    `incusreg track --no-track-refine` (tracked frames keep the seeded PnP pose),
+    in, none given) a loss is re-acquired from the box or mask. `track_refine=True` is
+    `incusreg track --track-refine` (tracked frames get the fast render-and-compare refinement),
+    `False` `--no-track-refine`, `None` the command's default (only with `region_term=False`),
     `region_term=False` is `--no-region-term` (no SRT3D colour-statistics term). The other
     keywords are the `Estimator`'s (the options of `incusreg track` with underscores for
     dashes, the same defaults). ValueError for bad input, RuntimeError for a failure at run time.
@@ -320,7 +321,7 @@ class Tracker:
         prior_weight: float = 0.05,
         refine_top: int = 1,
         rendered_beyond_weight: float = 1.0,
-        track_refine: bool = True,
+        track_refine: bool | None = None,
         region_term: bool = True,
     ) -> None: ...
     def update(self, frame: npt.ArrayLike, timestamp_s: float | None = None) -> dict:

@@ -16,8 +16,8 @@ use crate::infer::{json_to_py, load, session, settings, to_py};
 /// Follows the incus through a video, one frame per `update`, with the decisions of
 /// `incusreg track`: acquire on the first frame (and after a loss) with the pipeline in its
 /// accuracy mode, then predict, crop around the predicted incus, one network run, seeded PnP,
-/// the fast refinement and the filter per frame; lost when the frame's figures or its jump from
-/// the prediction say so.
+/// the region term (or, without it, the fast refinement) and the filter per frame; lost
+/// when the frame's figures or its jump from the prediction say so.
 ///
 /// `V`, `F`: the patient's ossicles mesh in atlas correspondence ((n, 3) and (m, 3), any
 /// numeric dtype; `incusreg.fit_atlas` brings another segmentation into it); `K`: the camera
@@ -25,8 +25,9 @@ use crate::infer::{json_to_py, load, session, settings, to_py};
 /// `bbox` (x, y, w, h: the incus box in the first frame), `mask` ((H, W) of any numeric dtype
 /// or bool, nonzero = the visible incus in the first frame), `init_pose` ((4, 4) camera-from-CT,
 /// mm: the first frame is followed from it); none: the locator. Without a locator (none built
-/// in, none given) a loss is re-acquired from the box or mask. `track_refine=False` is
-/// `incusreg track --no-track-refine` (tracked frames keep the seeded PnP pose),
+/// in, none given) a loss is re-acquired from the box or mask. `track_refine=True` is
+/// `incusreg track --track-refine` (tracked frames get the fast render-and-compare refinement),
+/// `False` `--no-track-refine`, `None` the command's default (only with `region_term=False`),
 /// `region_term=False` is `--no-region-term` (no SRT3D colour-statistics term). The other
 /// keywords are the `Estimator`'s (the options of `incusreg track` with underscores for
 /// dashes, the same defaults). ValueError for bad input, RuntimeError for a failure at run time.
@@ -46,7 +47,7 @@ struct Tracker {
 #[pymethods]
 impl Tracker {
     #[new]
-    #[pyo3(signature = (V, F, K, bbox=None, mask=None, init_pose=None, model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false, visible_silhouette=false, prior_weight=0.05, refine_top=1, rendered_beyond_weight=1.0, track_refine=true, region_term=true))]
+    #[pyo3(signature = (V, F, K, bbox=None, mask=None, init_pose=None, model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false, visible_silhouette=false, prior_weight=0.05, refine_top=1, rendered_beyond_weight=1.0, track_refine=None, region_term=true))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn new<'py>(
         py: Python<'py>,
@@ -72,7 +73,7 @@ impl Tracker {
         prior_weight: f64,
         refine_top: usize,
         rendered_beyond_weight: f64,
-        track_refine: bool,
+        track_refine: Option<bool>,
         region_term: bool,
     ) -> PyResult<Self> {
         let vertices = args::points3("V", V)?;

@@ -1,6 +1,8 @@
 //! ms per tracked frame against per-frame estimation (`incusreg pose`'s pipeline) on the same
 //! frames: a re-view sequence of the shared case 5997 (roll 0.3°/frame, pan 0.002°/frame), the
-//! built-in model; tracked with the region term (the default) and without it. Per frame: the default `pose` path with the frame's box (the locator is not
+//! built-in model; tracked with the region term (the default), as the default was before
+//! 2026-12-21 (the fast refinement, then the region term on the rendered contour), and without the
+//! term. Per frame: the default `pose` path with the frame's box (the locator is not
 //! shipped: it would add its own time), and the accuracy mode the tracker acquires with
 //! (`--tta --refine thorough`). After criterion's runs, the medians over the sequence and the
 //! ratios are printed. Decoding and warping are outside every timing. Skipped without ../shared.
@@ -12,8 +14,9 @@ use std::time::Instant;
 
 use common::{Motion, case, estimator, frame, median, skip_reason};
 use criterion::{Criterion, criterion_group};
+use incusreg_infer::region::ContourSource;
 use incusreg_infer::{EstimatorSettings, Hint, RefineMode, SessionOptions};
-use incusreg_track::{FilterOptions, Start, Tracker, TrackerOptions};
+use incusreg_track::{Start, Tracker, TrackerOptions};
 
 const FRAMES: usize = 20;
 
@@ -33,16 +36,27 @@ fn bench(c: &mut Criterion) {
     let frames: Vec<_> = (0..FRAMES).map(|i| frame(&case, &motion, i)).collect();
     // There and back again: the tracker never meets a jump.
     let order: Vec<usize> = (0..FRAMES).chain((1..FRAMES - 1).rev()).collect();
-    // Without the region term, the tracker as it was: the filter's floors for the network's pose.
-    let without_region = TrackerOptions {
-        region: None,
-        filter: FilterOptions::default(),
-        ..options.clone()
+    // Without the region term: the fast refinement and the filter's floors for the network's
+    // pose, as `--no-region-term` sets them.
+    let settings = EstimatorSettings::default();
+    let without_region =
+        TrackerOptions::from_settings(&settings, SessionOptions::default(), None, false).unwrap();
+    // The default before 2026-12-21: the region term on the rendered silhouette's contour pixels,
+    // after the fast refinement.
+    let before = {
+        let mut o =
+            TrackerOptions::from_settings(&settings, SessionOptions::default(), Some(true), true)
+                .unwrap();
+        if let Some(r) = o.region.as_mut() {
+            r.joint.term.contour = ContourSource::Rendered;
+        }
+        o
     };
     let mut group = c.benchmark_group("track");
     group.sample_size(20);
     for (name, o) in [
         ("tracked_frame", &options),
+        ("tracked_frame_before_2026_12_21", &before),
         ("tracked_frame_without_region_term", &without_region),
     ] {
         let mut tracker = Tracker::new(Start::Mask(frames[0].mask.clone()), o.clone());
@@ -111,6 +125,7 @@ fn bench(c: &mut Criterion) {
         median(tracked)
     };
     let t = tracked_with(options);
+    let t_before = tracked_with(before);
     let t_without = tracked_with(without_region);
     let mut per_frame = |options: &incusreg_infer::EstimatorOptions| {
         est.swap_options(options.clone()).unwrap();
@@ -133,10 +148,11 @@ fn bench(c: &mut Criterion) {
     let accurate = per_frame(&accurate);
     let (d, a) = (median(default), median(accurate));
     println!(
-        "median ms per frame: tracked {t:.1} (without the region term {t_without:.1}), pose default {d:.1}, \
-         pose --tta --refine thorough {a:.1}; ratio tracked/default {:.2} (without the term {:.2}), \
-         tracked/accurate {:.3}",
+        "median ms per frame: tracked {t:.1} (the default before 2026-12-21 {t_before:.1}, without the \
+         region term {t_without:.1}), pose default {d:.1}, pose --tta --refine thorough {a:.1}; ratio \
+         tracked/default {:.2} (before {:.2}, without the term {:.2}), tracked/accurate {:.3}",
         t / d,
+        t_before / d,
         t_without / d,
         t / a
     );

@@ -41,14 +41,16 @@ pub struct TrackerOptions {
 impl TrackerOptions {
     /// The tracker's options from a user's pipeline settings (thresholds, weights, prior,
     /// threads): acquisition with `tta` and `refine = thorough` whatever they say, tracked frames
-    /// with neither, then refined in the fast mode when `refine_tracked`, and with the region
-    /// term (SRT3D's colour statistics, `crate::region`) when `region_term`.
+    /// with neither, then refined in the fast mode when `refine_tracked` (`None`: only without
+    /// the region term, see [`refines_tracked_frames`]), and with the region term (SRT3D's colour
+    /// statistics, `crate::region`) when `region_term`.
     pub fn from_settings(
         settings: &EstimatorSettings,
         session: SessionOptions,
-        refine_tracked: bool,
+        refine_tracked: Option<bool>,
         region_term: bool,
     ) -> Result<TrackerOptions, InferError> {
+        let refine_tracked = refine_tracked.unwrap_or_else(|| refines_tracked_frames(region_term));
         let acquire = EstimatorSettings {
             tta: true,
             refine: RefineMode::Thorough,
@@ -86,6 +88,16 @@ impl TrackerOptions {
             reacquire: Reacquire::Locator,
         })
     }
+}
+
+/// Whether tracked frames get the fast render-and-compare refinement by default: only without the
+/// region term. With it, the refinement's ~45 crop renders cost about 65 ms a frame and do not
+/// help: over the six re-view sequences of `tests/follow_many.rs` a median motion / path error of
+/// 2.60° / 9.2 px with it, 2.36° / 9.1 px without, 113 against 48 ms a tracked frame
+/// (2026-12-21, docs/video.md). Without the term the network's pose is the measurement, and the
+/// refinement is what checks it against the silhouette.
+pub fn refines_tracked_frames(region_term: bool) -> bool {
+    !region_term
 }
 
 /// The fast refinement of a tracked frame leaves out the viewing prior's mean placed at 12 rolls

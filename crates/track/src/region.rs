@@ -6,7 +6,9 @@
 //! after every tracked frame at the accepted (filtered) pose.
 
 use image::RgbImage;
-use incusreg_infer::region::{JointOptions, RegionRefined, RegionTerm, refine_joint};
+use incusreg_infer::region::{
+    ContourSource, JointOptions, RegionOptions, RegionRefined, RegionTerm, refine_joint,
+};
 use incusreg_infer::{InferError, Patient};
 use incusreg_pnp::{Intrinsics, PnpResult, Pose};
 
@@ -26,7 +28,19 @@ pub struct RegionTracking {
 impl Default for RegionTracking {
     fn default() -> Self {
         RegionTracking {
-            joint: JointOptions::default(),
+            // The contour from the mesh's edges seen through a 1/4 render: over the six re-view
+            // sequences of tests/follow_many.rs a median motion error of 2.36° against 2.95° for
+            // the rendered contour (both without the fast refinement), 48 against 88 ms a
+            // tracked frame (2026-12-21, docs/video.md).
+            joint: JointOptions {
+                term: RegionOptions {
+                    contour: ContourSource::MeshEdges {
+                        visibility_downscale: 4,
+                    },
+                    ..RegionOptions::default()
+                },
+                ..JointOptions::default()
+            },
             measurement_rotation_std_deg: 1.0,
             measurement_position_std_mm: 0.05,
         }

@@ -17,7 +17,7 @@ use nalgebra::Point3;
 /// re-acquisition's box comes from the frame's warped hand mask (the locator's job: no locator model
 /// ships).
 #[test]
-#[ignore = "fails (2026-12-21): with the region term all 19 smooth frames are tracked, the cut is detected and re-acquired and the median motion error is 1.88° (goal ≤ 2°), but the median path error is 12.2 px (goal ≤ 5 px); without it 9.6° / 77 px with 7 of 19 frames re-acquired; see docs/video.md"]
+#[ignore = "fails (2026-12-21): all 19 smooth frames are tracked and the cut is detected and re-acquired, but the median motion error is 4.23° (goal ≤ 2°) and the median path error 6.8 px (goal ≤ 5 px) with the default tracker (mesh-edge contour, no fast refinement: 2.36° / 9.1 px over the six sequences of tests/follow_many.rs, against 3.64° / 10.2 px for the earlier default, which gave 1.88° / 12.2 px here); see docs/video.md"]
 fn the_tracker_follows_smooth_motion_then_reacquires_after_a_cut() {
     if let Some(why) = skip_reason() {
         eprintln!("skipping: {why}");
@@ -71,9 +71,12 @@ fn the_tracker_follows_smooth_motion_then_reacquires_after_a_cut() {
         let e = motion_error_deg(&a, &pose, &t, &f.truth);
         let px = path_error_px(&case.k, &centroid, &a, &pose, &t, &f.truth);
         eprintln!(
-            "frame {i:2}: {:?} motion error {e:.2}°, path error {px:.1} px, {:.0} ms, innovation {:?} {:?}",
+            "frame {i:2}: {:?} motion error {e:.2}°, path error {px:.1} px, {:.0} ms (network {:.0}, pnp {:.0}, refinement and region term {:.0}), innovation {:?} {:?}",
             out.state,
             out.estimate.timings.total,
+            out.estimate.timings.unet,
+            out.estimate.timings.pnp,
+            out.estimate.timings.refine,
             out.innovation.map(|x| x.mahalanobis),
             out.reason
         );

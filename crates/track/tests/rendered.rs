@@ -38,16 +38,19 @@ fn region_term_on_a_rendered_sequence() {
     let sequence = rendered_sequence(Scene::case(&dir).unwrap(), sequence_options).unwrap();
     let k = *sequence.camera();
     let frames: Vec<_> = sequence.map(|f| f.unwrap()).collect();
-    for (name, region) in [
-        ("without the region term", None),
-        ("with the region term", options.region.clone()),
+    // Without the term, as `--no-region-term` sets it: the fast refinement and the filter's floors
+    // for the network's pose.
+    let without = incusreg_track::TrackerOptions::from_settings(
+        &incusreg_infer::EstimatorSettings::default(),
+        incusreg_infer::SessionOptions::default(),
+        None,
+        false,
+    )
+    .unwrap();
+    for (name, o) in [
+        ("without the region term", without),
+        ("with the region term", options),
     ] {
-        let mut o = options.clone();
-        // Without the term, the tracker as it was: the filter's floors for the network's pose.
-        if region.is_none() {
-            o.filter = incusreg_track::FilterOptions::default();
-        }
-        o.region = region;
         // Followed from the first frame's true pose: the built-in network was trained on real
         // frames and these renders are not (acquisition on them is not what is measured here).
         let start = Start::Pose(frames[0].1.pose());

@@ -42,7 +42,13 @@ pub struct Args {
     pub init_pose: Option<PathBuf>,
     #[command(flatten)]
     pub network: NetworkArgs,
-    /// Tracked frames keep the seeded PnP pose (no fast render-and-compare refinement).
+    /// Tracked frames get the fast render-and-compare refinement after the seeded PnP (the
+    /// default only with --no-region-term: with the region term it costs ~50 ms a frame and did
+    /// not help, docs/video.md).
+    #[arg(long, conflicts_with = "no_track_refine", help_heading = "Refinement")]
+    pub track_refine: bool,
+    /// Tracked frames keep the seeded PnP pose (no fast render-and-compare refinement; the
+    /// default with the region term).
     #[arg(long, help_heading = "Refinement")]
     pub no_track_refine: bool,
     /// Tracked frames leave out the region term: SRT3D's colour statistics along lines normal to
@@ -95,7 +101,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let options = TrackerOptions::from_settings(
         &args.network.settings(),
         SessionOptions::default(),
-        !args.no_track_refine,
+        match (args.track_refine, args.no_track_refine) {
+            (true, _) => Some(true),
+            (_, true) => Some(false),
+            _ => None,
+        },
         !args.no_region_term,
     )
     .map_err(infer_err)?;

@@ -65,7 +65,7 @@ pub fn estimator(case: &Case) -> (Estimator, Patient, TrackerOptions) {
     .unwrap();
     let patient = est.prepare(&case.mesh, "ossicles.obj").unwrap();
     let tracker =
-        TrackerOptions::from_settings(&settings, SessionOptions::default(), true, true).unwrap();
+        TrackerOptions::from_settings(&settings, SessionOptions::default(), None, true).unwrap();
     (est, patient, tracker)
 }
 
