@@ -10,7 +10,6 @@ use common::{
 };
 use incusreg_infer::Hint;
 use incusreg_track::{Start, TrackState, Tracker};
-use nalgebra::Point3;
 
 /// Camera roll 0.3°/frame and pan 0.002°/frame (≈ 1.7 px/frame at f = 50,000 px), 26 frames, a cut
 /// away on frames 20–22; the
@@ -33,15 +32,7 @@ fn the_tracker_follows_smooth_motion_then_reacquires_after_a_cut() {
     };
     let first = frame(&case, &motion, 0);
     let mut tracker = Tracker::new(Start::Mask(first.mask.clone()), options);
-    let centroid = {
-        let n = case.mesh.vertices.len() as f64;
-        let s = case
-            .mesh
-            .vertices
-            .iter()
-            .fold([0.0; 3], |a, v| [a[0] + v[0], a[1] + v[1], a[2] + v[2]]);
-        Point3::new(s[0] / n, s[1] / n, s[2] / n)
-    };
+    let centroid = case.centroid();
     let (mut rot, mut path, mut states) = (Vec::new(), Vec::new(), Vec::new());
     let mut anchor = None;
     let mut after_cut_anchor = None;

@@ -14,7 +14,6 @@ use common::{
 use incusreg_infer::region::ContourSource;
 use incusreg_infer::{EstimatorSettings, Hint, SessionOptions};
 use incusreg_track::{Start, TrackState, Tracker, TrackerOptions};
-use nalgebra::Point3;
 
 const FRAMES: usize = 20;
 
@@ -75,15 +74,7 @@ fn tracker_settings_on_six_re_view_sequences() {
             let case = case(id);
             let (mut est, patient, default) = estimator(&case);
             let options = options.clone().unwrap_or(default);
-            let centroid = {
-                let n = case.mesh.vertices.len() as f64;
-                let s = case
-                    .mesh
-                    .vertices
-                    .iter()
-                    .fold([0.0; 3], |a, v| [a[0] + v[0], a[1] + v[1], a[2] + v[2]]);
-                Point3::new(s[0] / n, s[1] / n, s[2] / n)
-            };
+            let centroid = case.centroid();
             for (m, motion) in motions.iter().enumerate() {
                 let first = frame(&case, motion, 0);
                 let mut tracker = Tracker::new(Start::Mask(first.mask.clone()), options.clone());

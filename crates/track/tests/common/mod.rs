@@ -40,6 +40,20 @@ pub struct Case {
     pub mesh: incusreg_mesh::Mesh,
 }
 
+impl Case {
+    /// The centroid of the ossicles mesh's vertices (CT frame, mm): the point whose image path
+    /// the path error follows.
+    pub fn centroid(&self) -> nalgebra::Point3<f64> {
+        let n = self.mesh.vertices.len() as f64;
+        let s = self
+            .mesh
+            .vertices
+            .iter()
+            .fold([0.0; 3], |a, v| [a[0] + v[0], a[1] + v[1], a[2] + v[2]]);
+        nalgebra::Point3::new(s[0] / n, s[1] / n, s[2] / n)
+    }
+}
+
 pub fn case(id: &str) -> Case {
     let dir = shared().unwrap();
     let c = dir.join("cases").join(id);
