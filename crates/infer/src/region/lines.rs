@@ -32,12 +32,16 @@ use super::histogram::ColourHistograms;
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct StepFunction {
     foreground: Vec<f64>,
+    /// The distinct values of `foreground` and, per segment, which one it is: a step (s_h = 0)
+    /// has two, `½ ± α_h`, so a line's D·F mixture logarithms are 2(F + D − 1) distinct ones.
+    levels: Vec<f64>,
+    level: Vec<usize>,
     min_variance: f64,
 }
 
 impl StepFunction {
     pub(crate) fn new(length: usize, amplitude: f64, slope: f64) -> StepFunction {
-        let foreground = (0..length)
+        let foreground: Vec<f64> = (0..length)
             .map(|j| {
                 let x = j as f64 - (length as f64 - 1.0) / 2.0;
                 if slope > 0.0 {
@@ -51,8 +55,21 @@ impl StepFunction {
         // Laplace distribution for the step (1/(2 atanh(2α)²)), of a Gaussian of variance s_h
         // for a smoothed step; the larger one is a floor on every line's variance.
         let laplace = 1.0 / (2.0 * (2.0 * amplitude).atanh().powi(2));
+        let mut levels: Vec<f64> = Vec::new();
+        let level = foreground
+            .iter()
+            .map(|h| match levels.iter().position(|l| l == h) {
+                Some(i) => i,
+                None => {
+                    levels.push(*h);
+                    levels.len() - 1
+                }
+            })
+            .collect();
         StepFunction {
             foreground,
+            levels,
+            level,
             min_variance: laplace.max(slope),
         }
     }
@@ -172,14 +189,7 @@ pub(crate) fn correspondence_line(
             (*f, *b) = (0.5, 0.5);
         }
     }
-    let hf = &step.foreground;
-    let mut log_p: Vec<f64> = (0..distribution_length)
-        .map(|d| {
-            (0..hf.len())
-                .map(|j| (hf[j] * seg_f[d + j] + (1.0 - hf[j]) * seg_b[d + j]).ln())
-                .sum::<f64>()
-        })
-        .collect();
+    let mut log_p = log_distribution(step, &seg_f, &seg_b, distribution_length, false);
     let top = log_p.iter().copied().fold(f64::MIN, f64::max);
     let total: f64 = log_p.iter().map(|l| (l - top).exp()).sum();
     let log_total = top + total.ln();
@@ -203,9 +213,71 @@ pub(crate) fn correspondence_line(
     })
 }
 
+/// `ln p(d)` before normalisation at the D positions: `Σ_j ln(h_f(j) p_f(d + j) + h_b(j) p_b(d +
+/// j))`. Each distinct value of `h_f` takes the logarithm of every segment's mixture once, unless
+/// that is more work than the D·F terms (a smoothed step) or `direct`; the terms and their order
+/// of summation are the same either way, so is the result.
+fn log_distribution(
+    step: &StepFunction,
+    seg_f: &[f64],
+    seg_b: &[f64],
+    distribution_length: usize,
+    direct: bool,
+) -> Vec<f64> {
+    let hf = &step.foreground;
+    let segments = seg_f.len();
+    if direct || step.levels.len() * segments >= hf.len() * distribution_length {
+        return (0..distribution_length)
+            .map(|d| {
+                (0..hf.len())
+                    .map(|j| (hf[j] * seg_f[d + j] + (1.0 - hf[j]) * seg_b[d + j]).ln())
+                    .sum::<f64>()
+            })
+            .collect();
+    }
+    let table: Vec<Vec<f64>> = step
+        .levels
+        .iter()
+        .map(|&h| {
+            (0..segments)
+                .map(|i| (h * seg_f[i] + (1.0 - h) * seg_b[i]).ln())
+                .collect()
+        })
+        .collect();
+    (0..distribution_length)
+        .map(|d| {
+            (0..hf.len())
+                .map(|j| table[step.level[j]][d + j])
+                .sum::<f64>()
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The logarithms taken once per level give the direct sum to the last bit, for the step
+    /// (two levels) and a smoothed step (F levels: computed directly).
+    #[test]
+    fn the_shared_logarithms_give_the_direct_sum_exactly() {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % 10_000) as f64 / 10_000.0
+        };
+        for slope in [0.0, 0.5] {
+            let step = StepFunction::new(8, 0.36, slope);
+            assert_eq!(step.levels.len(), if slope == 0.0 { 2 } else { 8 });
+            let seg_f: Vec<f64> = (0..19).map(|_| next()).collect();
+            let seg_b: Vec<f64> = seg_f.iter().map(|f| 1.0 - f).collect();
+            let shared = log_distribution(&step, &seg_f, &seg_b, 12, false);
+            let direct = log_distribution(&step, &seg_f, &seg_b, 12, true);
+            assert_eq!(shared, direct, "slope {slope}");
+        }
+    }
 
     /// A vertical edge at x = 40.3 between a foreground and a background colour: the posterior's
     /// mean along a rightward line from a contour pixel at x = 38.5 lies at the edge.
