@@ -25,6 +25,8 @@ use std::collections::HashMap;
 use incusreg_pnp::{Intrinsics, Pose};
 use nalgebra::Vector3;
 
+use incusreg_fit::deform::vertex_normals;
+
 use super::contour::{ContourPoint, SilhouetteRenderer};
 use crate::InferError;
 
@@ -242,10 +244,14 @@ impl SilhouetteRenderer {
             .iter()
             .map(|v| pose.rotation * Vector3::from(*v) + pose.translation)
             .collect();
+        let projected: Vec<Option<[f64; 2]>> = camera
+            .iter()
+            .map(|y| k.project(y).map(|u| [u.x, u.y]))
+            .collect();
         let mut adjacency = self.edges.take();
         let candidates = {
             let adj = EdgeAdjacency::of(&mut adjacency, triangles);
-            contour_edges(adj, triangles, &camera, k)
+            contour_edges(adj, triangles, &camera, &projected)
         };
         self.edges = adjacency;
         let total: f64 = candidates.iter().map(|e| e.length).sum();
@@ -259,12 +265,8 @@ impl SilhouetteRenderer {
         let spacing = total / (4 * count) as f64;
         let margin = (sil.scale() * VISIBILITY_MARGIN).max(1.0) / sil.scale();
         let rotation_inv = pose.rotation.inverse();
-        let projected: Vec<Option<[f64; 2]>> = camera
-            .iter()
-            .map(|y| k.project(y).map(|u| [u.x, u.y]))
-            .collect();
         let mut grid = None;
-        let normals = vertex_normals(vertices, triangles);
+        let normals = vertex_normals(vertices, triangles, 1.0);
         let mut seen = Vec::new();
         let mut carry = 0.5 * spacing;
         for e in &candidates {
@@ -274,7 +276,8 @@ impl SilhouetteRenderer {
                 // 3D (an edge spans a fraction of a millimetre at hundreds of millimetres), and
                 // the centre the 3D point's own projection, as `ContourPoint::at` carries it.
                 let object = vertices_lerp(vertices, e.a, e.b, s / e.length);
-                let Some(c) = k.project(&(pose.rotation * object + pose.translation)) else {
+                let y = pose.rotation * object + pose.translation;
+                let Some(c) = k.project(&y) else {
                     s += spacing;
                     continue;
                 };
@@ -296,8 +299,7 @@ impl SilhouetteRenderer {
                         .covers(beyond, triangles, &projected)
                 {
                     let t = s / e.length;
-                    let normal =
-                        smooth_normal(&normals, e, t, pose, &object, k).unwrap_or(e.normal);
+                    let normal = smooth_normal(&normals, e, t, pose, &y, k).unwrap_or(e.normal);
                     seen.push((object, centre, normal));
                 }
                 s += spacing;
@@ -330,13 +332,13 @@ struct ProjectedEdge {
     normal: [f64; 2],
 }
 
-/// The edges on the occluding contour at the camera-frame vertices `camera`, projected; edges
-/// with a vertex behind the camera, or seen end-on, are left out.
+/// The edges on the occluding contour at the camera-frame vertices `camera` (`projected`: their
+/// projections); edges with a vertex behind the camera, or seen end-on, are left out.
 fn contour_edges(
     adjacency: &EdgeAdjacency,
     triangles: &[[u32; 3]],
     camera: &[Vector3<f64>],
-    k: &Intrinsics,
+    projected: &[Option<[f64; 2]>],
 ) -> Vec<ProjectedEdge> {
     let facing: Vec<bool> = triangles
         .iter()
@@ -350,14 +352,11 @@ fn contour_edges(
         if facing[f as usize] == facing[g as usize] {
             continue;
         }
-        let (Some(pa), Some(pb)) = (
-            k.project(&camera[a as usize]),
-            k.project(&camera[b as usize]),
-        ) else {
+        let (Some(pa), Some(pb)) = (projected[a as usize], projected[b as usize]) else {
             continue;
         };
-        let d = pb - pa;
-        let length = d.norm();
+        let d = [pb[0] - pa[0], pb[1] - pa[1]];
+        let length = (d[0] * d[0] + d[1] * d[1]).sqrt();
         if length.is_nan() || length <= 1e-9 {
             continue;
         }
@@ -366,11 +365,11 @@ fn contour_edges(
             .into_iter()
             .find(|&v| v != a && v != b)
             .expect("a triangle on an edge has a third vertex");
-        let Some(pc) = k.project(&camera[third as usize]) else {
+        let Some(pc) = projected[third as usize] else {
             continue;
         };
-        let mut normal = [-d.y / length, d.x / length];
-        if normal[0] * (pc.x - pa.x) + normal[1] * (pc.y - pa.y) > 0.0 {
+        let mut normal = [-d[1] / length, d[0] / length];
+        if normal[0] * (pc[0] - pa[0]) + normal[1] * (pc[1] - pa[1]) > 0.0 {
             normal = [-normal[0], -normal[1]];
         }
         out.push(ProjectedEdge {
@@ -383,45 +382,25 @@ fn contour_edges(
     out
 }
 
-/// Area-weighted vertex normals (object frame, unit; zero where the triangles around a vertex
-/// cancel).
-fn vertex_normals(vertices: &[[f64; 3]], triangles: &[[u32; 3]]) -> Vec<Vector3<f64>> {
-    let mut n = vec![Vector3::zeros(); vertices.len()];
-    for t in triangles {
-        let [a, b, c] = t.map(|v| Vector3::from(vertices[v as usize]));
-        let face = (b - a).cross(&(c - a));
-        for &v in t {
-            n[v as usize] += face;
-        }
-    }
-    for v in &mut n {
-        let len = v.norm();
-        if len > 0.0 {
-            *v /= len;
-        }
-    }
-    n
-}
-
 /// The image's outward normal of the smooth surface the mesh stands for, at the contour point a
-/// fraction `t` along `edge`: the vertex normals interpolated (Phong) and projected,
-/// `J_π(Y) n / |J_π(Y) n|` (at the occluding contour the surface normal is perpendicular to the
-/// viewing ray, and its projection is the silhouette's outward normal). A polygonal mesh's own
-/// edge normal turns by the facets' angle from one edge to the next; on a sphere meshed at 7.5°
-/// those kinks gave the term a rotation that the outline does not hold. `None` where the
-/// interpolated normal projects to nothing or turns more than 60° from the edge's normal (a crease,
-/// a sliver), which then stands.
+/// fraction `t` along `edge`, seen at `y` (camera frame): the vertex normals interpolated (Phong)
+/// and projected, `J_π(Y) n / |J_π(Y) n|` (at the occluding contour the surface normal is
+/// perpendicular to the viewing ray, and its projection is the silhouette's outward normal). A
+/// polygonal mesh's own edge perpendicular turns by the facets' angle from one edge to the next;
+/// on the tracker's six re-view sequences the two normals gave alike figures (docs/video.md).
+/// `None` where the interpolated normal projects to nothing or turns more than 60° from the edge's
+/// normal (a crease, a sliver), which then stands.
 fn smooth_normal(
-    normals: &[Vector3<f64>],
+    normals: &[[f64; 3]],
     edge: &ProjectedEdge,
     t: f64,
     pose: &Pose,
-    object: &Vector3<f64>,
+    y: &Vector3<f64>,
     k: &Intrinsics,
 ) -> Option<[f64; 2]> {
-    let n = normals[edge.a as usize] * (1.0 - t) + normals[edge.b as usize] * t;
+    let n = Vector3::from(normals[edge.a as usize]) * (1.0 - t)
+        + Vector3::from(normals[edge.b as usize]) * t;
     let n = pose.rotation * n;
-    let y = pose.rotation * object + pose.translation;
     if y.z.is_nan() || y.z <= 0.0 {
         return None;
     }
