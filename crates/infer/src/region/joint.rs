@@ -18,7 +18,7 @@ use image::RgbImage;
 use incusreg_pnp::Pose;
 use nalgebra::{Matrix6, Vector3};
 
-use super::{PoseAnchor, RegionOptions, RegionRefined, RegionTerm};
+use super::{PoseAnchor, RegionOptions, RegionRefined, RegionRun, RegionTerm};
 use crate::InferError;
 
 /// Settings of the joint refinement.
@@ -74,6 +74,62 @@ pub fn refine_joint(
     reference: &Vector3<f64>,
     o: &JointOptions,
 ) -> Result<Option<Joined>, InferError> {
+    let mut run = term.start(frame, k, start)?;
+    join_network(
+        term, &mut run, frame, vertices, triangles, k, network, covariance, reference, o,
+    )
+}
+
+/// The rest of a region refinement under way (`run`, started and perhaps iterated without the
+/// network's pose: the tracker runs its first iterations while the network runs) with the
+/// network's pose as the anchor of its remaining iterations; `None` as [`refine_joint`].
+#[allow(clippy::too_many_arguments)]
+pub fn join_network(
+    term: &mut RegionTerm,
+    run: &mut RegionRun,
+    frame: &RgbImage,
+    vertices: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    k: &incusreg_pnp::Intrinsics,
+    network: &Pose,
+    covariance: &Matrix6<f64>,
+    reference: &Vector3<f64>,
+    o: &JointOptions,
+) -> Result<Option<Joined>, InferError> {
+    let Some(anchor) = network_anchor(network, covariance, reference, o) else {
+        return Ok(None);
+    };
+    let all = term.options().iterations;
+    term.iterate(
+        run,
+        frame,
+        vertices,
+        triangles,
+        k,
+        reference,
+        all,
+        Some(&anchor),
+    )?;
+    let r = *run.refined();
+    if r.lines < o.min_lines {
+        return Ok(None);
+    }
+    Ok((r.information + anchor.information)
+        .try_inverse()
+        .map(|covariance| Joined {
+            refined: r,
+            covariance,
+        }))
+}
+
+/// The network's pose as a Gaussian on the pose: its PnP covariance with the floors of `o`
+/// (module documentation); `None` when that cannot be inverted.
+fn network_anchor(
+    network: &Pose,
+    covariance: &Matrix6<f64>,
+    reference: &Vector3<f64>,
+    o: &JointOptions,
+) -> Option<PoseAnchor> {
     let mut floored = *covariance;
     let (r2, p2) = (
         o.network_rotation_std_deg.to_radians().powi(2),
@@ -85,29 +141,8 @@ pub fn refine_joint(
     }
     let depth = (network.rotation * reference + network.translation).z;
     floored[(5, 5)] += (o.network_depth_std_fraction * depth).powi(2);
-    let Some(information) = floored.try_inverse() else {
-        return Ok(None);
-    };
-    let anchor = PoseAnchor {
+    Some(PoseAnchor {
         pose: *network,
-        information,
-    };
-    let r = term.refine(
-        frame,
-        vertices,
-        triangles,
-        k,
-        start,
-        reference,
-        Some(&anchor),
-    )?;
-    if r.lines < o.min_lines {
-        return Ok(None);
-    }
-    Ok((r.information + information)
-        .try_inverse()
-        .map(|covariance| Joined {
-            refined: r,
-            covariance,
-        }))
+        information: floored.try_inverse()?,
+    })
 }

@@ -41,7 +41,7 @@ pub(crate) mod tests;
 
 pub use contour::{ContourPoint, SilhouetteRenderer};
 pub use histogram::ColourHistograms;
-pub use joint::{Joined, JointOptions, refine_joint};
+pub use joint::{Joined, JointOptions, join_network, refine_joint};
 pub use newton::PoseAnchor;
 
 use image::RgbImage;
@@ -100,6 +100,10 @@ pub struct RegionOptions {
     /// Correspondence iterations (each computes new lines; a change of scale or resolution
     /// renders the contour again, otherwise the last render's points are carried to the pose).
     pub iterations: usize,
+    /// Find the contour anew at each change of scale (else only at a change of resolution: the
+    /// mesh edges' points do not depend on the scale, and carried a fraction of a degree they
+    /// stay on the contour).
+    pub contour_per_scale: bool,
     /// Pose updates per correspondence iteration: the first global, the rest local.
     pub updates_per_iteration: usize,
     /// The local optimisation's learning rate (SRT3D's local optimisation).
@@ -150,6 +154,7 @@ impl Default for RegionOptions {
             silhouette_downscale: vec![1],
             learn_downscale: 1,
             iterations: 7,
+            contour_per_scale: true,
             // SRT3D's second, local update (the distribution's own slope) added 0.2–0.6° of noise
             // on the rendered phantom started at the truth (0.02° without it): one global update.
             updates_per_iteration: 1,
@@ -315,6 +320,29 @@ impl RegionTerm {
         ))
     }
 
+    /// [`RegionTerm::learn`] from the contour points of `run`'s last iteration carried to `pose`
+    /// instead of the contour found anew there (a pose a fraction of a degree from the run's).
+    /// Ok(false) as `learn`.
+    pub fn learn_from_run(
+        &mut self,
+        frame: &RgbImage,
+        run: &RegionRun,
+        k: &Intrinsics,
+        pose: &Pose,
+    ) -> Result<bool, InferError> {
+        check_frame(frame, k)?;
+        let points: Vec<ContourPoint> = run.points.iter().filter_map(|p| p.at(k, pose)).collect();
+        let o = &self.options;
+        Ok(self.histograms.learn(
+            frame,
+            &points,
+            o.histogram_skip_px,
+            o.histogram_length_px,
+            o.learning_rate_foreground,
+            o.learning_rate_background,
+        ))
+    }
+
     /// Refine `init` on the frame's colours (module documentation), rotating about `centroid`
     /// (object frame); `anchor` adds a Gaussian term on the pose. Errors when the histograms have
     /// not been learnt, on a frame of another size than the camera's, or on invalid mesh input.
@@ -329,25 +357,66 @@ impl RegionTerm {
         centroid: &Vector3<f64>,
         anchor: Option<&PoseAnchor>,
     ) -> Result<RegionRefined, InferError> {
+        let mut run = self.start(frame, k, init)?;
+        let all = self.options.iterations;
+        self.iterate(
+            &mut run, frame, vertices, triangles, k, centroid, all, anchor,
+        )?;
+        Ok(run.out)
+    }
+
+    /// A refinement from `init` that runs in parts ([`RegionTerm::iterate`]): the tracker runs
+    /// the first iterations without the network's anchor while the network runs, and the last
+    /// with it. Errors as [`RegionTerm::refine`].
+    pub fn start(
+        &self,
+        frame: &RgbImage,
+        k: &Intrinsics,
+        init: &Pose,
+    ) -> Result<RegionRun, InferError> {
         check_frame(frame, k)?;
         if !self.histograms.is_learnt() {
             return Err(InferError::InvalidInput(
                 "the region term's colour histograms have not been learnt from a frame".into(),
             ));
         }
+        Ok(RegionRun {
+            out: RegionRefined {
+                pose: *init,
+                lines: 0,
+                information: Matrix6::zeros(),
+                rms_sigmas: f64::NAN,
+                iterations: 0,
+            },
+            points: Vec::new(),
+            rendered: (0, 0),
+            next: 0,
+            stopped: false,
+        })
+    }
+
+    /// Run `run`'s correspondence iterations up to `until` (of `RegionOptions::iterations`),
+    /// rotating about `centroid`, with `anchor` in these iterations' steps. A run that stopped
+    /// (an iteration found too few lines) stays where it stopped.
+    #[allow(clippy::too_many_arguments)]
+    pub fn iterate(
+        &mut self,
+        run: &mut RegionRun,
+        frame: &RgbImage,
+        vertices: &[[f64; 3]],
+        triangles: &[[u32; 3]],
+        k: &Intrinsics,
+        centroid: &Vector3<f64>,
+        until: usize,
+        anchor: Option<&PoseAnchor>,
+    ) -> Result<(), InferError> {
+        check_frame(frame, k)?;
         let o = self.options.clone();
         let radius = rms_radius(vertices, centroid);
-        let mut pose = *init;
-        let mut out = RegionRefined {
-            pose,
-            lines: 0,
-            information: Matrix6::zeros(),
-            rms_sigmas: f64::NAN,
-            iterations: 0,
-        };
-        let mut points = Vec::new();
-        let mut rendered = (0, 0);
-        for it in 0..o.iterations {
+        let mut pose = run.out.pose;
+        while run.next < until.min(o.iterations) && !run.stopped {
+            let it = run.next;
+            run.next += 1;
             let scale = o.scales.get(it).copied().unwrap_or(1);
             let downscale = o
                 .silhouette_downscale
@@ -357,9 +426,10 @@ impl RegionTerm {
                 .unwrap_or(1);
             // One render a scale and resolution; within it the points are carried to the
             // current pose.
-            let carried: Vec<ContourPoint> = if (scale, downscale) != rendered {
-                rendered = (scale, downscale);
-                points = contour_points(
+            let key = (if o.contour_per_scale { scale } else { 0 }, downscale);
+            let carried: Vec<ContourPoint> = if key != run.rendered {
+                run.rendered = key;
+                run.points = contour_points(
                     &mut self.renderer,
                     &o,
                     vertices,
@@ -368,9 +438,9 @@ impl RegionTerm {
                     &pose,
                     downscale,
                 )?;
-                points.clone()
+                run.points.clone()
             } else {
-                points.iter().filter_map(|p| p.at(k, &pose)).collect()
+                run.points.iter().filter_map(|p| p.at(k, &pose)).collect()
             };
             let lines: Vec<Line> = carried
                 .iter()
@@ -387,16 +457,17 @@ impl RegionTerm {
                 })
                 .collect();
             if lines.len() < 6 {
+                run.stopped = true;
                 break;
             }
-            out.iterations = it + 1;
+            run.out.iterations = it + 1;
             for u in 0..o.updates_per_iteration.max(1) {
                 let local = (u > 0).then_some(o.local_rate);
                 let normal = normal_equations(&lines, k, &pose, centroid, local);
                 if u == 0 {
-                    out.lines = normal.lines;
-                    out.information = normal.information;
-                    out.rms_sigmas = rms_sigmas(&lines, k, &pose);
+                    run.out.lines = normal.lines;
+                    run.out.information = normal.information;
+                    run.out.rms_sigmas = rms_sigmas(&lines, k, &pose);
                 }
                 if normal.lines < 6 {
                     break;
@@ -412,8 +483,28 @@ impl RegionTerm {
                 }
             }
         }
-        out.pose = pose;
-        Ok(out)
+        run.out.pose = pose;
+        Ok(())
+    }
+}
+
+/// A region refinement under way ([`RegionTerm::start`]): its pose and figures so far, and the
+/// contour points of its last render.
+#[derive(Debug, Clone)]
+pub struct RegionRun {
+    out: RegionRefined,
+    points: Vec<ContourPoint>,
+    /// The (scale, or 0 without `contour_per_scale`; downscale) the points were found at.
+    rendered: (usize, u32),
+    /// The next correspondence iteration.
+    next: usize,
+    stopped: bool,
+}
+
+impl RegionRun {
+    /// The pose and figures so far.
+    pub fn refined(&self) -> &RegionRefined {
+        &self.out
     }
 }
 

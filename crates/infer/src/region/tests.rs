@@ -7,7 +7,7 @@ use image::RgbImage;
 use incusreg_pnp::metrics::rotation_error_deg;
 use incusreg_pnp::{Intrinsics, Pose};
 use incusreg_render::{RenderOptions, SceneMesh, render};
-use nalgebra::{Unit, Vector3, Vector6};
+use nalgebra::{Matrix6, Unit, Vector3, Vector6};
 
 use super::*;
 
@@ -138,6 +138,128 @@ fn the_mesh_edge_contour_brings_a_perturbed_pose_back_to_the_truth() {
         },
         ..RegionOptions::default()
     });
+}
+
+/// The same with the contour found once, at the start, and carried through the scales (the
+/// tracker's, whose starts are a frame's motion away).
+#[test]
+fn the_contour_found_once_brings_a_perturbed_pose_back_to_the_truth() {
+    brings_a_perturbed_pose_back(RegionOptions {
+        contour: ContourSource::MeshEdges {
+            visibility_downscale: 4,
+        },
+        contour_per_scale: false,
+        ..RegionOptions::default()
+    });
+}
+
+/// A refinement run in parts (the tracker's first iterations without the network's pose, the
+/// rest with it) is the one run in a go: `refine` and `refine_joint` are `start` and `iterate`,
+/// to the last bit; the histograms learnt from the run's last contour carried to its pose are
+/// those learnt from the contour found anew there, within the carried points' drift.
+#[test]
+fn a_refinement_in_parts_is_the_refinement_in_one_go() {
+    let mesh = incusreg_mesh::shapes::ossicles_phantom();
+    let k = Intrinsics::microscope(1920, 1080);
+    let truth = phantom_pose();
+    let frame = rendered_frame(&mesh, &k, &truth, 5);
+    let c = centroid(&mesh);
+    let options = RegionOptions {
+        contour: ContourSource::MeshEdges {
+            visibility_downscale: 4,
+        },
+        ..RegionOptions::default()
+    };
+    let mut term = RegionTerm::new(options).unwrap();
+    assert!(
+        term.learn(&frame, &mesh.vertices, &mesh.triangles, &k, &truth)
+            .unwrap()
+    );
+    let start = perturbed(
+        &truth,
+        &c,
+        Vector3::new(1.0, 1.0, 0.3),
+        3.0,
+        Vector3::new(0.1, -0.1, 0.0),
+    );
+    let (v, t) = (&mesh.vertices, &mesh.triangles);
+    let whole = term.refine(&frame, v, t, &k, &start, &c, None).unwrap();
+    let mut run = term.start(&frame, &k, &start).unwrap();
+    for until in [2, 2, 5, 7, 9] {
+        term.iterate(&mut run, &frame, v, t, &k, &c, until, None)
+            .unwrap();
+    }
+    assert_eq!(*run.refined(), whole);
+
+    let anchor_pose = perturbed(&truth, &c, Vector3::x(), 1.0, Vector3::new(0.02, 0.0, 0.3));
+    let covariance = Matrix6::from_diagonal(&Vector6::new(1e-4, 1e-4, 1e-4, 0.01, 0.01, 0.04));
+    let joint = JointOptions::default();
+    let one_go = refine_joint(
+        &mut term,
+        &frame,
+        v,
+        t,
+        &k,
+        &start,
+        &anchor_pose,
+        &covariance,
+        &c,
+        &joint,
+    )
+    .unwrap()
+    .unwrap();
+    let mut run = term.start(&frame, &k, &start).unwrap();
+    let parts = join_network(
+        &mut term,
+        &mut run,
+        &frame,
+        v,
+        t,
+        &k,
+        &anchor_pose,
+        &covariance,
+        &c,
+        &joint,
+    )
+    .unwrap()
+    .unwrap();
+    assert_eq!(parts, one_go);
+    // Six iterations alone, then the anchor: a different path, the same truth.
+    let mut run = term.start(&frame, &k, &start).unwrap();
+    term.iterate(&mut run, &frame, v, t, &k, &c, 6, None)
+        .unwrap();
+    let late = join_network(
+        &mut term,
+        &mut run,
+        &frame,
+        v,
+        t,
+        &k,
+        &anchor_pose,
+        &covariance,
+        &c,
+        &joint,
+    )
+    .unwrap()
+    .unwrap();
+    assert!(rotation_error_deg(&late.refined.pose.rotation, &truth.rotation) < 0.3);
+
+    let mut carried = term.clone();
+    let mut anew = term.clone();
+    let pose = run.refined().pose;
+    assert!(carried.learn_from_run(&frame, &run, &k, &pose).unwrap());
+    assert!(anew.learn(&frame, v, t, &k, &pose).unwrap());
+    let (a, b) = (carried.histograms(), anew.histograms());
+    let mut worst = 0.0f64;
+    for rgb in [
+        [232u8, 214, 180],
+        [200, 185, 155],
+        [170, 70, 60],
+        [185, 85, 70],
+    ] {
+        worst = worst.max((a.foreground_posterior(rgb) - b.foreground_posterior(rgb)).abs());
+    }
+    assert!(worst < 0.05, "posteriors differ by {worst:.3}");
 }
 
 fn brings_a_perturbed_pose_back(options: RegionOptions) {
