@@ -1,8 +1,9 @@
 //! ms per tracked frame against per-frame estimation (`incusreg pose`'s pipeline) on the same
 //! frames: a re-view sequence of the shared case 5997 (roll 0.3°/frame, pan 0.002°/frame), the
-//! built-in model; tracked with the region term (the default), as the default was before
-//! 2026-12-21 (the fast refinement, then the region term on the rendered contour), and without the
-//! term. Per frame: the default `pose` path with the frame's box (the locator is not
+//! built-in model; tracked with the region term (the default: beside the network), with the
+//! region term after the network (the default until later on 2026-12-21), as the default was
+//! before 2026-12-21 (the fast refinement, then the region term on the rendered contour), and
+//! without the term. Per frame: the default `pose` path with the frame's box (the locator is not
 //! shipped: it would add its own time), and the accuracy mode the tracker acquires with
 //! (`--tta --refine thorough`). After criterion's runs, the medians over the sequence and the
 //! ratios are printed. Decoding and warping are outside every timing. Skipped without ../shared.
@@ -12,7 +13,7 @@ mod common;
 
 use std::time::Instant;
 
-use common::{Motion, case, estimator, frame, median, skip_reason};
+use common::{Motion, case, estimator, frame, median, serial_before, skip_reason};
 use criterion::{Criterion, criterion_group};
 use incusreg_infer::region::ContourSource;
 use incusreg_infer::{EstimatorSettings, Hint, RefineMode, SessionOptions};
@@ -50,12 +51,15 @@ fn bench(c: &mut Criterion) {
         if let Some(r) = o.region.as_mut() {
             r.joint.term.contour = ContourSource::Rendered;
         }
-        o
+        serial_before(&o)
     };
+    // The default until the region term ran beside the network (later on 2026-12-21).
+    let serial = serial_before(&options);
     let mut group = c.benchmark_group("track");
     group.sample_size(20);
     for (name, o) in [
         ("tracked_frame", &options),
+        ("tracked_frame_serial", &serial),
         ("tracked_frame_before_2026_12_21", &before),
         ("tracked_frame_without_region_term", &without_region),
     ] {
@@ -125,6 +129,7 @@ fn bench(c: &mut Criterion) {
         median(tracked)
     };
     let t = tracked_with(options);
+    let t_serial = tracked_with(serial);
     let t_before = tracked_with(before);
     let t_without = tracked_with(without_region);
     let mut per_frame = |options: &incusreg_infer::EstimatorOptions| {
@@ -148,9 +153,11 @@ fn bench(c: &mut Criterion) {
     let accurate = per_frame(&accurate);
     let (d, a) = (median(default), median(accurate));
     println!(
-        "median ms per frame: tracked {t:.1} (the default before 2026-12-21 {t_before:.1}, without the \
-         region term {t_without:.1}), pose default {d:.1}, pose --tta --refine thorough {a:.1}; ratio \
+        "median ms per frame: tracked {t:.1} (the region term after the network {t_serial:.1}, the \
+         default before 2026-12-21 {t_before:.1}, without the region term {t_without:.1}), pose \
+         default {d:.1}, pose --tta --refine thorough {a:.1}; ratio tracked/serial {:.2}, \
          tracked/default {:.2} (before {:.2}, without the term {:.2}), tracked/accurate {:.3}",
+        t / t_serial,
         t / d,
         t_before / d,
         t_without / d,

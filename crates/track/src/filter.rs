@@ -172,6 +172,24 @@ impl PoseFilter {
         }
     }
 
+    /// The rotation part of [`PoseFilter::innovation`] (χ over its 3 dof), with the measurement
+    /// floors of `floors` in place of the filter's own: a measurement the filter does not take,
+    /// checked as what it is.
+    pub fn rotation_innovation(&self, m: &Measurement, floors: &FilterOptions) -> Innovation {
+        let (r, s) = self.residual_floored(m, floors);
+        let (r, s) = (
+            r.fixed_rows::<3>(0).into_owned(),
+            s.fixed_view::<3, 3>(0, 0).into_owned(),
+        );
+        Innovation {
+            mahalanobis: s
+                .try_inverse()
+                .map(|si| (r.transpose() * si * r)[(0, 0)].max(0.0).sqrt())
+                .unwrap_or(f64::INFINITY),
+            rotation_deg: r.norm().to_degrees(),
+        }
+    }
+
     /// Take a measurement (after [`PoseFilter::predict`]).
     pub fn update(&mut self, m: &Measurement) -> Innovation {
         let innovation = self.innovation(m);
@@ -196,11 +214,19 @@ impl PoseFilter {
 
     /// r = [log(R_m R̂ᵀ), p_m − p̂] and S = H P Hᵀ + R_m.
     fn residual(&self, m: &Measurement) -> (Vector6<f64>, Matrix6<f64>) {
+        self.residual_floored(m, &self.options)
+    }
+
+    fn residual_floored(
+        &self,
+        m: &Measurement,
+        floors: &FilterOptions,
+    ) -> (Vector6<f64>, Matrix6<f64>) {
         let dr = (m.pose.rotation * self.rotation.inverse()).scaled_axis();
         let dp = m.pose.transform(&self.reference).coords - self.position;
         let r = Vector6::new(dr.x, dr.y, dr.z, dp.x, dp.y, dp.z);
-        let s = self.covariance.fixed_view::<6, 6>(0, 0).into_owned()
-            + floored(&m.covariance, &self.options);
+        let s =
+            self.covariance.fixed_view::<6, 6>(0, 0).into_owned() + floored(&m.covariance, floors);
         (r, s)
     }
 }
@@ -286,5 +312,46 @@ mod tests {
         assert!(f.innovation(&measured(small)).mahalanobis < 3.0);
         let cut_sigmas = f.innovation(&measured(cut)).mahalanobis;
         assert!(cut_sigmas > jump, "a 60° cut is {cut_sigmas:.1} σ");
+    }
+
+    /// The region term's floors (1°) in the filter; the network's rotation checked with the
+    /// network's own (8°): its frame-to-frame disagreement of 10° and a depth 50 mm off are not a
+    /// jump, a 60° cut is.
+    #[test]
+    fn the_networks_rotation_is_checked_with_its_own_floor() {
+        let c = Point3::origin();
+        let p0 = Pose::new(Rotation3::identity(), Vector3::new(0.0, 0.0, 400.0));
+        let region = FilterOptions {
+            min_rotation_std_deg: 1.0,
+            min_position_std_mm: 0.05,
+            ..FilterOptions::default()
+        };
+        let mut f = PoseFilter::new(c, &measured(p0), region);
+        for _ in 0..10 {
+            f.predict();
+            f.update(&measured(p0));
+        }
+        f.predict();
+        let network = FilterOptions::default();
+        let jump = crate::lost::LostOptions::default().max_innovation_sigmas;
+        let disagreeing = Pose::new(
+            Rotation3::from_euler_angles(0.0, 10f64.to_radians(), 0.0),
+            p0.translation + Vector3::new(0.0, 0.0, 50.0),
+        );
+        let i = f.rotation_innovation(&measured(disagreeing), &network);
+        assert!(i.mahalanobis < jump, "{:.1} σ", i.mahalanobis);
+        assert!((i.rotation_deg - 10.0).abs() < 1e-6);
+        // The filter's own floors would call it a jump.
+        assert!(f.innovation(&measured(disagreeing)).mahalanobis > jump);
+        let cut = Pose::new(
+            Rotation3::from_euler_angles(0.0, 0.0, 60f64.to_radians()),
+            p0.translation,
+        );
+        let i = f.rotation_innovation(&measured(cut), &network);
+        assert!(
+            i.mahalanobis > 2.0 * jump,
+            "a 60° cut is {:.1} σ",
+            i.mahalanobis
+        );
     }
 }

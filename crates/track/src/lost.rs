@@ -2,7 +2,9 @@
 //! (PnP inliers collapsed: an instrument over the incus, the crop on the wrong thing), the visible
 //! incus shrank to a fraction of what acquisition saw, or the pose lies beyond what the motion
 //! model allows (the filter's innovation, in standard deviations: a cut, a jump to another
-//! solution). Any of these and the frame is not taken into the filter; the tracker re-acquires.
+//! solution), or — with the region term, whose joint pose stays near the prediction when the
+//! view jumps beyond its lines' reach — the network's own rotation does. Any of these and the frame is
+//! not taken into the filter; the tracker re-acquires.
 
 use incusreg_infer::FrameEstimate;
 
@@ -34,12 +36,16 @@ impl Default for LostOptions {
 }
 
 /// Why a tracked frame loses the track, or `None` when it holds. `visible_at_acquisition`: the
-/// visible crop pixels of the frame the track was acquired on.
+/// visible crop pixels of the frame the track was acquired on; `innovation`: the measurement's
+/// against the prediction; `network`: the network's own rotation against the prediction, with
+/// the floor of its frame-to-frame disagreement, when the measurement is another (the region
+/// term's joint pose).
 pub fn lost_reason(
     o: &LostOptions,
     est: &FrameEstimate,
     visible_at_acquisition: usize,
     innovation: Option<&Innovation>,
+    network: Option<&Innovation>,
 ) -> Option<String> {
     let r = match &est.outcome {
         Err(nf) => return Some(format!("no pose in the predicted crop: {}", nf.reason)),
@@ -66,6 +72,15 @@ pub fn lost_reason(
     {
         return Some(format!(
             "the pose jumped beyond the motion model ({:.1} σ, {:.1}° from the prediction)",
+            i.mahalanobis, i.rotation_deg
+        ));
+    }
+    if let Some(i) = network
+        && (i.mahalanobis.is_nan() || i.mahalanobis > o.max_innovation_sigmas)
+    {
+        return Some(format!(
+            "the network's rotation jumped beyond the motion model ({:.1} σ, {:.1}° from the \
+             prediction): a cut or another view",
             i.mahalanobis, i.rotation_deg
         ));
     }

@@ -23,8 +23,9 @@ pub struct TrackerOptions {
     /// The pipeline on acquisition: its accuracy mode (test-time augmentation and the thorough
     /// render-and-compare refinement).
     pub acquire: EstimatorOptions,
-    /// The pipeline on a tracked frame: one network run on the predicted crop, robust PnP, no
-    /// refinement (the tracker's own refinement follows, seeded with the prediction).
+    /// The pipeline on a tracked frame: one network run on the predicted crop, robust PnP (with
+    /// the region term at most `TRACKED_RANSAC_HYPOTHESES` of RANSAC), no refinement (the
+    /// tracker's own refinement follows, seeded with the prediction).
     pub follow: EstimatorOptions,
     /// The refinement of tracked frames (the fast mode, scoring the PnP pose, the seeded fit and
     /// the prediction; the visible silhouette, so the network skips its amodal decoders), or none.
@@ -57,12 +58,15 @@ impl TrackerOptions {
             ..settings.clone()
         }
         .options(session.clone())?;
-        let follow = EstimatorSettings {
+        let mut follow = EstimatorSettings {
             tta: false,
             refine: RefineMode::Off,
             ..settings.clone()
         }
         .options(session.clone())?;
+        if region_term {
+            follow.pnp.max_iterations = follow.pnp.max_iterations.min(TRACKED_RANSAC_HYPOTHESES);
+        }
         let refine = match refine_tracked {
             false => None,
             true => EstimatorSettings {
@@ -89,6 +93,14 @@ impl TrackerOptions {
         })
     }
 }
+
+/// RANSAC's hypotheses on a tracked frame with the region term (acquisition keeps the pipeline's
+/// 1000). The fit seeded by the prediction (`crate::seeded`) is the hypothesis that wins on a
+/// tracked frame; RANSAC's stands for a jump (a cut), which 100 samples of 6 find with a
+/// probability of 79 % at an inlier ratio of 0.5 and 99 % at 0.6. At low inlier ratios the
+/// adaptive stop ran to the pipeline's 1000 on tracked frames, up to 60 ms of PnP on the follow
+/// test's frames (2026-12-21, docs/video.md).
+pub(crate) const TRACKED_RANSAC_HYPOTHESES: usize = 100;
 
 /// Whether tracked frames get the fast render-and-compare refinement by default: only without the
 /// region term. With it, the refinement's ~45 crop renders cost about 65 ms a frame and do not

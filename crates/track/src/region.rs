@@ -7,7 +7,7 @@
 
 use image::RgbImage;
 use incusreg_infer::region::{
-    ContourSource, JointOptions, RegionOptions, RegionRefined, RegionTerm, refine_joint,
+    ContourSource, JointOptions, RegionOptions, RegionRefined, RegionRun, RegionTerm, join_network,
 };
 use incusreg_infer::{InferError, Patient};
 use incusreg_pnp::{Intrinsics, PnpResult, Pose};
@@ -23,6 +23,12 @@ pub struct RegionTracking {
     /// The filter's measurement floors with the region term ([`RegionTracking::filter`]).
     pub measurement_rotation_std_deg: f64,
     pub measurement_position_std_mm: f64,
+    /// Correspondence iterations run from the prediction without the network's pose, beside
+    /// the network (on another thread); the rest of `joint.term.iterations` are joined with it.
+    pub unanchored_iterations: usize,
+    /// Learn the histograms after a tracked frame from the refinement's last contour carried to
+    /// the accepted pose (else from the contour found anew there).
+    pub learn_from_refinement: bool,
 }
 
 impl Default for RegionTracking {
@@ -37,12 +43,23 @@ impl Default for RegionTracking {
                     contour: ContourSource::MeshEdges {
                         visibility_downscale: 4,
                     },
+                    // The edges found once a frame, at the prediction, and carried through the
+                    // scales (2026-12-21, below).
+                    contour_per_scale: false,
                     ..RegionOptions::default()
                 },
                 ..JointOptions::default()
             },
             measurement_rotation_std_deg: 1.0,
             measurement_position_std_mm: 0.05,
+            // Six of the seven iterations beside the network, the contour found once, and the
+            // histograms learnt from the refinement's contour: over the six re-view sequences of
+            // tests/follow_many.rs 2.59° / 9.6 px against 2.36° / 9.1 px for the serial joint
+            // refinement with three contours and one more to learn from (within the spread of
+            // those sequences' variants, 2.35–2.84°), 43 against 77 ms a tracked frame in the
+            // same run; on the rendered sequence 0.08° against 0.10° (2026-12-21, docs/video.md).
+            unanchored_iterations: 6,
+            learn_from_refinement: true,
         }
     }
 }
@@ -87,30 +104,72 @@ impl TrackRegion {
             .learn(frame, &patient.vertices, &patient.triangles, k, pose)
     }
 
+    /// Learn after a tracked frame at the accepted `pose`: from `run`'s contour carried there
+    /// with `learn_from_refinement`, else as [`TrackRegion::learn`].
+    pub(crate) fn learn_after(
+        &mut self,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        run: Option<&RegionRun>,
+        pose: &Pose,
+    ) -> Result<bool, InferError> {
+        match run {
+            Some(run) if self.settings.learn_from_refinement => {
+                self.term.learn_from_run(frame, run, k, pose)
+            }
+            _ => self.learn(frame, patient, k, pose),
+        }
+    }
+
     pub(crate) fn is_learnt(&self) -> bool {
         self.term.histograms().is_learnt()
     }
 
-    /// The joint refinement from `start` (the prediction) of the region term and the network's
-    /// pose (`network`: its pose and PnP covariance of (ω, the reference point)), rotating about the
-    /// camera-frame point of `reference`, and the joint covariance
-    /// (the inverse of both terms' information); `None` when the region term saw too few lines.
-    pub(crate) fn refine(
+    /// A refinement from `start` (the prediction) on the region term alone, its first
+    /// `unanchored_iterations` run: what a tracked frame does while the network runs.
+    pub(crate) fn start(
         &mut self,
         frame: &RgbImage,
         patient: &Patient,
         k: &Intrinsics,
         start: &Pose,
-        network: &PnpResult,
         reference: &Vector3<f64>,
-    ) -> Result<Option<(RegionRefined, Matrix6<f64>)>, InferError> {
-        let joined = refine_joint(
-            &mut self.term,
+    ) -> Result<RegionRun, InferError> {
+        let mut run = self.term.start(frame, k, start)?;
+        self.term.iterate(
+            &mut run,
             frame,
             &patient.vertices,
             &patient.triangles,
             k,
-            start,
+            reference,
+            self.settings.unanchored_iterations,
+            None,
+        )?;
+        Ok(run)
+    }
+
+    /// The rest of `run` joined with the network's pose (`network`: its pose and PnP covariance
+    /// of (ω, the reference point)), rotating about the camera-frame point of `reference`, and the
+    /// joint covariance (the inverse of both terms' information); `None` when the region term saw
+    /// too few lines.
+    pub(crate) fn join(
+        &mut self,
+        run: &mut RegionRun,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        network: &PnpResult,
+        reference: &Vector3<f64>,
+    ) -> Result<Option<(RegionRefined, Matrix6<f64>)>, InferError> {
+        let joined = join_network(
+            &mut self.term,
+            run,
+            frame,
+            &patient.vertices,
+            &patient.triangles,
+            k,
             &network.pose,
             &network.covariance,
             reference,

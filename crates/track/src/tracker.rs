@@ -3,9 +3,12 @@
 //! Acquisition runs the pose pipeline in its accuracy mode on the start's hint (a box, a mask, or
 //! the locator). A tracked frame is: predict (the filter's constant velocity), crop the network's
 //! input around the predicted incus (`window`), one network run, robust PnP and the fit seeded by
-//! the prediction (`seeded`), the fast refinement among them and the prediction, then the loss
-//! decision (`lost`) and the filter's update. The tracker keeps the filter's state and the last
-//! box only: its memory does not grow with the video.
+//! the prediction (`seeded`), the fast refinement among them and the prediction when it is on;
+//! beside all that, on the calling thread while the network runs on another, the region term's
+//! first iterations from the prediction (`region`), whose last iterations then join the
+//! network's pose; then the loss decision (`lost`) and the filter's update. The tracker keeps the
+//! filter's state, the last box and the region term's histograms only: its memory does not grow
+//! with the video.
 
 use std::time::Instant;
 
@@ -16,13 +19,17 @@ use incusreg_infer::{
 use incusreg_pnp::{Intrinsics, Pose};
 use nalgebra::{Matrix6, Point3, Vector3};
 
-use crate::filter::{Innovation, Measurement, PoseFilter};
+use crate::filter::{FilterOptions, Innovation, Measurement, PoseFilter};
 use crate::frame::{TrackState, TrackedFrame};
 use crate::lost::lost_reason;
 use crate::options::{Reacquire, TrackerOptions};
 use crate::region::TrackRegion;
 use crate::seeded::{KEEP_FRACTION, seeded_pnp};
 use crate::window::{predicted_box, projected_box};
+
+/// The floor of the network's rotation standard deviation when its pose is checked against the
+/// prediction under the region term (degrees; `lost_reason`'s `network`).
+const NETWORK_ROTATION_FLOOR_DEG: f64 = 15.0;
 
 /// How the track starts on the first frame.
 #[derive(Debug, Clone)]
@@ -216,7 +223,7 @@ impl Tracker {
             _ => (Hint::Locate, "locator"),
         };
         let est = self.acquire(estimator, frame, patient, k, hint)?;
-        let reason = lost_reason(&self.options.lost, &est, est.mask_pixels, None);
+        let reason = lost_reason(&self.options.lost, &est, est.mask_pixels, None, None);
         let track = match (&reason, &est.outcome, est.visible_bbox) {
             (None, Ok(r), Some(b)) => {
                 let anchor = inlier_centroid(&est);
@@ -373,43 +380,62 @@ impl Tracker {
             let reason = "the predicted incus leaves the frame";
             return Ok((no_estimate(reason), Some(reason.into()), None, None));
         };
-        let mut est = with_options(estimator, &self.options.follow, |e| {
-            e.estimate(frame, patient, k, Hint::BBox(window))
-        })?;
-        let t = Instant::now();
-        if let (Ok(r), Some(crop)) = (&mut est.outcome, est.crop) {
-            let o = &self.options.follow;
-            let threshold = o
-                .pnp
-                .threshold_px
-                .max(o.threshold_crop_px * crop.side / crop.size as f64);
-            let c = &est.correspondences;
-            if let Some(s) = seeded_pnp(&c.object, &c.image, k, &predicted, threshold)
-                && s.inlier_count as f64 >= KEEP_FRACTION * r.inlier_count as f64
-            {
-                *r = s;
-            }
+        let reference = anchor.coords;
+        if let Some(region) = track.region.as_mut()
+            && !region.is_learnt()
+        {
+            region.learn(frame, patient, k, &predicted)?;
         }
-        est.timings.pnp += t.elapsed().as_secs_f64() * 1e3;
-        if let Some(select) = &self.options.refine {
+        // The network and the region term's first iterations from the prediction run side by
+        // side (the network on another thread); the region term's last iterations then join the
+        // network's pose.
+        let (est, run, region_ms) = std::thread::scope(|scope| {
+            let network = scope
+                .spawn(|| self.follow_network(estimator, frame, patient, k, window, &predicted));
             let t = Instant::now();
-            if estimator.refine_seeded(frame, patient, k, &mut est, &[predicted], select)? {
-                est.timings.refine = t.elapsed().as_secs_f64() * 1e3;
-            }
-        }
-        if let (Some(region), Ok(r)) = (track.region.as_mut(), &mut est.outcome) {
+            let run = track
+                .region
+                .as_mut()
+                .map(|region| region.start(frame, patient, k, &predicted, &reference))
+                .transpose();
+            let region_ms = t.elapsed().as_secs_f64() * 1e3;
+            let est = network
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            (est, run, region_ms)
+        });
+        let (mut est, mut run) = (est?, run?);
+        // With the region term the measurement is the joint pose, which the term's lines hold
+        // near the prediction even where the view jumped beyond their reach (a cut turning the
+        // incus 60° about its ray: the network's pose followed it, the joint one stayed, and the
+        // track went on 60° off). The network's own rotation is checked against the prediction
+        // too, with the floor that stands for its frame-to-frame disagreement (the filter's
+        // without the term); not its position, whose depth is tens of millimetres off from frame
+        // to frame.
+        let network_jump = match (&track.region, &est.outcome) {
+            (Some(_), Ok(r)) => Some(track.filter.rotation_innovation(
+                &Measurement {
+                    pose: r.pose,
+                    covariance: r.covariance,
+                },
+                &FilterOptions {
+                    min_rotation_std_deg: NETWORK_ROTATION_FLOOR_DEG,
+                    ..FilterOptions::default()
+                },
+            )),
+            _ => None,
+        };
+        if let (Some(region), Some(run), Ok(r)) =
+            (track.region.as_mut(), run.as_mut(), &mut est.outcome)
+        {
             let t = Instant::now();
-            if !region.is_learnt() {
-                region.learn(frame, patient, k, &predicted)?;
-            }
-            let reference = track.filter.reference().coords;
-            if let Some((out, covariance)) =
-                region.refine(frame, patient, k, &predicted, r, &reference)?
-            {
+            if let Some((out, covariance)) = region.join(run, frame, patient, k, r, &reference)? {
                 r.pose = out.pose;
                 r.covariance = covariance;
             }
-            est.timings.refine += t.elapsed().as_secs_f64() * 1e3;
+            // The region term's own time; most of it passed beside the network's, so the
+            // stages add up to more than the frame's total.
+            est.timings.refine += region_ms + t.elapsed().as_secs_f64() * 1e3;
         }
         let measurement = est.outcome.as_ref().ok().map(|r| Measurement {
             pose: r.pose,
@@ -421,7 +447,13 @@ impl Tracker {
         } else {
             track.visible_at_acquisition
         };
-        let reason = lost_reason(&self.options.lost, &est, reference, innovation.as_ref());
+        let reason = lost_reason(
+            &self.options.lost,
+            &est,
+            reference,
+            innovation.as_ref(),
+            network_jump.as_ref(),
+        );
         if reason.is_some() {
             return Ok((est, reason, innovation, None));
         }
@@ -431,9 +463,49 @@ impl Tracker {
         track.last_box = est.visible_bbox.unwrap_or(window);
         track.visible_at_acquisition = reference;
         if let Some(region) = track.region.as_mut() {
-            region.learn(frame, patient, k, &track.last_pose)?;
+            region.learn_after(frame, patient, k, run.as_ref(), &track.last_pose)?;
         }
         Ok((est, None, innovation, Some(track)))
+    }
+}
+
+impl Tracker {
+    /// A tracked frame's network side: the network on the window, robust PnP and the fit seeded
+    /// by the prediction, and the fast refinement when the options have it.
+    fn follow_network(
+        &self,
+        estimator: &mut Estimator,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        window: BBox,
+        predicted: &Pose,
+    ) -> Result<FrameEstimate, InferError> {
+        let mut est = with_options(estimator, &self.options.follow, |e| {
+            e.estimate(frame, patient, k, Hint::BBox(window))
+        })?;
+        let t = Instant::now();
+        if let (Ok(r), Some(crop)) = (&mut est.outcome, est.crop) {
+            let o = &self.options.follow;
+            let threshold = o
+                .pnp
+                .threshold_px
+                .max(o.threshold_crop_px * crop.side / crop.size as f64);
+            let c = &est.correspondences;
+            if let Some(s) = seeded_pnp(&c.object, &c.image, k, predicted, threshold)
+                && s.inlier_count as f64 >= KEEP_FRACTION * r.inlier_count as f64
+            {
+                *r = s;
+            }
+        }
+        est.timings.pnp += t.elapsed().as_secs_f64() * 1e3;
+        if let Some(select) = &self.options.refine {
+            let t = Instant::now();
+            if estimator.refine_seeded(frame, patient, k, &mut est, &[*predicted], select)? {
+                est.timings.refine = t.elapsed().as_secs_f64() * 1e3;
+            }
+        }
+        Ok(est)
     }
 }
 

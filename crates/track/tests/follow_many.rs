@@ -9,7 +9,8 @@
 mod common;
 
 use common::{
-    Motion, case, estimator, frame, median, motion_error_deg, path_error_px, skip_reason,
+    Motion, case, estimator, frame, median, motion_error_deg, path_error_px, serial_before,
+    skip_reason,
 };
 use incusreg_infer::region::ContourSource;
 use incusreg_infer::{EstimatorSettings, Hint, SessionOptions};
@@ -32,20 +33,38 @@ fn tracker_settings_on_six_re_view_sequences() {
         if let Some(r) = o.region.as_mut() {
             r.joint.term.contour = contour;
         }
+        serial_before(&o)
+    };
+    let default =
+        TrackerOptions::from_settings(&settings, SessionOptions::default(), None, true).unwrap();
+    let beside_only = {
+        // Only the network beside the region term's first six iterations (and RANSAC's cap).
+        let mut o = serial_before(&default);
+        if let Some(r) = o.region.as_mut() {
+            r.unanchored_iterations = 6;
+        }
+        o.follow.pnp.max_iterations = default.follow.pnp.max_iterations;
         o
     };
     let edges = ContourSource::MeshEdges {
         visibility_downscale: 4,
     };
     let configs = [
-        ("the default (mesh-edge contour, no fast refinement)", None),
+        (
+            "the default (the region term beside the network, its contour found once)",
+            None,
+        ),
+        (
+            "the default before (mesh edges, the joint refinement after the network)",
+            Some(serial_before(&default)),
+        ),
+        (
+            "the network beside the region term, its contour found at each scale and to learn from",
+            Some(beside_only),
+        ),
         (
             "rendered contour after the fast refinement (the default before 2026-12-21)",
             Some(with(true, ContourSource::Rendered)),
-        ),
-        (
-            "rendered contour, no fast refinement",
-            Some(with(false, ContourSource::Rendered)),
         ),
         (
             "mesh-edge contour after the fast refinement",

@@ -175,3 +175,17 @@ pub fn median(mut v: Vec<f64>) -> f64 {
         (v[n / 2 - 1] + v[n / 2]) / 2.0
     }
 }
+
+/// The tracker's default before the region term ran beside the network (2026-12-21): all seven
+/// of its iterations joined with the network's pose after it, the contour found anew at each
+/// scale and after the frame to learn from, RANSAC's 1000 hypotheses.
+pub fn serial_before(options: &TrackerOptions) -> TrackerOptions {
+    let mut o = options.clone();
+    if let Some(r) = o.region.as_mut() {
+        r.unanchored_iterations = 0;
+        r.joint.term.contour_per_scale = true;
+        r.learn_from_refinement = false;
+    }
+    o.follow.pnp.max_iterations = incusreg_pnp::PnpOptions::default().max_iterations;
+    o
+}
