@@ -28,12 +28,7 @@ fn bench(c: &mut Criterion) {
     }
     let case = case("5997");
     let (mut est, patient, options) = estimator(&case);
-    let motion = Motion {
-        roll_deg: 0.3,
-        pan_deg: 0.002,
-        cut_at: None,
-        cut_deg: 0.0,
-    };
+    let motion = Motion::FOLLOW;
     let frames: Vec<_> = (0..FRAMES).map(|i| frame(&case, &motion, i)).collect();
     // There and back again: the tracker never meets a jump.
     let order: Vec<usize> = (0..FRAMES).chain((1..FRAMES - 1).rev()).collect();

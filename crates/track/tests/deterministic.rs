@@ -17,12 +17,7 @@ fn the_same_frames_give_the_same_poses() {
     }
     let case = case("5997");
     let (mut est, patient, options) = estimator(&case);
-    let motion = Motion {
-        roll_deg: 0.3,
-        pan_deg: 0.002,
-        cut_at: None,
-        cut_deg: 0.0,
-    };
+    let motion = Motion::FOLLOW;
     let frames: Vec<_> = (0..6).map(|i| frame(&case, &motion, i)).collect();
     let run = |est: &mut incusreg_infer::Estimator| {
         let mut tracker = Tracker::new(Start::Mask(frames[0].mask.clone()), options.clone());

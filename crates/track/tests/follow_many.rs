@@ -72,12 +72,7 @@ fn tracker_settings_on_six_re_view_sequences() {
         ),
     ];
     let motions = [
-        Motion {
-            roll_deg: 0.3,
-            pan_deg: 0.002,
-            cut_at: None,
-            cut_deg: 0.0,
-        },
+        Motion::FOLLOW,
         Motion {
             roll_deg: -0.2,
             pan_deg: 0.02,

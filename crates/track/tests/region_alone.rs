@@ -19,12 +19,7 @@ fn the_region_term_alone_follows_re_views() {
         return;
     }
     let case = case("5997");
-    let motion = Motion {
-        roll_deg: 0.3,
-        pan_deg: 0.002,
-        cut_at: None,
-        cut_deg: 0.0,
-    };
+    let motion = Motion::FOLLOW;
     let mesh = &case.mesh;
     let centroid = mesh
         .vertices

@@ -309,15 +309,7 @@ impl RegionTerm {
             pose,
             self.options.learn_downscale,
         )?;
-        let o = &self.options;
-        Ok(self.histograms.learn(
-            frame,
-            &points,
-            o.histogram_skip_px,
-            o.histogram_length_px,
-            o.learning_rate_foreground,
-            o.learning_rate_background,
-        ))
+        Ok(self.learn_from(frame, &points))
     }
 
     /// [`RegionTerm::learn`] from the contour points of `run`'s last iteration carried to `pose`
@@ -332,15 +324,21 @@ impl RegionTerm {
     ) -> Result<bool, InferError> {
         check_frame(frame, k)?;
         let points: Vec<ContourPoint> = run.points.iter().filter_map(|p| p.at(k, pose)).collect();
+        Ok(self.learn_from(frame, &points))
+    }
+
+    /// The histograms learnt from the pixels along `points`' normals, with the options' lengths
+    /// and rates.
+    fn learn_from(&mut self, frame: &RgbImage, points: &[ContourPoint]) -> bool {
         let o = &self.options;
-        Ok(self.histograms.learn(
+        self.histograms.learn(
             frame,
-            &points,
+            points,
             o.histogram_skip_px,
             o.histogram_length_px,
             o.learning_rate_foreground,
             o.learning_rate_background,
-        ))
+        )
     }
 
     /// Refine `init` on the frame's colours (module documentation), rotating about `centroid`

@@ -208,40 +208,29 @@ fn a_refinement_in_parts_is_the_refinement_in_one_go() {
     )
     .unwrap()
     .unwrap();
+    let join = |term: &mut RegionTerm, run: &mut RegionRun| {
+        join_network(
+            term,
+            run,
+            &frame,
+            v,
+            t,
+            &k,
+            &anchor_pose,
+            &covariance,
+            &c,
+            &joint,
+        )
+        .unwrap()
+        .unwrap()
+    };
     let mut run = term.start(&frame, &k, &start).unwrap();
-    let parts = join_network(
-        &mut term,
-        &mut run,
-        &frame,
-        v,
-        t,
-        &k,
-        &anchor_pose,
-        &covariance,
-        &c,
-        &joint,
-    )
-    .unwrap()
-    .unwrap();
-    assert_eq!(parts, one_go);
+    assert_eq!(join(&mut term, &mut run), one_go);
     // Six iterations alone, then the anchor: a different path, the same truth.
     let mut run = term.start(&frame, &k, &start).unwrap();
     term.iterate(&mut run, &frame, v, t, &k, &c, 6, None)
         .unwrap();
-    let late = join_network(
-        &mut term,
-        &mut run,
-        &frame,
-        v,
-        t,
-        &k,
-        &anchor_pose,
-        &covariance,
-        &c,
-        &joint,
-    )
-    .unwrap()
-    .unwrap();
+    let late = join(&mut term, &mut run);
     assert!(rotation_error_deg(&late.refined.pose.rotation, &truth.rotation) < 0.3);
 
     let mut carried = term.clone();

@@ -95,6 +95,14 @@ pub struct Motion {
 }
 
 impl Motion {
+    /// The follow test's motion without its cut: a roll of 0.3°/frame and a slow pan.
+    pub const FOLLOW: Motion = Motion {
+        roll_deg: 0.3,
+        pan_deg: 0.002,
+        cut_at: None,
+        cut_deg: 0.0,
+    };
+
     pub fn camera(&self, i: usize) -> Rotation3<f64> {
         let cut = match self.cut_at {
             Some(c) if (c..c + 3).contains(&i) => self.cut_deg,
