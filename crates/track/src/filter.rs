@@ -164,10 +164,7 @@ impl PoseFilter {
     pub fn innovation(&self, m: &Measurement) -> Innovation {
         let (r, s) = self.residual(m);
         Innovation {
-            mahalanobis: s
-                .try_inverse()
-                .map(|si| (r.transpose() * si * r)[(0, 0)].max(0.0).sqrt())
-                .unwrap_or(f64::INFINITY),
+            mahalanobis: chi(&r, &s),
             rotation_deg: r.fixed_rows::<3>(0).norm().to_degrees(),
         }
     }
@@ -182,10 +179,7 @@ impl PoseFilter {
             s.fixed_view::<3, 3>(0, 0).into_owned(),
         );
         Innovation {
-            mahalanobis: s
-                .try_inverse()
-                .map(|si| (r.transpose() * si * r)[(0, 0)].max(0.0).sqrt())
-                .unwrap_or(f64::INFINITY),
+            mahalanobis: chi(&r, &s),
             rotation_deg: r.norm().to_degrees(),
         }
     }
@@ -237,6 +231,13 @@ fn observation() -> Matrix6x12 {
         h[(i, i)] = 1.0;
     }
     h
+}
+
+/// `√(rᵀ S⁻¹ r)`, the residual's distance in standard deviations (∞ for a singular `S`).
+fn chi<const N: usize>(r: &SVector<f64, N>, s: &SMatrix<f64, N, N>) -> f64 {
+    s.try_inverse()
+        .map(|si| (r.transpose() * si * r)[(0, 0)].max(0.0).sqrt())
+        .unwrap_or(f64::INFINITY)
 }
 
 /// The measurement covariance with the floors added to its diagonal (a non-finite one is
@@ -314,9 +315,9 @@ mod tests {
         assert!(cut_sigmas > jump, "a 60° cut is {cut_sigmas:.1} σ");
     }
 
-    /// The region term's floors (1°) in the filter; the network's rotation checked with the
-    /// network's own (8°): its frame-to-frame disagreement of 10° and a depth 50 mm off are not a
-    /// jump, a 60° cut is.
+    /// The region term's floors (1°) in the filter; the network's rotation checked with a floor
+    /// of its own (8° here, the filter's without the term): its frame-to-frame disagreement of 10°
+    /// and a depth 50 mm off are not a jump, a 60° cut is.
     #[test]
     fn the_networks_rotation_is_checked_with_its_own_floor() {
         let c = Point3::origin();

@@ -3,8 +3,8 @@
 //! incus shrank to a fraction of what acquisition saw, or the pose lies beyond what the motion
 //! model allows (the filter's innovation, in standard deviations: a cut, a jump to another
 //! solution), or — with the region term, whose joint pose stays near the prediction when the
-//! view jumps beyond its lines' reach — the network's own rotation does. Any of these and the frame is
-//! not taken into the filter; the tracker re-acquires.
+//! view jumps beyond its lines' reach — the network's own rotation does. Any of these and the
+//! frame is not taken into the filter; the tracker re-acquires.
 
 use incusreg_infer::FrameEstimate;
 
@@ -22,6 +22,10 @@ pub struct LostOptions {
     /// An innovation beyond this many standard deviations (χ, 6 degrees of freedom; 5.0 is beyond
     /// the 99.99 % quantile) is a loss.
     pub max_innovation_sigmas: f64,
+    /// With the region term, the floor of the network's rotation standard deviation (degrees)
+    /// when its own pose is checked against the prediction (`lost_reason`'s `network`, at
+    /// `max_innovation_sigmas`).
+    pub network_rotation_std_deg: f64,
 }
 
 impl Default for LostOptions {
@@ -31,6 +35,11 @@ impl Default for LostOptions {
             min_inlier_ratio: 0.3,
             min_visible_fraction: 0.25,
             max_innovation_sigmas: 5.0,
+            // The 300-frame re-view sequence's 60° cut is 5.8 σ at 15°; over the six re-view
+            // sequences of tests/follow_many.rs the filter's 8° (its floor without the term)
+            // re-acquired 11 times where the network's rotation flipped (6742's thin sliver
+            // mostly), 15° 6 times (2026-12-21, docs/video.md).
+            network_rotation_std_deg: 15.0,
         }
     }
 }

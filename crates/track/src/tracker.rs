@@ -27,10 +27,6 @@ use crate::region::TrackRegion;
 use crate::seeded::{KEEP_FRACTION, seeded_pnp};
 use crate::window::{predicted_box, projected_box};
 
-/// The floor of the network's rotation standard deviation when its pose is checked against the
-/// prediction under the region term (degrees; `lost_reason`'s `network`).
-const NETWORK_ROTATION_FLOOR_DEG: f64 = 15.0;
-
 /// How the track starts on the first frame.
 #[derive(Debug, Clone)]
 pub enum Start {
@@ -409,9 +405,8 @@ impl Tracker {
         // near the prediction even where the view jumped beyond their reach (a cut turning the
         // incus 60° about its ray: the network's pose followed it, the joint one stayed, and the
         // track went on 60° off). The network's own rotation is checked against the prediction
-        // too, with the floor that stands for its frame-to-frame disagreement (the filter's
-        // without the term); not its position, whose depth is tens of millimetres off from frame
-        // to frame.
+        // too, with a floor that stands for its frame-to-frame disagreement; not its position,
+        // whose depth is tens of millimetres off from frame to frame.
         let network_jump = match (&track.region, &est.outcome) {
             (Some(_), Ok(r)) => Some(track.filter.rotation_innovation(
                 &Measurement {
@@ -419,7 +414,7 @@ impl Tracker {
                     covariance: r.covariance,
                 },
                 &FilterOptions {
-                    min_rotation_std_deg: NETWORK_ROTATION_FLOOR_DEG,
+                    min_rotation_std_deg: self.options.lost.network_rotation_std_deg,
                     ..FilterOptions::default()
                 },
             )),
@@ -467,9 +462,7 @@ impl Tracker {
         }
         Ok((est, None, innovation, Some(track)))
     }
-}
 
-impl Tracker {
     /// A tracked frame's network side: the network on the window, robust PnP and the fit seeded
     /// by the prediction, and the fast refinement when the options have it.
     fn follow_network(
