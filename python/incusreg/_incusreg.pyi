@@ -331,7 +331,9 @@ class Tracker:
         `incusreg pose` (`found`, `cam_R_m2c`, `cam_t_m2c`, `cam_T_obj`, `inliers`,
         `correspondences`, `visible_pixels`, `reprojection_rmse_px`, `std_rot_deg`, `std_t_mm`,
         `std_centroid_mm`, `mirror_chosen`, `trusted`, `trust`, `bbox`, `locator`, `hypothesis`,
-        `timings_ms`, or `reason`) with the pose keys holding the filtered pose, plus `tracking`
+        `timings_ms`, or `reason`) with the pose keys holding the filtered pose and `trusted` /
+        `trust` decided at it (never trusted when lost: draw the anatomy only where `trusted` is
+        True, as `incusreg track --overlay-dir` does), plus `tracking`
         ("acquired", "tracked", "reacquired" or "lost"), `bbox_from` ("track", "bbox", "mask",
         "locator"), the pipeline's own pose of the frame as `raw_cam_R_m2c`, `raw_cam_t_m2c`,
         `raw_cam_T_obj`, `track_std_rot_deg`, `innovation_sigmas`, `innovation_deg`,

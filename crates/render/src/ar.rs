@@ -127,3 +127,37 @@ pub fn mark_untrusted(frame: &mut RgbImage, reason: &str) {
         &format!("UNTRUSTED pose, drawn on request: {reason}"),
     );
 }
+
+/// The trust decision a frame's overlay is drawn by.
+#[derive(Debug, Clone, Copy)]
+pub struct Verdict<'a> {
+    pub trusted: bool,
+    /// The first reason it is not trusted (empty when trusted).
+    pub reason: &'a str,
+    /// The incus box `[x, y, w, h]` (frame pixels) the pipeline cropped from, when known.
+    pub bbox: Option<[f64; 4]>,
+}
+
+/// A frame's overlay by its trust decision, the one policy of every command that draws one: the
+/// scene at `pose` when the pose is trusted, or when `anyway` (`--overlay-untrusted`; then marked
+/// untrusted); otherwise, and without a pose, no anatomy: the box and why ([`draw_untrusted`]).
+pub fn draw_decided(
+    frame: &mut RgbImage,
+    scene: &ArScene<'_>,
+    style: &ArStyle,
+    pose: Option<&Pose>,
+    camera: &Intrinsics,
+    verdict: &Verdict<'_>,
+    anyway: bool,
+) -> Result<(), RenderError> {
+    match pose {
+        Some(pose) if verdict.trusted || anyway => {
+            draw_ar(frame, scene, style, pose, camera)?;
+            if !verdict.trusted {
+                mark_untrusted(frame, verdict.reason);
+            }
+        }
+        _ => draw_untrusted(frame, verdict.bbox, verdict.reason),
+    }
+    Ok(())
+}

@@ -259,20 +259,29 @@ impl Tracker {
                 self.track = Some(track);
                 f
             }
-            None => TrackedFrame {
-                pose: None,
-                rotation_std_deg: None,
-                reason: Some(match (why_lost, reason) {
+            None => {
+                let reason = match (why_lost, reason) {
                     (Some(w), Some(r)) => format!("{w}; re-acquisition failed: {r}"),
                     (Some(w), None) => format!("{w}; re-acquisition found no visible incus"),
                     (None, Some(r)) => r,
                     (None, None) => "the acquisition found no visible incus".into(),
-                }),
-                estimate: est,
-                state: TrackState::Lost,
-                innovation: None,
-                bbox_from,
-            },
+                };
+                // The acquisition's pose may pass the trust checks and still fail the track's
+                // (too few inliers to follow): a frame without a track has no trusted pose.
+                let mut est = est;
+                if est.trust.trusted {
+                    est.trust.refuse(format!("no track: {reason}"));
+                }
+                TrackedFrame {
+                    pose: None,
+                    rotation_std_deg: None,
+                    reason: Some(reason),
+                    estimate: est,
+                    state: TrackState::Lost,
+                    innovation: None,
+                    bbox_from,
+                }
+            }
         };
         Ok(frame)
     }
@@ -457,6 +466,7 @@ impl Tracker {
         track.last_pose = track.filter.pose();
         track.last_box = est.visible_bbox.unwrap_or(window);
         track.visible_at_acquisition = reference;
+        est.trust = estimator.trust_at(&est, patient, k, &track.last_pose)?;
         if let Some(region) = track.region.as_mut() {
             region.learn_after(frame, patient, k, run.as_ref(), &track.last_pose)?;
         }
@@ -474,8 +484,9 @@ impl Tracker {
         window: BBox,
         predicted: &Pose,
     ) -> Result<FrameEstimate, InferError> {
+        // The trust decision waits for the pose the frame reports (the filtered one).
         let mut est = with_options(estimator, &self.options.follow, |e| {
-            e.estimate(frame, patient, k, Hint::BBox(window))
+            e.estimate_undecided(frame, patient, k, Hint::BBox(window))
         })?;
         let t = Instant::now();
         if let (Ok(r), Some(crop)) = (&mut est.outcome, est.crop) {

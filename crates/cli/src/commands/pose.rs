@@ -10,7 +10,7 @@ use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{BBox, Mask, Sequence, quoted};
 use incusreg_io::json;
 use incusreg_pnp::Intrinsics;
-use incusreg_render::ar::{ArScene, ArStyle, draw_ar, draw_untrusted, mark_untrusted};
+use incusreg_render::ar::{ArScene, ArStyle, Verdict, draw_decided};
 use serde_json::Value;
 
 use super::common::{
@@ -257,22 +257,21 @@ pub fn run(args: Args) -> Result<(), CliError> {
                     ));
                 }
                 if let Some(out) = &args.overlay {
-                    let reason = trust.first_reason().unwrap_or("");
-                    match f.pose() {
-                        Some(pose) if trust.trusted || args.overlay_untrusted => {
-                            draw_ar(&mut frame, &scene, &ArStyle::REGISTRATION, &pose, &k)
-                                .map_err(CliError::runtime)?;
-                            if !trust.trusted {
-                                mark_untrusted(&mut frame, reason);
-                            }
-                        }
-                        // Untrusted, or no pose: no anatomy, only why and where the incus was sought.
-                        _ => draw_untrusted(
-                            &mut frame,
-                            f.estimate.bbox.map(|b| [b.x, b.y, b.w, b.h]),
-                            reason,
-                        ),
-                    }
+                    let verdict = Verdict {
+                        trusted: trust.trusted,
+                        reason: trust.first_reason().unwrap_or(""),
+                        bbox: f.estimate.bbox.map(|b| [b.x, b.y, b.w, b.h]),
+                    };
+                    draw_decided(
+                        &mut frame,
+                        &scene,
+                        &ArStyle::REGISTRATION,
+                        f.pose().as_ref(),
+                        &k,
+                        &verdict,
+                        args.overlay_untrusted,
+                    )
+                    .map_err(CliError::runtime)?;
                     save_overlay(&frame, &overlay_path(out, index, count))?;
                 }
                 e

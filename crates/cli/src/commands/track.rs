@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use incusreg_infer::{BBox, SessionOptions};
 use incusreg_pnp::{Intrinsics, Pose};
-use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
+use incusreg_render::ar::{ArScene, ArStyle, Verdict, draw_decided};
 use incusreg_track::{Start, Tracker, TrackerOptions};
 use incusreg_video::{FrameSource, SourceOptions, VideoError};
 use serde_json::json;
@@ -58,9 +58,14 @@ pub struct Args {
     /// Write the JSON here instead of standard output.
     #[arg(short = 'o', long, help_heading = "Output")]
     pub output: Option<PathBuf>,
-    /// Write every frame with the registered ossicles drawn over it, `frame_000000.png`, ...
+    /// Write every frame with the registered ossicles drawn over it, `frame_000000.png`, ...: a
+    /// frame whose pose is not trusted (or lost) draws no anatomy, only a banner with the reason
+    /// and the box the incus was sought in.
     #[arg(long, help_heading = "Output")]
     pub overlay_dir: Option<PathBuf>,
+    /// Draw the ossicles at an untrusted pose anyway, marked as untrusted.
+    #[arg(long, requires = "overlay_dir", help_heading = "Output")]
+    pub overlay_untrusted: bool,
 }
 
 fn video_err(e: VideoError) -> CliError {
@@ -147,6 +152,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let mut source = source;
     let mut index = 0usize;
     let mut counts = [0usize; 4];
+    let mut trusted = 0usize;
     loop {
         let t = Instant::now();
         let Some(next) = source.next() else { break };
@@ -165,12 +171,25 @@ pub fn run(args: Args) -> Result<(), CliError> {
                     .update(&mut estimator, &frame.image, &patient, &k)
                     .map_err(infer_err)?;
                 counts[f.state as usize] += 1;
+                let trust = &f.estimate.trust;
+                trusted += usize::from(f.pose.is_some() && trust.trusted);
                 if let Some(dir) = &args.overlay_dir {
                     let mut img = frame.image;
-                    if let Some(pose) = f.pose {
-                        draw_ar(&mut img, &scene, &ArStyle::REGISTRATION, &pose, &k)
-                            .map_err(CliError::runtime)?;
-                    }
+                    let verdict = Verdict {
+                        trusted: trust.trusted,
+                        reason: trust.first_reason().unwrap_or(""),
+                        bbox: f.estimate.bbox.map(|b| [b.x, b.y, b.w, b.h]),
+                    };
+                    draw_decided(
+                        &mut img,
+                        &scene,
+                        &ArStyle::REGISTRATION,
+                        f.pose.as_ref(),
+                        &k,
+                        &verdict,
+                        args.overlay_untrusted,
+                    )
+                    .map_err(CliError::runtime)?;
                     save_overlay(&img, &overlay_file(dir, frame.index))?;
                 }
                 let mut e = f.entry(frame.index, Some(frame.timestamp_s));
@@ -184,7 +203,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         if let Some(bar) = &progress {
             bar.inc(1);
             bar.set_message(format!(
-                "{} tracked, {} re-acquired, {} lost",
+                "{} tracked, {} re-acquired, {} lost, {trusted} trusted",
                 counts[1], counts[2], counts[3]
             ));
         }
@@ -193,7 +212,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
         bar.finish_and_clear();
     }
     eprintln!(
-        "incusreg track: {index} frames: {} acquired, {} tracked, {} re-acquired, {} lost",
+        "incusreg track: {index} frames: {} acquired, {} tracked, {} re-acquired, {} lost; \
+         {trusted} with a trusted pose",
         counts[0], counts[1], counts[2], counts[3]
     );
     let meta = estimator.coordmap_meta();

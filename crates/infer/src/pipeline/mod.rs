@@ -31,7 +31,7 @@ mod tta;
 use std::time::Instant;
 
 use image::RgbImage;
-use incusreg_pnp::Intrinsics;
+use incusreg_pnp::{Intrinsics, PnpResult, Pose};
 
 pub use atlas_fit::{AtlasFit, PreparedPatient, cache_dir_of};
 pub use frame::{Correspondences, FrameEstimate, NotFound, Timings};
@@ -231,6 +231,32 @@ impl Estimator {
         hint: Hint<'_>,
         probe: &mut dyn FrameProbe,
     ) -> Result<FrameEstimate, InferError> {
+        self.estimate_deciding(frame, patient, k, hint, probe, true)
+    }
+
+    /// [`Estimator::estimate`] without its trust decision, for a caller that reports another
+    /// pose than the estimate's own (a tracker's filtered pose) and decides the trust of that one
+    /// with [`Estimator::trust_at`]: a decision on a pose nobody is shown would be a wasted
+    /// render and a misleading `trusted`. Its `trust` is untrusted, saying it was not decided.
+    pub fn estimate_undecided(
+        &mut self,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        hint: Hint<'_>,
+    ) -> Result<FrameEstimate, InferError> {
+        self.estimate_deciding(frame, patient, k, hint, &mut (), false)
+    }
+
+    fn estimate_deciding(
+        &mut self,
+        frame: &RgbImage,
+        patient: &Patient,
+        k: &Intrinsics,
+        hint: Hint<'_>,
+        probe: &mut dyn FrameProbe,
+        decide_trust: bool,
+    ) -> Result<FrameEstimate, InferError> {
         check_frame(frame, k, &hint)?;
         let (fw, fh) = frame.dimensions();
         // A frame smaller than the patch the network sees holds less than one crop of detail:
@@ -351,22 +377,53 @@ impl Estimator {
         }
 
         // 7. May the pose be shown as right?
-        est.trust = self.trust_of(&est, patient, k, allowed.as_deref())?;
+        est.trust = if decide_trust {
+            self.trust_of(&est, patient, k, allowed.as_deref(), None)?
+        } else {
+            Trust::undecided()
+        };
         Ok(est)
     }
 
-    /// The trust decision on a frame's estimate (`crate::trust`).
+    /// The trust decision on `est` at `pose` instead of its own (a tracker's filtered pose): the
+    /// signals that depend on the pose (depth, the silhouette's agreement and size, the view
+    /// against the prior) measured at `pose`, those of the fit (inliers, reprojection error, σ,
+    /// margin) and the locator's the estimate's. For an estimate from a box or the locator: a
+    /// mask hint's pixels are not applied to the silhouette here.
+    pub fn trust_at(
+        &self,
+        est: &FrameEstimate,
+        patient: &Patient,
+        k: &Intrinsics,
+        pose: &Pose,
+    ) -> Result<Trust, InferError> {
+        self.trust_of(est, patient, k, None, Some(pose))
+    }
+
+    /// The trust decision on a frame's estimate (`crate::trust`), at `pose` when given.
     fn trust_of(
         &self,
         est: &FrameEstimate,
         patient: &Patient,
         k: &Intrinsics,
         allowed: Option<&[bool]>,
+        pose: Option<&Pose>,
     ) -> Result<Trust, InferError> {
         let (r, crop) = match (&est.outcome, &est.crop) {
             (Err(nf), _) => return Ok(Trust::not_found(&nf.reason)),
             (Ok(r), Some(crop)) => (r, crop),
             (Ok(_), None) => return Ok(Trust::not_found("the pose has no crop")),
+        };
+        let at;
+        let r = match pose {
+            Some(p) => {
+                at = PnpResult {
+                    pose: *p,
+                    ..r.clone()
+                };
+                &at
+            }
+            None => r,
         };
         let prior = self.prior();
         let signals = trust::measure(&SignalInputs {

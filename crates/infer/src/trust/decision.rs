@@ -37,6 +37,24 @@ impl Trust {
         }
     }
 
+    /// No decision was made (`Estimator::estimate_undecided`): untrusted until one is.
+    pub fn undecided() -> Trust {
+        Trust {
+            trusted: false,
+            p_right: None,
+            threshold: None,
+            reasons: vec!["the trust decision was not made on this pose".into()],
+            signals: None,
+        }
+    }
+
+    /// Refuse the pose for `reason` beside any the decision gave (first: it is the deciding
+    /// one), e.g. a tracker that lost the track on the frame.
+    pub fn refuse(&mut self, reason: String) {
+        self.trusted = false;
+        self.reasons.insert(0, reason);
+    }
+
     /// The decision on a pose's signals.
     pub fn decide(
         signals: Signals,
