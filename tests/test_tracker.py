@@ -103,16 +103,21 @@ def test_the_tracker_follows_the_phantom_as_incusreg_track_does(phantom, run_cli
 def test_a_frame_is_trusted_at_the_pose_it_reports_and_drawn_only_then(phantom, run_cli, tmp_path):
     """A tracked frame's trust is decided at the pose it reports (the filtered one, not the network's
     own), and `track --overlay-dir` draws the ossicles only at a trusted pose: with a calibration that
-    trusts nothing, no anatomy unless `--overlay-untrusted` asks for it, marked."""
-    from test_cli_pose import TRUSTING, calibrated_model, with_model
+    trusts nothing, no anatomy unless `--overlay-untrusted` asks for it, marked. `--anatomy` and
+    `--trajectory` are drawn with the ossicles, as `pose --overlay` draws them."""
+    from test_cli_pose import TRUSTING, calibrated_model, with_model, write_obj
 
     frames = phantom_frames(4)
     write_frames(tmp_path / "frames", frames)
-    V, _ = incusreg.load_mesh(phantom.mesh)
+    V, F = incusreg.load_mesh(phantom.mesh)
     centroid = V.mean(axis=0)
+    beside = V + [np.ptp(V[:, 0]) * 1.2, 0.0, 0.0]  # a "nerve" beside the ossicles
+    write_obj(tmp_path / "beside.obj", beside, F)
+    path = ",".join(f"{x:.6f}" for x in [*centroid, *(centroid - [0.0, np.ptp(V[:, 1]) * 1.5, 0.0])])
     changed = {}
     runs = {"trusting": (TRUSTING, []), "strict": (dict(TRUSTING, threshold=1.0), []),
-            "marked": (dict(TRUSTING, threshold=1.0), ["--overlay-untrusted"])}
+            "marked": (dict(TRUSTING, threshold=1.0), ["--overlay-untrusted"]),
+            "anatomy": (TRUSTING, ["--anatomy", tmp_path / "beside.obj", "--trajectory", path])}
     for name, (cal, extra) in runs.items():
         (tmp_path / name).mkdir()
         model = calibrated_model(phantom, tmp_path / name, cal)
@@ -123,13 +128,14 @@ def test_a_frame_is_trusted_at_the_pose_it_reports_and_drawn_only_then(phantom, 
         for i, e in enumerate(entries):
             R, t = np.reshape(e["cam_R_m2c"], (3, 3)), np.asarray(e["cam_t_m2c"])
             assert e["trust"]["signals"]["depth_mm"] == pytest.approx((R @ centroid + t)[2], rel=1e-9), (name, i)
-            assert e["trusted"] is (name == "trusting"), (name, i, e["trust"]["reasons"])
+            assert e["trusted"] is (cal is TRUSTING), (name, i, e["trust"]["reasons"])
         drawn = [np.asarray(Image.open(overlays / f"frame_{i:06d}.png").convert("RGB")) for i in range(len(frames))]
         changed[name] = [(d != f).any(axis=-1).sum() for d, f in zip(drawn, frames)]
     for i in range(len(frames)):
         # The mesh drawn changes many more pixels than the banner and the box alone.
         assert changed["trusting"][i] > changed["strict"][i] + 1000, (i, changed)
         assert changed["marked"][i] > changed["strict"][i] + 1000, (i, changed)
+        assert changed["anatomy"][i] > changed["trusting"][i] + 1000, (i, changed)
 
 
 def test_a_start_from_a_mask_or_a_pose_is_the_commands(phantom, run_cli, tmp_path):
@@ -296,8 +302,8 @@ def test_the_tracker_takes_the_options_of_incusreg_track_with_its_defaults(run_c
     flags = set(re.findall(r"--([a-z][a-z-]+)", run_cli("track", "--help").stdout))
     # The command's own: inputs, outputs, the mesh file and its atlas fit (Python takes (V, F) and fits
     # with incusreg.fit_atlas), the camera file (Python takes K).
-    own = {"mesh", "camera", "output", "overlay-dir", "overlay-untrusted", "help", "no-fit", "fit-template",
-           "template", "track-refine", "no-track-refine", "no-region-term"}
+    own = {"mesh", "camera", "output", "overlay-dir", "overlay-untrusted", "anatomy", "trajectory", "help", "no-fit",
+           "fit-template", "template", "track-refine", "no-track-refine", "no-region-term"}
     for flag in flags - own:
         assert flag.replace("-", "_") in keywords, flag
     assert keywords["track_refine"].default is None and keywords["region_term"].default is True

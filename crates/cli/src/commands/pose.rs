@@ -110,7 +110,7 @@ pub(crate) fn read_mask(path: &Path) -> Result<Mask, CliError> {
     Ok(m)
 }
 
-fn parse_trajectory(s: &str) -> Result<[[f64; 3]; 2], CliError> {
+pub(crate) fn parse_trajectory(s: &str) -> Result<[[f64; 3]; 2], CliError> {
     let v = parse_numbers(s).ok_or_else(|| {
         CliError::input(format!(
             "--trajectory {}: expected six numbers x,y,z,x,y,z",

@@ -14,7 +14,7 @@ use incusreg_video::{FrameSource, SourceOptions, VideoError};
 use serde_json::json;
 
 use super::common::{FitArgs, NetworkArgs, infer_err, load_estimator, prepare_patient};
-use super::pose::{read_mask, save_overlay};
+use super::pose::{parse_trajectory, read_mask, save_overlay};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -66,6 +66,17 @@ pub struct Args {
     /// Draw the ossicles at an untrusted pose anyway, marked as untrusted.
     #[arg(long, requires = "overlay_dir", help_heading = "Output")]
     pub overlay_untrusted: bool,
+    /// Further meshes in the same CT frame to draw in the overlays (facial nerve, chorda, ...).
+    #[arg(long, num_args = 1.., requires = "overlay_dir", help_heading = "Output")]
+    pub anatomy: Vec<PathBuf>,
+    /// The planned trajectory `x,y,z,x,y,z` (CT frame, mm) to draw in the overlays.
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        requires = "overlay_dir",
+        help_heading = "Output"
+    )]
+    pub trajectory: Option<String>,
 }
 
 fn video_err(e: VideoError) -> CliError {
@@ -82,6 +93,16 @@ fn write_err(path: &str, e: impl std::fmt::Display) -> CliError {
 
 pub fn run(args: Args) -> Result<(), CliError> {
     let ossicles = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
+    let anatomy = args
+        .anatomy
+        .iter()
+        .map(|p| incusreg_mesh::read_mesh(p).map_err(CliError::input))
+        .collect::<Result<Vec<_>, _>>()?;
+    let trajectory = args
+        .trajectory
+        .as_deref()
+        .map(parse_trajectory)
+        .transpose()?;
     let bbox = args
         .bbox
         .as_deref()
@@ -121,8 +142,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let mut tracker = Tracker::with_estimator(start, options, &mut estimator).map_err(infer_err)?;
     let scene = ArScene {
         ossicles: &ossicles,
-        anatomy: &[],
-        trajectory: None,
+        anatomy: &anatomy,
+        trajectory: trajectory.as_ref().map(|t| &t[..]),
     };
 
     let out_name = args
