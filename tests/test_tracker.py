@@ -160,6 +160,43 @@ def test_a_start_from_a_mask_or_a_pose_is_the_commands(phantom, run_cli, tmp_pat
             assert_same_entry(p, c, f"{what}, frame {i}")
 
 
+def test_track_refuses_a_bad_start_naming_the_file_and_writes_no_partial_json(phantom, run_cli, tmp_path):
+    """A start that cannot work (a pose behind the camera, a first frame of another size than the
+    camera) is a one-line error naming its file, exit 2, with nothing on standard output and no `-o`
+    file; a frame of another size later in the sequence is a lost entry, counted in the summary; `-o`
+    is whole JSON when the run ends."""
+    from conftest import assert_one_line_error
+
+    frames = phantom_frames(2)
+    write_frames(tmp_path / "frames", frames)
+    base = [*phantom.args()[1:], "--threads", "1"]
+    behind = tmp_path / "behind.txt"
+    pose = np.eye(4)
+    pose[2, 3] = -500.0  # the mesh 500 mm behind the camera
+    np.savetxt(behind, pose)
+    out = tmp_path / "out.json"
+    proc = run_cli("track", tmp_path / "frames", *base, "--init-pose", behind, "-o", out)
+    assert_one_line_error(proc, 2, f"{behind}: the initial pose puts")
+    assert "behind the camera" in proc.stderr and proc.stdout == ""
+    assert not out.exists() and not out.with_name("out.json.partial").exists()
+
+    small = tmp_path / "small"
+    write_frames(small, [f[::2, ::2] for f in frames])
+    proc = run_cli("track", small, *base, "--bbox", "10,10,50,50")
+    assert_one_line_error(proc, 2, f"{small / 'frame_000000.png'}: the frame is")
+    assert proc.stdout == ""
+
+    mixed = tmp_path / "mixed"
+    write_frames(mixed, [frames[0], frames[1][::2, ::2]])
+    proc = run_cli("track", mixed, *base, "--bbox", "170,27.5,375,375", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    entries = json.loads(out.read_text())["frames"]
+    assert [e["tracking"] for e in entries] == ["acquired", "lost"]
+    assert entries[1]["trusted"] is False and "frame_000001.png" in entries[1]["reason"]
+    assert "2 frames: 1 acquired, 0 tracked, 0 re-acquired, 1 lost" in proc.stderr
+    assert not out.with_name("out.json.partial").exists()
+
+
 def test_bad_frames_are_errors_naming_the_argument_and_leave_the_track(phantom):
     frames = phantom_frames(2)
     tracker = phantom_tracker(phantom)
@@ -192,6 +229,8 @@ def test_bad_frames_are_errors_naming_the_argument_and_leave_the_track(phantom):
         (dict(mask=np.ones((480, 640), bool)), ValueError, "one of a box, a mask or an initial pose, not several"),
         (dict(init_pose=np.eye(4)[:3]), ValueError, r"^init_pose must have shape \(4, 4\), got \(3, 4\)$"),
         (dict(init_pose=np.ones((4, 4)), bbox=None), ValueError, "^init_pose: .*0 0 0 1"),
+        (dict(init_pose=np.diag([1.0, 1.0, -1.0, 1.0]) @ np.diag([-1.0, 1.0, 1.0, 1.0]), bbox=None), ValueError,
+         r"^init_pose: the initial pose puts \d+ of the mesh's \d+ vertices behind the camera"),
         (dict(mask=np.ones((480, 640, 1), bool), bbox=None), ValueError,
          r"^mask must have shape \(H, W\), got \(480, 640, 1\)$"),
         (dict(mask=np.full((480, 640), np.nan), bbox=None), ValueError, "^mask holds NaN$"),

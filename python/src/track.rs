@@ -126,6 +126,9 @@ impl Tracker {
         let mesh = Mesh::new(vertices, triangles)
             .map_err(|e| PyValueError::new_err(format!("mesh: {e}")))?;
         let patient = estimator.prepare(&mesh, "mesh").map_err(to_py)?;
+        start
+            .check(&patient.vertices)
+            .map_err(|e| PyValueError::new_err(format!("init_pose: {e}")))?;
         let core = py
             .detach(|| CoreTracker::with_estimator(start, options, &mut estimator))
             .map_err(to_py)?;

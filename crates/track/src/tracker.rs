@@ -59,6 +59,30 @@ impl Start {
         }
     }
 
+    /// Errors unless the start can begin a track on the patient's mesh (`vertices`, CT frame): a
+    /// start pose must put the whole mesh in front of the camera. Checked before the first frame
+    /// (the camera's size is not needed), so a command can name the file the pose came from.
+    pub fn check(&self, vertices: &[[f64; 3]]) -> Result<(), InferError> {
+        let Start::Pose(pose) = self else {
+            return Ok(());
+        };
+        let behind = vertices
+            .iter()
+            .filter(|v| {
+                let z = pose.transform(&Point3::new(v[0], v[1], v[2])).z;
+                z <= 0.0 || z.is_nan()
+            })
+            .count();
+        if behind > 0 {
+            return Err(InferError::InvalidInput(format!(
+                "the initial pose puts {behind} of the mesh's {} vertices behind the camera \
+                 (camera-frame z ≤ 0 mm; the pose is camera-from-CT, x right, y down, z forward)",
+                vertices.len()
+            )));
+        }
+        Ok(())
+    }
+
     /// Whether the start gives a crop of its own (a box or a mask) to re-acquire from.
     fn has_crop(&self) -> bool {
         matches!(self, Start::BBox(_) | Start::Mask(_))
@@ -297,6 +321,7 @@ impl Tracker {
         k: &Intrinsics,
         pose: &Pose,
     ) -> Result<Track, InferError> {
+        Start::Pose(*pose).check(&patient.vertices)?;
         let n = patient.vertices.len().max(1) as f64;
         let c = patient
             .vertices

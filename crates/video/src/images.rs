@@ -106,6 +106,7 @@ impl ImageFrames {
             index,
             timestamp_s: index as f64 / self.fps,
             image,
+            name: path.display().to_string(),
         })
     }
 }

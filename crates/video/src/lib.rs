@@ -54,4 +54,6 @@ pub struct Frame {
     /// images.
     pub timestamp_s: f64,
     pub image: image::RgbImage,
+    /// What names the frame in a message: its file, or `VIDEO: frame N`.
+    pub name: String,
 }

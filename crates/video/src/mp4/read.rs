@@ -292,6 +292,7 @@ impl Mp4Frames {
             index,
             timestamp_s: (pts - first) as f64 / self.timescale as f64,
             image,
+            name: format!("{}: frame {index}", self.path.display()),
         })
     }
 

@@ -2,20 +2,23 @@
 //! through a video or an image sequence (`incusreg_track::Tracker`), one JSON entry per frame
 //! written as it comes (memory does not grow with the video).
 
-use std::io::{IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use incusreg_infer::{BBox, SessionOptions};
+use incusreg_infer::{BBox, InferError, SessionOptions};
 use incusreg_pnp::{Intrinsics, Pose};
 use incusreg_render::ar::{ArScene, ArStyle, Verdict, draw_decided};
-use incusreg_track::{Start, Tracker, TrackerOptions};
+use incusreg_track::{Start, TrackState, Tracker, TrackerOptions};
 use incusreg_video::{FrameSource, SourceOptions, VideoError};
 use serde_json::json;
 
 use super::common::{FitArgs, NetworkArgs, infer_err, load_estimator, prepare_patient};
 use super::pose::{parse_trajectory, read_mask, save_overlay};
 use crate::CliError;
+
+mod output;
+use output::FramesWriter;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -87,10 +90,6 @@ fn video_err(e: VideoError) -> CliError {
     }
 }
 
-fn write_err(path: &str, e: impl std::fmt::Display) -> CliError {
-    CliError::runtime(format!("{path}: cannot write ({e})"))
-}
-
 pub fn run(args: Args) -> Result<(), CliError> {
     let ossicles = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
     let anatomy = args
@@ -139,6 +138,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let (mut estimator, coordmap) = load_estimator(&args.network)?;
     let prepared = prepare_patient(&estimator, &ossicles, &args.mesh, &args.fit)?;
     let (patient, ossicles) = (prepared.patient, prepared.mesh);
+    if let (Err(e), Some(path)) = (start.check(&patient.vertices), &args.init_pose) {
+        return Err(CliError::input(format!("{}: {e}", path.display())));
+    }
     let mut tracker = Tracker::with_estimator(start, options, &mut estimator).map_err(infer_err)?;
     let scene = ArScene {
         ossicles: &ossicles,
@@ -146,18 +148,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         trajectory: trajectory.as_ref().map(|t| &t[..]),
     };
 
-    let out_name = args
-        .output
-        .as_ref()
-        .map(|p| p.display().to_string())
-        .unwrap_or_else(|| "standard output".into());
-    let mut out: Box<dyn Write> = match &args.output {
-        Some(p) => Box::new(std::io::BufWriter::new(
-            std::fs::File::create(p).map_err(|e| write_err(&out_name, e))?,
-        )),
-        None => Box::new(std::io::BufWriter::new(std::io::stdout())),
-    };
-    write!(out, "{{\n  \"frames\": [").map_err(|e| write_err(&out_name, e))?;
+    let mut out = FramesWriter::create(args.output.as_deref())?;
 
     let count = source.info().frame_count;
     let progress = std::io::stderr().is_terminal().then(|| {
@@ -182,15 +173,23 @@ pub fn run(args: Args) -> Result<(), CliError> {
             Err(e) if !e.is_bad_input() => return Err(CliError::runtime(e)),
             Err(e) => {
                 tracker.skip();
-                json!({"frame": index, "found": false, "tracking": "lost", "reason": e.to_string(), "timings_ms": {"decode": decode_ms}})
+                counts[TrackState::Lost as usize] += 1;
+                json!({"frame": index, "found": false, "trusted": false, "tracking": "lost", "reason": e.to_string(), "timings_ms": {"decode": decode_ms}})
             }
             Ok(frame) => {
                 let k = camera.unwrap_or_else(|| {
                     Intrinsics::microscope(frame.image.width(), frame.image.height())
                 });
+                // Bad input here is the first frame against the camera or the start (later
+                // frames of another size are the source's): named by the frame.
                 let f = tracker
                     .update(&mut estimator, &frame.image, &patient, &k)
-                    .map_err(infer_err)?;
+                    .map_err(|e| match e {
+                        InferError::InvalidInput(m) => {
+                            CliError::input(format!("{}: {m}", frame.name))
+                        }
+                        e => infer_err(e),
+                    })?;
                 counts[f.state as usize] += 1;
                 let trust = &f.estimate.trust;
                 trusted += usize::from(f.pose.is_some() && trust.trusted);
@@ -218,8 +217,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 e
             }
         };
-        let sep = if index == 0 { "\n    " } else { ",\n    " };
-        write!(out, "{sep}{entry}").map_err(|e| write_err(&out_name, e))?;
+        out.entry(&entry)?;
         index += 1;
         if let Some(bar) = &progress {
             bar.inc(1);
@@ -248,13 +246,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         },
         "pipeline": estimator.settings_json(false),
     });
-    let tail = tail.as_object().expect("an object");
-    write!(out, "\n  ]").map_err(|e| write_err(&out_name, e))?;
-    for (key, value) in tail {
-        write!(out, ",\n  {}: {value}", json!(key)).map_err(|e| write_err(&out_name, e))?;
-    }
-    writeln!(out, "\n}}").map_err(|e| write_err(&out_name, e))?;
-    out.flush().map_err(|e| write_err(&out_name, e))
+    out.finish(tail.as_object().expect("an object"))
 }
 
 fn overlay_file(dir: &Path, index: usize) -> PathBuf {
