@@ -137,12 +137,13 @@ def predict(cal: dict, frames: list[Frame]) -> np.ndarray:
 def choose_threshold(p: np.ndarray, right: np.ndarray, physical: np.ndarray, max_risk: float) -> float:
     """The lowest threshold whose trusted set (P ≥ t, physical checks passed) is at most
     ``max_risk`` wrong and holds at least 1 / ``max_risk`` poses (fewer cannot show a risk that
-    small: one right pose alone is "0 % wrong"); 1.0 (trust nothing short of certainty) when none is."""
+    small: one right pose alone is "0 % wrong"); 1.0, which trusts no pose (``passes``), when none is.
+    A qualifying set of poses whose P all round to 1 is kept by the largest threshold below 1."""
     need = int(np.ceil(1.0 / max_risk))
     for t in np.unique(p):
         trusted = (p >= t) & physical
         if trusted.sum() >= need and (~right[trusted]).mean() <= max_risk:
-            return float(t)
+            return float(min(t, np.nextafter(1.0, 0.0)))
     return 1.0
 
 
@@ -155,9 +156,16 @@ def auroc_wrong(p: np.ndarray, right: np.ndarray) -> float | None:
     return float(roc_auc_score(~right, 1.0 - p))
 
 
+def passes(p: np.ndarray, threshold) -> np.ndarray:
+    """P at or above the threshold, as the Rust decision reads it: a threshold of 1 (no threshold met the
+    risk rule) passes nothing, even a P that rounds to 1."""
+    threshold = np.asarray(threshold)
+    return (p >= threshold) & (threshold < 1.0)
+
+
 def operating_point(p: np.ndarray, right: np.ndarray, physical: np.ndarray, threshold: float) -> dict:
     """At ``threshold``: share of poses trusted, share of trusted that are wrong, share of right trusted."""
-    trusted = (p >= threshold) & physical
+    trusted = passes(p, threshold) & physical
     n_right = int(right.sum())
     return {
         "poses": int(len(p)),
@@ -201,7 +209,7 @@ def leave_one_case_out(frames: list[Frame], names: list[str], max_risk: float = 
     right = np.concatenate(pooled_right)
     phys = np.concatenate(pooled_phys)
     thresholds = np.concatenate([np.full(len(v["_p"]), v["threshold"]) for v in per_case.values()])
-    trusted = (p >= thresholds) & phys
+    trusted = passes(p, thresholds) & phys
     for v in per_case.values():
         del v["_p"]
     pooled = {"auroc_wrong": auroc_wrong(p, right), "poses": int(len(p)), "right": int(right.sum()),

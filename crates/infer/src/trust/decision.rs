@@ -68,6 +68,14 @@ impl Trust {
                 "the calibrated probability that the pose is right, {p:.2}, is below the model's threshold {:.2}",
                 c.threshold
             )),
+            // A threshold of 1 is the calibration saying that no threshold met its risk on the
+            // cases it was fitted on (docs/results.md, "Trust"): it trusts no pose, even one
+            // whose logistic rounds to exactly 1.
+            (Some(c), Some(p)) if c.threshold >= 1.0 => reasons.push(format!(
+                "the calibrated probability that the pose is right is {p:.2}, but the model's \
+                 calibration trusts no pose (threshold {:.2})",
+                c.threshold
+            )),
             (None, _) => reasons.push(NO_CALIBRATION.into()),
             _ => {}
         }
@@ -150,6 +158,23 @@ mod tests {
             fit_cases: vec![],
             note: String::new(),
         }
+    }
+
+    #[test]
+    fn a_calibration_with_threshold_one_trusts_no_pose_even_at_p_one() {
+        let c = TrustCalibration {
+            threshold: 1.0,
+            ..trusting()
+        };
+        // The trusting calibration's logit is 50: P rounds to exactly 1.
+        assert_eq!(c.p_right(|_| None), 1.0);
+        let t = Trust::decide(signals(), Some(&c), DEFAULT_WORKING_RANGE_MM);
+        assert!(!t.trusted);
+        assert!(
+            t.reasons[0].contains("trusts no pose (threshold 1.00)"),
+            "{:?}",
+            t.reasons
+        );
     }
 
     #[test]
