@@ -272,6 +272,27 @@ def test_sequence_keeps_going_past_bad_frames_and_smooths(run_cli, phantom, tmp_
     assert_close_to_truth(d)
 
 
+def test_a_smoothed_pose_is_trusted_or_not_at_itself(run_cli, phantom, tmp_path):
+    """With --smooth the pose shown is the smoothed one, and so is the pose the trust decision measures
+    (its depth, silhouette agreement and view), not the frame's raw pose."""
+    import incusreg
+
+    V, _ = incusreg.load_mesh(phantom.mesh)
+    centroid = V.mean(axis=0)
+    frames = [tmp_path / "near.png", tmp_path / "far.png"]
+    Image.fromarray(coded_frame(TRUE_R, TRUE_T)).save(frames[0])
+    Image.fromarray(coded_frame(TRUE_R, TRUE_T + [0.0, 0.0, 8.0])).save(frames[1])
+    entries = run_pose(run_cli, *phantom.args(*frames), "--smooth", "--smooth-alpha", "0.5")["frames"]
+    far = entries[1]
+
+    def depth(entry, prefix=""):
+        R, t = np.reshape(entry[prefix + "cam_R_m2c"], (3, 3)), np.asarray(entry[prefix + "cam_t_m2c"])
+        return (R @ centroid + t)[2]
+
+    assert depth(far, "raw_") - depth(far) > 2.0  # halfway: the smoothed pose lags the raw one
+    assert far["trust"]["signals"]["depth_mm"] == pytest.approx(depth(far), rel=1e-9)
+
+
 def test_single_frame_not_found_is_an_error_with_the_reason(run_cli, phantom, tmp_path):
     # A valid frame where the incus is not found is a failure at run time (exit 1), not bad input.
     black = tmp_path / "black.png"

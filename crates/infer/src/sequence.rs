@@ -191,7 +191,12 @@ impl<'m> Sequence<'m> {
                 None => (Hint::Locate, BoxFrom::Locator),
             },
         };
-        let estimate = match estimator.estimate(frame, patient, camera, hint) {
+        // With smoothing the pose shown is the smoothed one: the trust decision is made there.
+        let estimated = match &self.smoother {
+            Some(_) => estimator.estimate_undecided(frame, patient, camera, hint),
+            None => estimator.estimate(frame, patient, camera, hint),
+        };
+        let mut estimate = match estimated {
             Ok(e) => e,
             Err(e) => {
                 self.skip();
@@ -205,6 +210,18 @@ impl<'m> Sequence<'m> {
             (Some(s), Ok(r)) => Some(s.update(&r.pose)),
             _ => None,
         };
+        match (&self.smoother, smoothed) {
+            (Some(_), Some(pose)) => {
+                estimate.trust = estimator.trust_at(&estimate, patient, camera, hint, &pose)?;
+            }
+            // No pose: the reason it has none.
+            (Some(_), None) => {
+                if let Err(nf) = &estimate.outcome {
+                    estimate.trust = crate::trust::Trust::not_found(&nf.reason);
+                }
+            }
+            (None, _) => {}
+        }
         Ok(SequenceFrame {
             estimate,
             bbox_from,

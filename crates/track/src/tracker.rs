@@ -491,7 +491,7 @@ impl Tracker {
         track.last_pose = track.filter.pose();
         track.last_box = est.visible_bbox.unwrap_or(window);
         track.visible_at_acquisition = reference;
-        est.trust = estimator.trust_at(&est, patient, k, &track.last_pose)?;
+        est.trust = estimator.trust_at(&est, patient, k, Hint::BBox(window), &track.last_pose)?;
         if let Some(region) = track.region.as_mut() {
             region.learn_after(frame, patient, k, run.as_ref(), &track.last_pose)?;
         }

@@ -385,19 +385,22 @@ impl Estimator {
         Ok(est)
     }
 
-    /// The trust decision on `est` at `pose` instead of its own (a tracker's filtered pose): the
-    /// signals that depend on the pose (depth, the silhouette's agreement and size, the view
-    /// against the prior) measured at `pose`, those of the fit (inliers, reprojection error, σ,
-    /// margin) and the locator's the estimate's. For an estimate from a box or the locator: a
-    /// mask hint's pixels are not applied to the silhouette here.
+    /// The trust decision on `est` (made with `hint`) at `pose` instead of its own (a tracker's
+    /// filtered pose, a smoothed one): the signals that depend on the pose (depth, the
+    /// silhouette's agreement and size, the view against the prior) measured at `pose`, those of
+    /// the fit (inliers, reprojection error, σ, margin) and the locator's the estimate's.
     pub fn trust_at(
         &self,
         est: &FrameEstimate,
         patient: &Patient,
         k: &Intrinsics,
+        hint: Hint<'_>,
         pose: &Pose,
     ) -> Result<Trust, InferError> {
-        self.trust_of(est, patient, k, None, Some(pose))
+        let allowed = est
+            .crop
+            .and_then(|crop| correspond::allowed_pixels(&hint, &crop, crop.size));
+        self.trust_of(est, patient, k, allowed.as_deref(), Some(pose))
     }
 
     /// The trust decision on a frame's estimate (`crate::trust`), at `pose` when given.
@@ -438,7 +441,10 @@ impl Estimator {
             camera: k,
             prior: prior.as_ref(),
             threshold: self.options.mask_threshold,
-            amodal: self.coordmap.meta.amodal && self.uses_amodal(),
+            // The plane the network was run with (`run_crop`): under the options of the
+            // estimate, which `trust_at`'s caller may have swapped back since.
+            amodal: self.coordmap.meta.amodal
+                && est.network_output.len() == 4 * crop.size * crop.size,
             visible_pixels: est.mask_pixels,
         })?;
         Ok(Trust::decide(
