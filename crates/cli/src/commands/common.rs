@@ -251,3 +251,19 @@ pub fn prepare_patient(
     }
     Ok(prepared)
 }
+
+/// A progress bar on stderr for `count` frames, when stderr is a terminal; `tail` follows the
+/// position and rate (an indicatif template: `eta {eta}`, `{msg}`).
+pub fn frames_progress(count: usize, tail: &str) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    std::io::stderr().is_terminal().then(|| {
+        let bar = indicatif::ProgressBar::new(count as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(&format!(
+                "{{bar:40}} {{pos}}/{{len}} frames, {{per_sec}}, {tail}"
+            ))
+            .expect("a valid template"),
+        );
+        bar
+    })
+}

@@ -17,7 +17,7 @@ use nalgebra::Point3;
 use serde_json::Value;
 
 use super::common::{choices, infer_err};
-use super::pose::save_overlay;
+use super::overlay::save_overlay;
 use crate::CliError;
 
 #[derive(clap::Args)]

@@ -6,6 +6,7 @@ pub mod eval;
 pub mod fit_atlas;
 pub mod map_mesh;
 pub mod mesh_info;
+pub mod overlay;
 pub mod phantom;
 pub mod pose;
 pub mod render;

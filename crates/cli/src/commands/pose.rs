@@ -1,21 +1,21 @@
 //! `incusreg pose FRAME [FRAME...] --mesh PATIENT_OSSICLES ...`: the incus pose in microscope
 //! frames, with quality figures, per-stage timings and optional AR overlays.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
-use incusreg_infer::{BBox, Mask, Sequence, quoted};
+use incusreg_infer::{BBox, Mask, Sequence};
 use incusreg_io::json;
 use incusreg_pnp::Intrinsics;
-use incusreg_render::ar::{ArScene, ArStyle, Verdict, draw_decided};
+use incusreg_render::ar::{ArScene, ArStyle, draw_decided};
 use serde_json::Value;
 
 use super::common::{
-    FitArgs, NetworkArgs, infer_err, load_estimator, parse_numbers, prepare_patient,
+    FitArgs, NetworkArgs, frames_progress, infer_err, load_estimator, prepare_patient,
 };
+use super::overlay::{read_extras, save_overlay, verdict_of};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -110,22 +110,6 @@ pub(crate) fn read_mask(path: &Path) -> Result<Mask, CliError> {
     Ok(m)
 }
 
-pub(crate) fn parse_trajectory(s: &str) -> Result<[[f64; 3]; 2], CliError> {
-    let v = parse_numbers(s).ok_or_else(|| {
-        CliError::input(format!(
-            "--trajectory {}: expected six numbers x,y,z,x,y,z",
-            quoted(s)
-        ))
-    })?;
-    if v.len() != 6 || !v.iter().all(|x| x.is_finite()) {
-        return Err(CliError::input(format!(
-            "--trajectory {}: expected six finite numbers x,y,z,x,y,z",
-            quoted(s)
-        )));
-    }
-    Ok([[v[0], v[1], v[2]], [v[3], v[4], v[5]]])
-}
-
 fn overlay_path(base: &Path, index: usize, count: usize) -> PathBuf {
     if count == 1 {
         return base.to_path_buf();
@@ -145,16 +129,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     // Everything that can be checked before the first frame is, so a long sequence does not fail
     // late on a typo.
     let ossicles = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
-    let anatomy = args
-        .anatomy
-        .iter()
-        .map(|p| incusreg_mesh::read_mesh(p).map_err(CliError::input))
-        .collect::<Result<Vec<_>, _>>()?;
-    let trajectory = args
-        .trajectory
-        .as_deref()
-        .map(parse_trajectory)
-        .transpose()?;
+    let (anatomy, trajectory) = read_extras(&args.anatomy, args.trajectory.as_deref())?;
     let bbox = args
         .bbox
         .as_deref()
@@ -198,16 +173,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
     };
 
     let count = args.frames.len();
-    let progress = (count > 1 && std::io::stderr().is_terminal()).then(|| {
-        let bar = indicatif::ProgressBar::new(count as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} frames, {per_sec}, eta {eta}",
-            )
-            .expect("a valid template"),
-        );
-        bar
-    });
+    let progress = (count > 1)
+        .then(|| frames_progress(count, "eta {eta}"))
+        .flatten();
     let mut entries = Vec::with_capacity(count);
     let mut single_failure: Option<CliError> = None;
     let mut untrusted: Vec<String> = Vec::new();
@@ -257,18 +225,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
                     ));
                 }
                 if let Some(out) = &args.overlay {
-                    let verdict = Verdict {
-                        trusted: trust.trusted,
-                        reason: trust.first_reason().unwrap_or(""),
-                        bbox: f.estimate.bbox.map(|b| [b.x, b.y, b.w, b.h]),
-                    };
                     draw_decided(
                         &mut frame,
                         &scene,
                         &ArStyle::REGISTRATION,
                         f.pose().as_ref(),
                         &k,
-                        &verdict,
+                        &verdict_of(&f.estimate),
                         args.overlay_untrusted,
                     )
                     .map_err(CliError::runtime)?;
@@ -312,13 +275,4 @@ pub fn run(args: Args) -> Result<(), CliError> {
         ))),
         None => Ok(()),
     }
-}
-
-pub(crate) fn save_overlay(frame: &RgbImage, path: &Path) -> Result<(), CliError> {
-    frame.save(path).map_err(|e| {
-        CliError::runtime(format!(
-            "{}: cannot write the overlay ({e})",
-            path.display()
-        ))
-    })
 }

@@ -2,19 +2,21 @@
 //! through a video or an image sequence (`incusreg_track::Tracker`), one JSON entry per frame
 //! written as it comes (memory does not grow with the video).
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use incusreg_infer::{BBox, InferError, SessionOptions};
 use incusreg_pnp::{Intrinsics, Pose};
-use incusreg_render::ar::{ArScene, ArStyle, Verdict, draw_decided};
+use incusreg_render::ar::{ArScene, ArStyle, draw_decided};
 use incusreg_track::{Start, TrackState, Tracker, TrackerOptions};
 use incusreg_video::{FrameSource, SourceOptions, VideoError};
 use serde_json::json;
 
-use super::common::{FitArgs, NetworkArgs, infer_err, load_estimator, prepare_patient};
-use super::pose::{parse_trajectory, read_mask, save_overlay};
+use super::common::{
+    FitArgs, NetworkArgs, frames_progress, infer_err, load_estimator, prepare_patient,
+};
+use super::overlay::{read_extras, save_overlay, verdict_of};
+use super::pose::read_mask;
 use crate::CliError;
 
 mod output;
@@ -92,16 +94,7 @@ fn video_err(e: VideoError) -> CliError {
 
 pub fn run(args: Args) -> Result<(), CliError> {
     let ossicles = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
-    let anatomy = args
-        .anatomy
-        .iter()
-        .map(|p| incusreg_mesh::read_mesh(p).map_err(CliError::input))
-        .collect::<Result<Vec<_>, _>>()?;
-    let trajectory = args
-        .trajectory
-        .as_deref()
-        .map(parse_trajectory)
-        .transpose()?;
+    let (anatomy, trajectory) = read_extras(&args.anatomy, args.trajectory.as_deref())?;
     let bbox = args
         .bbox
         .as_deref()
@@ -151,16 +144,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let mut out = FramesWriter::create(args.output.as_deref())?;
 
     let count = source.info().frame_count;
-    let progress = std::io::stderr().is_terminal().then(|| {
-        let bar = indicatif::ProgressBar::new(count as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} frames, {per_sec}, {msg}",
-            )
-            .expect("a valid template"),
-        );
-        bar
-    });
+    let progress = frames_progress(count, "{msg}");
     let mut source = source;
     let mut index = 0usize;
     let mut counts = [0usize; 4];
@@ -195,18 +179,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 trusted += usize::from(f.pose.is_some() && trust.trusted);
                 if let Some(dir) = &args.overlay_dir {
                     let mut img = frame.image;
-                    let verdict = Verdict {
-                        trusted: trust.trusted,
-                        reason: trust.first_reason().unwrap_or(""),
-                        bbox: f.estimate.bbox.map(|b| [b.x, b.y, b.w, b.h]),
-                    };
                     draw_decided(
                         &mut img,
                         &scene,
                         &ArStyle::REGISTRATION,
                         f.pose.as_ref(),
                         &k,
-                        &verdict,
+                        &verdict_of(&f.estimate),
                         args.overlay_untrusted,
                     )
                     .map_err(CliError::runtime)?;
