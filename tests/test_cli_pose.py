@@ -293,6 +293,28 @@ def test_a_smoothed_pose_is_trusted_or_not_at_itself(run_cli, phantom, tmp_path)
     assert far["trust"]["signals"]["depth_mm"] == pytest.approx(depth(far), rel=1e-9)
 
 
+def test_render_marks_a_pose_its_output_does_not_trust(run_cli, phantom, tmp_path):
+    """`render --pose out.json:frames/N` of an untrusted frame draws it under the UNTRUSTED banner and
+    says so on stderr; the same pose as a 4×4 text (no trust decision) is drawn plain."""
+    doc = run_pose(run_cli, *phantom.args(locator=False), "--bbox", "170,27.5,375,375")
+    entry = doc["frames"][0]
+    assert entry["trusted"] is False  # the test model carries no calibration
+    out, text = tmp_path / "out.json", tmp_path / "pose.txt"
+    out.write_text(json.dumps(doc))
+    np.savetxt(text, np.asarray(entry["cam_T_obj"]))
+    drawn = {}
+    for name, pose in (("marked", f"{out}:frames/0"), ("plain", text)):
+        png = tmp_path / f"{name}.png"
+        proc = run_cli("render", "--pose", pose, phantom.mesh, "--camera", phantom.camera, "--frame", phantom.frame,
+                       "-o", png)
+        assert proc.returncode == 0, proc.stderr
+        assert ("not trusted (the model carries no trust calibration)" in proc.stderr) is (name == "marked"), \
+            proc.stderr
+        drawn[name] = np.asarray(Image.open(png).convert("RGB"))
+    banner = (drawn["marked"] != drawn["plain"]).any(axis=-1)
+    assert banner[:8].any() and not banner[H // 2:].any()  # the banner across the top, the rest the same
+
+
 def test_single_frame_not_found_is_an_error_with_the_reason(run_cli, phantom, tmp_path):
     # A valid frame where the incus is not found is a failure at run time (exit 1), not bad input.
     black = tmp_path / "black.png"

@@ -197,6 +197,23 @@ def test_track_refuses_a_bad_start_naming_the_file_and_writes_no_partial_json(ph
     assert not out.with_name("out.json.partial").exists()
 
 
+def test_the_start_pose_may_be_a_frame_of_a_pose_output(phantom, run_cli, tmp_path):
+    """`--init-pose out.json:frames/N` (a frame of `pose` output) starts the track as the same pose as a
+    4×4 text file does."""
+    frames = phantom_frames(3)
+    write_frames(tmp_path / "frames", frames)
+    proc = run_cli("pose", tmp_path / "frames" / "frame_000000.png", *phantom.args()[1:], "--bbox",
+                   "170,27.5,375,375")
+    assert proc.returncode == 0, proc.stderr
+    (tmp_path / "out.json").write_text(proc.stdout)
+    np.savetxt(tmp_path / "pose.txt", np.asarray(json.loads(proc.stdout)["frames"][0]["cam_T_obj"]), fmt="%.17g")
+    base = [*phantom.args()[1:], "--threads", "1"]
+    a = run_track(run_cli, tmp_path / "frames", *base, "--init-pose", f"{tmp_path / 'out.json'}:frames/0")["frames"]
+    b = run_track(run_cli, tmp_path / "frames", *base, "--init-pose", tmp_path / "pose.txt")["frames"]
+    for i, (x, y) in enumerate(zip(a, b)):
+        assert_same(without_timings(x), without_timings(y), f"frame {i}")
+
+
 def test_bad_frames_are_errors_naming_the_argument_and_leave_the_track(phantom):
     frames = phantom_frames(2)
     tracker = phantom_tracker(phantom)

@@ -27,7 +27,9 @@ pub use epnp::epnp;
 pub use error::PnpError;
 pub use lm::{LmOptions, LmResult, RobustLoss, refine_lm};
 pub use metrics::{PoseErrors, pose_errors};
-pub use pose::{Pose, nearest_rotation, read_pose, read_pose_arg, read_pose_keyed};
+pub use pose::{
+    Pose, PoseEntry, nearest_rotation, read_pose, read_pose_arg, read_pose_entry, read_pose_keyed,
+};
 pub use solve::{
     MAX_NORMALISED_COORDINATE, MAX_OBJECT_COORDINATE, PnpOptions, PnpResult, solve_pnp,
 };

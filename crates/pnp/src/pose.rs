@@ -254,88 +254,28 @@ impl Pose {
     /// entries (like `gt_bop_style.json`, keyed by case) — then `key` picks the entry, and may be
     /// omitted when there is only one.
     pub fn from_bop_value(v: &Value, key: Option<&str>, path: &Path) -> Result<Self, PnpError> {
+        Self::from_bop_entry(bop_entry(v, key, path)?, path)
+    }
+
+    /// The pose of one BOP object `{"cam_R_m2c", "cam_t_m2c"}`.
+    fn from_bop_entry(entry: &Value, path: &Path) -> Result<Self, PnpError> {
         let parse_err = |message: String| PnpError::Parse {
             path: path.to_path_buf(),
             message,
         };
-        if let Some(obj) = v.as_object() {
-            if obj.contains_key("cam_R_m2c") || obj.contains_key("cam_t_m2c") {
-                let r = obj.get("cam_R_m2c").and_then(json_matrix3).ok_or_else(|| {
-                    parse_err("\"cam_R_m2c\" must be 9 numbers (row-major) or 3 rows of 3".into())
-                })?;
-                let t = obj
-                    .get("cam_t_m2c")
-                    .and_then(json_numbers)
-                    .filter(|t| t.len() == 3)
-                    .ok_or_else(|| parse_err("\"cam_t_m2c\" must be 3 numbers (mm)".into()))?;
-                return Self::from_matrix_parts(&r, &Vector3::new(t[0], t[1], t[2]))
-                    .map_err(|e| parse_err(e.to_string()));
-            }
-            // `incusreg pose -o` / `track -o` output: {"frames": [entry, ...], "model", "pipeline"}.
-            // A key `frames/N` picks a frame; without one, a file of one frame gives its pose.
-            if let Some(frames) = obj.get("frames").and_then(Value::as_array) {
-                let index = match key {
-                    Some(k) => Some(k.strip_prefix("frames/").and_then(|n| n.parse::<usize>().ok()).ok_or_else(
-                        || parse_err(format!("no pose {}: a pose output's frames are chosen as frames/N (N from 0 to {})", quoted(k), frames.len().saturating_sub(1))),
-                    )?),
-                    None if frames.len() == 1 => Some(0),
-                    None => {
-                        return Err(parse_err(format!(
-                            "the file holds {} frames; choose one as FILE:frames/N (N from 0 to {})",
-                            frames.len(),
-                            frames.len().saturating_sub(1)
-                        )));
-                    }
-                };
-                let i = index.expect("set above");
-                let frame = frames.get(i).ok_or_else(|| {
-                    parse_err(format!(
-                        "no frame {i}: the file holds {} frames",
-                        frames.len()
-                    ))
-                })?;
-                if frame.get("found").and_then(Value::as_bool) == Some(false) {
-                    let why = frame
-                        .get("reason")
-                        .and_then(Value::as_str)
-                        .unwrap_or("no reason given");
-                    return Err(parse_err(format!("frame {i} has no pose ({why})")));
-                }
-                return Self::from_bop_value(frame, None, path);
-            }
-            let entry = match key {
-                Some(k) => obj.get(k).ok_or_else(|| {
-                    parse_err(format!(
-                        "no pose {} (keys: {})",
-                        quoted(k),
-                        key_list(obj.keys())
-                    ))
-                })?,
-                None if obj.len() == 1 => obj.values().next().expect("one entry"),
-                None if obj.is_empty() => {
-                    return Err(parse_err("the JSON object holds no pose".into()));
-                }
-                None => {
-                    return Err(parse_err(format!(
-                        "the file holds {} poses ({}); choose one by its key",
-                        obj.len(),
-                        key_list(obj.keys())
-                    )));
-                }
-            };
-            return Self::from_bop_value(entry, None, path);
-        }
-        if let Some(list) = v.as_array() {
-            return match list.len() {
-                1 => Self::from_bop_value(&list[0], None, path),
-                n => Err(parse_err(format!(
-                    "expected a list with exactly one pose, got {n} entries"
-                ))),
-            };
-        }
-        Err(parse_err(
-            "expected a BOP pose object with \"cam_R_m2c\" and \"cam_t_m2c\"".into(),
-        ))
+        let r = entry
+            .get("cam_R_m2c")
+            .and_then(json_matrix3)
+            .ok_or_else(|| {
+                parse_err("\"cam_R_m2c\" must be 9 numbers (row-major) or 3 rows of 3".into())
+            })?;
+        let t = entry
+            .get("cam_t_m2c")
+            .and_then(json_numbers)
+            .filter(|t| t.len() == 3)
+            .ok_or_else(|| parse_err("\"cam_t_m2c\" must be 3 numbers (mm)".into()))?;
+        Self::from_matrix_parts(&r, &Vector3::new(t[0], t[1], t[2]))
+            .map_err(|e| parse_err(e.to_string()))
     }
 
     /// Parse BOP JSON text (see [`Pose::from_bop_value`]).
@@ -352,6 +292,84 @@ impl Pose {
         let path = path.as_ref();
         Self::from_bop_json_str(&read_text_file(path)?, key, path)
     }
+}
+
+/// The object of `v` that holds the pose (see [`Pose::from_bop_value`] for the layouts `key`
+/// chooses among).
+fn bop_entry<'a>(v: &'a Value, key: Option<&str>, path: &Path) -> Result<&'a Value, PnpError> {
+    let parse_err = |message: String| PnpError::Parse {
+        path: path.to_path_buf(),
+        message,
+    };
+    if let Some(obj) = v.as_object() {
+        if obj.contains_key("cam_R_m2c") || obj.contains_key("cam_t_m2c") {
+            return Ok(v);
+        }
+        // `incusreg pose -o` / `track -o` output: {"frames": [entry, ...], "model", "pipeline"}.
+        // A key `frames/N` picks a frame; without one, a file of one frame gives its pose.
+        if let Some(frames) = obj.get("frames").and_then(Value::as_array) {
+            let index = match key {
+                Some(k) => Some(k.strip_prefix("frames/").and_then(|n| n.parse::<usize>().ok()).ok_or_else(
+                    || parse_err(format!("no pose {}: a pose output's frames are chosen as frames/N (N from 0 to {})", quoted(k), frames.len().saturating_sub(1))),
+                )?),
+                None if frames.len() == 1 => Some(0),
+                None => {
+                    return Err(parse_err(format!(
+                        "the file holds {} frames; choose one as FILE:frames/N (N from 0 to {})",
+                        frames.len(),
+                        frames.len().saturating_sub(1)
+                    )));
+                }
+            };
+            let i = index.expect("set above");
+            let frame = frames.get(i).ok_or_else(|| {
+                parse_err(format!(
+                    "no frame {i}: the file holds {} frames",
+                    frames.len()
+                ))
+            })?;
+            if frame.get("found").and_then(Value::as_bool) == Some(false) {
+                let why = frame
+                    .get("reason")
+                    .and_then(Value::as_str)
+                    .unwrap_or("no reason given");
+                return Err(parse_err(format!("frame {i} has no pose ({why})")));
+            }
+            return bop_entry(frame, None, path);
+        }
+        let entry = match key {
+            Some(k) => obj.get(k).ok_or_else(|| {
+                parse_err(format!(
+                    "no pose {} (keys: {})",
+                    quoted(k),
+                    key_list(obj.keys())
+                ))
+            })?,
+            None if obj.len() == 1 => obj.values().next().expect("one entry"),
+            None if obj.is_empty() => {
+                return Err(parse_err("the JSON object holds no pose".into()));
+            }
+            None => {
+                return Err(parse_err(format!(
+                    "the file holds {} poses ({}); choose one by its key",
+                    obj.len(),
+                    key_list(obj.keys())
+                )));
+            }
+        };
+        return bop_entry(entry, None, path);
+    }
+    if let Some(list) = v.as_array() {
+        return match list.len() {
+            1 => bop_entry(&list[0], None, path),
+            n => Err(parse_err(format!(
+                "expected a list with exactly one pose, got {n} entries"
+            ))),
+        };
+    }
+    Err(parse_err(
+        "expected a BOP pose object with \"cam_R_m2c\" and \"cam_t_m2c\"".into(),
+    ))
 }
 
 /// The keys of a JSON object as a message lists them: each quoted short, the first few only, so a
@@ -376,22 +394,63 @@ pub fn read_pose(path: impl AsRef<Path>) -> Result<Pose, PnpError> {
 /// holds several (a case key of `gt_bop_style.json`, `frames/N` of `incusreg pose -o` output). The
 /// whole argument is taken as the file when it names one, so a path with a colon still works.
 pub fn read_pose_arg(arg: &str) -> Result<Pose, PnpError> {
+    read_pose_entry(arg).map(|e| e.pose)
+}
+
+/// A pose read from a file, with what the file says of its trust.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseEntry {
+    pub pose: Pose,
+    /// A frame of `incusreg pose` / `track` output that says `"trusted": false`: its first reason
+    /// (`trust.reasons`). `None` for a trusted one and for a pose without a trust decision (a 4×4
+    /// text, a BOP ground truth).
+    pub untrusted: Option<String>,
+}
+
+/// [`read_pose_arg`] with the entry's trust, so that a reader which draws the pose can say that
+/// it is not trusted.
+pub fn read_pose_entry(arg: &str) -> Result<PoseEntry, PnpError> {
     if !Path::new(arg).exists()
         && let Some((file, key)) = arg.rsplit_once(':')
         && Path::new(file).is_file()
     {
-        return read_pose_keyed(file, Some(key));
+        return read_entry_keyed(file, Some(key));
     }
-    read_pose(arg)
+    read_entry_keyed(arg, None)
 }
 
 /// [`read_pose`], with `key` choosing one pose of a JSON file that holds several.
 pub fn read_pose_keyed(path: impl AsRef<Path>, key: Option<&str>) -> Result<Pose, PnpError> {
+    read_entry_keyed(path, key).map(|e| e.pose)
+}
+
+fn read_entry_keyed(path: impl AsRef<Path>, key: Option<&str>) -> Result<PoseEntry, PnpError> {
     let path = path.as_ref();
     let text = read_text_file(path)?;
     match text.trim_start().chars().next() {
-        Some('{') | Some('[') => Pose::from_bop_json_str(&text, key, path),
-        Some(_) => Pose::from_text(&text, path),
+        Some('{') | Some('[') => {
+            let v: Value = serde_json::from_str(&text).map_err(|e| PnpError::Parse {
+                path: path.to_path_buf(),
+                message: format!("not valid JSON: {e}"),
+            })?;
+            let entry = bop_entry(&v, key, path)?;
+            let untrusted =
+                (entry.get("trusted").and_then(Value::as_bool) == Some(false)).then(|| {
+                    entry
+                        .pointer("/trust/reasons/0")
+                        .and_then(Value::as_str)
+                        .unwrap_or("not trusted")
+                        .to_string()
+                });
+            Ok(PoseEntry {
+                pose: Pose::from_bop_entry(entry, path)?,
+                untrusted,
+            })
+        }
+        Some(_) => Ok(PoseEntry {
+            pose: Pose::from_text(&text, path)?,
+            untrusted: None,
+        }),
         None => Err(PnpError::Parse {
             path: path.to_path_buf(),
             message: "empty file".into(),

@@ -313,3 +313,40 @@ fn a_pose_output_file_gives_its_frames_poses() {
         .to_string();
     assert!(e.contains("no frame 7"), "{e}");
 }
+
+#[test]
+fn a_frame_of_a_pose_output_says_when_its_pose_is_not_trusted() {
+    use incusreg_pnp::read_pose_entry;
+    let dir = tempfile::tempdir().unwrap();
+    let pose = Pose::new(
+        Rotation3::from_euler_angles(0.1, -0.2, 0.3),
+        Vector3::new(1.0, 2.0, 400.0),
+    );
+    let mut trusted = pose.to_bop_json();
+    trusted["trusted"] = serde_json::json!(true);
+    let mut untrusted = pose.to_bop_json();
+    untrusted["trusted"] = serde_json::json!(false);
+    untrusted["trust"] = serde_json::json!({"reasons": ["depth 900 mm is outside the range"]});
+    let out = dir.path().join("out.json");
+    std::fs::write(
+        &out,
+        serde_json::json!({"frames": [trusted, untrusted]}).to_string(),
+    )
+    .unwrap();
+    let bop = dir.path().join("bop.json");
+    pose.write_bop_json(&bop).unwrap();
+    let text = dir.path().join("pose.txt");
+    pose.write_text(&text).unwrap();
+    let at = |key: &str| read_pose_entry(&format!("{}:{key}", out.display())).unwrap();
+    assert_eq!(at("frames/0").untrusted, None);
+    let e = at("frames/1");
+    assert_eq!(
+        e.untrusted.as_deref(),
+        Some("depth 900 mm is outside the range")
+    );
+    assert!((e.pose.translation - pose.translation).norm() < 1e-9);
+    for plain in [&bop, &text] {
+        let e = read_pose_entry(plain.to_str().unwrap()).unwrap();
+        assert_eq!(e.untrusted, None, "{}", plain.display());
+    }
+}

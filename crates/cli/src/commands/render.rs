@@ -4,8 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use incusreg_pnp::{Intrinsics, read_pose_arg};
-use incusreg_render::ar::{ArScene, ArStyle, draw_ar};
+use incusreg_pnp::{Intrinsics, PoseEntry, read_pose_entry};
+use incusreg_render::ar::{ArScene, ArStyle, draw_ar, mark_untrusted};
 use incusreg_render::coordmap::render_coordinate_map;
 use incusreg_render::overlay::save_png;
 use incusreg_render::{RenderError, Roi, SceneMesh};
@@ -20,7 +20,8 @@ pub struct Args {
     pub meshes: Vec<PathBuf>,
     /// Camera-from-object pose: a 4×4 text matrix or BOP JSON (cam_R_m2c, cam_t_m2c); FILE:KEY
     /// picks one pose of a file holding several (`out.json:frames/2` of `incusreg pose -o out.json`;
-    /// a file of one frame needs no key).
+    /// a file of one frame needs no key). A frame whose output says it is not trusted is drawn
+    /// under an UNTRUSTED banner, and stderr says why.
     #[arg(long, help_heading = "Input")]
     pub pose: String,
     /// Camera intrinsics and image size (BOP camera.json or the shared cases' camera.json).
@@ -54,7 +55,14 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<(), CliError> {
     let camera = Intrinsics::read_json(&args.camera).map_err(CliError::input)?;
-    let pose = read_pose_arg(&args.pose).map_err(CliError::input)?;
+    let PoseEntry { pose, untrusted } = read_pose_entry(&args.pose).map_err(CliError::input)?;
+    if let Some(reason) = &untrusted {
+        eprintln!(
+            "incusreg render: {}: the pose is not trusted ({reason}); an overlay of it is drawn \
+             under an UNTRUSTED banner",
+            args.pose
+        );
+    }
     let meshes: Vec<incusreg_mesh::Mesh> = args
         .meshes
         .iter()
@@ -140,6 +148,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
     };
     let style = ArStyle::uniform(args.opacity, args.outline);
     let r = draw_ar(&mut frame, &ar, &style, &pose, &camera).map_err(in_scene)?;
+    // A pose its output says is not trusted is drawn as asked, never as right.
+    if let Some(reason) = &untrusted {
+        mark_untrusted(&mut frame, reason);
+    }
     save_png(&frame, &args.output).map_err(write_error)?;
     let counts = r.pixels_per_mesh();
     let parts: Vec<String> = args

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use incusreg_infer::{BBox, InferError, SessionOptions};
-use incusreg_pnp::{Intrinsics, Pose};
+use incusreg_pnp::{Intrinsics, read_pose_arg};
 use incusreg_render::ar::{ArScene, ArStyle, draw_decided};
 use incusreg_track::{Start, TrackState, Tracker, TrackerOptions};
 use incusreg_video::{FrameSource, SourceOptions, VideoError};
@@ -42,9 +42,10 @@ pub struct Args {
     /// A mask of the visible incus in the first frame (grey PNG, > 127 = inside).
     #[arg(long, conflicts_with = "init_pose", help_heading = "Input")]
     pub mask: Option<PathBuf>,
-    /// The pose in the first frame (4×4 camera-from-CT text, mm): followed from there.
+    /// The pose in the first frame (camera-from-CT, mm), followed from there: a 4×4 text matrix,
+    /// BOP JSON, or one frame of `pose`/`track` output as FILE:frames/N.
     #[arg(long, help_heading = "Input")]
-    pub init_pose: Option<PathBuf>,
+    pub init_pose: Option<String>,
     #[command(flatten)]
     pub network: NetworkArgs,
     /// Tracked frames get the fast render-and-compare refinement after the seeded PnP (the
@@ -108,7 +109,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let init_pose = args
         .init_pose
         .as_ref()
-        .map(|p| Pose::read_text(p).map_err(CliError::input))
+        .map(|p| read_pose_arg(p).map_err(CliError::input))
         .transpose()?;
     let mask = args.mask.as_deref().map(read_mask).transpose()?;
     let source = FrameSource::open(&args.inputs, SourceOptions::default()).map_err(video_err)?;
@@ -132,7 +133,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let prepared = prepare_patient(&estimator, &ossicles, &args.mesh, &args.fit)?;
     let (patient, ossicles) = (prepared.patient, prepared.mesh);
     if let (Err(e), Some(path)) = (start.check(&patient.vertices), &args.init_pose) {
-        return Err(CliError::input(format!("{}: {e}", path.display())));
+        return Err(CliError::input(format!("{path}: {e}")));
     }
     let mut tracker = Tracker::with_estimator(start, options, &mut estimator).map_err(infer_err)?;
     let scene = ArScene {
