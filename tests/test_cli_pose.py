@@ -580,6 +580,18 @@ def test_a_model_without_calibration_trusts_no_pose_and_draws_no_anatomy(run_cli
     assert below.sum() > 0  # the box itself
 
 
+def test_an_untrusted_pose_is_said_so_on_stderr_and_a_trusted_one_is_not(run_cli, phantom, tmp_path):
+    args = [*phantom.args(locator=False), "--bbox", "170,27.5,375,375"]
+    proc = run_cli("pose", *args)
+    assert proc.returncode == 0, proc.stderr  # an untrusted pose is still an answer
+    assert f"{phantom.frame}: pose not trusted: the model carries no trust calibration" in proc.stderr
+    proc = run_cli("pose", *args[:1], *args)  # two frames: one line for both
+    assert "2 of 2 frames not trusted (first: " in proc.stderr
+    proc = run_cli("pose", *with_model(args, calibrated_model(phantom, tmp_path)))
+    assert proc.returncode == 0 and json.loads(proc.stdout)["frames"][0]["trusted"] is True
+    assert "not trusted" not in proc.stderr, proc.stderr
+
+
 def test_require_trusted_exits_1_for_an_untrusted_pose(run_cli, phantom):
     proc = run_cli("pose", *phantom.args(locator=False), "--bbox", "170,27.5,375,375", "--require-trusted")
     assert proc.returncode == 1, proc.stderr

@@ -273,6 +273,18 @@ pub fn run(args: Args) -> Result<(), CliError> {
             untrusted.len(),
             untrusted[0]
         ))),
-        None => Ok(()),
+        None => {
+            // An untrusted pose is an answer (exit 0), but not one to read as right: stderr says
+            // so beside the JSON's `trusted: false`.
+            match untrusted.as_slice() {
+                [] => {}
+                [one] if count == 1 => eprintln!("incusreg pose: {one}"),
+                [first, ..] => eprintln!(
+                    "incusreg pose: {} of {count} frames not trusted (first: {first})",
+                    untrusted.len()
+                ),
+            }
+            Ok(())
+        }
     }
 }
