@@ -90,5 +90,11 @@ fn stages(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, stages);
+// No plots: criterion's plotting panics here (`FontUnavailable`: its plotters build finds no font
+// to draw text with), so a plain `cargo bench` would end in a panic; the figures are the medians.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = stages
+}
 criterion_main!(benches);

@@ -102,5 +102,11 @@ fn benches(c: &mut Criterion) {
     }
 }
 
-criterion_group!(invert, benches);
+// No plots: criterion's plotting panics here (`FontUnavailable`: its plotters build finds no font
+// to draw text with), so a plain `cargo bench` would end in a panic; the figures are the medians.
+criterion_group! {
+    name = invert;
+    config = Criterion::default().without_plots();
+    targets = benches
+}
 criterion_main!(invert);

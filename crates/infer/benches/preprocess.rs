@@ -55,5 +55,11 @@ fn benches(c: &mut Criterion) {
     });
 }
 
-criterion_group!(preprocess, benches);
+// No plots: criterion's plotting panics here (`FontUnavailable`: its plotters build finds no font
+// to draw text with), so a plain `cargo bench` would end in a panic; the figures are the medians.
+criterion_group! {
+    name = preprocess;
+    config = Criterion::default().without_plots();
+    targets = benches
+}
 criterion_main!(preprocess);

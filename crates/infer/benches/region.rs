@@ -119,5 +119,11 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+// No plots: criterion's plotting panics here (`FontUnavailable`: its plotters build finds no font
+// to draw text with), so a plain `cargo bench` would end in a panic; the figures are the medians.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench
+}
 criterion_main!(benches);

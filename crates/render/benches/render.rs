@@ -149,5 +149,11 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(render_benches, benches);
+// No plots: criterion's plotting panics here (`FontUnavailable`: its plotters build finds no font
+// to draw text with), so a plain `cargo bench` would end in a panic; the figures are the medians.
+criterion_group! {
+    name = render_benches;
+    config = Criterion::default().without_plots();
+    targets = benches
+}
 criterion_main!(render_benches);
