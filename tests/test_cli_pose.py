@@ -618,13 +618,13 @@ def test_the_calibration_in_the_metadata_decides(run_cli, phantom, tmp_path):
 
 
 def test_overlay_untrusted_draws_it_marked(run_cli, phantom, tmp_path):
-    strict = dict(TRUSTING, threshold=1.0)  # nothing reaches P = 1
+    strict = dict(TRUSTING, threshold=1.0)  # a threshold of 1 trusts no pose
     model = calibrated_model(phantom, tmp_path, strict)
     plain, marked = tmp_path / "plain.png", tmp_path / "marked.png"
     args = with_model(phantom.args(locator=False), model) + ["--bbox", "170,27.5,375,375"]
     doc = run_pose(run_cli, *args, "--overlay", plain)
     assert doc["frames"][0]["trusted"] is False
-    assert "below the model's threshold 1.00" in doc["frames"][0]["trust"]["reasons"][0]
+    assert "calibration trusts no pose (threshold 1.00" in doc["frames"][0]["trust"]["reasons"][0]
     run_pose(run_cli, *args, "--overlay", marked, "--overlay-untrusted")
     a = np.asarray(Image.open(plain).convert("RGB"))
     b = np.asarray(Image.open(marked).convert("RGB"))

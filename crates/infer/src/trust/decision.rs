@@ -64,16 +64,17 @@ impl Trust {
         let mut reasons = physical_reasons(&signals, working_range_mm);
         let p_right = calibration.map(|c| c.p_right(|n| signals.feature(n)));
         match (calibration, p_right) {
-            (Some(c), Some(p)) if p < c.threshold => reasons.push(format!(
-                "the calibrated probability that the pose is right, {p:.2}, is below the model's threshold {:.2}",
-                c.threshold
-            )),
             // A threshold of 1 is the calibration saying that no threshold met its risk on the
             // cases it was fitted on (docs/results.md, "Trust"): it trusts no pose, even one
             // whose logistic rounds to exactly 1.
             (Some(c), Some(p)) if c.threshold >= 1.0 => reasons.push(format!(
-                "the calibrated probability that the pose is right is {p:.2}, but the model's \
-                 calibration trusts no pose (threshold {:.2})",
+                "the model's calibration trusts no pose (threshold {:.2}: no threshold met its \
+                 risk rule on the cases it was fitted on); the calibrated probability that the \
+                 pose is right is {p:.2}",
+                c.threshold
+            )),
+            (Some(c), Some(p)) if p < c.threshold => reasons.push(format!(
+                "the calibrated probability that the pose is right, {p:.2}, is below the model's threshold {:.2}",
                 c.threshold
             )),
             (None, _) => reasons.push(NO_CALIBRATION.into()),
@@ -171,7 +172,7 @@ mod tests {
         let t = Trust::decide(signals(), Some(&c), DEFAULT_WORKING_RANGE_MM);
         assert!(!t.trusted);
         assert!(
-            t.reasons[0].contains("trusts no pose (threshold 1.00)"),
+            t.reasons[0].contains("calibration trusts no pose (threshold 1.00:"),
             "{:?}",
             t.reasons
         );
