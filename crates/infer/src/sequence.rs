@@ -210,17 +210,8 @@ impl<'m> Sequence<'m> {
             (Some(s), Ok(r)) => Some(s.update(&r.pose)),
             _ => None,
         };
-        match (&self.smoother, smoothed) {
-            (Some(_), Some(pose)) => {
-                estimate.trust = estimator.trust_at(&estimate, patient, camera, hint, &pose)?;
-            }
-            // No pose: the reason it has none.
-            (Some(_), None) => {
-                if let Err(nf) = &estimate.outcome {
-                    estimate.trust = crate::trust::Trust::not_found(&nf.reason);
-                }
-            }
-            (None, _) => {}
+        if let Some(pose) = &smoothed {
+            estimate.trust = estimator.trust_at(&estimate, patient, camera, hint, pose)?;
         }
         Ok(SequenceFrame {
             estimate,

@@ -280,11 +280,7 @@ impl Pose {
 
     /// Parse BOP JSON text (see [`Pose::from_bop_value`]).
     pub fn from_bop_json_str(text: &str, key: Option<&str>, path: &Path) -> Result<Self, PnpError> {
-        let v: Value = serde_json::from_str(text).map_err(|e| PnpError::Parse {
-            path: path.to_path_buf(),
-            message: format!("not valid JSON: {e}"),
-        })?;
-        Self::from_bop_value(&v, key, path)
+        Self::from_bop_value(&parse_json(text, path)?, key, path)
     }
 
     /// Read a BOP JSON pose file (see [`Pose::from_bop_value`]).
@@ -292,6 +288,13 @@ impl Pose {
         let path = path.as_ref();
         Self::from_bop_json_str(&read_text_file(path)?, key, path)
     }
+}
+
+fn parse_json(text: &str, path: &Path) -> Result<Value, PnpError> {
+    serde_json::from_str(text).map_err(|e| PnpError::Parse {
+        path: path.to_path_buf(),
+        message: format!("not valid JSON: {e}"),
+    })
 }
 
 /// The object of `v` that holds the pose (see [`Pose::from_bop_value`] for the layouts `key`
@@ -429,10 +432,7 @@ fn read_entry_keyed(path: impl AsRef<Path>, key: Option<&str>) -> Result<PoseEnt
     let text = read_text_file(path)?;
     match text.trim_start().chars().next() {
         Some('{') | Some('[') => {
-            let v: Value = serde_json::from_str(&text).map_err(|e| PnpError::Parse {
-                path: path.to_path_buf(),
-                message: format!("not valid JSON: {e}"),
-            })?;
+            let v = parse_json(&text, path)?;
             let entry = bop_entry(&v, key, path)?;
             let untrusted =
                 (entry.get("trusted").and_then(Value::as_bool) == Some(false)).then(|| {

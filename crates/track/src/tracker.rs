@@ -328,8 +328,11 @@ impl Tracker {
             .iter()
             .fold(Vector3::zeros(), |s, v| s + Vector3::new(v[0], v[1], v[2]))
             / n;
+        // In front of the camera (checked above), the box fails only for an empty projection.
         let last_box = projected_box(k, &patient.vertices, pose).ok_or_else(|| {
-            InferError::InvalidInput("the initial pose puts the mesh behind the camera".into())
+            InferError::InvalidInput(
+                "the initial pose projects the mesh to a box of no area".into(),
+            )
         })?;
         // The pose given is as uncertain as the floors allow (no fit states its covariance).
         let m = Measurement {

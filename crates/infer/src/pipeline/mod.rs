@@ -237,7 +237,8 @@ impl Estimator {
     /// [`Estimator::estimate`] without its trust decision, for a caller that reports another
     /// pose than the estimate's own (a tracker's filtered pose) and decides the trust of that one
     /// with [`Estimator::trust_at`]: a decision on a pose nobody is shown would be a wasted
-    /// render and a misleading `trusted`. Its `trust` is untrusted, saying it was not decided.
+    /// render and a misleading `trusted`. With a pose its `trust` is untrusted, saying it was not
+    /// decided; without one it is the reason there is none, as from [`Estimator::estimate`].
     pub fn estimate_undecided(
         &mut self,
         frame: &RgbImage,
@@ -377,7 +378,9 @@ impl Estimator {
         }
 
         // 7. May the pose be shown as right?
-        est.trust = if decide_trust {
+        // Undecided only where there is a pose to decide on elsewhere: without one the reason
+        // it has none is the decision.
+        est.trust = if decide_trust || est.outcome.is_err() {
             self.trust_of(&est, patient, k, allowed.as_deref(), None)?
         } else {
             Trust::undecided()

@@ -177,7 +177,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
                     })?;
                 counts[f.state as usize] += 1;
                 let trust = &f.estimate.trust;
-                trusted += usize::from(f.pose.is_some() && trust.trusted);
+                trusted += usize::from(trust.trusted);
                 if let Some(dir) = &args.overlay_dir {
                     let mut img = frame.image;
                     draw_decided(
