@@ -13,6 +13,8 @@
 //! `patient` prepares a patient's mesh once, `frame` holds what a frame gives, `json` writes it,
 //! `options` holds the settings.
 
+#[cfg(test)]
+mod amodal_tests;
 mod atlas_fit;
 mod correspond;
 mod frame;

@@ -47,12 +47,20 @@ impl Estimator {
 
     /// Whether this frame compares renders with the amodal silhouette: the refinement's score
     /// unless a depth is measured; without refinement, the trust decision's size check when the
-    /// model carries a trust calibration (without one no pose is trusted, so the check would decide
-    /// nothing and the decoders are skipped).
+    /// model carries a trust calibration that can trust a pose. Without one, or with one whose
+    /// threshold is 1 (the shipped model's), no pose is trusted, so the check would decide
+    /// nothing and the decoders are skipped: a quarter of the shipped network's time on one
+    /// thread (29 → 21 ms a crop, 2026-12-22). The calibration's features read the visible
+    /// silhouette only, so its probability is the same either way.
     pub(super) fn uses_amodal(&self) -> bool {
         match &self.options.refine {
             Some(r) => r.score.uses_amodal(),
-            None => self.coordmap.meta.trust.is_some(),
+            None => self
+                .coordmap
+                .meta
+                .trust
+                .as_ref()
+                .is_some_and(|c| c.trusts_some_pose()),
         }
     }
 

@@ -78,6 +78,13 @@ impl TrustCalibration {
         serde_json::to_string(self).expect("a calibration serialises")
     }
 
+    /// Whether any pose can pass: a threshold of 1 is the calibration saying that no threshold
+    /// met its risk rule on the cases it was fitted on (docs/results.md, "Trust"), so it trusts
+    /// no pose, even one whose logistic rounds to exactly 1.
+    pub fn trusts_some_pose(&self) -> bool {
+        self.threshold < 1.0
+    }
+
     /// The calibrated probability that the pose is right, from the frame's features (by name).
     pub fn p_right(&self, feature: impl Fn(&str) -> Option<f64>) -> f64 {
         let mut logit = self.intercept;

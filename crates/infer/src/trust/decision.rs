@@ -64,10 +64,7 @@ impl Trust {
         let mut reasons = physical_reasons(&signals, working_range_mm);
         let p_right = calibration.map(|c| c.p_right(|n| signals.feature(n)));
         match (calibration, p_right) {
-            // A threshold of 1 is the calibration saying that no threshold met its risk on the
-            // cases it was fitted on (docs/results.md, "Trust"): it trusts no pose, even one
-            // whose logistic rounds to exactly 1.
-            (Some(c), Some(p)) if c.threshold >= 1.0 => reasons.push(format!(
+            (Some(c), Some(p)) if !c.trusts_some_pose() => reasons.push(format!(
                 "the model's calibration trusts no pose (threshold {:.2}: no threshold met its \
                  risk rule on the cases it was fitted on); the calibrated probability that the \
                  pose is right is {p:.2}",
