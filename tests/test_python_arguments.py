@@ -52,8 +52,9 @@ def test_estimate_converts_any_numeric_dtype(estimator, phantom):
         "int16 frame": (dict(frame=phantom.image.astype(np.int16)), ref),
         "V as nested lists, int32 F": (dict(V=np.asarray(phantom.V).tolist(), F=np.asarray(phantom.F, np.int32)), ref),
         "bool mask": (dict(mask=mask_u8 > 0), with_mask),
-        "float32 mask": (dict(mask=(mask_u8 > 0).astype(np.float32)), with_mask),
+        "float32 mask": (dict(mask=mask_u8.astype(np.float32)), with_mask),
         "int64 mask": (dict(mask=mask_u8.astype(np.int64)), with_mask),
+        "0/1 uint8 mask": (dict(mask=(mask_u8 > 0).astype(np.uint8)), with_mask),
     }
     for what, (override, expected) in variants.items():
         args = dict(frame=phantom.image, V=phantom.V, F=phantom.F, K=K) | override
@@ -89,6 +90,43 @@ def test_estimate_names_the_argument_in_errors(estimator, phantom, override, err
     args = dict(frame=phantom.image, V=phantom.V, F=phantom.F, K=K) | override(phantom)
     with pytest.raises(error, match=match):
         estimator.estimate(**args)
+
+
+def test_a_numeric_mask_is_read_as_the_cli_reads_a_mask_png(estimator, phantom):
+    """A grey mask array selects what `incusreg pose --mask` selects from the same PNG (> 127 inside):
+    a faint ramp at the drawn edge is not counted in (non-zero used to count it: another pose)."""
+    inside = phantom.image[..., 0] > 0
+    ramp = np.where(inside, 255, 0).astype(np.uint8)
+    ring = np.zeros_like(inside)
+    ys, xs = np.nonzero(inside)
+    ring[ys.min() - 6:ys.max() + 7, xs.min() - 6:xs.max() + 7] = True
+    ramp[ring & ~inside] = 100  # a grey edge, under the threshold
+    as_bool = estimator.estimate(phantom.image, phantom.V, phantom.F, K, mask=inside)
+    as_grey = estimator.estimate(phantom.image, phantom.V, phantom.F, K, mask=ramp)
+    assert as_grey["visible_pixels"] == as_bool["visible_pixels"]
+    assert as_grey["bbox"] == as_bool["bbox"]
+    np.testing.assert_array_equal(pose_of(as_grey)[1], pose_of(as_bool)[1])
+
+
+@pytest.mark.parametrize(
+    "mask, match",
+    [
+        (lambda m: m.astype(np.float32) * 0.9, r"^mask: no value is above 127 .* pass a bool array, e\.g\. mask > 0\.5$"),
+        (lambda m: m.astype(np.uint8) * 100, r"^mask: no value is above 127"),
+        (lambda m: np.zeros(m.shape, np.uint8), r"^mask is empty: no pixel is inside$"),
+        (lambda m: np.zeros(m.shape, bool), r"^mask is empty: no pixel is inside$"),
+    ],
+)
+def test_a_mask_that_selects_nothing_is_refused_saying_why(estimator, phantom, mask, match):
+    m = mask(phantom.image[..., 0] > 0)
+    with pytest.raises(ValueError, match=match):
+        estimator.estimate(phantom.image, phantom.V, phantom.F, K, mask=m)
+
+
+def test_a_mask_and_a_box_together_are_refused(estimator, phantom):
+    with pytest.raises(ValueError, match=r"^give mask or bbox, not both"):
+        estimator.estimate(phantom.image, phantom.V, phantom.F, K, mask=phantom.image[..., 0] > 0,
+                           bbox=(0, 0, 10, 10))
 
 
 def test_run_coordmap_converts_and_names_its_input(estimator):

@@ -251,8 +251,9 @@ class Estimator:
     ) -> dict:
         """Estimate the incus pose in `frame` ((H, W, 3) RGB, values 0–255: uint8, or any integer or
         float dtype, rounded) for the patient mesh (V, F) and camera matrix K (any numeric dtype).
-        `mask` ((H, W) of any numeric dtype or bool, nonzero = incus) or `bbox` (x, y, w, h)
-        replace the locator. A wrong shape or dtype is a ValueError / TypeError naming the argument.
+        `mask` ((H, W): bool, True = incus; any numeric dtype of only 0 and 1, 1 = incus; other
+        numeric values read as the CLI reads a mask PNG, > 127 = incus) or `bbox` (x, y, w, h)
+        replace the locator, not both; an empty mask is a ValueError. A wrong shape or dtype is a ValueError / TypeError naming the argument.
         Returns the fields of `incusreg pose`'s JSON entry (docs/output.md: `found`, `cam_R_m2c`,
         `cam_t_m2c`, `cam_T_obj`, `inliers`, `correspondences`, `visible_pixels`,
         `reprojection_rmse_px`, `std_rot_deg`, `std_t_mm`, `std_centroid_mm`, `mirror_chosen`,
@@ -286,8 +287,8 @@ class Tracker:
     `V`, `F`: the patient's ossicles mesh in atlas correspondence ((n, 3) and (m, 3), any
     numeric dtype; `incusreg.fit_atlas` brings another segmentation into it); `K`: the camera
     matrix (3, 3) of the frames, whose size is the first frame's. The start, at most one of:
-    `bbox` (x, y, w, h: the incus box in the first frame), `mask` ((H, W) of any numeric dtype
-    or bool, nonzero = the visible incus in the first frame), `init_pose` ((4, 4) camera-from-CT,
+    `bbox` (x, y, w, h: the incus box in the first frame), `mask` ((H, W): the visible incus in
+    the first frame, read as `Estimator.estimate` reads its mask: bool, 0/1, or grey > 127), `init_pose` ((4, 4) camera-from-CT,
     mm: the first frame is followed from it); none: the locator. Without a locator (none built
     in, none given) a loss is re-acquired from the box or mask. `track_refine=True` is
     `incusreg track --track-refine` (tracked frames get the fast render-and-compare refinement),

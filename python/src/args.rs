@@ -9,6 +9,7 @@ use numpy::{
     PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
+use incusreg_infer::MASK_INSIDE_ABOVE;
 use pyo3::prelude::*;
 
 /// One axis of an expected shape: a fixed length or any.
@@ -210,8 +211,8 @@ pub fn rgb_frame(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(usize, usize, 
     Ok((w, h, a.iter().map(|&x| x.round() as u8).collect()))
 }
 
-/// An (H, W) mask of the frame's shape: any numeric dtype or bool, non-zero = inside; NaN is
-/// refused. Row-major.
+/// An (H, W) mask of the frame's shape: bool, or any numeric dtype read as the CLI reads a mask
+/// image (`mask_values`); NaN and an empty mask are refused. Row-major.
 pub fn mask(name: &str, obj: &Bound<'_, PyAny>, h: usize, w: usize) -> PyResult<Vec<bool>> {
     let arr = numeric(name, obj)?;
     if arr.shape() != [h, w] {
@@ -232,17 +233,42 @@ pub fn mask_any_size(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(usize, usi
     Ok((w, h, mask_values(name, &arr)?))
 }
 
+/// A bool mask as it is; a numeric one inside where the value is > `MASK_INSIDE_ABOVE` (127), the
+/// rule `incusreg pose --mask` reads a PNG by, so `np.array(Image.open("hand_mask.png"))` selects
+/// the pixels the CLI does (non-zero took the grey ramp at a drawn edge too: another pose). A
+/// numeric mask of only 0s and 1s (`(m > 0).astype(np.uint8)`) can only mean binary and is read so;
+/// other values all at most 1 (a probability map) would be empty by the rule and are refused
+/// saying what to pass, as is an empty mask (the CLI's exit 2).
 fn mask_values(name: &str, arr: &Bound<'_, PyUntypedArray>) -> PyResult<Vec<bool>> {
-    if let Ok(b) = arr.cast::<PyArrayDyn<bool>>() {
-        return Ok(b.readonly().as_array().iter().copied().collect());
+    let inside: Vec<bool> = if let Ok(b) = arr.cast::<PyArrayDyn<bool>>() {
+        b.readonly().as_array().iter().copied().collect()
+    } else {
+        let a = as_f64(arr)?;
+        let a = a.readonly();
+        let a = a.as_array();
+        if a.iter().any(|x| x.is_nan()) {
+            return Err(PyValueError::new_err(format!("{name} holds NaN")));
+        }
+        let binary = a.iter().all(|&x| x == 0.0 || x == 1.0);
+        let inside: Vec<bool> = match binary {
+            true => a.iter().map(|&x| x == 1.0).collect(),
+            false => a.iter().map(|&x| x > MASK_INSIDE_ABOVE).collect(),
+        };
+        if !inside.contains(&true) && a.iter().any(|&x| x > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "{name}: no value is above {MASK_INSIDE_ABOVE} (a numeric mask is read as a grey \
+                 image, > {MASK_INSIDE_ABOVE} inside, as `incusreg pose --mask` reads a PNG, or as 0/1); \
+                 for a probability mask pass a bool array, e.g. mask > 0.5"
+            )));
+        }
+        inside
+    };
+    if !inside.contains(&true) {
+        return Err(PyValueError::new_err(format!(
+            "{name} is empty: no pixel is inside"
+        )));
     }
-    let a = as_f64(arr)?;
-    let a = a.readonly();
-    let a = a.as_array();
-    if a.iter().any(|x| x.is_nan()) {
-        return Err(PyValueError::new_err(format!("{name} holds NaN")));
-    }
-    Ok(a.iter().map(|&x| x != 0.0).collect())
+    Ok(inside)
 }
 
 /// A numeric array of the shape `spec` as float32 values (the networks' input).

@@ -189,8 +189,9 @@ impl Estimator {
 
     /// Estimate the incus pose in `frame` ((H, W, 3) RGB, values 0–255: uint8, or any integer or
     /// float dtype, rounded) for the patient mesh (V, F) and camera matrix K (any numeric dtype).
-    /// `mask` ((H, W) of any numeric dtype or bool, nonzero = incus) or `bbox` (x, y, w, h)
-    /// replace the locator. A wrong shape or dtype is a ValueError / TypeError naming the argument.
+    /// `mask` ((H, W): bool, True = incus; any numeric dtype of only 0 and 1, 1 = incus; other
+    /// numeric values read as the CLI reads a mask PNG, > 127 = incus) or `bbox` (x, y, w, h)
+    /// replace the locator, not both; an empty mask is a ValueError. A wrong shape or dtype is a ValueError / TypeError naming the argument.
     /// Returns the fields of `incusreg pose`'s JSON entry (docs/output.md: `found`, `cam_R_m2c`,
     /// `cam_t_m2c`, `cam_T_obj`, `inliers`, `correspondences`, `visible_pixels`,
     /// `reprojection_rmse_px`, `std_rot_deg`, `std_t_mm`, `std_centroid_mm`, `mirror_chosen`,
@@ -226,6 +227,12 @@ impl Estimator {
             .map_err(|e| PyValueError::new_err(format!("K: {e}")))?;
         let vertices = args::points3("V", V)?;
         let triangles = args::triangles("F", F)?;
+        if mask.is_some() && bbox.is_some() {
+            // The CLI's --mask and --bbox conflict too: one of them would be silently ignored.
+            return Err(PyValueError::new_err(
+                "give mask or bbox, not both (the mask's largest component gives the box)",
+            ));
+        }
         let user_mask = match mask {
             Some(m) => Some(Mask {
                 width: w,

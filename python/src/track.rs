@@ -22,8 +22,8 @@ use crate::infer::{json_to_py, load, session, settings, to_py};
 /// `V`, `F`: the patient's ossicles mesh in atlas correspondence ((n, 3) and (m, 3), any
 /// numeric dtype; `incusreg.fit_atlas` brings another segmentation into it); `K`: the camera
 /// matrix (3, 3) of the frames, whose size is the first frame's. The start, at most one of:
-/// `bbox` (x, y, w, h: the incus box in the first frame), `mask` ((H, W) of any numeric dtype
-/// or bool, nonzero = the visible incus in the first frame), `init_pose` ((4, 4) camera-from-CT,
+/// `bbox` (x, y, w, h: the incus box in the first frame), `mask` ((H, W): the visible incus in
+/// the first frame, read as `Estimator.estimate` reads its mask: bool, 0/1, or grey > 127), `init_pose` ((4, 4) camera-from-CT,
 /// mm: the first frame is followed from it); none: the locator. Without a locator (none built
 /// in, none given) a loss is re-acquired from the box or mask. `track_refine=True` is
 /// `incusreg track --track-refine` (tracked frames get the fast render-and-compare refinement),

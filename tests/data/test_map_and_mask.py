@@ -61,11 +61,16 @@ def test_a_hand_mask_selects_the_same_pixels_in_python_and_the_cli(shared_data, 
     cmap, (c,) = load_inputs([case], SHIPPED_MAP)
     mask = read_mask(case / "hand_mask.png")
     assert int(mask.sum()) == int((np.asarray(Image.open(case / "hand_mask.png").convert("L")) > 127).sum())
-    py = incusreg.Estimator().estimate(c.frame, c.V, c.F, c.K, mask=mask.astype(np.uint8))
-    assert py["visible_pixels"] == cli["visible_pixels"]
-    assert py["found"] == cli["found"]
-    if cli["found"]:
-        assert np.allclose(py["cam_t_m2c"], cli["cam_t_m2c"], atol=1e-6)
+    estimator = incusreg.Estimator()
+    # the mask as read_mask gives it (0/1) and the PNG's grey values as they are (> 127 inside)
+    raw = np.asarray(Image.open(case / "hand_mask.png").convert("L"))
+    for given in (mask.astype(np.uint8), raw):
+        py = estimator.estimate(c.frame, c.V, c.F, c.K, mask=given)
+        assert py["visible_pixels"] == cli["visible_pixels"]
+        assert py["bbox"] == cli["bbox"]
+        assert py["found"] == cli["found"]
+        if cli["found"]:
+            assert np.allclose(py["cam_t_m2c"], cli["cam_t_m2c"], atol=1e-6)
 
 
 @pytest.mark.parametrize("bad", ["not json", json.dumps({"north": 1})])

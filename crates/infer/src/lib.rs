@@ -43,7 +43,7 @@ pub use error::{InferError, QUOTED_MAX_CHARS, quoted, shown};
 pub use image::RgbImage;
 pub use incusreg_fit::{FitOptions, Template as FitTemplate};
 pub use invert::{Hit, UvInverter};
-pub use mask::{Component, Mask};
+pub use mask::{Component, MASK_INSIDE_ABOVE, Mask};
 pub use model::{ModelKind, ModelMeta, ModelSource, Network, SessionOptions, builtin};
 pub use pipeline::{
     AtlasFit, Correspondences, Estimator, EstimatorOptions, EstimatorSettings, FrameEstimate,

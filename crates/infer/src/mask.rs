@@ -3,6 +3,12 @@
 
 use crate::BBox;
 
+/// A mask image's pixel (and a numeric mask array's value, from Python) is inside when it is above
+/// this: half an 8-bit image's range, so a JPEG-like ramp at a hand-drawn edge is not counted as
+/// half in, and the same hand_mask.png selects the same pixels through `--mask` and through
+/// Python's `mask=` (docs/output.md, "Masks").
+pub const MASK_INSIDE_ABOVE: f64 = 127.0;
+
 /// A binary mask over a pixel grid (frame, or the locator's downscaled grid).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mask {
@@ -32,12 +38,16 @@ impl Mask {
         }
     }
 
-    /// An 8-bit grey (or any) image read as a mask: luma > 127 is inside.
+    /// An 8-bit grey (or any) image read as a mask: luma > [`MASK_INSIDE_ABOVE`] is inside.
     pub fn from_luma(img: &image::GrayImage) -> Mask {
         Mask {
             width: img.width() as usize,
             height: img.height() as usize,
-            data: img.as_raw().iter().map(|&v| v > 127).collect(),
+            data: img
+                .as_raw()
+                .iter()
+                .map(|&v| f64::from(v) > MASK_INSIDE_ABOVE)
+                .collect(),
         }
     }
 
