@@ -150,7 +150,8 @@ impl Intrinsics {
 
 /// Reading and writing intrinsics as JSON.
 ///
-/// Accepted layouts (the first that matches wins):
+/// Accepted layouts (a file may hold several, e.g. `fx`… beside `K`, only if they agree: a file
+/// whose layouts disagree is refused, naming both, rather than one silently winning):
 /// - BOP `camera.json`: `{"fx", "fy", "cx", "cy", "width", "height"}` (extra keys such as
 ///   `depth_scale` are ignored);
 /// - the shared cases' `camera.json`: `{"K": [[fx,0,cx],[0,fy,cy],[0,0,1]], "image_size_wh": [w,h]}`;
@@ -201,10 +202,19 @@ impl Intrinsics {
                 let a = json_numbers(wh).filter(|a| a.len() == 2).ok_or_else(|| {
                     parse_err("\"image_size_wh\" must be an array of two numbers".into())
                 })?;
-                return Ok(Some((
+                let wh = (
                     to_size(a[0], "width", &parse_err)?,
                     to_size(a[1], "height", &parse_err)?,
-                )));
+                );
+                if let (Some(w), Some(h)) = (num(key_w)?, num(key_h)?)
+                    && (w, h) != (f64::from(wh.0), f64::from(wh.1))
+                {
+                    return Err(parse_err(format!(
+                        "\"image_size_wh\" {}×{} and \"width\" / \"height\" {w}×{h} disagree: give one",
+                        wh.0, wh.1
+                    )));
+                }
+                return Ok(Some(wh));
             }
             match (num(key_w)?, num(key_h)?) {
                 (Some(w), Some(h)) => Ok(Some((
@@ -216,14 +226,54 @@ impl Intrinsics {
             }
         };
 
-        let k = if let (Some(fx), Some(fy), Some(cx), Some(cy)) =
+        let mut layouts: Vec<(&str, Matrix3<f64>)> = Vec::new();
+        if let (Some(fx), Some(fy), Some(cx), Some(cy)) =
             (num("fx")?, num("fy")?, num("cx")?, num("cy")?)
         {
-            Matrix3::new(fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0)
-        } else if let Some(kv) = obj.get("K").or_else(|| obj.get("cam_K")) {
-            json_matrix3(kv).ok_or_else(|| {
-                parse_err("\"K\" / \"cam_K\" must be a 3×3 array or 9 numbers (row-major)".into())
-            })?
+            layouts.push((
+                "\"fx\", \"fy\", \"cx\", \"cy\"",
+                Matrix3::new(fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0),
+            ));
+        }
+        for key in ["K", "cam_K"] {
+            if let Some(kv) = obj.get(key) {
+                let m = json_matrix3(kv).ok_or_else(|| {
+                    parse_err(format!(
+                        "\"{key}\" must be a 3×3 array or 9 numbers (row-major)"
+                    ))
+                })?;
+                layouts.push((if key == "K" { "\"K\"" } else { "\"cam_K\"" }, m));
+            }
+        }
+        // Agreement to a part in 10⁹: two writers' decimal forms of one K are the same camera.
+        let differ = |a: &Matrix3<f64>, b: &Matrix3<f64>| {
+            a.iter()
+                .zip(b.iter())
+                .any(|(x, y)| (x - y).abs() > 1e-9 * x.abs().max(y.abs()).max(1.0))
+        };
+        if let Some((name, m)) = layouts
+            .iter()
+            .skip(1)
+            .find(|(_, m)| differ(m, &layouts[0].1))
+        {
+            let f = |m: &Matrix3<f64>| {
+                format!(
+                    "fx {} fy {} cx {} cy {}",
+                    m[(0, 0)],
+                    m[(1, 1)],
+                    m[(0, 2)],
+                    m[(1, 2)]
+                )
+            };
+            return Err(parse_err(format!(
+                "{} ({}) and {name} ({}) disagree: give one",
+                layouts[0].0,
+                f(&layouts[0].1),
+                f(m)
+            )));
+        }
+        let k = if let Some((_, m)) = layouts.first() {
+            *m
         } else {
             // Some of fx, fy, cx, cy given: the ones left out are the mistake, named.
             let missing: Vec<String> = ["fx", "fy", "cx", "cy"]
@@ -350,5 +400,40 @@ mod tests {
             let back = d.project(&centre).unwrap();
             assert!((back.coords - Vector2::new(3.5, 8.5)).norm() < 1e-9);
         }
+    }
+
+    /// A camera file may state K twice (`fx`… beside `K`, the size twice) only if the two agree:
+    /// the first layout won before, and `fx: 1000` beside the shared K of 50,000 px drew the
+    /// ossicles 50× too small without a word.
+    #[test]
+    fn layouts_that_disagree_are_refused_naming_both() {
+        let path = Path::new("cam.json");
+        let k = "[[50000, 0, 960], [0, 50000, 540], [0, 0, 1]]";
+        let read = |text: String| Intrinsics::from_json_str(&text, path);
+        let agree = read(format!(
+            r#"{{"fx": 50000, "fy": 50000, "cx": 960, "cy": 540, "K": {k}, "width": 1920, "height": 1080, "image_size_wh": [1920, 1080]}}"#
+        ))
+        .unwrap();
+        assert_eq!(agree, Intrinsics::microscope(1920, 1080));
+        let e = read(format!(
+            r#"{{"fx": 1000, "fy": 1000, "cx": 960, "cy": 540, "K": {k}, "width": 1920, "height": 1080}}"#
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.starts_with("cam.json: ")
+                && e.contains("\"fx\", \"fy\", \"cx\", \"cy\" (fx 1000 fy 1000 cx 960 cy 540) and \"K\" (fx 50000")
+                && e.ends_with("disagree: give one"),
+            "{e}"
+        );
+        let e = read(format!(
+            r#"{{"K": {k}, "image_size_wh": [1920, 1080], "width": 640, "height": 480}}"#
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("\"image_size_wh\" 1920×1080 and \"width\" / \"height\" 640×480 disagree"),
+            "{e}"
+        );
     }
 }

@@ -306,6 +306,14 @@ fn bop_entry<'a>(v: &'a Value, key: Option<&str>, path: &Path) -> Result<&'a Val
     };
     if let Some(obj) = v.as_object() {
         if obj.contains_key("cam_R_m2c") || obj.contains_key("cam_t_m2c") {
+            // A key on a file of one pose chooses nothing: said, not ignored (`FILE:frames/7`
+            // would otherwise draw the one pose as if it were frame 7).
+            if let Some(k) = key {
+                return Err(parse_err(format!(
+                    "holds a single pose, so there is nothing to choose by {}: give the file without the key",
+                    quoted(k)
+                )));
+            }
             return Ok(v);
         }
         // `incusreg pose -o` / `track -o` output: {"frames": [entry, ...], "model", "pipeline"}.
@@ -447,6 +455,13 @@ fn read_entry_keyed(path: impl AsRef<Path>, key: Option<&str>) -> Result<PoseEnt
                 untrusted,
             })
         }
+        Some(_) if key.is_some() => Err(PnpError::Parse {
+            path: path.to_path_buf(),
+            message: format!(
+                "a 4×4 text pose holds a single pose, so there is nothing to choose by {}: give the file without the key",
+                quoted(key.unwrap_or_default())
+            ),
+        }),
         Some(_) => Ok(PoseEntry {
             pose: Pose::from_text(&text, path)?,
             untrusted: None,

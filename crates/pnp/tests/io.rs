@@ -312,6 +312,22 @@ fn a_pose_output_file_gives_its_frames_poses() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("no frame 7"), "{e}");
+    // A key on a file of one pose is refused, not ignored (it drew the one pose as "frame 7").
+    let bop = dir.path().join("bop.json");
+    std::fs::write(&bop, pose.to_bop_json().to_string()).unwrap();
+    let text = dir.path().join("pose.txt");
+    pose.write_text(&text).unwrap();
+    for file in [&bop, &text] {
+        assert!(close(&read_pose(file).unwrap()));
+        let e = read_pose_arg(&format!("{}:frames/7", file.display()))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("holds a single pose, so there is nothing to choose by \"frames/7\""),
+            "{e}"
+        );
+    }
+    assert!(close(&read_pose_keyed(&one, Some("frames/0")).unwrap()));
 }
 
 #[test]
