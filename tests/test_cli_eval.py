@@ -52,9 +52,10 @@ def test_eval_reports_every_frame_with_its_errors(run_cli, shared_data, tmp_path
         assert len(f["gt_cam_T_obj"]) == 4
         m = f["coordinate_map"]
         assert 0.0 <= m["mask_iou"] <= 1.0 and m["true_pixels"] > 0
-        # The shipped model carries a trust calibration: its size check runs the amodal decoders even
-        # without the render-and-compare score (a model without one skips them).
-        assert m["amodal_iou"] is not None
+        # Without the render-and-compare score the amodal decoders run only for a trust calibration
+        # that can trust a pose; the shipped one's threshold is 1 (it trusts none), so they are
+        # skipped and the amodal IoU is not measured (docs/output.md; with --refine it is, below).
+        assert (m["amodal_iou"] is None) == (f["trust"]["threshold"] >= 1.0)
         # The hand mask placed the crop: its box is the true box.
         b = f["incus_box"]
         assert b["iou"] == 1.0 and b["centre_px"] == 0.0 and b["side_ratio"] == 1.0

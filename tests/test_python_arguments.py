@@ -111,7 +111,8 @@ def test_a_numeric_mask_is_read_as_the_cli_reads_a_mask_png(estimator, phantom):
 @pytest.mark.parametrize(
     "mask, match",
     [
-        (lambda m: m.astype(np.float32) * 0.9, r"^mask: no value is above 127 .* pass a bool array, e\.g\. mask > 0\.5$"),
+        (lambda m: m.astype(np.float32) * 0.9,
+         r"^mask: no value is above 127 .* pass a bool array, e\.g\. mask > 0\.5$"),
         (lambda m: m.astype(np.uint8) * 100, r"^mask: no value is above 127"),
         (lambda m: np.zeros(m.shape, np.uint8), r"^mask is empty: no pixel is inside$"),
         (lambda m: np.zeros(m.shape, bool), r"^mask is empty: no pixel is inside$"),

@@ -180,6 +180,13 @@ def test_track_refuses_a_bad_start_naming_the_file_and_writes_no_partial_json(ph
     assert "behind the camera" in proc.stderr and proc.stdout == ""
     assert not out.exists() and not out.with_name("out.json.partial").exists()
 
+    # An -o into a folder that is not there: refused before the work, named as given (not as the
+    # `.partial` the run writes first).
+    nowhere = tmp_path / "nodir" / "x.json"
+    proc = run_cli("track", tmp_path / "frames", *base, "--bbox", "170,27.5,375,375", "-o", nowhere)
+    assert_one_line_error(proc, 2, f"{nowhere}: the folder {nowhere.parent} does not exist")
+    assert ".partial" not in proc.stderr
+
     small = tmp_path / "small"
     write_frames(small, [f[::2, ::2] for f in frames])
     proc = run_cli("track", small, *base, "--bbox", "10,10,50,50")

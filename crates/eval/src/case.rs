@@ -124,6 +124,14 @@ impl Case {
                         frame.height()
                     )));
                 }
+                // An empty mask would measure every mask figure against nothing (IoU 0 of 0 true
+                // pixels) and hand the hint no incus: refused, as `pose --mask` refuses it.
+                if !incusreg_infer::Mask::from_luma(&m).data.contains(&true) {
+                    return Err(err(format!(
+                        "{}: the mask is empty (no pixel > 127)",
+                        p.display()
+                    )));
+                }
                 Some(m)
             }
             _ => None,

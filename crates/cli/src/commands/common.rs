@@ -1,6 +1,7 @@
-//! Argument conversions shared by the subcommands that run the networks (`pose`, `eval`, `demo`).
+//! Argument conversions shared by the subcommands that run the networks (`pose`, `eval`, `demo`),
+//! and the check of the files the commands write.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
@@ -13,7 +14,7 @@ use crate::CliError;
 
 /// Write a mesh: a failure to write is a run-time error (exit 1), an unwritable mesh or format
 /// bad input (exit 2).
-pub fn write_mesh(path: &std::path::Path, mesh: &incusreg_mesh::Mesh) -> Result<(), CliError> {
+pub fn write_mesh(path: &Path, mesh: &incusreg_mesh::Mesh) -> Result<(), CliError> {
     incusreg_mesh::write_mesh(path, mesh).map_err(|e| {
         if e.is_io() {
             CliError::runtime(e)
@@ -21,6 +22,70 @@ pub fn write_mesh(path: &std::path::Path, mesh: &incusreg_mesh::Mesh) -> Result<
             CliError::input(e)
         }
     })
+}
+
+/// What an output file holds, for [`check_output`].
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub enum OutputKind {
+    /// Text (JSON): written as such whatever the name.
+    Text,
+    /// An 8-bit RGB image: the name's extension picks the encoder.
+    Image,
+}
+
+/// Refuse an output that cannot be written (bad input) before any work, so that a typo costs a
+/// second, not the run: its folder missing, the path a folder, or an image named with an extension
+/// of no type this build encodes. Whether the folder lets the file be written shows only when it is
+/// written (a failure at run time).
+pub fn check_output(path: &Path, kind: OutputKind) -> Result<(), CliError> {
+    if path.as_os_str().is_empty() {
+        return Err(CliError::input("an output path is empty"));
+    }
+    let bad = |problem: String| CliError::input(format!("{}: {problem}", path.display()));
+    if path.is_dir() {
+        return Err(bad("is a folder, not a file".into()));
+    }
+    if path.file_name().is_none() {
+        return Err(bad("names no file".into()));
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if !dir.exists() {
+            return Err(bad(format!("the folder {} does not exist", dir.display())));
+        }
+        if !dir.is_dir() {
+            return Err(bad(format!("{} is not a folder", dir.display())));
+        }
+    }
+    if kind == OutputKind::Image
+        && !image::ImageFormat::from_path(path).is_ok_and(|f| f.writing_enabled())
+    {
+        let problem = match path.extension() {
+            Some(ext) => format!(
+                "cannot write an image of type {}",
+                incusreg_io::quoted(&ext.to_string_lossy())
+            ),
+            None => "cannot write an image without an extension naming its type".into(),
+        };
+        return Err(bad(format!("{problem} ({})", image_types())));
+    }
+    Ok(())
+}
+
+/// The image types this build encodes, PNG first: `use .png, .jpg, .bmp or .tiff`.
+fn image_types() -> String {
+    let mut formats: Vec<image::ImageFormat> = image::ImageFormat::all()
+        .filter(|f| f.writing_enabled() && !f.extensions_str().is_empty())
+        .collect();
+    formats.sort_by_key(|&f| f != image::ImageFormat::Png);
+    let names: Vec<String> = formats
+        .iter()
+        .map(|f| format!(".{}", f.extensions_str()[0]))
+        .collect();
+    match names.split_last() {
+        Some((last, [])) => format!("use {last}"),
+        Some((last, rest)) => format!("use {} or {last}", rest.join(", ")),
+        None => "this build encodes no image type".into(),
+    }
 }
 
 /// The flag of a library option: its name with dashes.
@@ -233,7 +298,7 @@ impl FitArgs {
 pub fn prepare_patient(
     estimator: &Estimator,
     mesh: &incusreg_mesh::Mesh,
-    path: &std::path::Path,
+    path: &Path,
     fit: &FitArgs,
 ) -> Result<PreparedPatient, CliError> {
     let mut progress = |stage: &str| eprintln!("{}: fitting the atlas: {stage}", path.display());

@@ -18,7 +18,8 @@ use incusreg_infer::select::SelectOptions;
 use incusreg_io::json;
 
 use super::common::{
-    DIAGNOSTICS, FitArgs, NetworkArgs, TUNING, choices, infer_err, load_estimator,
+    DIAGNOSTICS, FitArgs, NetworkArgs, OutputKind, TUNING, check_output, choices, infer_err,
+    load_estimator,
 };
 use crate::CliError;
 
@@ -97,6 +98,14 @@ fn parse_measured_depth(s: &str) -> Result<(f64, f64), String> {
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
+    if let Some(p) = &args.output {
+        check_output(p, OutputKind::Text)?;
+    }
+    if let Some(p) = &args.plot {
+        // The risk–coverage plot goes beside it, a PNG: the same folder.
+        check_output(p, OutputKind::Image)?;
+    }
+    check_distinct_cases(&args.cases)?;
     if args.measured_depth.is_some() && args.network.refine == RefineMode::Off {
         return Err(CliError::input(
             "--measured-depth needs --refine (the depth is a term of the refinement's score)",
@@ -231,12 +240,41 @@ pub fn run(args: Args) -> Result<(), CliError> {
         }
     }
     print!("{}", text_table(&frames));
-    match &trust {
-        Some(t) => print!("{}", t.text_line()),
-        None => println!("trust: the model carries no trust calibration (no pose is trusted)"),
+    match (&trust, &meta.trust) {
+        (Some(t), _) => print!("{}", t.text_line()),
+        (None, Some(_)) => println!(
+            "trust: no frame has a pose, so the model's calibration gave no probability (no pose is trusted)"
+        ),
+        (None, None) => {
+            println!("trust: the model carries no trust calibration (no pose is trusted)")
+        }
     }
     print!("{}", truth_start_lines(&frames));
     print!("{}", locator_lines(&frames));
+    Ok(())
+}
+
+/// Refuse a case folder given twice (under any spelling): it would count its frames twice.
+fn check_distinct_cases(cases: &[PathBuf]) -> Result<(), CliError> {
+    let mut seen: Vec<(PathBuf, &PathBuf)> = Vec::with_capacity(cases.len());
+    for dir in cases {
+        // A folder that cannot be resolved is left to Case::load to name.
+        let Ok(real) = std::fs::canonicalize(dir) else {
+            continue;
+        };
+        if let Some((_, first)) = seen.iter().find(|(r, _)| *r == real) {
+            let also = if *first == dir {
+                String::new()
+            } else {
+                format!(" (also as {})", first.display())
+            };
+            return Err(CliError::input(format!(
+                "{}: the case folder is given twice{also}; each case counts once",
+                dir.display()
+            )));
+        }
+        seen.push((real, dir));
+    }
     Ok(())
 }
 

@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
+use incusreg_infer::trust::Trust;
 use incusreg_infer::{BBox, Mask, Sequence};
 use incusreg_io::json;
 use incusreg_pnp::Intrinsics;
@@ -13,7 +14,8 @@ use incusreg_render::ar::{ArScene, ArStyle, draw_decided};
 use serde_json::Value;
 
 use super::common::{
-    FitArgs, NetworkArgs, frames_progress, infer_err, load_estimator, prepare_patient,
+    FitArgs, NetworkArgs, OutputKind, check_output, frames_progress, infer_err, load_estimator,
+    prepare_patient,
 };
 use super::overlay::{read_extras, save_overlay, verdict_of};
 use crate::CliError;
@@ -110,6 +112,25 @@ pub(crate) fn read_mask(path: &Path) -> Result<Mask, CliError> {
     Ok(m)
 }
 
+/// The error of a `--mask` of another size than the frame, naming both files.
+fn mask_mismatch(
+    mask: Option<&Mask>,
+    path: Option<&Path>,
+    frame: &RgbImage,
+    name: &str,
+) -> Option<String> {
+    let (m, p) = (mask?, path?);
+    let (w, h) = frame.dimensions();
+    ((m.width, m.height) != (w as usize, h as usize)).then(|| {
+        format!(
+            "{}: the mask is {}×{} but the frame {name} is {w}×{h}",
+            p.display(),
+            m.width,
+            m.height
+        )
+    })
+}
+
 fn overlay_path(base: &Path, index: usize, count: usize) -> PathBuf {
     if count == 1 {
         return base.to_path_buf();
@@ -128,6 +149,14 @@ fn timings_json(decode: f64) -> Value {
 pub fn run(args: Args) -> Result<(), CliError> {
     // Everything that can be checked before the first frame is, so a long sequence does not fail
     // late on a typo.
+    let count = args.frames.len();
+    if let Some(p) = &args.output {
+        check_output(p, OutputKind::Text)?;
+    }
+    if let Some(p) = &args.overlay {
+        // With several frames the files written are NAME_0000.png, ...: those are what is checked.
+        check_output(&overlay_path(p, 0, count), OutputKind::Image)?;
+    }
     let ossicles = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
     let (anatomy, trajectory) = read_extras(&args.anatomy, args.trajectory.as_deref())?;
     let bbox = args
@@ -172,13 +201,16 @@ pub fn run(args: Args) -> Result<(), CliError> {
         trajectory: trajectory.as_ref().map(|t| &t[..]),
     };
 
-    let count = args.frames.len();
     let progress = (count > 1)
         .then(|| frames_progress(count, "eta {eta}"))
         .flatten();
     let mut entries = Vec::with_capacity(count);
     let mut single_failure: Option<CliError> = None;
+    // Frames without a pose count too, an unreadable one included: a sequence whose frames all
+    // failed must not pass for an answer.
     let mut untrusted: Vec<String> = Vec::new();
+    let mut bad_frames = 0usize;
+    let mut first_bad: Option<String> = None;
     for (index, path) in args.frames.iter().enumerate() {
         let name = path.display().to_string();
         let t = Instant::now();
@@ -191,20 +223,38 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 sequence.skip();
                 Err(msg)
             }
-            Ok(frame) => {
-                let k =
-                    camera.unwrap_or_else(|| Intrinsics::microscope(frame.width(), frame.height()));
-                match sequence.estimate(&mut estimator, &frame, &patient, &k) {
-                    Ok(f) => Ok((frame, k, f)),
-                    Err(e) if e.is_input() => Err(format!("{name}: {e}")),
-                    Err(e) => return Err(CliError::runtime(e)),
+            Ok(frame) => match mask_mismatch(mask.as_ref(), args.mask.as_deref(), &frame, &name) {
+                // The library would name only the frame; the mask is the other half of the problem.
+                Some(msg) => {
+                    sequence.skip();
+                    Err(msg)
                 }
-            }
+                None => {
+                    let k = camera
+                        .unwrap_or_else(|| Intrinsics::microscope(frame.width(), frame.height()));
+                    match sequence.estimate(&mut estimator, &frame, &patient, &k) {
+                        Ok(f) => Ok((frame, k, f)),
+                        Err(e) if e.is_input() => Err(format!("{name}: {e}")),
+                        Err(e) => return Err(CliError::runtime(e)),
+                    }
+                }
+            },
         };
         let entry = match outcome {
             Err(msg) if count == 1 => return Err(CliError::input(msg)),
             Err(msg) => {
-                json!({"frame": name, "found": false, "reason": msg, "timings_ms": timings_json(decode_ms)})
+                // Decided as a frame the pipeline found no pose in is: untrusted, `no pose: REASON`.
+                let trust =
+                    Trust::not_found(msg.strip_prefix(&format!("{name}: ")).unwrap_or(&msg));
+                untrusted.push(format!(
+                    "{name}: pose not trusted: {}",
+                    trust.first_reason().unwrap_or("no pose")
+                ));
+                bad_frames += 1;
+                let entry = json!({"frame": name, "found": false, "reason": msg,
+                    "trusted": false, "trust": trust.to_json(), "timings_ms": timings_json(decode_ms)});
+                first_bad.get_or_insert(msg);
+                entry
             }
             Ok((mut frame, k, f)) => {
                 let mut e = f.to_json();
@@ -247,6 +297,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     if let Some(bar) = progress {
         bar.finish_and_clear();
+    }
+    // No frame could be read or used: bad input, as a single such frame is, and no document of
+    // empty entries.
+    if let (Some(first), true) = (first_bad, bad_frames == count) {
+        return Err(CliError::input(format!(
+            "{first}; all {count} frames are bad input"
+        )));
     }
     let meta = estimator.coordmap_meta();
     let doc = json!({

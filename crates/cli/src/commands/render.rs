@@ -10,6 +10,7 @@ use incusreg_render::coordmap::render_coordinate_map;
 use incusreg_render::overlay::save_png;
 use incusreg_render::{RenderError, Roi, SceneMesh};
 
+use super::common::{OutputKind, check_output};
 use crate::CliError;
 
 #[derive(clap::Args)]
@@ -30,7 +31,8 @@ pub struct Args {
     /// Per-vertex coordinate map of the first mesh (`incusreg map-mesh` JSON: "latitude" and
     /// "longitude" lists, null where undefined). Writes OUT (8-bit preview, μ red, ν green),
     /// OUT_STEM.coords16.png (16-bit: R = round(μ·65535), G = round(ν·65535), B = 65535 inside the
-    /// mask, all 0 outside) and OUT_STEM.coords.npy (float32 H×W×3: μ, ν, mask).
+    /// mask, all 0 outside) and OUT_STEM.coords.npy (float32 H×W×3: μ, ν, mask; μ and ν are NaN
+    /// where no mapped surface is seen, and the mask channel, 1 or 0, says where one is).
     #[arg(long, help_heading = "Coordinate maps")]
     pub map: Option<PathBuf>,
     /// Frame to draw the overlay on (default: black), of the camera's image size.
@@ -48,12 +50,14 @@ pub struct Args {
     /// Draw a white outline around each mesh's visible region.
     #[arg(long, help_heading = "Overlay")]
     pub outline: bool,
-    /// Output PNG.
+    /// Output image (.png, .jpg, .bmp or .tiff).
     #[arg(short, long, default_value = "render.png", help_heading = "Output")]
     pub output: PathBuf,
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
+    // With --map, OUT_STEM.coords16.png and OUT_STEM.coords.npy go beside OUT: its folder is theirs.
+    check_output(&args.output, OutputKind::Image)?;
     let camera = Intrinsics::read_json(&args.camera).map_err(CliError::input)?;
     let PoseEntry { pose, untrusted } = read_pose_entry(&args.pose).map_err(CliError::input)?;
     if let Some(reason) = &untrusted {

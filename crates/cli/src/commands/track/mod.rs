@@ -94,6 +94,10 @@ fn video_err(e: VideoError) -> CliError {
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
+    // Before the acquisition's seconds, and named as given: the `.partial` written first is ours.
+    if let Some(p) = &args.output {
+        super::common::check_output(p, super::common::OutputKind::Text)?;
+    }
     let ossicles = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
     let (anatomy, trajectory) = read_extras(&args.anatomy, args.trajectory.as_deref())?;
     let bbox = args
