@@ -224,3 +224,28 @@ def test_a_mask_of_another_size_names_the_mask_and_the_frame(run_cli, phantom, t
     # In a sequence every frame is that: bad input, as one frame is.
     proc = run_cli("pose", *phantom.args(phantom.frame, phantom.frame), "--mask", mask)
     assert_one_line_error(proc, 2, f"{mask}: the mask is 100×100 but the frame {phantom.frame} is 640×480")
+
+
+# 6. The intrinsics the poses were solved with, in the document.
+
+
+def test_the_pose_and_track_documents_record_the_camera_and_its_source(run_cli, phantom, tmp_path):
+    """A reader reprojects a pose with the K it was solved with: the document says which (the
+    given file's, or the default for the frame size when no --camera was given)."""
+    out = tmp_path / "out.json"
+    proc = run_cli("pose", *phantom.args(), *BBOX, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    cam = json.loads(out.read_text())["camera"]
+    assert cam == {"fx": 50000.0, "fy": 50000.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480,
+                   "source": str(phantom.camera)}
+    args = phantom.args()
+    i = args.index("--camera")
+    proc = run_cli("pose", *args[:i], *args[i + 2:], *BBOX, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    cam = json.loads(out.read_text())["camera"]
+    assert (cam["fx"], cam["cx"], cam["cy"], cam["width"]) == (50000.0, 320.0, 240.0, 640)
+    assert cam["source"].startswith("default: f = 50,000 px")
+    track = tmp_path / "track.json"
+    proc = run_cli("track", *phantom.args(phantom.frame, phantom.frame), *BBOX, "--threads", "1", "-o", track)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(track.read_text())["camera"]["source"] == str(phantom.camera)

@@ -9,6 +9,7 @@ use incusreg_infer::{
     AtlasFit, AtlasMap, Estimator, EstimatorSettings, FitOptions, FitTemplate, InferError,
     ModelSource, PreparedPatient, PriorSource, RefineMode, SessionOptions, cache_dir_of,
 };
+use incusreg_pnp::Intrinsics;
 
 use crate::CliError;
 
@@ -331,4 +332,26 @@ pub fn frames_progress(count: usize, tail: &str) -> Option<indicatif::ProgressBa
         );
         bar
     })
+}
+
+/// The `camera` record of a pose or track document: the intrinsics the poses were solved with
+/// (what a reader needs to reproject them; BOP keeps them beside the poses too) and where they came
+/// from. Without `--camera` each frame gets the microscope default for its size; the first frame's
+/// is written (`None`: no frame was read).
+pub fn camera_record(
+    given: Option<(&Intrinsics, &Path)>,
+    first_frame: Option<&Intrinsics>,
+) -> serde_json::Value {
+    let (k, source) = match given {
+        Some((k, path)) => (Some(k), path.display().to_string()),
+        None => (
+            first_frame,
+            "default: f = 50,000 px, principal point at the frame's centre (no --camera), \
+             for the first frame's size"
+                .to_string(),
+        ),
+    };
+    let mut v = k.map_or_else(|| serde_json::json!({}), |k| k.to_json());
+    v["source"] = serde_json::Value::String(source);
+    v
 }

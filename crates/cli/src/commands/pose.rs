@@ -14,8 +14,8 @@ use incusreg_render::ar::{ArScene, ArStyle, draw_decided};
 use serde_json::Value;
 
 use super::common::{
-    FitArgs, NetworkArgs, OutputKind, check_output, frames_progress, infer_err, load_estimator,
-    prepare_patient,
+    FitArgs, NetworkArgs, OutputKind, camera_record, check_output, frames_progress, infer_err,
+    load_estimator, prepare_patient,
 };
 use super::overlay::{read_extras, save_overlay, verdict_of};
 use crate::CliError;
@@ -210,6 +210,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     // failed must not pass for an answer.
     let mut untrusted: Vec<String> = Vec::new();
     let mut bad_frames = 0usize;
+    let mut first_k: Option<Intrinsics> = None;
     let mut first_bad: Option<String> = None;
     for (index, path) in args.frames.iter().enumerate() {
         let name = path.display().to_string();
@@ -232,6 +233,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 None => {
                     let k = camera
                         .unwrap_or_else(|| Intrinsics::microscope(frame.width(), frame.height()));
+                    first_k.get_or_insert(k);
                     match sequence.estimate(&mut estimator, &frame, &patient, &k) {
                         Ok(f) => Ok((frame, k, f)),
                         Err(e) if e.is_input() => Err(format!("{name}: {e}")),
@@ -316,6 +318,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "locator": estimator.locator_origin(),
         },
         "pipeline": estimator.settings_json(false),
+        "camera": camera_record(
+            camera.as_ref().zip(args.camera.as_deref()),
+            first_k.as_ref()
+        ),
     });
     let text = incusreg_io::to_string_pretty(&doc).map_err(CliError::runtime)?;
     match &args.output {

@@ -152,6 +152,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let progress = frames_progress(count, "{msg}");
     let mut source = source;
     let mut index = 0usize;
+    let mut first_k: Option<Intrinsics> = None;
     let mut counts = [0usize; 4];
     let mut trusted = 0usize;
     loop {
@@ -169,6 +170,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 let k = camera.unwrap_or_else(|| {
                     Intrinsics::microscope(frame.image.width(), frame.image.height())
                 });
+                first_k.get_or_insert(k);
                 // Bad input here is the first frame against the camera or the start (later
                 // frames of another size are the source's): named by the frame.
                 let f = tracker
@@ -229,6 +231,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
             "locator": estimator.locator_origin(),
         },
         "pipeline": estimator.settings_json(false),
+        "camera": super::common::camera_record(
+            camera.as_ref().zip(args.camera.as_deref()),
+            first_k.as_ref()
+        ),
     });
     out.finish(tail.as_object().expect("an object"))
 }
