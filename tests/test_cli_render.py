@@ -117,3 +117,12 @@ def test_bad_files(run_cli, shared_data, case, tmp_path):
         2,
         "region of interest",
     )
+    # An STL keeps triangles alone: its vertices come back in another order, so a map of the right
+    # length would land on the wrong vertices; refused, saying what to give instead.
+    stl = tmp_path / "ossicles.stl"
+    assert run_cli("convert", case / "ossicles.obj", stl).returncode == 0
+    assert_one_line_error(
+        run_cli("render", stl, "--pose", pose, "--camera", cam, "--map", full_map, "-o", tmp_path / "m.png"),
+        2,
+        f"{stl}: an STL stores triangles alone",
+    )

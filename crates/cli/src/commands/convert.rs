@@ -10,7 +10,9 @@ pub struct Args {
     /// Input mesh (.obj, .ply, .stl, .vtk or .mesh).
     pub input: PathBuf,
     /// Output mesh (.obj, .ply, .stl or .vtk; PLY keeps per-vertex colours and normals, STL
-    /// rounds to f32).
+    /// rounds to f32 and stores triangles alone, so the vertex order, and with it atlas
+    /// correspondence, does not survive it: read back, such a mesh is fitted again, or refused
+    /// with --no-fit).
     pub output: PathBuf,
 }
 

@@ -37,7 +37,8 @@ pub struct Args {
     #[arg(long, default_value_t = 1.0)]
     pub scale: f64,
     /// Write the fit's report (surface distances, per-triangle stretch, folds, verdict) as JSON;
-    /// written for a refused fit too.
+    /// written for a fit refused by its checks too (not for a segmentation refused before any
+    /// fit: open, non-manifold, of the wrong scale or volume, which the error names).
     #[arg(long)]
     pub report: Option<PathBuf>,
     /// Write a PLY of the fitted mesh coloured by its distance to the segmentation (green on it,

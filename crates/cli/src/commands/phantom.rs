@@ -10,7 +10,7 @@ use crate::CliError;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Output mesh (.obj or .ply).
+    /// Output mesh (.obj, .ply, .stl or .vtk).
     pub output: PathBuf,
 }
 

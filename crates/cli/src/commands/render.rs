@@ -15,7 +15,7 @@ use crate::CliError;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Meshes (.obj, .ply or .mesh) in the CT frame; with --map the first is the mapped one and
+    /// Meshes (.obj, .ply, .stl, .vtk or .mesh) in the CT frame; with --map the first is the mapped one and
     /// the others only occlude it.
     #[arg(required = true, help_heading = "Input")]
     pub meshes: Vec<PathBuf>,
@@ -86,6 +86,20 @@ pub fn run(args: Args) -> Result<(), CliError> {
                     "{flag} draws an overlay and cannot be combined with --map"
                 )));
             }
+        }
+        // A map is per vertex, and an STL keeps triangles alone: read back, its vertices come in
+        // the order they first appear, so a map of the right length lands on the wrong vertices
+        // (μ off by up to 0.07 on an STL round trip of a shared case) without a count to catch it.
+        let first = &args.meshes[0];
+        if first
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("stl"))
+        {
+            return Err(CliError::input(format!(
+                "{}: an STL stores triangles alone, so its vertex order cannot be the one --map is \
+                 written for; give the mesh as .obj, .ply or .vtk (or fit it: incusreg fit-atlas)",
+                first.display()
+            )));
         }
         let (lat, lon) = read_map(map_path, meshes[0].num_vertices())?;
         let img = render_coordinate_map(&scene, 0, &lat, &lon, &camera, roi).map_err(in_scene)?;
