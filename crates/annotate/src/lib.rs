@@ -9,13 +9,15 @@
 //! - [`register`]: PnP-guided registration from clicked 2D–3D pairs.
 //! - [`auto`]: the pipeline's pose as a start.
 //! - [`review`]: walking through the frames of an `incusreg pose` output.
-//! - [`workspace`]: the operations the page asks for; [`server`]: the HTTP side.
+//! - [`workspace`]: the operations the page asks for; [`server`]: the HTTP side (its wire
+//!   format, bounded in every buffer and read, in `http.rs`).
 
 pub mod auto;
 pub mod browser;
 pub mod case;
 mod error;
 pub mod folder;
+mod http;
 pub mod overlay;
 pub mod pick;
 pub mod register;
@@ -25,5 +27,5 @@ pub mod video;
 pub mod workspace;
 
 pub use error::AnnotateError;
-pub use server::{MAX_BODY, Reply, Server, Stopper, route};
+pub use server::{DEADLINE, MAX_BODY, MAX_CONNECTIONS, Reply, Server, Stopper, route};
 pub use workspace::Workspace;

@@ -1,23 +1,26 @@
-//! The HTTP side: a `tiny_http` server on 127.0.0.1, a fixed table of routes, size-limited
-//! bodies, and every failure a 4xx (the request's fault) or 5xx (the machine's) with a one-line
-//! JSON error, never a crash.
+//! The HTTP side: a server on 127.0.0.1 (its wire format in `http.rs`), a fixed table of
+//! routes, size-limited bodies, and every failure a 4xx (the request's fault) or 5xx (the
+//! machine's) with a one-line JSON error, never a crash.
 //!
 //! Requests are checked before any route runs: the `Host` must be this server's own address
 //! (a page elsewhere that resolves its name to 127.0.0.1 cannot drive the tool) and an `Origin`,
 //! when sent, must be too (no other site's page can post to it).
 
-use std::io::{Cursor, Read};
-use std::net::SocketAddr;
+use std::collections::HashMap;
+use std::io::{BufReader, Cursor};
+use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use image::ImageEncoder;
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use incusreg_io::json;
 use serde_json::Value;
-use tiny_http::{Header, Request, Response};
 
 use crate::AnnotateError;
+use crate::http::{self, Framing, Head, ReadError};
 use crate::workspace::Workspace;
 
 /// The largest request body accepted (a mask's run lengths are far smaller for any drawn mask;
@@ -241,133 +244,229 @@ fn is_post_route(path: &str) -> bool {
     )
 }
 
+/// How long a connection has, from being accepted, to send its whole request (line, headers and
+/// body); later it is answered 408 and closed. The page's requests arrive in milliseconds; the
+/// bound is what a client that stalls can cost: one connection slot for this long.
+pub const DEADLINE: Duration = Duration::from_secs(30);
+
+/// The most connections served at once; more are answered 503 at once. Each may hold a body of
+/// up to [`MAX_BODY`] while it is read, so this is what bounds the server's memory (a browser
+/// opens at most 6 connections to one address).
+pub const MAX_CONNECTIONS: usize = 32;
+
+/// What the server and its [`Stopper`]s share.
+struct Shared {
+    addr: SocketAddr,
+    stopping: AtomicBool,
+    /// The connections being served (a clone of each socket, by id): stopping ends their reads,
+    /// so that a client stalled mid-request does not hold the exit up to its deadline.
+    open: Mutex<HashMap<u64, TcpStream>>,
+}
+
+impl Shared {
+    fn open(&self) -> std::sync::MutexGuard<'_, HashMap<u64, TcpStream>> {
+        self.open.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// A connection's place in [`Shared::open`], given back when it ends however it ends.
+struct Slot<'a> {
+    shared: &'a Shared,
+    id: u64,
+}
+
+impl Drop for Slot<'_> {
+    fn drop(&mut self) {
+        self.shared.open().remove(&self.id);
+    }
+}
+
 /// The server, bound and ready to run.
 pub struct Server {
-    http: Arc<tiny_http::Server>,
-    addr: SocketAddr,
+    listener: TcpListener,
+    shared: Arc<Shared>,
+    deadline: Duration,
 }
 
 /// Stops a running [`Server`] from another thread (a Ctrl-C handler, a test).
 #[derive(Clone)]
-pub struct Stopper(Arc<tiny_http::Server>);
+pub struct Stopper(Arc<Shared>);
 
 impl Stopper {
+    /// `run` returns once the requests being handled are answered; reads still waiting on a
+    /// client end at once.
     pub fn stop(&self) {
-        self.0.unblock();
+        self.0.stopping.store(true, Ordering::SeqCst);
+        // `accept` has no timeout: a connection of our own wakes it to see the flag.
+        let _ = TcpStream::connect_timeout(&self.0.addr, Duration::from_secs(1));
     }
 }
 
 impl Server {
     /// Bind 127.0.0.1:`port` (0: a free port).
     pub fn bind(port: u16) -> Result<Server, AnnotateError> {
-        let http = tiny_http::Server::http(("127.0.0.1", port)).map_err(|e| {
+        let listener = TcpListener::bind(("127.0.0.1", port)).map_err(|e| {
             AnnotateError::Runtime(format!("cannot listen on 127.0.0.1:{port} ({e})"))
         })?;
-        let addr = http
-            .server_addr()
-            .to_ip()
-            .ok_or_else(|| AnnotateError::Runtime("the server has no IP address".into()))?;
+        let addr = listener
+            .local_addr()
+            .map_err(|e| AnnotateError::Runtime(format!("the server has no address ({e})")))?;
         Ok(Server {
-            http: Arc::new(http),
-            addr,
+            listener,
+            shared: Arc::new(Shared {
+                addr,
+                stopping: AtomicBool::new(false),
+                open: Mutex::new(HashMap::new()),
+            }),
+            deadline: DEADLINE,
         })
     }
 
+    /// The same server with another request deadline (tests use a short one).
+    pub fn with_deadline(mut self, deadline: Duration) -> Server {
+        self.deadline = deadline;
+        self
+    }
+
     pub fn addr(&self) -> SocketAddr {
-        self.addr
+        self.shared.addr
     }
 
     pub fn url(&self) -> String {
-        format!("http://{}/", self.addr)
+        format!("http://{}/", self.shared.addr)
     }
 
     pub fn stopper(&self) -> Stopper {
-        Stopper(Arc::clone(&self.http))
+        Stopper(Arc::clone(&self.shared))
     }
 
-    /// Serve until stopped, one request at a time (the workspace is one annotator's).
+    /// Serve until stopped. Each connection is read on its own thread and the workspace (one
+    /// annotator's) is locked only once a whole request is in, so a client that is slow to send
+    /// holds up nobody else; requests still take their turn on the workspace one at a time.
     pub fn run(&self, ws: &Mutex<Workspace>) {
-        for request in self.http.incoming_requests() {
-            self.serve_one(ws, request);
+        std::thread::scope(|scope| {
+            let mut next_id = 0u64;
+            while !self.shared.stopping.load(Ordering::SeqCst) {
+                let stream = match self.listener.accept() {
+                    Ok((s, _)) => s,
+                    Err(_) => {
+                        // Out of descriptors, say: give the open connections a moment to end
+                        // rather than spin on the error.
+                        std::thread::sleep(Duration::from_millis(50));
+                        continue;
+                    }
+                };
+                if self.shared.stopping.load(Ordering::SeqCst) {
+                    break;
+                }
+                next_id += 1;
+                let Some(slot) = self.admit(&stream, next_id) else {
+                    // Answered from this thread, so without the linger: the reply may be lost to
+                    // a reset, but accepting must not wait on a client.
+                    let reply = Reply::error(503, "the server is busy: try again");
+                    respond(&stream, reply, true, Duration::from_millis(100));
+                    continue;
+                };
+                // Routes run on these threads: the main thread's stack size, as before.
+                let spawned = std::thread::Builder::new()
+                    .stack_size(8 << 20)
+                    .spawn_scoped(scope, move || {
+                        let _slot = slot;
+                        self.serve_connection(&stream, ws);
+                    });
+                // A thread that cannot start drops its closure: the slot and the socket close.
+                let _ = spawned;
+            }
+            // Stopping: connections still waiting on their client end now; those being handled
+            // finish and are answered before the scope (and `run`) ends.
+            for s in self.shared.open().values() {
+                let _ = s.shutdown(Shutdown::Read);
+            }
+        });
+    }
+
+    fn admit(&self, stream: &TcpStream, id: u64) -> Option<Slot<'_>> {
+        let mut open = self.shared.open();
+        if open.len() >= MAX_CONNECTIONS {
+            return None;
         }
+        open.insert(id, stream.try_clone().ok()?);
+        Some(Slot {
+            shared: &self.shared,
+            id,
+        })
     }
 
     /// The `Host` must be this server's own address, and an `Origin`, when sent, too.
-    fn check_origin(&self, request: &Request) -> Result<(), Reply> {
-        let own = [
-            format!("127.0.0.1:{}", self.addr.port()),
-            format!("localhost:{}", self.addr.port()),
-        ];
-        let header = |name: &'static str| {
-            request
-                .headers()
-                .iter()
-                .find(|h| h.field.equiv(name))
-                .map(|h| h.value.as_str().to_string())
-        };
-        match header("Host") {
-            Some(h) if own.contains(&h) => {}
+    fn check_origin(&self, head: &Head) -> Result<(), ReadError> {
+        let port = self.shared.addr.port();
+        let own = [format!("127.0.0.1:{port}"), format!("localhost:{port}")];
+        match head.single("Host") {
+            Some(h) if own.iter().any(|a| a == h) => {}
             _ => {
-                return Err(Reply::error(
+                return Err(ReadError::Refuse(
                     403,
-                    "requests must be addressed to this tool's own address",
+                    "requests must be addressed to this tool's own address".into(),
                 ));
             }
         }
-        if let Some(o) = header("Origin")
-            && !own.iter().any(|a| o == format!("http://{a}"))
-        {
-            return Err(Reply::error(403, format!("requests from {o} are refused")));
+        let mut origins = head.values("Origin");
+        match (origins.next(), origins.next()) {
+            (None, _) => Ok(()),
+            (Some(o), None) if own.iter().any(|a| o == format!("http://{a}")) => Ok(()),
+            (Some(o), _) => Err(ReadError::Refuse(
+                403,
+                format!("requests from {o} are refused"),
+            )),
         }
-        Ok(())
     }
 
-    /// Check, read and route one request; a panic in a route is answered 500 and the server
-    /// goes on.
-    fn serve_one(&self, ws: &Mutex<Workspace>, mut request: Request) {
-        let reply = match self
-            .check_origin(&request)
-            .and_then(|()| read_body(&mut request))
-        {
-            Err(r) => r,
-            Ok(body) => {
-                let method = request.method().as_str().to_string();
-                let url = request.url().to_string();
+    /// Read one request: its head, the checks that need no body, then the body.
+    fn read_request(&self, stream: &TcpStream) -> Result<(Head, Vec<u8>), ReadError> {
+        let mut r = BufReader::with_capacity(8 << 10, http::Deadline::new(stream, self.deadline));
+        let head = http::read_head(&mut r)?;
+        self.check_origin(&head)?;
+        let framing = http::framing(&head, MAX_BODY)?;
+        match head.single("Expect") {
+            None if head.values("Expect").next().is_none() => {}
+            Some(e) if e.eq_ignore_ascii_case("100-continue") => {
+                if head.http11 && framing != Framing::None {
+                    http::write_continue(stream, self.deadline).map_err(|_| ReadError::Closed)?;
+                }
+            }
+            _ => {
+                return Err(ReadError::Refuse(
+                    417,
+                    "only Expect: 100-continue is understood".into(),
+                ));
+            }
+        }
+        let body = http::read_body(&mut r, framing, MAX_BODY)?;
+        Ok((head, body))
+    }
+
+    /// Read, check, route and answer one connection's request; a panic in a route is answered
+    /// 500 and the server goes on.
+    fn serve_connection(&self, stream: &TcpStream, ws: &Mutex<Workspace>) {
+        let (reply, send_body) = match self.read_request(stream) {
+            Err(ReadError::Closed) => return,
+            Err(ReadError::Refuse(status, message)) => (Reply::error(status, message), true),
+            Ok((head, body)) => {
                 let mut guard = ws.lock().unwrap_or_else(|e| e.into_inner());
-                catch_unwind(AssertUnwindSafe(|| route(&mut guard, &method, &url, &body)))
-                    .unwrap_or_else(|_| {
-                        Reply::error(500, "internal error (a bug: please report it)")
-                    })
+                let reply = catch_unwind(AssertUnwindSafe(|| {
+                    route(&mut guard, &head.method, &head.target, &body)
+                }))
+                .unwrap_or_else(|_| Reply::error(500, "internal error (a bug: please report it)"));
+                (reply, head.method != "HEAD")
             }
         };
-        respond(request, reply);
+        respond(stream, reply, send_body, self.deadline);
+        http::close(stream);
     }
 }
 
-/// Read a request's body, refusing one over [`MAX_BODY`] before or while reading it.
-fn read_body(request: &mut Request) -> Result<Vec<u8>, Reply> {
-    if request.body_length().is_some_and(|n| n > MAX_BODY) {
-        return Err(Reply::error(
-            413,
-            format!("the request body is over {MAX_BODY} bytes"),
-        ));
-    }
-    let mut body = Vec::new();
-    request
-        .as_reader()
-        .take(MAX_BODY as u64 + 1)
-        .read_to_end(&mut body)
-        .map_err(|e| Reply::error(400, format!("cannot read the request body ({e})")))?;
-    if body.len() > MAX_BODY {
-        return Err(Reply::error(
-            413,
-            format!("the request body is over {MAX_BODY} bytes"),
-        ));
-    }
-    Ok(body)
-}
-
-fn respond(request: Request, reply: Reply) {
+/// Answer (the connection closes after it). A client that went away is not the server's failure.
+fn respond(stream: &TcpStream, reply: Reply, send_body: bool, within: Duration) {
     let mut headers = vec![
         ("Content-Type", reply.content_type.to_string()),
         ("Cache-Control", "no-store".to_string()),
@@ -380,12 +479,12 @@ fn respond(request: Request, reply: Reply) {
         ),
     ];
     headers.extend(reply.headers);
-    let mut response = Response::from_data(reply.body).with_status_code(reply.status);
-    for (k, v) in headers {
-        if let Ok(h) = Header::from_bytes(k.as_bytes(), v.as_bytes()) {
-            response.add_header(h);
-        }
-    }
-    // A client that went away is not the server's failure.
-    let _ = request.respond(response);
+    let _ = http::write_response(
+        stream,
+        reply.status,
+        &headers,
+        &reply.body,
+        send_body,
+        within,
+    );
 }

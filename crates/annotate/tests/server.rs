@@ -6,6 +6,7 @@ use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use incusreg_annotate::case::{CaseInputs, MeshRole};
 use incusreg_annotate::{Server, Workspace};
@@ -75,7 +76,10 @@ struct Running {
 
 impl Running {
     fn start(ws: Workspace) -> Running {
-        let server = Server::bind(0).unwrap();
+        Running::start_with(ws, Server::bind(0).unwrap())
+    }
+
+    fn start_with(ws: Workspace, server: Server) -> Running {
         let port = server.addr().port();
         let stopper = server.stopper();
         let ws = Arc::new(Mutex::new(ws));
@@ -141,6 +145,53 @@ impl Drop for Running {
         }
     }
 }
+
+/// The status code of a raw response (0: none).
+fn status_of(out: &[u8]) -> u16 {
+    String::from_utf8_lossy(out)
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
+}
+
+/// Send `request` (a refusal may cut the sending short: that is not an error here) and read what
+/// comes back until the server closes or `within` passes: the bytes and how long it took.
+fn exchange(port: u16, request: &[u8], within: Duration) -> (Vec<u8>, Duration) {
+    let t = Instant::now();
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(within)).unwrap();
+    let _ = s.write_all(request);
+    (read_until_closed(&mut s, t + within), t.elapsed())
+}
+
+/// What `s` gives until it is closed or `until` passes.
+fn read_until_closed(s: &mut TcpStream, until: Instant) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut buf = [0u8; 4096];
+    loop {
+        let left = until.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            break;
+        }
+        s.set_read_timeout(Some(left)).unwrap();
+        match s.read(&mut buf) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => out.extend_from_slice(&buf[..n]),
+        }
+    }
+    out
+}
+
+/// A connection that sent `request` and is then held open, sending nothing more.
+fn stall(port: u16, request: &[u8]) -> TcpStream {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.write_all(request).unwrap();
+    s
+}
+
+/// What a test waits, at most, for an answer that should come at once.
+const PROMPTLY: Duration = Duration::from_secs(5);
 
 fn contains(hay: &[u8], needle: &str) -> bool {
     hay.windows(needle.len()).any(|w| w == needle.as_bytes())
@@ -455,4 +506,195 @@ fn a_saved_case_reopens_as_it_was_and_eval_reads_it() {
     .err()
     .unwrap();
     assert!(e.to_string().contains("already holds another frame"), "{e}");
+}
+
+#[test]
+fn a_huge_declared_body_is_refused_without_reading_it_and_the_server_goes_on() {
+    // tiny_http drained an unread body into one buffer of its declared length: one of these
+    // requests aborted the process ("memory allocation of 99999999999 bytes failed").
+    let f = Fixture::new();
+    let ws = Workspace::open_case(&f.case(), &f.inputs).unwrap();
+    let s = Running::start(ws);
+    let own = format!("127.0.0.1:{}", s.port);
+    for length in [
+        "99999999999",
+        "4611686018427387904",
+        "18446744073709551615",
+        "99999999999999999999999999999",
+    ] {
+        for (host, expected) in [(own.as_str(), 413), ("evil.example", 403)] {
+            let request = format!(
+                "POST /api/save HTTP/1.1\r\nHost: {host}\r\nContent-Type: application/json\r\nContent-Length: {length}\r\n\r\n{{}}"
+            );
+            let (out, took) = exchange(s.port, request.as_bytes(), PROMPTLY);
+            assert_eq!(status_of(&out), expected, "{length} to {host}");
+            assert!(
+                took < PROMPTLY,
+                "{length} to {host}: the connection was not closed"
+            );
+            assert_eq!(s.get("/api/session").0, 200, "after {length} to {host}");
+        }
+    }
+    // The same for a header line that never ends (tiny_http buffered it whole) and a chunk
+    // size past any body.
+    let mut endless = format!("GET /api/session HTTP/1.1\r\nHost: {own}\r\nX: ").into_bytes();
+    endless.resize(endless.len() + (256 << 10), b'a');
+    let (out, _) = exchange(s.port, &endless, PROMPTLY);
+    assert_eq!(status_of(&out), 431);
+    let chunked = format!(
+        "POST /api/save HTTP/1.1\r\nHost: {own}\r\nTransfer-Encoding: chunked\r\n\r\nFFFFFFFFFFFF\r\n{{}}"
+    );
+    let (out, took) = exchange(s.port, chunked.as_bytes(), PROMPTLY);
+    assert_eq!(status_of(&out), 413);
+    assert!(took < PROMPTLY);
+    assert_eq!(s.get("/api/session").0, 200);
+}
+
+#[test]
+fn a_stalled_client_holds_up_nobody_else() {
+    let f = Fixture::new();
+    let ws = Workspace::open_case(&f.case(), &f.inputs).unwrap();
+    let s = Running::start(ws);
+    let own = format!("127.0.0.1:{}", s.port);
+    // Declared after `s`, so that they close first should an assertion fail (the server before
+    // this fix could only stop once they had).
+    let _stalled = [
+        // A body that never arrives whole (the audit's case).
+        stall(
+            s.port,
+            format!(
+                "POST /api/save HTTP/1.1\r\nHost: {own}\r\nContent-Type: application/json\r\nContent-Length: 100000\r\n\r\n{{}}"
+            )
+            .as_bytes(),
+        ),
+        // A chunked body stalled inside a chunk.
+        stall(
+            s.port,
+            format!(
+                "POST /api/save HTTP/1.1\r\nHost: {own}\r\nTransfer-Encoding: chunked\r\n\r\n10\r\n{{}}"
+            )
+            .as_bytes(),
+        ),
+        // Headers that never end, and a connection that sends nothing.
+        stall(s.port, format!("GET /api/session HTTP/1.1\r\nHost: {own}\r\n").as_bytes()),
+        stall(s.port, b""),
+    ];
+    for _ in 0..3 {
+        let (out, took) = exchange(
+            s.port,
+            format!("GET /api/session HTTP/1.1\r\nHost: {own}\r\nConnection: close\r\n\r\n")
+                .as_bytes(),
+            PROMPTLY,
+        );
+        assert_eq!(status_of(&out), 200, "took {took:?}");
+        assert!(took < PROMPTLY, "{took:?}");
+    }
+    // A request that takes the workspace is not held up either: the stalled ones never took it.
+    let (status, v) = s.post_json(
+        "/api/save",
+        &json!({"pose": {"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 400]}, "mask": [320 * 240]}),
+    );
+    assert_eq!(status, 200, "{v}");
+    // Stopping (Ctrl-C) does not wait for the stalled clients (the deadline is 30 s).
+    let t = Instant::now();
+    drop(s);
+    assert!(t.elapsed() < PROMPTLY, "stopping took {:?}", t.elapsed());
+}
+
+#[test]
+fn a_request_not_in_by_its_deadline_is_answered_408_and_closed() {
+    let f = Fixture::new();
+    let ws = Workspace::open_case(&f.case(), &f.inputs).unwrap();
+    let deadline = Duration::from_millis(300);
+    let s = Running::start_with(ws, Server::bind(0).unwrap().with_deadline(deadline));
+    let own = format!("127.0.0.1:{}", s.port);
+    let partial = [
+        format!("POST /api/save HTTP/1.1\r\nHost: {own}\r\nContent-Length: 100000\r\n\r\n{{}}"),
+        format!(
+            "POST /api/save HTTP/1.1\r\nHost: {own}\r\nTransfer-Encoding: chunked\r\n\r\n10\r\n{{}}"
+        ),
+        format!("GET /api/session HTTP/1.1\r\nHost: {own}\r\n"),
+    ];
+    for request in &partial {
+        let mut c = stall(s.port, request.as_bytes());
+        let t = Instant::now();
+        let out = read_until_closed(&mut c, t + PROMPTLY);
+        assert_eq!(status_of(&out), 408, "{request:?}");
+        assert!(
+            t.elapsed() >= deadline / 2 && t.elapsed() < PROMPTLY,
+            "{:?}",
+            t.elapsed()
+        );
+    }
+    // One that sends nothing is closed without an answer (a browser's spare connection).
+    let mut idle = stall(s.port, b"");
+    let t = Instant::now();
+    assert!(read_until_closed(&mut idle, t + PROMPTLY).is_empty());
+    assert!(t.elapsed() < PROMPTLY);
+    assert_eq!(s.get("/api/session").0, 200);
+}
+
+#[test]
+fn connections_past_the_limit_are_answered_503_and_the_server_recovers() {
+    let f = Fixture::new();
+    let ws = Workspace::open_case(&f.case(), &f.inputs).unwrap();
+    let s = Running::start(ws);
+    let own = format!("127.0.0.1:{}", s.port);
+    let held: Vec<TcpStream> = (0..incusreg_annotate::MAX_CONNECTIONS)
+        .map(|_| {
+            stall(
+                s.port,
+                format!("GET / HTTP/1.1\r\nHost: {own}\r\n").as_bytes(),
+            )
+        })
+        .collect();
+    // Accepted in order: this one is past the limit.
+    let mut extra = TcpStream::connect(("127.0.0.1", s.port)).unwrap();
+    let out = read_until_closed(&mut extra, Instant::now() + PROMPTLY);
+    assert_eq!(status_of(&out), 503);
+    drop(held);
+    // Their slots come back as the server sees them close.
+    let t = Instant::now();
+    loop {
+        let (out, _) = exchange(
+            s.port,
+            format!("GET /api/session HTTP/1.1\r\nHost: {own}\r\n\r\n").as_bytes(),
+            PROMPTLY,
+        );
+        if status_of(&out) == 200 {
+            break;
+        }
+        assert!(t.elapsed() < PROMPTLY, "still {}", status_of(&out));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn expect_100_continue_is_answered_before_the_body_is_sent() {
+    let f = Fixture::new();
+    let ws = Workspace::open_case(&f.case(), &f.inputs).unwrap();
+    let s = Running::start(ws);
+    let mut c = stall(
+        s.port,
+        format!(
+            "POST /api/pnp HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nExpect: 100-continue\r\nContent-Length: 2\r\n\r\n",
+            s.port
+        )
+        .as_bytes(),
+    );
+    let mut interim = [0u8; 25];
+    c.set_read_timeout(Some(PROMPTLY)).unwrap();
+    c.read_exact(&mut interim).unwrap();
+    assert_eq!(&interim, b"HTTP/1.1 100 Continue\r\n\r\n");
+    c.write_all(b"{}").unwrap();
+    let out = read_until_closed(&mut c, Instant::now() + PROMPTLY);
+    assert_eq!(status_of(&out), 400, "{}", String::from_utf8_lossy(&out));
+    let (status, _) = s.raw(
+        format!(
+            "POST /api/pnp HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nExpect: something-else\r\nContent-Length: 2\r\n\r\n{{}}",
+            s.port
+        )
+        .as_bytes(),
+    );
+    assert_eq!(status, 417);
 }
