@@ -295,7 +295,8 @@ class Tracker:
     `False` `--no-track-refine`, `None` the command's default (only with `region_term=False`),
     `region_term=False` is `--no-region-term` (no SRT3D colour-statistics term). The other
     keywords are the `Estimator`'s (the options of `incusreg track` with underscores for
-    dashes, the same defaults). ValueError for bad input, RuntimeError for a failure at run time.
+    dashes, the same defaults; `threads=None` is one ONNX Runtime thread with the region term,
+    which runs beside the network on the other core, else one per core). ValueError for bad input, RuntimeError for a failure at run time.
     The tracker keeps the filter's state and one box, never a frame."""
 
     def __init__(

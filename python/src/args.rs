@@ -3,13 +3,13 @@
 //! dtype that is not numeric, a wrong shape, a value the target type cannot hold — names the
 //! argument (`K must have shape (3, 3), got (9,)`).
 
+use incusreg_infer::MASK_INSIDE_ABOVE;
 use nalgebra::{Matrix3, Matrix4, Vector3};
 use ndarray::{ArrayD, ArrayViewD, Dimension};
 use numpy::{
     PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
-use incusreg_infer::MASK_INSIDE_ABOVE;
 use pyo3::prelude::*;
 
 /// One axis of an expected shape: a fixed length or any.

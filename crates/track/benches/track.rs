@@ -70,19 +70,23 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
-    let default_options = est.options().clone();
+    // `incusreg pose` runs the network on one thread per core (the tracker on one, beside the
+    // region term): the per-frame rows get their own estimator with the pose command's threads.
+    let mut pose_est = per_frame_estimator();
+    let default_options = pose_est.options().clone();
     let mut i = 0usize;
     group.bench_function("pose_per_frame_default", |b| {
         b.iter(|| {
             let f = &frames[i % FRAMES];
             i += 1;
-            est.estimate(
-                &f.image,
-                &patient,
-                &case.k,
-                Hint::BBox(f.mask_bbox.unwrap()),
-            )
-            .unwrap()
+            pose_est
+                .estimate(
+                    &f.image,
+                    &patient,
+                    &case.k,
+                    Hint::BBox(f.mask_bbox.unwrap()),
+                )
+                .unwrap()
         })
     });
     let accurate = EstimatorSettings {
@@ -92,19 +96,20 @@ fn bench(c: &mut Criterion) {
     }
     .options(SessionOptions::default())
     .unwrap();
-    est.swap_options(accurate.clone()).unwrap();
+    pose_est.swap_options(accurate.clone()).unwrap();
     group.sample_size(10);
     group.bench_function("pose_per_frame_accurate", |b| {
         b.iter(|| {
             let f = &frames[i % FRAMES];
             i += 1;
-            est.estimate(
-                &f.image,
-                &patient,
-                &case.k,
-                Hint::BBox(f.mask_bbox.unwrap()),
-            )
-            .unwrap()
+            pose_est
+                .estimate(
+                    &f.image,
+                    &patient,
+                    &case.k,
+                    Hint::BBox(f.mask_bbox.unwrap()),
+                )
+                .unwrap()
         })
     });
     group.finish();
@@ -128,18 +133,19 @@ fn bench(c: &mut Criterion) {
     let t_before = tracked_with(before);
     let t_without = tracked_with(without_region);
     let mut per_frame = |options: &incusreg_infer::EstimatorOptions| {
-        est.swap_options(options.clone()).unwrap();
+        pose_est.swap_options(options.clone()).unwrap();
         frames
             .iter()
             .map(|f| {
                 let t = Instant::now();
-                est.estimate(
-                    &f.image,
-                    &patient,
-                    &case.k,
-                    Hint::BBox(f.mask_bbox.unwrap()),
-                )
-                .unwrap();
+                pose_est
+                    .estimate(
+                        &f.image,
+                        &patient,
+                        &case.k,
+                        Hint::BBox(f.mask_bbox.unwrap()),
+                    )
+                    .unwrap();
                 t.elapsed().as_secs_f64() * 1e3
             })
             .collect::<Vec<f64>>()
@@ -162,6 +168,21 @@ fn bench(c: &mut Criterion) {
 
 // No plots: criterion's plotting panics here (`FontUnavailable`: its plotters build finds no font
 // to draw text with), so a plain `cargo bench` would end in a panic; the figures are the medians.
+/// The estimator `incusreg pose` loads: the default settings, one ONNX Runtime thread per core.
+fn per_frame_estimator() -> incusreg_infer::Estimator {
+    use incusreg_infer::Estimator;
+    let options = EstimatorSettings::default()
+        .options(SessionOptions::default())
+        .unwrap();
+    Estimator::new(
+        &Estimator::builtin_coordmap().unwrap(),
+        None,
+        Estimator::builtin_map().unwrap(),
+        options,
+    )
+    .unwrap()
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().without_plots();

@@ -24,7 +24,7 @@ mod window;
 pub use filter::{FilterOptions, Innovation, Measurement, PoseFilter};
 pub use frame::{TrackState, TrackedFrame};
 pub use lost::{LostOptions, lost_reason};
-pub use options::{Reacquire, TrackerOptions, refines_tracked_frames};
+pub use options::{Reacquire, TrackerOptions, network_threads, refines_tracked_frames};
 pub use region::RegionTracking;
 pub use seeded::seeded_pnp;
 pub use tracker::{Start, Tracker};

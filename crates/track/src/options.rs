@@ -94,6 +94,17 @@ impl TrackerOptions {
     }
 }
 
+/// ONNX Runtime's threads per operator for a tracker's networks when the user sets none: one while
+/// the region term runs beside the network on the other core, else one per core. Two threads then
+/// contend with the term for two cores (ONNX Runtime's workers spin while they wait): on the 5997
+/// re-view's first 60 frames, in four alternating pairs of runs, a tracked frame took a median of
+/// 30.4 ms with one thread against 38.8 ms with two (p95 32–42 against 45–50 ms; the network 21–23
+/// against 24–28 ms, the term 17–19 against 24–37 ms), the acquisition about the same
+/// (2.1–2.2 s against 1.9–2.4 s; 2026-12-22, docs/video.md).
+pub fn network_threads(threads: Option<usize>, region_term: bool) -> Option<usize> {
+    threads.or(region_term.then_some(1))
+}
+
 /// RANSAC's hypotheses on a tracked frame with the region term (acquisition keeps the pipeline's
 /// 1000). The fit seeded by the prediction (`crate::seeded`) is the hypothesis that wins on a
 /// tracked frame; RANSAC's stands for a jump (a cut), which 100 samples of 6 find with a

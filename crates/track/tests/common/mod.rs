@@ -68,7 +68,11 @@ pub fn case(id: &str) -> Case {
 
 /// The built-in model and the patient's mesh prepared, and the tracker's default options.
 pub fn estimator(case: &Case) -> (Estimator, Patient, TrackerOptions) {
-    let settings = EstimatorSettings::default();
+    // The threads `incusreg track` and the Python Tracker give the network by default.
+    let settings = EstimatorSettings {
+        threads: incusreg_track::network_threads(None, true),
+        ..EstimatorSettings::default()
+    };
     let options = settings.options(SessionOptions::default()).unwrap();
     let est = Estimator::new(
         &Estimator::builtin_coordmap().unwrap(),

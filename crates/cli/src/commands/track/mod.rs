@@ -121,8 +121,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
         std::fs::create_dir_all(d)
             .map_err(|e| CliError::runtime(format!("{}: cannot create ({e})", d.display())))?;
     }
+    let mut network = args.network.clone();
+    network.threads = incusreg_track::network_threads(network.threads, !args.no_region_term);
     let options = TrackerOptions::from_settings(
-        &args.network.settings(),
+        &network.settings(),
         SessionOptions::default(),
         match (args.track_refine, args.no_track_refine) {
             (true, _) => Some(true),
@@ -133,7 +135,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     )
     .map_err(infer_err)?;
     let start = Start::from_choices(bbox, mask, init_pose).map_err(infer_err)?;
-    let (mut estimator, coordmap) = load_estimator(&args.network)?;
+    let (mut estimator, coordmap) = load_estimator(&network)?;
     let prepared = prepare_patient(&estimator, &ossicles, &args.mesh, &args.fit)?;
     let (patient, ossicles) = (prepared.patient, prepared.mesh);
     if let (Err(e), Some(path)) = (start.check(&patient.vertices), &args.init_pose) {
