@@ -253,7 +253,8 @@ class Estimator:
         float dtype, rounded) for the patient mesh (V, F) and camera matrix K (any numeric dtype).
         `mask` ((H, W): bool, True = incus; any numeric dtype of only 0 and 1, 1 = incus; other
         numeric values read as the CLI reads a mask PNG, > 127 = incus) or `bbox` (x, y, w, h)
-        replace the locator, not both; an empty mask is a ValueError. A wrong shape or dtype is a ValueError / TypeError naming the argument.
+        replace the locator, not both; an empty mask is a ValueError. A wrong shape or dtype is a
+        ValueError / TypeError naming the argument.
         Returns the fields of `incusreg pose`'s JSON entry (docs/output.md: `found`, `cam_R_m2c`,
         `cam_t_m2c`, `cam_T_obj`, `inliers`, `correspondences`, `visible_pixels`,
         `reprojection_rmse_px`, `std_rot_deg`, `std_t_mm`, `std_centroid_mm`, `mirror_chosen`,
@@ -288,15 +289,17 @@ class Tracker:
     numeric dtype; `incusreg.fit_atlas` brings another segmentation into it); `K`: the camera
     matrix (3, 3) of the frames, whose size is the first frame's. The start, at most one of:
     `bbox` (x, y, w, h: the incus box in the first frame), `mask` ((H, W): the visible incus in
-    the first frame, read as `Estimator.estimate` reads its mask: bool, 0/1, or grey > 127), `init_pose` ((4, 4) camera-from-CT,
-    mm: the first frame is followed from it); none: the locator. Without a locator (none built
-    in, none given) a loss is re-acquired from the box or mask. `track_refine=True` is
-    `incusreg track --track-refine` (tracked frames get the fast render-and-compare refinement),
-    `False` `--no-track-refine`, `None` the command's default (only with `region_term=False`),
-    `region_term=False` is `--no-region-term` (no SRT3D colour-statistics term). The other
+    the first frame, read as `Estimator.estimate` reads its mask: bool, 0/1, or grey > 127),
+    `init_pose` ((4, 4) camera-from-CT, mm: the first frame is followed from it); none: the
+    locator. Without a locator (none built in, none given) a loss is re-acquired from the box or
+    mask. `track_refine=True` is `incusreg track --track-refine` (tracked frames get the fast
+    render-and-compare refinement), `False` `--no-track-refine`, `None` the command's default
+    (only with `region_term=False`), `region_term=False` is `--no-region-term` (no SRT3D
+    colour-statistics term). The other
     keywords are the `Estimator`'s (the options of `incusreg track` with underscores for
     dashes, the same defaults; `threads=None` is one ONNX Runtime thread with the region term,
-    which runs beside the network on the other core, else one per core). ValueError for bad input, RuntimeError for a failure at run time.
+    which runs beside the network on the other core, else one per core). ValueError for bad
+    input, RuntimeError for a failure at run time.
     The tracker keeps the filter's state and one box, never a frame."""
 
     def __init__(

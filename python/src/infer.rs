@@ -191,7 +191,8 @@ impl Estimator {
     /// float dtype, rounded) for the patient mesh (V, F) and camera matrix K (any numeric dtype).
     /// `mask` ((H, W): bool, True = incus; any numeric dtype of only 0 and 1, 1 = incus; other
     /// numeric values read as the CLI reads a mask PNG, > 127 = incus) or `bbox` (x, y, w, h)
-    /// replace the locator, not both; an empty mask is a ValueError. A wrong shape or dtype is a ValueError / TypeError naming the argument.
+    /// replace the locator, not both; an empty mask is a ValueError. A wrong shape or dtype is a
+    /// ValueError / TypeError naming the argument.
     /// Returns the fields of `incusreg pose`'s JSON entry (docs/output.md: `found`, `cam_R_m2c`,
     /// `cam_t_m2c`, `cam_T_obj`, `inliers`, `correspondences`, `visible_pixels`,
     /// `reprojection_rmse_px`, `std_rot_deg`, `std_t_mm`, `std_centroid_mm`, `mirror_chosen`,
