@@ -136,3 +136,12 @@ def test_bad_meshes_and_regions_are_one_line_errors(run_cli, tmp_path):
     for args, mention in cases:
         proc = run_cli("map-mesh", *args, "-o", tmp_path / "x.json")
         assert_one_line_error(proc, 2, mention)
+
+
+def test_an_output_that_cannot_be_written_is_refused_before_anything_is_written(run_cli, tmp_path):
+    """A --ply into a folder that is not there used to fail after the JSON was written."""
+    mesh = tetra(tmp_path, "tet.obj", TET_V, TET_F)
+    out, ply = tmp_path / "m.json", tmp_path / "nodir" / "x.ply"
+    proc = run_cli("map-mesh", mesh, "--north", 0, "--south", 3, "-o", out, "--ply", ply)
+    assert_one_line_error(proc, 2, f"{ply}: the folder {ply.parent} does not exist")
+    assert not out.exists()

@@ -47,6 +47,11 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
+    // Both outputs before the work: a --ply into a missing folder failed after the JSON was
+    // written, leaving half the answer.
+    for path in std::iter::once(&args.output).chain(&args.ply) {
+        super::common::check_output(path, super::common::OutputKind::Text)?;
+    }
     let mesh = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
     let n = mesh.vertices.len();
     let north = args
