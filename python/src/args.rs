@@ -252,7 +252,10 @@ fn mask_values(name: &str, arr: &Bound<'_, PyUntypedArray>) -> PyResult<Vec<bool
         let binary = a.iter().all(|&x| x == 0.0 || x == 1.0);
         let inside: Vec<bool> = match binary {
             true => a.iter().map(|&x| x == 1.0).collect(),
-            false => a.iter().map(|&x| x > MASK_INSIDE_ABOVE).collect(),
+            false => a
+                .iter()
+                .map(|&x| x > f64::from(MASK_INSIDE_ABOVE))
+                .collect(),
         };
         if !inside.contains(&true) && a.iter().any(|&x| x > 0.0) {
             return Err(PyValueError::new_err(format!(

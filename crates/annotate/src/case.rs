@@ -568,7 +568,7 @@ pub fn mask_to_rle(mask: &GrayImage) -> Vec<u32> {
     let mut current = false;
     let mut n = 0u32;
     for p in mask.as_raw() {
-        let on = *p > 127;
+        let on = *p > incusreg_infer::MASK_INSIDE_ABOVE;
         if on != current {
             runs.push(n);
             n = 0;
@@ -665,7 +665,13 @@ pub fn load_annotation(
             }
             // Binary, as the loaders threshold it.
             GrayImage::from_fn(w, h, |x, y| {
-                image::Luma([if m.get_pixel(x, y).0[0] > 127 { 255 } else { 0 }])
+                image::Luma([
+                    if m.get_pixel(x, y).0[0] > incusreg_infer::MASK_INSIDE_ABOVE {
+                        255
+                    } else {
+                        0
+                    },
+                ])
             })
         }
         None => GrayImage::new(w, h),
@@ -750,7 +756,13 @@ pub fn save_case(
     let mut doc = annotation_json(a, scene);
     doc["version"] = json!(1);
     doc["tool"] = json!("incusreg annotate");
-    doc["mask_pixels"] = json!(a.mask.as_raw().iter().filter(|&&p| p > 127).count());
+    doc["mask_pixels"] = json!(
+        a.mask
+            .as_raw()
+            .iter()
+            .filter(|&&p| p > incusreg_infer::MASK_INSIDE_ABOVE)
+            .count()
+    );
     let text = json_text(&doc, &folder.path(CaseFile::Annotation))?;
     folder.write(CaseFile::Annotation, text.as_bytes())?;
     written.extend([

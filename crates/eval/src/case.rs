@@ -128,8 +128,9 @@ impl Case {
                 // pixels) and hand the hint no incus: refused, as `pose --mask` refuses it.
                 if !incusreg_infer::Mask::from_luma(&m).data.contains(&true) {
                     return Err(err(format!(
-                        "{}: the mask is empty (no pixel > 127)",
-                        p.display()
+                        "{}: the mask is empty (no pixel > {})",
+                        p.display(),
+                        incusreg_infer::MASK_INSIDE_ABOVE
                     )));
                 }
                 Some(m)
@@ -162,11 +163,11 @@ impl Case {
         })
     }
 
-    /// Binary hand mask (> 127 = inside), if the case has one.
+    /// Binary hand mask (> [`MASK_INSIDE_ABOVE`](incusreg_infer::MASK_INSIDE_ABOVE) = inside), if the case has one.
     pub fn hand_mask_pixels(&self) -> Option<impl Iterator<Item = (u32, u32)> + '_> {
         self.hand_mask.as_ref().map(|m| {
             m.enumerate_pixels()
-                .filter(|(_, _, p)| p.0[0] > 127)
+                .filter(|(_, _, p)| p.0[0] > incusreg_infer::MASK_INSIDE_ABOVE)
                 .map(|(x, y, _)| (x, y))
         })
     }

@@ -629,7 +629,7 @@ impl SlopeFit {
 fn mask_centroid(mask: &GrayImage) -> Option<nalgebra::Point2<f64>> {
     let (mut sx, mut sy, mut n) = (0.0, 0.0, 0usize);
     for (x, y, p) in mask.enumerate_pixels() {
-        if p.0[0] > 127 {
+        if p.0[0] > incusreg_infer::MASK_INSIDE_ABOVE {
             sx += x as f64 + 0.5;
             sy += y as f64 + 0.5;
             n += 1;

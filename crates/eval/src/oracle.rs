@@ -180,7 +180,7 @@ impl TrueMap {
                     && y >= 0.0
                     && (x as u32) < m.width()
                     && (y as u32) < m.height()
-                    && m.get_pixel(x as u32, y as u32).0[0] > 127
+                    && m.get_pixel(x as u32, y as u32).0[0] > incusreg_infer::MASK_INSIDE_ABOVE
             })
             .collect();
         Ok(TrueMap { uv, in_mask })

@@ -7,7 +7,7 @@ use crate::BBox;
 /// this: half an 8-bit image's range, so a JPEG-like ramp at a hand-drawn edge is not counted as
 /// half in, and the same hand_mask.png selects the same pixels through `--mask` and through
 /// Python's `mask=` (docs/output.md, "Masks").
-pub const MASK_INSIDE_ABOVE: f64 = 127.0;
+pub const MASK_INSIDE_ABOVE: u8 = 127;
 
 /// A binary mask over a pixel grid (frame, or the locator's downscaled grid).
 #[derive(Debug, Clone, PartialEq)]
@@ -46,7 +46,7 @@ impl Mask {
             data: img
                 .as_raw()
                 .iter()
-                .map(|&v| f64::from(v) > MASK_INSIDE_ABOVE)
+                .map(|&v| v > MASK_INSIDE_ABOVE)
                 .collect(),
         }
     }

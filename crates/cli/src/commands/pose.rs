@@ -7,7 +7,7 @@ use std::time::Instant;
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
 use incusreg_infer::trust::Trust;
-use incusreg_infer::{BBox, Mask, Sequence};
+use incusreg_infer::{BBox, MASK_INSIDE_ABOVE, Mask, Sequence};
 use incusreg_io::json;
 use incusreg_pnp::Intrinsics;
 use incusreg_render::ar::{ArScene, ArStyle, draw_decided};
@@ -105,7 +105,7 @@ pub(crate) fn read_mask(path: &Path) -> Result<Mask, CliError> {
     let m = Mask::from_luma(&img.to_luma8());
     if m.count() == 0 {
         return Err(CliError::input(format!(
-            "{}: the mask is empty (no pixel > 127)",
+            "{}: the mask is empty (no pixel > {MASK_INSIDE_ABOVE})",
             path.display()
         )));
     }
