@@ -249,3 +249,84 @@ def test_the_pose_and_track_documents_record_the_camera_and_its_source(run_cli, 
     proc = run_cli("track", *phantom.args(phantom.frame, phantom.frame), *BBOX, "--threads", "1", "-o", track)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(track.read_text())["camera"]["source"] == str(phantom.camera)
+
+
+# 7. No option silently ignored; a negative number reaches its range check.
+
+
+@pytest.mark.parametrize("flag, value", [("--prior-weight", "0.5"), ("--refine-top", "3"),
+                                         ("--silhouette-weight", "0"), ("--rendered-beyond-weight", "0.5"),
+                                         ("--prior", "off"), ("--visible-silhouette", None)])
+def test_an_option_of_the_refinement_without_refine_is_refused(run_cli, phantom, flag, value):
+    """Without --refine these would do nothing: the user who sets one is told, not ignored."""
+    given = [flag] if value is None else [flag, value]
+    proc = run_cli("pose", *phantom.args(), *BBOX, *given)
+    assert_one_line_error(proc, 2, f"{flag} needs --refine")
+    assert proc.stdout == ""
+    proc = run_cli("pose", *phantom.args(), *BBOX, *given, "--refine", "fast")
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_the_tracker_offers_no_mode_it_chooses_itself(run_cli, phantom):
+    """`track` acquires with --tta --refine thorough and chooses the tracked frames' refinement
+    (--track-refine): it has no --tta or --refine to be ignored; Python's Tracker neither."""
+    import inspect
+    import re
+
+    import incusreg
+
+    options = re.findall(r"^\s+(--[a-z-]+)", run_cli("track", "--help").stdout, re.M)
+    assert "--track-refine" in options and "--tta" not in options and "--refine" not in options
+    keywords = inspect.signature(incusreg.Tracker).parameters
+    assert "tta" not in keywords and "refine" not in keywords
+    proc = run_cli("track", *phantom.args(), *BBOX, "--refine", "fast")
+    assert proc.returncode == 2 and "--refine" in proc.stderr
+
+
+def test_the_estimator_refuses_an_option_of_the_refinement_without_refine(phantom):
+    import incusreg
+
+    with pytest.raises(ValueError, match=r'^prior_weight needs refine="fast" or "thorough"'):
+        incusreg.Estimator(model=str(phantom.model), map=str(phantom.map), prior_weight=0.5)
+    incusreg.Estimator(model=str(phantom.model), map=str(phantom.map), prior_weight=0.5, refine="fast")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--opacity", "-0.5"], "--opacity -0.5 is outside [0, 1]"),
+    (["--map", "MAP", "--roi", "-5,0,10,10"], '--roi needs x,y,width,height as four non-negative integers'),
+])
+def test_render_takes_a_negative_number_as_a_value_and_refuses_it_by_its_range(run_cli, phantom, tmp_path,
+                                                                            args, message):
+    args = [str(phantom.map) if a == "MAP" else a for a in args]
+    pose = tmp_path / "pose.txt"
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = np.asarray(TRUE_R).reshape(3, 3), np.asarray(TRUE_T)
+    np.savetxt(pose, T)
+    proc = run_cli("render", "--pose", pose, "--camera", phantom.camera, phantom.mesh, *args,
+                   "-o", tmp_path / "r.png")
+    assert_one_line_error(proc, 2, message)
+
+
+def test_a_negative_weight_is_refused_by_its_range_not_taken_for_a_flag(run_cli, phantom):
+    proc = run_cli("pose", *phantom.args(), *BBOX, "--refine", "fast", "--prior-weight", "-3")
+    assert_one_line_error(proc, 2, "--prior-weight -3: expected a finite number in [0, 1000]")
+
+
+# 8. Advice that helps.
+
+
+def test_a_mesh_that_no_fit_can_help_is_not_told_to_fit_the_atlas(run_cli, phantom, tmp_path):
+    """The phantom's map and model are of another atlas than the fit's built-in template: a mesh
+    outside their correspondence cannot be fitted, so the message asks about the map and model
+    instead of advising `fit-atlas`."""
+    mesh = tmp_path / "octahedron.obj"
+    verts = "\n".join(f"v {x} {y} {z}" for x, y, z in
+                      [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)])
+    faces = "\n".join(f"f {a} {b} {c}" for a, b, c in
+                      [(1, 3, 5), (3, 2, 5), (2, 4, 5), (4, 1, 5), (3, 1, 6), (2, 3, 6), (4, 2, 6), (1, 4, 6)])
+    mesh.write_text(verts + "\n" + faces + "\n")
+    args = phantom.args()
+    args[args.index("--mesh") + 1] = mesh
+    proc = run_cli("pose", *args, *BBOX)
+    assert_one_line_error(proc, 2, f"{mesh}: the mesh has 6 vertices, but the atlas map ({phantom.map}) has")
+    assert "nor is the atlas fit's template" in proc.stderr and "fit-atlas" not in proc.stderr

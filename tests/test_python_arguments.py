@@ -84,6 +84,8 @@ def test_estimate_converts_any_numeric_dtype(estimator, phantom):
          r"^mask must have the frame's shape \(480, 640\), got \(480, 640, 1\)$"),
         (lambda p: dict(mask=np.full((480, 640), np.nan)), ValueError, "^mask holds NaN$"),
         (lambda p: dict(mask=np.full((480, 640), "x")), TypeError, "^mask must hold numbers"),
+        (lambda p: dict(bbox=(170, 27.5, 375)), ValueError, r"^bbox must have shape \(4,\), got \(3,\)$"),
+        (lambda p: dict(bbox=(170, 27.5, -375, 375)), ValueError, "^bbox 170,27.5,-375,375 must be finite"),
     ],
 )
 def test_estimate_names_the_argument_in_errors(estimator, phantom, override, error, match):
@@ -176,6 +178,18 @@ def test_pose_errors_and_render_convert_and_name_arguments(phantom):
     np.testing.assert_array_equal(a["mask"], b["mask"])
     with pytest.raises(ValueError, match=r"^t must have shape \(3,\), got \(3, 1\)$"):
         incusreg.render(phantom.V, phantom.F, K, np.eye(3), np.zeros((3, 1)), (640, 480))
+    # The window: any numeric sequence of four non-negative integers; else a ValueError naming it.
+    t = [0, 0, 400]
+    window = incusreg.render(phantom.V, phantom.F, K, np.eye(3), t, (640, 480), roi=np.array([100, 50, 64, 32]))
+    assert window["roi"] == (100, 50, 64, 32) and window["mask"].shape == (32, 64)
+    np.testing.assert_array_equal(window["mask"], a["mask"][50:82, 100:164])
+    for roi, match in [((-5, 0, 10, 10), r"^roi must be \(x, y, w, h\) in pixels, non-negative integers; got \(-5,"),
+                       ((0.5, 0, 10, 10), "^roi must be .* got \\(0.5,"),
+                       ((0, 0, 10), r"^roi must have shape \(4,\), got \(3,\)$")]:
+        with pytest.raises(ValueError, match=match):
+            incusreg.render(phantom.V, phantom.F, K, np.eye(3), t, (640, 480), roi=roi)
+        with pytest.raises(ValueError, match=match):
+            incusreg.render_scene([(phantom.V, phantom.F, np.eye(3), t, None)], K, (640, 480), roi=roi)
 
 
 def documented_keys(doc: str) -> set[str]:

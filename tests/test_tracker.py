@@ -259,7 +259,8 @@ def test_bad_frames_are_errors_naming_the_argument_and_leave_the_track(phantom):
          r"^mask must have shape \(H, W\), got \(480, 640, 1\)$"),
         (dict(mask=np.full((480, 640), np.nan), bbox=None), ValueError, "^mask holds NaN$"),
         (dict(bbox=(0, 0, -5, 10)), ValueError, "."),
-        (dict(refine="slow"), ValueError, "expected"),
+        (dict(prior="slow"), ValueError, "expected"),
+        (dict(refine="thorough"), TypeError, "refine"),
         (dict(threads=0), ValueError, "threads 0"),
     ],
 )
@@ -357,12 +358,12 @@ def test_the_tracker_takes_the_options_of_incusreg_track_with_its_defaults(run_c
     """Every option of `incusreg track` that sets the pipeline or the tracker is a keyword of the Tracker
     (the flag with underscores; `--track-refine` / `--no-track-refine` are `track_refine=True` / `False`,
     `--no-region-term` `region_term=False`), with the Estimator's
-    defaults for the Estimator's keywords."""
+    defaults for the Estimator's keywords but `tta` and `refine`, which the tracker chooses."""
     import inspect
     import re
 
     keywords = inspect.signature(incusreg.Tracker).parameters
-    flags = set(re.findall(r"--([a-z][a-z-]+)", run_cli("track", "--help").stdout))
+    flags = set(re.findall(r"^\s+--([a-z][a-z-]+)", run_cli("track", "--help").stdout, re.M))
     # The command's own: inputs, outputs, the mesh file and its atlas fit (Python takes (V, F) and fits
     # with incusreg.fit_atlas), the camera file (Python takes K).
     own = {"mesh", "camera", "output", "overlay-dir", "overlay-untrusted", "anatomy", "trajectory", "help", "no-fit",
@@ -371,8 +372,11 @@ def test_the_tracker_takes_the_options_of_incusreg_track_with_its_defaults(run_c
         assert flag.replace("-", "_") in keywords, flag
     assert keywords["track_refine"].default is None and keywords["region_term"].default is True
     estimator = inspect.signature(incusreg.Estimator).parameters
+    # but the mode the tracker chooses per frame (acquisition with both, tracked frames without)
     for name, p in estimator.items():
-        assert keywords[name].default == p.default, name
+        if name not in ("tta", "refine"):
+            assert keywords[name].default == p.default, name
+    assert "tta" not in keywords and "refine" not in keywords
 
 
 def test_the_documented_example_runs(shared_data, repo_root):

@@ -296,8 +296,9 @@ class Tracker:
     render-and-compare refinement), `False` `--no-track-refine`, `None` the command's default
     (only with `region_term=False`), `region_term=False` is `--no-region-term` (no SRT3D
     colour-statistics term). The other
-    keywords are the `Estimator`'s (the options of `incusreg track` with underscores for
-    dashes, the same defaults; `threads=None` is one ONNX Runtime thread with the region term,
+    keywords are the `Estimator`'s but `tta` and `refine`, which the tracker chooses per frame
+    (acquisition with both, `refine="thorough"`); they are the options of `incusreg track` with
+    underscores for dashes, the same defaults; `threads=None` is one ONNX Runtime thread with the region term,
     which runs beside the network on the other core, else one per core). ValueError for bad
     input, RuntimeError for a failure at run time.
     The tracker keeps the filter's state and one box, never a frame."""
@@ -316,8 +317,6 @@ class Tracker:
         threads: int | None = None,
         mask_threshold: float = 0.5,
         uv_tolerance: float = 0.01,
-        tta: bool = False,
-        refine: str = "off",
         prior: str = "model",
         locate_candidates: int = 3,
         silhouette_weight: float = 1.0,

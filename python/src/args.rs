@@ -283,3 +283,25 @@ pub fn f32_array(name: &str, obj: &Bound<'_, PyAny>, spec: &[Axis]) -> PyResult<
         .cast_into::<PyArrayDyn<f32>>()?;
     Ok(a.readonly().as_array().to_owned())
 }
+
+/// `N` numbers (a box `(x, y, w, h)`, say) from a tuple, list or array of any numeric dtype.
+pub fn numbers<const N: usize>(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<[f64; N]> {
+    let a = f64_array(name, obj, &[Len(N)])?;
+    Ok(std::array::from_fn(|k| a[[k]]))
+}
+
+/// A pixel window `(x, y, w, h)` of non-negative integers (an integral float is one), named by
+/// argument: a negative or fractional value is a ValueError, not an overflow of the core's type.
+pub fn pixel_window(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(u32, u32, u32, u32)> {
+    let v = numbers::<4>(name, obj)?;
+    let ok = v
+        .iter()
+        .all(|&x| x.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&x));
+    if !ok {
+        return Err(PyValueError::new_err(format!(
+            "{name} must be (x, y, w, h) in pixels, non-negative integers; got ({})",
+            v.map(|x| x.to_string()).join(", ")
+        )));
+    }
+    Ok((v[0] as u32, v[1] as u32, v[2] as u32, v[3] as u32))
+}

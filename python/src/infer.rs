@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use incusreg_infer::prior::{Side, ViewingPrior};
 use incusreg_infer::score::DepthPrior;
 use incusreg_infer::{
-    AtlasMap, BBox, Estimator as CoreEstimator, EstimatorSettings, Hint, InferError, Mask,
-    ModelSource, Patient, PriorSource, RefineMode, RgbImage, SessionOptions,
+    AtlasMap, BBox, Estimator as CoreEstimator, EstimatorOptions, EstimatorSettings, Hint,
+    InferError, Mask, ModelSource, Patient, PriorSource, RefineMode, RgbImage, SessionOptions,
 };
 use incusreg_mesh::Mesh;
 use incusreg_pnp::Intrinsics;
@@ -93,16 +93,15 @@ pub(crate) fn settings(
     })
 }
 
-/// The core estimator with `settings`: the networks and map at the paths given, else the
+/// The core estimator with `options`: the networks and map at the paths given, else the
 /// built-in ones (the GIL released while the networks load).
 pub(crate) fn load(
     py: Python<'_>,
-    settings: &EstimatorSettings,
+    options: EstimatorOptions,
     model: Option<PathBuf>,
     locator: Option<PathBuf>,
     map: Option<PathBuf>,
 ) -> PyResult<CoreEstimator> {
-    let options = settings.options(session(py)?).map_err(to_py)?;
     let coordmap = match model {
         Some(p) => ModelSource::File(p),
         None => CoreEstimator::builtin_coordmap().map_err(to_py)?,
@@ -180,7 +179,8 @@ impl Estimator {
             refine_top,
             rendered_beyond_weight,
         )?;
-        let core = load(py, &settings, model, locator, map)?;
+        let options = settings.options(session(py)?).map_err(to_py)?;
+        let core = load(py, options, model, locator, map)?;
         Ok(Estimator {
             core,
             patient: None,
@@ -212,7 +212,7 @@ impl Estimator {
         F: &Bound<'py, PyAny>,
         K: &Bound<'py, PyAny>,
         mask: Option<&Bound<'py, PyAny>>,
-        bbox: Option<(f64, f64, f64, f64)>,
+        bbox: Option<Bound<'py, PyAny>>,
         depth_mm: Option<f64>,
         depth_sigma: f64,
     ) -> PyResult<Py<PyAny>> {
@@ -243,7 +243,9 @@ impl Estimator {
             None => None,
         };
         let bbox = bbox
-            .map(|(x, y, bw, bh)| BBox::new(x, y, bw, bh))
+            .map(|b| args::numbers::<4>("bbox", &b))
+            .transpose()?
+            .map(|[x, y, w, h]| BBox::new(x, y, w, h))
             .transpose()
             .map_err(to_py)?;
         let reuse = self

@@ -50,8 +50,9 @@ fn attributes(name: &str, a: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, usize)> {
     Ok((view.iter().copied().collect(), channels))
 }
 
-fn roi_of(roi: Option<(u32, u32, u32, u32)>) -> Option<Roi> {
-    roi.map(|(x, y, w, h)| Roi::new(x, y, w, h))
+fn roi_of(roi: Option<Bound<'_, PyAny>>) -> PyResult<Option<Roi>> {
+    roi.map(|r| args::pixel_window("roi", &r).map(|(x, y, w, h)| Roi::new(x, y, w, h)))
+        .transpose()
 }
 
 /// The result dict: numpy arrays of shape (h, w[, k]) over the window (buffers moved, not copied).
@@ -131,11 +132,12 @@ fn render_py<'py>(
     t: &Bound<'py, PyAny>,
     size: (u32, u32),
     attributes: Option<Bound<'py, PyAny>>,
-    roi: Option<(u32, u32, u32, u32)>,
+    roi: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let vertices = args::points3("V", V)?;
     let triangles = args::triangles("F", F)?;
     let camera = intrinsics(K, size)?;
+    let roi = roi_of(roi)?;
     let pose = pose(R, t)?;
     let attrs = attributes
         .map(|a| self::attributes("attributes", &a))
@@ -151,7 +153,7 @@ fn render_py<'py>(
             if let Some((values, c)) = &attrs {
                 m.attributes = Some(Attributes::f64(values, *c));
             }
-            incusreg_render::render(&[m], &camera, roi_of(roi), RenderOptions::default())
+            incusreg_render::render(&[m], &camera, roi, RenderOptions::default())
         })
         .map_err(to_py_err)?;
     result_dict(py, r, false)
@@ -169,9 +171,10 @@ fn render_scene<'py>(
     meshes: Bound<'py, PyList>,
     K: &Bound<'py, PyAny>,
     size: (u32, u32),
-    roi: Option<(u32, u32, u32, u32)>,
+    roi: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let camera = intrinsics(K, size)?;
+    let roi = roi_of(roi)?;
     type Owned = (
         Vec<[f64; 3]>,
         Vec<[u32; 3]>,
@@ -214,7 +217,7 @@ fn render_scene<'py>(
                     attributes: a.as_ref().map(|(values, c)| Attributes::f64(values, *c)),
                 })
                 .collect();
-            incusreg_render::render(&scene, &camera, roi_of(roi), RenderOptions::default())
+            incusreg_render::render(&scene, &camera, roi, RenderOptions::default())
         })
         .map_err(to_py_err)?;
     result_dict(py, r, true)

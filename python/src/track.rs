@@ -30,8 +30,9 @@ use crate::infer::{json_to_py, load, session, settings, to_py};
 /// render-and-compare refinement), `False` `--no-track-refine`, `None` the command's default
 /// (only with `region_term=False`), `region_term=False` is `--no-region-term` (no SRT3D
 /// colour-statistics term). The other
-/// keywords are the `Estimator`'s (the options of `incusreg track` with underscores for
-/// dashes, the same defaults; `threads=None` is one ONNX Runtime thread with the region term,
+/// keywords are the `Estimator`'s but `tta` and `refine`, which the tracker chooses per frame
+/// (acquisition with both, `refine="thorough"`); they are the options of `incusreg track` with
+/// underscores for dashes, the same defaults; `threads=None` is one ONNX Runtime thread with the region term,
 /// which runs beside the network on the other core, else one per core). ValueError for bad
 /// input, RuntimeError for a failure at run time.
 /// The tracker keeps the filter's state and one box, never a frame.
@@ -50,14 +51,14 @@ struct Tracker {
 #[pymethods]
 impl Tracker {
     #[new]
-    #[pyo3(signature = (V, F, K, bbox=None, mask=None, init_pose=None, model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, tta=false, refine="off", prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false, visible_silhouette=false, prior_weight=0.05, refine_top=1, rendered_beyond_weight=1.0, track_refine=None, region_term=true))]
+    #[pyo3(signature = (V, F, K, bbox=None, mask=None, init_pose=None, model=None, locator=None, map=None, threads=None, mask_threshold=0.5, uv_tolerance=0.01, prior="model", locate_candidates=3, silhouette_weight=1.0, mask_is_silhouette=false, visible_silhouette=false, prior_weight=0.05, refine_top=1, rendered_beyond_weight=1.0, track_refine=None, region_term=true))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn new<'py>(
         py: Python<'py>,
         V: &Bound<'py, PyAny>,
         F: &Bound<'py, PyAny>,
         K: &Bound<'py, PyAny>,
-        bbox: Option<(f64, f64, f64, f64)>,
+        bbox: Option<Bound<'py, PyAny>>,
         mask: Option<&Bound<'py, PyAny>>,
         init_pose: Option<&Bound<'py, PyAny>>,
         model: Option<PathBuf>,
@@ -66,8 +67,6 @@ impl Tracker {
         threads: Option<usize>,
         mask_threshold: f32,
         uv_tolerance: f64,
-        tta: bool,
-        refine: &str,
         prior: &str,
         locate_candidates: usize,
         silhouette_weight: f64,
@@ -85,7 +84,9 @@ impl Tracker {
         // The form of K now; its size is the first frame's.
         Intrinsics::from_matrix(&k, 1, 1).map_err(|e| PyValueError::new_err(format!("K: {e}")))?;
         let bbox = bbox
-            .map(|(x, y, w, h)| BBox::new(x, y, w, h))
+            .map(|b| args::numbers::<4>("bbox", &b))
+            .transpose()?
+            .map(|[x, y, w, h]| BBox::new(x, y, w, h))
             .transpose()
             .map_err(to_py)?;
         let mask = match mask {
@@ -110,8 +111,9 @@ impl Tracker {
             incusreg_track::network_threads(threads, region_term),
             mask_threshold,
             uv_tolerance,
-            tta,
-            refine,
+            // The tracker chooses both per frame.
+            false,
+            "off",
             prior,
             locate_candidates,
             silhouette_weight,
@@ -125,7 +127,7 @@ impl Tracker {
             TrackerOptions::from_settings(&settings, session(py)?, track_refine, region_term)
                 .map_err(to_py)?;
         let start = Start::from_choices(bbox, mask, init_pose).map_err(to_py)?;
-        let mut estimator = load(py, &settings, model, locator, map)?;
+        let mut estimator = load(py, options.acquire.clone(), model, locator, map)?;
         let mesh = Mesh::new(vertices, triangles)
             .map_err(|e| PyValueError::new_err(format!("mesh: {e}")))?;
         let patient = estimator.prepare(&mesh, "mesh").map_err(to_py)?;

@@ -41,8 +41,8 @@ pub struct TrackerOptions {
 
 impl TrackerOptions {
     /// The tracker's options from a user's pipeline settings (thresholds, weights, prior,
-    /// threads): acquisition with `tta` and `refine = thorough` whatever they say, tracked frames
-    /// with neither, then refined in the fast mode when `refine_tracked` (`None`: only without
+    /// threads; `tta` and `refine` off, else an error: the tracker chooses them): acquisition
+    /// with `tta` and `refine = thorough`, tracked frames with neither, then refined in the fast mode when `refine_tracked` (`None`: only without
     /// the region term, see [`refines_tracked_frames`]), and with the region term (SRT3D's colour
     /// statistics, `crate::region`) when `region_term`.
     pub fn from_settings(
@@ -51,6 +51,22 @@ impl TrackerOptions {
         refine_tracked: Option<bool>,
         region_term: bool,
     ) -> Result<TrackerOptions, InferError> {
+        // The tracker chooses both per frame: a setting of the user's would be silently overruled.
+        if settings.tta {
+            return Err(InferError::InvalidOption {
+                option: "tta",
+                value: "true".into(),
+                expected: "false: the tracker acquires with it and tracks without",
+            });
+        }
+        if settings.refine != RefineMode::Off {
+            return Err(InferError::InvalidOption {
+                option: "refine",
+                value: format!("{:?}", settings.refine.name()),
+                expected: "\"off\": the tracker acquires with \"thorough\" and chooses the tracked \
+                           frames' refinement itself (track_refine)",
+            });
+        }
         let refine_tracked = refine_tracked.unwrap_or_else(|| refines_tracked_frames(region_term));
         let acquire = EstimatorSettings {
             tta: true,
@@ -61,7 +77,7 @@ impl TrackerOptions {
         let mut follow = EstimatorSettings {
             tta: false,
             refine: RefineMode::Off,
-            ..settings.clone()
+            ..settings.without_refinement()
         }
         .options(session.clone())?;
         if region_term {
@@ -132,4 +148,46 @@ pub fn refines_tracked_frames(region_term: bool) -> bool {
 fn tracked_hypotheses(mut select: SelectOptions) -> SelectOptions {
     select.hypotheses.prior_pose = false;
     select
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_tracker_takes_the_users_weights_and_refuses_a_mode_it_chooses_itself() {
+        let options = |s: EstimatorSettings| {
+            TrackerOptions::from_settings(&s, SessionOptions::default(), None, true)
+        };
+        for (s, name) in [
+            (
+                EstimatorSettings {
+                    tta: true,
+                    ..EstimatorSettings::default()
+                },
+                "tta",
+            ),
+            (
+                EstimatorSettings {
+                    refine: RefineMode::Fast,
+                    ..EstimatorSettings::default()
+                },
+                "refine",
+            ),
+        ] {
+            match options(s) {
+                Err(InferError::InvalidOption { option, .. }) => assert_eq!(option, name),
+                other => panic!("{name}: {other:?}"),
+            }
+        }
+        // A weight of the refinement reaches acquisition, which refines; the tracked frames,
+        // which do not, run without it instead of refusing it.
+        let o = options(EstimatorSettings {
+            prior_weight: 0.2,
+            ..EstimatorSettings::default()
+        })
+        .unwrap();
+        assert_eq!(o.acquire.refine.unwrap().score.prior_weight, 0.2);
+        assert!(o.follow.refine.is_none());
+    }
 }

@@ -23,7 +23,7 @@ pub struct Args {
     #[arg(long, requires = "at", conflicts_with_all = ["frame", "review"])]
     pub video: Option<PathBuf>,
     /// With --video: the time of the frame, seconds (the frame shown then).
-    #[arg(long, requires = "video")]
+    #[arg(long, allow_negative_numbers = true, requires = "video")]
     pub at: Option<f64>,
     /// The patient's meshes (OBJ, PLY, .mesh; CT frame, mm): the ossicles, then the facial nerve,
     /// then the chorda; or ROLE=PATH with ROLE ossicles, facial_nerve or chorda. Default: the

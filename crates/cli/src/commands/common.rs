@@ -6,8 +6,8 @@ use std::str::FromStr;
 
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use incusreg_infer::{
-    AtlasFit, AtlasMap, Estimator, EstimatorSettings, FitOptions, FitTemplate, InferError,
-    ModelSource, PreparedPatient, PriorSource, RefineMode, SessionOptions, cache_dir_of,
+    AtlasFit, AtlasMap, Estimator, EstimatorOptions, EstimatorSettings, FitOptions, FitTemplate,
+    InferError, ModelSource, PreparedPatient, PriorSource, RefineMode, cache_dir_of,
 };
 use incusreg_pnp::Intrinsics;
 
@@ -139,8 +139,34 @@ pub const TUNING: &str = "Tuning (the defaults are the measured choices)";
 /// The help section of options that hand the pipeline parts of the truth.
 pub const DIAGNOSTICS: &str = "Diagnostics (from the truth: bounds, not results)";
 
-/// The networks, map, threads and pose refinement of the subcommands that run the pipeline: the
-/// options of [`EstimatorSettings`], named alike (`--prior-weight` ↔ `prior_weight`).
+/// The pipeline's mode of `pose` and `eval`: test-time augmentation and refinement (`track`
+/// chooses both itself, per frame).
+#[derive(clap::Args, Debug, Clone)]
+pub struct ModeArgs {
+    /// Test-time augmentation: average the coordinate-map network over the 8 rotations and
+    /// flips of the crop (8 network runs per frame).
+    #[arg(long, help_heading = "Network")]
+    pub tta: bool,
+    /// Render-and-compare selection among pose hypotheses and refinement of the winner (the
+    /// output then names the winning hypothesis, its score and the runner-up's margin).
+    #[arg(long, default_value = "off", value_parser = choices::<RefineMode>(&RefineMode::CHOICES), help_heading = "Refinement")]
+    pub refine: RefineMode,
+}
+
+impl ModeArgs {
+    /// `settings` in this mode.
+    pub fn apply(&self, settings: EstimatorSettings) -> EstimatorSettings {
+        EstimatorSettings {
+            tta: self.tta,
+            refine: self.refine,
+            ..settings
+        }
+    }
+}
+
+/// The networks, map, threads and refinement weights of the subcommands that run the pipeline:
+/// the options of [`EstimatorSettings`] but its mode ([`ModeArgs`]), named alike
+/// (`--prior-weight` ↔ `prior_weight`).
 #[derive(clap::Args, Debug, Clone)]
 pub struct NetworkArgs {
     /// Coordinate-map network (ONNX) instead of the built-in one.
@@ -156,10 +182,6 @@ pub struct NetworkArgs {
     /// ONNX Runtime threads per operator (default: one per core).
     #[arg(long, help_heading = "Network")]
     pub threads: Option<usize>,
-    /// Test-time augmentation: average the coordinate-map network over the 8 rotations and
-    /// flips of the crop (8 network runs per frame).
-    #[arg(long, help_heading = "Network")]
-    pub tta: bool,
     /// Without --mask / --bbox: try up to N of the locator's blobs, most confident (highest mean
     /// probability) first, until the coordinate-map network sees an incus in the crop (1: the
     /// most confident blob only).
@@ -169,10 +191,6 @@ pub struct NetworkArgs {
     /// instead of only restricting it).
     #[arg(long, help_heading = "Network")]
     pub mask_is_silhouette: bool,
-    /// Render-and-compare selection among pose hypotheses and refinement of the winner (the
-    /// output then names the winning hypothesis, its score and the runner-up's margin).
-    #[arg(long, default_value = "off", value_parser = choices::<RefineMode>(&RefineMode::CHOICES), help_heading = "Refinement")]
-    pub refine: RefineMode,
     /// The viewing prior that ranks the hypotheses (with --refine).
     #[arg(long, default_value = "model", value_parser = choices::<PriorSource>(&PriorSource::CHOICES), help_heading = "Refinement")]
     pub prior: PriorSource,
@@ -182,7 +200,7 @@ pub struct NetworkArgs {
     pub visible_silhouette: bool,
     /// With --refine: weight of the prior's MAP term against the images' (the default:
     /// a hypothesis one σ from the mean axis pays as much as a 2.5 % worse silhouette IoU).
-    #[arg(long, value_name = "W", default_value_t = EstimatorSettings::default().prior_weight, help_heading = TUNING)]
+    #[arg(long, value_name = "W", allow_negative_numbers = true, default_value_t = EstimatorSettings::default().prior_weight, help_heading = TUNING)]
     pub prior_weight: f64,
     /// With --refine fast: refine the best N hypotheses instead of the best one (each
     /// ≈ one LM refinement more; thorough refines all).
@@ -190,30 +208,31 @@ pub struct NetworkArgs {
     pub refine_top: usize,
     /// With --refine: weight of the refinement's contour term (rendered outline onto
     /// the predicted silhouette) against its (μ, ν) term (0 refines on (μ, ν) alone).
-    #[arg(long, value_name = "W", default_value_t = EstimatorSettings::default().silhouette_weight, help_heading = TUNING)]
+    #[arg(long, value_name = "W", allow_negative_numbers = true, default_value_t = EstimatorSettings::default().silhouette_weight, help_heading = TUNING)]
     pub silhouette_weight: f64,
     /// With --refine: weight, in the silhouette score, of rendered incus pixels the
     /// network did not see (1: the IoU; below 1 the render may extend beyond the silhouette,
     /// where tissue can hide the incus).
-    #[arg(long, value_name = "W", default_value_t = EstimatorSettings::default().rendered_beyond_weight, help_heading = TUNING)]
+    #[arg(long, value_name = "W", allow_negative_numbers = true, default_value_t = EstimatorSettings::default().rendered_beyond_weight, help_heading = TUNING)]
     pub rendered_beyond_weight: f64,
     /// A pixel is the incus where the network's (and the locator's) probability exceeds this.
-    #[arg(long, value_name = "P", default_value_t = EstimatorSettings::default().mask_threshold, help_heading = TUNING)]
+    #[arg(long, value_name = "P", allow_negative_numbers = true, default_value_t = EstimatorSettings::default().mask_threshold, help_heading = TUNING)]
     pub mask_threshold: f32,
     /// How far ((μ, ν) units) a prediction may lie outside the mapped region and still be
     /// snapped onto it.
-    #[arg(long, value_name = "D", default_value_t = EstimatorSettings::default().uv_tolerance, help_heading = TUNING)]
+    #[arg(long, value_name = "D", allow_negative_numbers = true, default_value_t = EstimatorSettings::default().uv_tolerance, help_heading = TUNING)]
     pub uv_tolerance: f64,
 }
 
 impl NetworkArgs {
+    /// The settings of these options, without test-time augmentation or refinement.
     pub fn settings(&self) -> EstimatorSettings {
         EstimatorSettings {
             threads: self.threads,
             mask_threshold: self.mask_threshold,
             uv_tolerance: self.uv_tolerance,
-            tta: self.tta,
-            refine: self.refine,
+            tta: false,
+            refine: RefineMode::Off,
             prior: self.prior,
             prior_weight: self.prior_weight,
             refine_top: self.refine_top,
@@ -231,12 +250,12 @@ pub fn parse_numbers(s: &str) -> Option<Vec<f64>> {
     s.split(',').map(|p| p.trim().parse::<f64>().ok()).collect()
 }
 
-/// Load the estimator; returns it with the coordinate-map model's source (for reports).
-pub fn load_estimator(args: &NetworkArgs) -> Result<(Estimator, ModelSource), CliError> {
-    let options = args
-        .settings()
-        .options(SessionOptions::default())
-        .map_err(infer_err)?;
+/// Load the estimator of `args`' networks and map with `options`; returns it with the
+/// coordinate-map model's source (for reports).
+pub fn load_estimator(
+    args: &NetworkArgs,
+    options: EstimatorOptions,
+) -> Result<(Estimator, ModelSource), CliError> {
     let coordmap = match &args.model {
         Some(p) => ModelSource::File(p.clone()),
         None => Estimator::builtin_coordmap().map_err(infer_err)?,

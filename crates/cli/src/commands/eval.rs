@@ -13,13 +13,13 @@ use incusreg_eval::report::{
 };
 use incusreg_eval::trust::trust_report;
 use incusreg_eval::{Case, box_plot};
-use incusreg_infer::RefineMode;
 use incusreg_infer::select::SelectOptions;
+use incusreg_infer::{RefineMode, SessionOptions};
 use incusreg_io::json;
 
 use super::common::{
-    DIAGNOSTICS, FitArgs, NetworkArgs, OutputKind, TUNING, check_output, choices, infer_err,
-    load_estimator,
+    DIAGNOSTICS, FitArgs, ModeArgs, NetworkArgs, OutputKind, TUNING, check_output, choices,
+    infer_err, load_estimator,
 };
 use crate::CliError;
 
@@ -38,6 +38,8 @@ pub struct Args {
     pub fit: FitArgs,
     #[command(flatten)]
     pub network: NetworkArgs,
+    #[command(flatten)]
+    pub mode: ModeArgs,
     /// Also evaluate N exact synthetic re-views per case (camera roll and pans: the frame warped by
     /// K R K⁻¹, the truth R·R_gt, R·t_gt), reported separately from the real frame.
     #[arg(long, default_value_t = 0, value_parser = parse_views, help_heading = "Input")]
@@ -59,7 +61,7 @@ pub struct Args {
     #[arg(long, help_heading = "Refinement")]
     pub recess: bool,
     /// Weight of the recess cue against the image score (with --recess; tuning).
-    #[arg(long, default_value_t = SelectOptions::default().recess_weight, help_heading = TUNING)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = SelectOptions::default().recess_weight, help_heading = TUNING)]
     pub recess_weight: f64,
     /// With --refine: simulate a measured depth of the ossicles (a microscope's focus distance) in
     /// every frame, SIGMA[,BIAS]: the truth's depth times 1 + BIAS (default 0), known to ±SIGMA
@@ -106,7 +108,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         check_output(p, OutputKind::Image)?;
     }
     check_distinct_cases(&args.cases)?;
-    if args.measured_depth.is_some() && args.network.refine == RefineMode::Off {
+    if args.measured_depth.is_some() && args.mode.refine == RefineMode::Off {
         return Err(CliError::input(
             "--measured-depth needs --refine (the depth is a term of the refinement's score)",
         ));
@@ -117,13 +119,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
         ));
     }
     let has = |o: OraclePart| args.oracle.contains(&o);
-    if has(OraclePart::TruthStart) && args.network.refine == RefineMode::Off {
+    if has(OraclePart::TruthStart) && args.mode.refine == RefineMode::Off {
         return Err(CliError::input(
             "--oracle truth-start needs --refine (it refines a start at the truth)",
         ));
     }
     if has(OraclePart::Amodal)
-        && (args.network.refine == RefineMode::Off
+        && (args.mode.refine == RefineMode::Off
             || args.network.visible_silhouette
             || args.measured_depth.is_some())
     {
@@ -136,7 +138,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
         .iter()
         .map(|d| Case::load(d).map_err(CliError::input))
         .collect::<Result<Vec<_>, _>>()?;
-    let (mut estimator, coordmap) = load_estimator(&args.network)?;
+    let (mut estimator, coordmap) = load_estimator(
+        &args.network,
+        args.mode
+            .apply(args.network.settings())
+            .options(SessionOptions::default())
+            .map_err(infer_err)?,
+    )?;
     if has(OraclePart::Amodal) && !estimator.coordmap_meta().amodal {
         return Err(CliError::input(format!(
             "--oracle amodal needs a model with the amodal silhouette (layout mask,mu,nu,amodal); {} has none",
@@ -228,11 +236,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     let trust = trust_report(&frames);
     if let Some(p) = &args.plot {
-        let mode = format!(
-            "hint {}, refine {}",
-            hint.name(),
-            args.network.refine.name()
-        );
+        let mode = format!("hint {}, refine {}", hint.name(), args.mode.refine.name());
         let title = plot_title(&frames, &coordmap.origin(), &mode);
         box_plot(&error_groups(&frames), &title, p).map_err(CliError::runtime)?;
         if let Some(t) = &trust {

@@ -34,7 +34,7 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = SideArg::Auto)]
     pub side: SideArg,
     /// Multiply the patient's coordinates by S to reach millimetres (1000 for metres).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
     pub scale: f64,
     /// Write the fit's report (surface distances, per-triangle stretch, folds, verdict) as JSON;
     /// written for a fit refused by its checks too (not for a segmentation refused before any

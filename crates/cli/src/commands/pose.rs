@@ -7,15 +7,15 @@ use std::time::Instant;
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
 use incusreg_infer::trust::Trust;
-use incusreg_infer::{BBox, MASK_INSIDE_ABOVE, Mask, Sequence};
+use incusreg_infer::{BBox, MASK_INSIDE_ABOVE, Mask, Sequence, SessionOptions};
 use incusreg_io::json;
 use incusreg_pnp::Intrinsics;
 use incusreg_render::ar::{ArScene, ArStyle, draw_decided};
 use serde_json::Value;
 
 use super::common::{
-    FitArgs, NetworkArgs, OutputKind, camera_record, check_output, frames_progress, infer_err,
-    load_estimator, prepare_patient,
+    FitArgs, ModeArgs, NetworkArgs, OutputKind, camera_record, check_output, frames_progress,
+    infer_err, load_estimator, prepare_patient,
 };
 use super::overlay::{read_extras, save_overlay, verdict_of};
 use crate::CliError;
@@ -48,6 +48,8 @@ pub struct Args {
     pub no_track: bool,
     #[command(flatten)]
     pub network: NetworkArgs,
+    #[command(flatten)]
+    pub mode: ModeArgs,
     /// With --refine: the measured distance (mm) of the ossicles from the camera, MM[,SIGMA] —
     /// e.g. the microscope's focus distance — known to ±SIGMA (a fraction, default 0.1). On a
     /// nearly orthographic view the image alone fixes depth poorly.
@@ -74,6 +76,7 @@ pub struct Args {
     #[arg(
         long,
         default_value_t = 0.5,
+        allow_negative_numbers = true,
         requires = "smooth",
         help_heading = "Output"
     )]
@@ -188,7 +191,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
         args.smooth.then_some(args.smooth_alpha),
     )
     .map_err(infer_err)?;
-    let (mut estimator, coordmap) = load_estimator(&args.network)?;
+    let (mut estimator, coordmap) = load_estimator(
+        &args.network,
+        args.mode
+            .apply(args.network.settings())
+            .options(SessionOptions::default())
+            .map_err(infer_err)?,
+    )?;
     estimator.set_depth(depth).map_err(infer_err)?;
     let prepared = prepare_patient(&estimator, &ossicles, &args.mesh, &args.fit)?;
     let (patient, ossicles) = (prepared.patient, prepared.mesh);

@@ -42,10 +42,15 @@ pub struct Args {
     #[arg(long, allow_hyphen_values = true, help_heading = "Overlay")]
     pub trajectory: Option<String>,
     /// Crop window x,y,width,height in pixels of the full image (coordinate maps only).
-    #[arg(long, help_heading = "Coordinate maps")]
+    #[arg(long, allow_hyphen_values = true, help_heading = "Coordinate maps")]
     pub roi: Option<String>,
     /// Opacity of the shaded meshes over the frame, 0..1.
-    #[arg(long, default_value_t = 0.55, help_heading = "Overlay")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        default_value_t = 0.55,
+        help_heading = "Overlay"
+    )]
     pub opacity: f32,
     /// Draw a white outline around each mesh's visible region.
     #[arg(long, help_heading = "Overlay")]

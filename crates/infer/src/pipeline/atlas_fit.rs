@@ -82,9 +82,26 @@ impl Estimator {
             _ => return as_is(mesh.clone()),
         };
         if !self.in_atlas_correspondence(&template.mesh) {
-            // A template of another atlas (the demo phantom's model, say) cannot help: the mesh
-            // is refused with the reason `prepare` gives.
-            return as_is(mesh.clone());
+            // A template of another atlas cannot help, and `prepare`'s advice (fit the atlas to
+            // the mesh) would not either: the map or the model is not the template's atlas (the
+            // demo phantom's map beside the built-in model, say).
+            let why = match self.prepare(mesh, origin) {
+                Err(InferError::InvalidInput(m)) => m
+                    .split_once(": it is not")
+                    .or_else(|| m.split_once("; a mesh not"))
+                    .map_or(m.clone(), |(head, _)| head.to_string()),
+                Err(e) => return Err(e),
+                Ok(_) => unreachable!("the mesh is not in atlas correspondence"),
+            };
+            return Err(InferError::InvalidInput(format!(
+                "{why}; nor is the atlas fit's template ({}) in the atlas of this map and model \
+                 ({}, {}), so the mesh cannot be fitted to it: are the map and the model the ones \
+                 made for each other (--map, --model), or is the template of their atlas \
+                 (--fit-template)?",
+                template.name,
+                self.map_origin,
+                self.coordmap.origin()
+            )));
         }
         let fitted = ensure_atlas_correspondence(mesh, template, cache_dir, options, progress)
             .map_err(|e| match e {

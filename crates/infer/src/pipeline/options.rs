@@ -373,9 +373,56 @@ impl EstimatorSettings {
             ..EstimatorOptions::default()
         };
         options.validate()?;
+        if self.refine == RefineMode::Off {
+            self.refuse_unused_refinement_options()?;
+        }
         options.refine = refine(self.refine);
         options.region = self.refine.region_stage();
         Ok(options)
+    }
+
+    /// With refinement off its options would be silently ignored: one set to other than its
+    /// default is an error instead (a user who sets `prior_weight` expects it to do something).
+    fn refuse_unused_refinement_options(&self) -> Result<(), InferError> {
+        let d = EstimatorSettings::default();
+        let given = [
+            ("prior", self.prior != d.prior),
+            ("prior_weight", self.prior_weight != d.prior_weight),
+            ("refine_top", self.refine_top != d.refine_top),
+            (
+                "silhouette_weight",
+                self.silhouette_weight != d.silhouette_weight,
+            ),
+            (
+                "rendered_beyond_weight",
+                self.rendered_beyond_weight != d.rendered_beyond_weight,
+            ),
+            (
+                "visible_silhouette",
+                self.visible_silhouette != d.visible_silhouette,
+            ),
+        ];
+        match given.into_iter().find(|&(_, set)| set) {
+            Some((option, _)) => Err(InferError::NeedsRefinement {
+                option,
+                why: "it sets the render-and-compare refinement, which is off",
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// These settings less the refinement's own options (theirs by default): what a driver that
+    /// turns the refinement off for some frames (the tracker) runs them with.
+    pub fn without_refinement(&self) -> EstimatorSettings {
+        EstimatorSettings {
+            threads: self.threads,
+            mask_threshold: self.mask_threshold,
+            uv_tolerance: self.uv_tolerance,
+            tta: self.tta,
+            locate_candidates: self.locate_candidates,
+            mask_is_silhouette: self.mask_is_silhouette,
+            ..EstimatorSettings::default()
+        }
     }
 }
 
@@ -505,6 +552,72 @@ mod tests {
             })
             .starts_with("prior_weight -1")
         );
+    }
+
+    #[test]
+    fn an_option_of_the_refinement_set_with_refinement_off_is_refused() {
+        let off = EstimatorSettings::default();
+        let cases = [
+            (
+                EstimatorSettings {
+                    prior: PriorSource::Off,
+                    ..off.clone()
+                },
+                "prior",
+            ),
+            (
+                EstimatorSettings {
+                    prior_weight: 0.5,
+                    ..off.clone()
+                },
+                "prior_weight",
+            ),
+            (
+                EstimatorSettings {
+                    refine_top: 3,
+                    ..off.clone()
+                },
+                "refine_top",
+            ),
+            (
+                EstimatorSettings {
+                    silhouette_weight: 0.0,
+                    ..off.clone()
+                },
+                "silhouette_weight",
+            ),
+            (
+                EstimatorSettings {
+                    rendered_beyond_weight: 0.5,
+                    ..off.clone()
+                },
+                "rendered_beyond_weight",
+            ),
+            (
+                EstimatorSettings {
+                    visible_silhouette: true,
+                    ..off.clone()
+                },
+                "visible_silhouette",
+            ),
+        ];
+        for (s, name) in cases {
+            match s.options(SessionOptions::default()) {
+                Err(InferError::NeedsRefinement { option, .. }) => assert_eq!(option, name),
+                other => panic!("{name}: {other:?}"),
+            }
+            // With the refinement on, the same setting is taken, and without it the rest is.
+            let on = EstimatorSettings {
+                refine: RefineMode::Fast,
+                ..s.clone()
+            };
+            assert!(on.options(SessionOptions::default()).is_ok(), "{name}");
+            assert!(
+                s.without_refinement()
+                    .options(SessionOptions::default())
+                    .is_ok()
+            );
+        }
     }
 
     #[test]

@@ -135,7 +135,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     )
     .map_err(infer_err)?;
     let start = Start::from_choices(bbox, mask, init_pose).map_err(infer_err)?;
-    let (mut estimator, coordmap) = load_estimator(&network)?;
+    let (mut estimator, coordmap) = load_estimator(&network, options.acquire.clone())?;
     let prepared = prepare_patient(&estimator, &ossicles, &args.mesh, &args.fit)?;
     let (patient, ossicles) = (prepared.patient, prepared.mesh);
     if let (Err(e), Some(path)) = (start.check(&patient.vertices), &args.init_pose) {
