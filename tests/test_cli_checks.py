@@ -67,6 +67,20 @@ def test_an_unreadable_frame_of_a_sequence_is_a_frame_without_a_pose(run_cli, ph
     assert len(json.loads(proc.stdout)["frames"]) == 2  # the answer is still written
 
 
+def test_an_unreadable_frame_of_a_track_has_no_pose_and_is_counted_apart_from_losses(run_cli, phantom, tmp_path):
+    # A PNG cut short: a frame of the sequence (its signature says PNG) that does not decode.
+    bad = tmp_path / "cut.png"
+    bad.write_bytes(phantom.frame.read_bytes()[:200])
+    proc = run_cli("track", *phantom.args(phantom.frame, bad, phantom.frame), *BBOX, "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    first, second, third = json.loads(proc.stdout)["frames"]
+    assert second["found"] is False and second["trusted"] is False and second["tracking"] == "lost"
+    assert str(bad) in second["reason"]
+    assert first["tracking"] == "acquired" and third["found"] is True
+    # (the frame after it is followed again or re-acquired: either way not a loss)
+    assert "0 lost, 1 unreadable;" in proc.stderr and "incusreg track: 3 frames" in proc.stderr, proc.stderr
+
+
 # 2. Outputs that cannot be written: bad input, found before any work.
 
 
@@ -223,6 +237,9 @@ def test_a_mask_of_another_size_names_the_mask_and_the_frame(run_cli, phantom, t
     assert proc.stdout == ""
     # In a sequence every frame is that: bad input, as one frame is.
     proc = run_cli("pose", *phantom.args(phantom.frame, phantom.frame), "--mask", mask)
+    assert_one_line_error(proc, 2, f"{mask}: the mask is 100×100 but the frame {phantom.frame} is 640×480")
+    # So does the tracker's start.
+    proc = run_cli("track", *phantom.args(phantom.frame, phantom.frame), "--mask", mask, "--threads", "1")
     assert_one_line_error(proc, 2, f"{mask}: the mask is 100×100 but the frame {phantom.frame} is 640×480")
 
 

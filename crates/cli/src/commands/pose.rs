@@ -116,7 +116,7 @@ pub(crate) fn read_mask(path: &Path) -> Result<Mask, CliError> {
 }
 
 /// The error of a `--mask` of another size than the frame, naming both files.
-fn mask_mismatch(
+pub(crate) fn mask_mismatch(
     mask: Option<&Mask>,
     path: Option<&Path>,
     frame: &RgbImage,

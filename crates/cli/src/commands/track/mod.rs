@@ -8,7 +8,7 @@ use std::time::Instant;
 use incusreg_infer::{BBox, InferError, SessionOptions};
 use incusreg_pnp::{Intrinsics, read_pose_arg};
 use incusreg_render::ar::{ArScene, ArStyle, draw_decided};
-use incusreg_track::{Start, TrackState, Tracker, TrackerOptions};
+use incusreg_track::{Start, Tracker, TrackerOptions};
 use incusreg_video::{FrameSource, SourceOptions, VideoError};
 use serde_json::json;
 
@@ -16,7 +16,7 @@ use super::common::{
     FitArgs, NetworkArgs, frames_progress, infer_err, load_estimator, prepare_patient,
 };
 use super::overlay::{read_extras, save_overlay, verdict_of};
-use super::pose::read_mask;
+use super::pose::{mask_mismatch, read_mask};
 use crate::CliError;
 
 mod output;
@@ -134,7 +134,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         !args.no_region_term,
     )
     .map_err(infer_err)?;
-    let start = Start::from_choices(bbox, mask, init_pose).map_err(infer_err)?;
+    let start = Start::from_choices(bbox, mask.clone(), init_pose).map_err(infer_err)?;
     let (mut estimator, coordmap) = load_estimator(&network, options.acquire.clone())?;
     let prepared = prepare_patient(&estimator, &ossicles, &args.mesh, &args.fit)?;
     let (patient, ossicles) = (prepared.patient, prepared.mesh);
@@ -156,6 +156,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let mut index = 0usize;
     let mut first_k: Option<Intrinsics> = None;
     let mut counts = [0usize; 4];
+    let mut unreadable = 0usize;
     let mut trusted = 0usize;
     loop {
         let t = Instant::now();
@@ -164,8 +165,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
         let entry = match next {
             Err(e) if !e.is_bad_input() => return Err(CliError::runtime(e)),
             Err(e) => {
+                // No pose for it, so "lost" in the document; the summary counts it apart, since the
+                // tracker did not lose the incus.
                 tracker.skip();
-                counts[TrackState::Lost as usize] += 1;
+                unreadable += 1;
                 json!({"frame": index, "found": false, "trusted": false, "tracking": "lost", "reason": e.to_string(), "timings_ms": {"decode": decode_ms}})
             }
             Ok(frame) => {
@@ -173,6 +176,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
                     Intrinsics::microscope(frame.image.width(), frame.image.height())
                 });
                 first_k.get_or_insert(k);
+                // The library would name only the frame; the mask is the other half of the problem.
+                let name = frame.name.to_string();
+                if let Some(m) =
+                    mask_mismatch(mask.as_ref(), args.mask.as_deref(), &frame.image, &name)
+                {
+                    return Err(CliError::input(m));
+                }
                 // Bad input here is the first frame against the camera or the start (later
                 // frames of another size are the source's): named by the frame.
                 let f = tracker
@@ -218,9 +228,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
     if let Some(bar) = progress {
         bar.finish_and_clear();
     }
+    let unreadable_note = match unreadable {
+        0 => String::new(),
+        n => format!(", {n} unreadable"),
+    };
     eprintln!(
-        "incusreg track: {index} frames: {} acquired, {} tracked, {} re-acquired, {} lost; \
-         {trusted} with a trusted pose",
+        "incusreg track: {index} frames: {} acquired, {} tracked, {} re-acquired, {} lost\
+         {unreadable_note}; {trusted} with a trusted pose",
         counts[0], counts[1], counts[2], counts[3]
     );
     let meta = estimator.coordmap_meta();
