@@ -10,6 +10,7 @@ they need no shared data; those that read a shared case skip without it.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,9 +94,18 @@ def test_pose_refuses_an_unwritable_output_before_reading_anything(run_cli, phan
         ("--overlay", tmp_path / "nodir" / "o.png", f"the folder {tmp_path / 'nodir'} does not exist"),
         ("-o", tmp_path / "nodir" / "x.json", f"the folder {tmp_path / 'nodir'} does not exist"),
         ("-o", tmp_path, "is a folder, not a file"),
+        # A folder that takes no file (tried, not read from mode bits: the tests may run as root).
+        ("-o", Path("/proc/incusreg-out.json"), "cannot be written ("),
+        ("--overlay", Path("/sys/incusreg-out.png"), "cannot be written ("),
     ):
         proc = run_cli("pose", *missing, flag, path)
         assert_one_line_error(proc, 2, f"{path}: {problem}")
+    # An existing output is probed without being changed.
+    kept = tmp_path / "kept.json"
+    kept.write_text("an earlier answer")
+    proc = run_cli("pose", *missing, "-o", kept)
+    assert_one_line_error(proc, 2, "missing")
+    assert kept.read_text() == "an earlier answer"
     # A long sequence with a working pipeline fails the same way, with nothing written.
     frames = [phantom.frame] * 200
     proc = run_cli("pose", *phantom.args(*frames), "-o", tmp_path / "nodir" / "x.json",

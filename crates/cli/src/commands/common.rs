@@ -35,9 +35,10 @@ pub enum OutputKind {
 }
 
 /// Refuse an output that cannot be written (bad input) before any work, so that a typo costs a
-/// second, not the run: its folder missing, the path a folder, or an image named with an extension
-/// of no type this build encodes. Whether the folder lets the file be written shows only when it is
-/// written (a failure at run time).
+/// second, not the run: its folder missing, the path a folder, an image named with an extension of
+/// no type this build encodes, or a file the folder (or the file's own permissions) will not let
+/// be written. That last is tried, not inferred from mode bits (root, ACLs, read-only mounts): an
+/// existing file is opened to append, which changes nothing; a new one is created and removed.
 pub fn check_output(path: &Path, kind: OutputKind) -> Result<(), CliError> {
     if path.as_os_str().is_empty() {
         return Err(CliError::input("an output path is empty"));
@@ -69,7 +70,18 @@ pub fn check_output(path: &Path, kind: OutputKind) -> Result<(), CliError> {
         };
         return Err(bad(format!("{problem} ({})", image_types())));
     }
-    Ok(())
+    let probe = match path.exists() {
+        true => std::fs::OpenOptions::new().append(true).open(path).map(drop),
+        false => std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .and_then(|f| {
+                drop(f);
+                std::fs::remove_file(path)
+            }),
+    };
+    probe.map_err(|e| bad(format!("cannot be written ({e})")))
 }
 
 /// The image types this build encodes, PNG first: `use .png, .jpg, .bmp or .tiff`.
