@@ -82,6 +82,22 @@ def test_an_unreadable_frame_of_a_track_has_no_pose_and_is_counted_apart_from_lo
     assert "0 lost, 1 unreadable;" in proc.stderr and "incusreg track: 3 frames" in proc.stderr, proc.stderr
 
 
+def test_a_frame_whose_name_is_not_utf8_is_refused_not_renamed_or_skipped(run_cli, phantom, tmp_path):
+    """The output names each frame by its path: a name with replacement characters would name no
+    file, and a folder's frame left out would be a silent hole in the video."""
+    import os
+    import shutil
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    shutil.copy(phantom.frame, folder / "0001.png")
+    odd = folder / os.fsdecode(b"0002-\xff.png")
+    shutil.copy(phantom.frame, odd)
+    for proc in (run_cli("track", *phantom.args(folder), *BBOX), run_cli("pose", *phantom.args(odd), *BBOX)):
+        assert_one_line_error(proc, 2, "the path is not valid UTF-8 (the output names each frame by its path)")
+        assert proc.stdout == ""
+
+
 # 2. Outputs that cannot be written: bad input, found before any work.
 
 

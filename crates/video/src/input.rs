@@ -33,6 +33,7 @@ pub fn resolve<P: AsRef<Path>>(inputs: &[P]) -> Result<Input, VideoError> {
             let mut files = Vec::with_capacity(many.len());
             for p in many {
                 let p = p.as_ref();
+                utf8_name(p)?;
                 if !p.exists() {
                     return Err(VideoError::NotFound {
                         path: p.to_path_buf(),
@@ -66,6 +67,7 @@ pub fn resolve<P: AsRef<Path>>(inputs: &[P]) -> Result<Input, VideoError> {
 }
 
 fn resolve_one(p: &Path) -> Result<Input, VideoError> {
+    utf8_name(p)?;
     if p.is_dir() {
         let files = image_files_in(p, |_| true)?;
         return if files.is_empty() {
@@ -120,6 +122,18 @@ fn resolve_one(p: &Path) -> Result<Input, VideoError> {
     }
 }
 
+/// Refuse a path that is not UTF-8: the output names every frame by its path, and a name
+/// written with replacement characters would name a file that does not exist.
+pub fn utf8_name(p: &Path) -> Result<(), VideoError> {
+    match p.to_str() {
+        Some(_) => Ok(()),
+        None => Err(VideoError::InvalidArgument(format!(
+            "{}: the path is not valid UTF-8 (the output names each frame by its path): rename it",
+            p.display()
+        ))),
+    }
+}
+
 fn is_glob(s: &str) -> bool {
     s.contains(['*', '?', '['])
 }
@@ -131,14 +145,19 @@ fn image_files_in(dir: &Path, keep: impl Fn(&str) -> bool) -> Result<Vec<PathBuf
     for entry in entries {
         let entry = entry.map_err(|e| VideoError::read_io(dir, e))?;
         let path = entry.path();
-        let Some(name) = path.file_name().and_then(|n| n.to_str()) else {
+        let is_image = path.extension().is_some_and(|e| {
+            IMAGE_EXTENSIONS.contains(&e.to_string_lossy().to_ascii_lowercase().as_str())
+        });
+        if !is_image {
             continue;
-        };
-        let is_image = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()));
-        if is_image && path.is_file() && keep(name) {
+        }
+        // A frame left out for its name would be a silent hole in the sequence.
+        utf8_name(&path)?;
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default();
+        if path.is_file() && keep(name) {
             named.push((name.to_string(), path));
         }
     }

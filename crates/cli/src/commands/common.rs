@@ -71,7 +71,10 @@ pub fn check_output(path: &Path, kind: OutputKind) -> Result<(), CliError> {
         return Err(bad(format!("{problem} ({})", image_types())));
     }
     let probe = match path.exists() {
-        true => std::fs::OpenOptions::new().append(true).open(path).map(drop),
+        true => std::fs::OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map(drop),
         false => std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)

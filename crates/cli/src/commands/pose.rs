@@ -160,6 +160,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
         // With several frames the files written are NAME_0000.png, ...: those are what is checked.
         check_output(&overlay_path(p, 0, count), OutputKind::Image)?;
     }
+    for frame in &args.frames {
+        incusreg_video::input::utf8_name(frame).map_err(CliError::input)?;
+    }
     let ossicles = incusreg_mesh::read_mesh(&args.mesh).map_err(CliError::input)?;
     let (anatomy, trajectory) = read_extras(&args.anatomy, args.trajectory.as_deref())?;
     let bbox = args
