@@ -169,13 +169,15 @@ pub struct ModeArgs {
 }
 
 impl ModeArgs {
-    /// `settings` in this mode.
-    pub fn apply(&self, settings: EstimatorSettings) -> EstimatorSettings {
+    /// The pipeline's options: `network`'s settings in this mode, validated.
+    pub fn options(&self, network: &NetworkArgs) -> Result<EstimatorOptions, CliError> {
         EstimatorSettings {
             tta: self.tta,
             refine: self.refine,
-            ..settings
+            ..network.settings()
         }
+        .options(incusreg_infer::SessionOptions::default())
+        .map_err(infer_err)
     }
 }
 

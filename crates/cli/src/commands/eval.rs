@@ -13,8 +13,8 @@ use incusreg_eval::report::{
 };
 use incusreg_eval::trust::trust_report;
 use incusreg_eval::{Case, box_plot};
+use incusreg_infer::RefineMode;
 use incusreg_infer::select::SelectOptions;
-use incusreg_infer::{RefineMode, SessionOptions};
 use incusreg_io::json;
 
 use super::common::{
@@ -138,13 +138,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
         .iter()
         .map(|d| Case::load(d).map_err(CliError::input))
         .collect::<Result<Vec<_>, _>>()?;
-    let (mut estimator, coordmap) = load_estimator(
-        &args.network,
-        args.mode
-            .apply(args.network.settings())
-            .options(SessionOptions::default())
-            .map_err(infer_err)?,
-    )?;
+    let (mut estimator, coordmap) =
+        load_estimator(&args.network, args.mode.options(&args.network)?)?;
     if has(OraclePart::Amodal) && !estimator.coordmap_meta().amodal {
         return Err(CliError::input(format!(
             "--oracle amodal needs a model with the amodal silhouette (layout mask,mu,nu,amodal); {} has none",

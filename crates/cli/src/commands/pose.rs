@@ -7,7 +7,7 @@ use std::time::Instant;
 use image::RgbImage;
 use incusreg_infer::score::DepthPrior;
 use incusreg_infer::trust::Trust;
-use incusreg_infer::{BBox, MASK_INSIDE_ABOVE, Mask, Sequence, SessionOptions};
+use incusreg_infer::{BBox, MASK_INSIDE_ABOVE, Mask, Sequence};
 use incusreg_io::json;
 use incusreg_pnp::Intrinsics;
 use incusreg_render::ar::{ArScene, ArStyle, draw_decided};
@@ -194,13 +194,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
         args.smooth.then_some(args.smooth_alpha),
     )
     .map_err(infer_err)?;
-    let (mut estimator, coordmap) = load_estimator(
-        &args.network,
-        args.mode
-            .apply(args.network.settings())
-            .options(SessionOptions::default())
-            .map_err(infer_err)?,
-    )?;
+    let (mut estimator, coordmap) =
+        load_estimator(&args.network, args.mode.options(&args.network)?)?;
     estimator.set_depth(depth).map_err(infer_err)?;
     let prepared = prepare_patient(&estimator, &ossicles, &args.mesh, &args.fit)?;
     let (patient, ossicles) = (prepared.patient, prepared.mesh);
