@@ -79,7 +79,7 @@ def test_an_unreadable_frame_of_a_track_has_no_pose_and_is_counted_apart_from_lo
     assert str(bad) in second["reason"]
     assert first["tracking"] == "acquired" and third["found"] is True
     # (the frame after it is followed again or re-acquired: either way not a loss)
-    assert "0 lost, 1 unreadable;" in proc.stderr and "incusreg track: 3 frames" in proc.stderr, proc.stderr
+    assert "0 lost, 1 skipped (bad frame);" in proc.stderr and "incusreg track: 3 frames" in proc.stderr, proc.stderr
 
 
 def test_a_frame_whose_name_is_not_utf8_is_refused_not_renamed_or_skipped(run_cli, phantom, tmp_path):

@@ -85,6 +85,8 @@ def test_estimate_converts_any_numeric_dtype(estimator, phantom):
         (lambda p: dict(mask=np.full((480, 640), np.nan)), ValueError, "^mask holds NaN$"),
         (lambda p: dict(mask=np.full((480, 640), "x")), TypeError, "^mask must hold numbers"),
         (lambda p: dict(bbox=(170, 27.5, 375)), ValueError, r"^bbox must have shape \(4,\), got \(3,\)$"),
+        (lambda p: dict(frame=np.zeros((20000, 8, 3), np.uint8)), ValueError,
+         "^frame is 8×20000; frames of at most 16384 pixels a side are taken$"),
         (lambda p: dict(bbox=(170, 27.5, -375, 375)), ValueError, "^bbox 170,27.5,-375,375 must be finite"),
     ],
 )
@@ -138,6 +140,8 @@ def test_run_coordmap_converts_and_names_its_input(estimator):
     np.testing.assert_array_equal(out, estimator.run_coordmap(x.astype(np.float32)))
     with pytest.raises(ValueError, match=r"^x must have shape \(N, 3, 64, 64\), got \(3, 64, 64\)$"):
         estimator.run_coordmap(x[0])
+    with pytest.raises(ValueError, match="^x holds NaN; expected finite values$"):
+        estimator.run_coordmap(np.full((1, 3, 64, 64), np.nan))
 
 
 def scene(n=60, seed=0):

@@ -105,7 +105,8 @@ def test_mesh_behind_the_camera_is_empty_not_an_error():
         (dict(t=[0.0, np.nan, 400.0]), "non-finite"),
         (dict(R=np.full((3, 3), np.inf)), "non-finite"),
         (dict(R=np.ones((3, 3))), "rotation"),
-        (dict(K=np.ones((3, 3))), "K must be"),
+        (dict(K=np.ones((3, 3))), "^K: .*no skew"),
+        (dict(K=np.full((3, 3), np.nan)), "^K: .*non-finite"),
     ],
 )
 def test_bad_input_raises_value_error(kwargs, message):
@@ -154,3 +155,21 @@ def _read_obj(path):
         elif line.startswith("f "):
             F.append([int(x.split("/")[0]) - 1 for x in line.split()[1:4]])
     return np.array(V), np.array(F)
+
+
+def test_a_render_too_large_to_hold_is_refused_before_any_buffer():
+    """Pixels × attribute channels past the limit is a ValueError, not an allocation that aborts the
+    interpreter (a 4000² render of 1000 channels asked for 64 GB)."""
+    V, F = uv_sphere(1.0, n=6)
+    Kbig = np.array([[1000.0, 0, 2000], [0, 1000.0, 2000], [0, 0, 1]])
+    with pytest.raises(ValueError, match="with 1000 attribute channels would hold 16000000000 values"):
+        incusreg.render(V, F, Kbig, np.eye(3), [0.0, 0.0, 400.0], (4000, 4000), attributes=np.zeros((len(V), 1000)))
+    r = incusreg.render(V, F, Kbig, np.eye(3), [0.0, 0.0, 400.0], (4000, 4000), attributes=np.zeros((len(V), 1000)),
+                        roi=(1900, 1900, 200, 200))
+    assert r["attributes"].shape == (200, 200, 1000)
+
+
+def test_render_scene_keeps_the_error_type_of_a_mesh_argument():
+    V, F = uv_sphere(1.0, n=6)
+    with pytest.raises(TypeError, match=r"^meshes\[0\]: V must hold numbers"):
+        incusreg.render_scene([(V.astype(complex), F, np.eye(3), [0.0, 0.0, 400.0], None)], K, SIZE)

@@ -200,7 +200,7 @@ def test_track_refuses_a_bad_start_naming_the_file_and_writes_no_partial_json(ph
     entries = json.loads(out.read_text())["frames"]
     assert [e["tracking"] for e in entries] == ["acquired", "lost"]
     assert entries[1]["trusted"] is False and "frame_000001.png" in entries[1]["reason"]
-    assert "2 frames: 1 acquired, 0 tracked, 0 re-acquired, 1 lost" in proc.stderr
+    assert "2 frames: 1 acquired, 0 tracked, 0 re-acquired, 0 lost, 1 skipped (bad frame)" in proc.stderr
     assert not out.with_name("out.json.partial").exists()
 
 

@@ -183,6 +183,14 @@ pub fn rgb_frame(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(usize, usize, 
     let arr = numeric(name, obj)?;
     check_shape(name, arr.shape(), &[Any("H"), Any("W"), Len(3)])?;
     let (h, w) = (arr.shape()[0], arr.shape()[1]);
+    // The camera's limit, checked here before the frame is copied (a 40,000² frame's copy aborted
+    // the interpreter before the camera could refuse it).
+    let most = incusreg_pnp::Intrinsics::MAX_IMAGE_SIDE as usize;
+    if h > most || w > most {
+        return Err(PyValueError::new_err(format!(
+            "{name} is {w}×{h}; frames of at most {most} pixels a side are taken"
+        )));
+    }
     let kind = arr.dtype().kind();
     if let Ok(u8s) = arr.cast::<PyArrayDyn<u8>>() {
         return Ok((w, h, u8s.readonly().as_array().iter().copied().collect()));
@@ -304,4 +312,10 @@ pub fn pixel_window(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(u32, u32, u
         )));
     }
     Ok((v[0] as u32, v[1] as u32, v[2] as u32, v[3] as u32))
+}
+
+/// The shape of a numeric array argument, read before anything is converted or copied (to refuse
+/// an input whose copy would not fit in memory).
+pub fn shape(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
+    Ok(numeric(name, obj)?.shape().to_vec())
 }

@@ -300,6 +300,10 @@ impl Estimator {
             &[Axis::Any("N"), Axis::Len(3), Axis::Len(s), Axis::Len(s)],
         )?;
         let n = a.shape()[0];
+        // Else the network's non-finite output would be blamed on the model.
+        if let Some(bad) = a.iter().find(|v| !v.is_finite()) {
+            return Err(PyValueError::new_err(format!("x holds {bad}; expected finite values")));
+        }
         let data: Vec<f32> = a.iter().copied().collect();
         let core = &mut self.core;
         let channels = core.coordmap_meta().output_channels();

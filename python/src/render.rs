@@ -17,24 +17,16 @@ fn to_py_err(e: RenderError) -> PyErr {
 
 fn intrinsics(k: &Bound<'_, PyAny>, size: (u32, u32)) -> PyResult<Intrinsics> {
     let k = args::matrix3("K", k)?;
-    if k[(0, 1)] != 0.0
-        || k[(1, 0)] != 0.0
-        || k[(2, 0)] != 0.0
-        || k[(2, 1)] != 0.0
-        || k[(2, 2)] != 1.0
-    {
-        return Err(PyValueError::new_err(
-            "K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew)",
-        ));
-    }
     if size.0 == 0 || size.1 == 0 {
         return Err(to_py_err(RenderError::EmptyImage {
             width: size.0,
             height: size.1,
         }));
     }
-    Intrinsics::new(k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)], size.0, size.1)
-        .map_err(|e| PyValueError::new_err(e.to_string()))
+    // The camera's own check (non-finite entries, skew, ranges), as solve_pnp and the Estimator
+    // read K.
+    Intrinsics::from_matrix(&k, size.0, size.1)
+        .map_err(|e| PyValueError::new_err(format!("K: {e}")))
 }
 
 fn pose(r: &Bound<'_, PyAny>, t: &Bound<'_, PyAny>) -> PyResult<Pose> {
@@ -45,6 +37,14 @@ fn pose(r: &Bound<'_, PyAny>, t: &Bound<'_, PyAny>) -> PyResult<Pose> {
 
 /// Per-vertex attributes, (n,) or (n, c), as f64 values and a channel count.
 fn attributes(name: &str, a: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, usize)> {
+    // Converted and copied below: a size the render could never hold is refused first.
+    let values: u64 = args::shape(name, a)?.iter().map(|&n| n as u64).product();
+    if values > incusreg_render::MAX_ATTRIBUTE_VALUES {
+        return Err(PyValueError::new_err(format!(
+            "{name} holds {values} values, more than a render takes ({})",
+            incusreg_render::MAX_ATTRIBUTE_VALUES
+        )));
+    }
     let view = args::f64_array_ndim(name, a, &[1, 2], "(n,) or (n, c)")?;
     let channels = if view.ndim() == 1 { 1 } else { view.shape()[1] };
     Ok((view.iter().copied().collect(), channels))
@@ -194,7 +194,8 @@ fn render_scene<'py>(
                 tuple.len()
             )));
         }
-        let ctx = |e: PyErr| PyValueError::new_err(format!("meshes[{i}]: {e}"));
+        // The argument's place in front, its error type (ValueError, TypeError) kept.
+        let ctx = |e: PyErr| PyErr::from_type(e.get_type(py), format!("meshes[{i}]: {}", e.value(py)));
         let v = args::points3("V", &tuple.get_item(0)?).map_err(ctx)?;
         let f = args::triangles("F", &tuple.get_item(1)?).map_err(ctx)?;
         let p = pose(&tuple.get_item(2)?, &tuple.get_item(3)?).map_err(ctx)?;

@@ -25,6 +25,7 @@ mod raster;
 
 pub use error::RenderError;
 pub use raster::{
-    AttributeValues, Attributes, Hit, MAX_PIXELS, MAX_SIDE, PosedScene, Render, RenderOptions, Roi,
-    SceneMesh, Z_NEAR, check_pixels, render, render_into, render_posed, render_posed_into,
+    AttributeValues, Attributes, Hit, MAX_ATTRIBUTE_VALUES, MAX_PIXELS, MAX_SIDE, PosedScene,
+    Render, RenderOptions, Roi, SceneMesh, Z_NEAR, check_pixels, render, render_into, render_posed,
+    render_posed_into,
 };

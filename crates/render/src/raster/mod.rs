@@ -138,6 +138,7 @@ pub fn render_into(
     // One window per pose: no per-triangle bounds (a single pass over the triangles culls as
     // cheaply as building them would).
     let posed = PosedScene::build(meshes, camera, options.attributes, parallel, false)?;
+    check_attribute_values(roi, posed.channels)?;
     rasterize_window(target, &posed, roi, options);
     Ok(())
 }
@@ -166,6 +167,7 @@ pub fn render_posed_into(
     let roi = roi.unwrap_or(Roi::full(camera.width, camera.height));
     roi.check_inside(camera.width, camera.height)?;
     check_pixels(roi.width, roi.height)?;
+    check_attribute_values(roi, scene.channels)?;
     rasterize_window(target, scene, roi, options);
     Ok(())
 }
@@ -176,6 +178,22 @@ pub fn check_pixels(width: u32, height: u32) -> Result<(), RenderError> {
     if width as u64 * height as u64 > MAX_PIXELS {
         return Err(RenderError::InvalidInput(format!(
             "a render of {width}×{height} pixels exceeds the limit of {MAX_PIXELS} pixels (8192×8192)"
+        )));
+    }
+    Ok(())
+}
+
+/// The most interpolated attribute values one render may hold: 2²⁸ (1 GiB of f32), checked before
+/// the buffer is made (a 4,000² window of 1,000 channels asked for 64 GB and aborted the process).
+pub const MAX_ATTRIBUTE_VALUES: u64 = 1 << 28;
+
+fn check_attribute_values(roi: Roi, channels: usize) -> Result<(), RenderError> {
+    let values = u64::from(roi.width) * u64::from(roi.height) * channels as u64;
+    if values > MAX_ATTRIBUTE_VALUES {
+        return Err(RenderError::InvalidInput(format!(
+            "a render of {}×{} pixels with {channels} attribute channels would hold {values} values, \
+             more than the limit of {MAX_ATTRIBUTE_VALUES} (render a smaller window or fewer channels)",
+            roi.width, roi.height
         )));
     }
     Ok(())

@@ -148,3 +148,34 @@ fn back_faces_of_a_closed_mesh_are_culled_from_the_second_render_on() {
         assert_eq!(plain.barycentric(), culled.barycentric(), "z {z}");
     }
 }
+
+#[test]
+fn attribute_values_beyond_the_limit_are_refused_before_the_buffer_is_made() {
+    let vertices = [[0.0, 0.0, 10.0], [1.0, 0.0, 10.0], [0.0, 1.0, 10.0]];
+    let triangles = [[0u32, 1, 2]];
+    let channels = 1000;
+    let attrs = vec![0.5; vertices.len() * channels];
+    let mesh = SceneMesh {
+        vertices: &vertices,
+        triangles: &triangles,
+        pose: Pose::new(Rotation3::identity(), Vector3::zeros()),
+        attributes: Some(Attributes::f64(&attrs, channels)),
+    };
+    // 4,000² pixels pass the pixel limit; with 1,000 channels they would be 64 GB of values.
+    let camera = Intrinsics::new(1000.0, 1000.0, 2000.0, 2000.0, 4000, 4000).unwrap();
+    match render(&[mesh], &camera, None, RenderOptions::default()) {
+        Err(RenderError::InvalidInput(m)) => {
+            assert!(m.contains("1000 attribute channels"), "{m}")
+        }
+        other => panic!("{:?}", other.map(|r| r.channels())),
+    }
+    // A window of the same image within the limit renders.
+    let r = render(
+        &[mesh],
+        &camera,
+        Some(Roi::new(1900, 1900, 200, 200)),
+        RenderOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(r.channels(), channels);
+}

@@ -156,7 +156,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let mut index = 0usize;
     let mut first_k: Option<Intrinsics> = None;
     let mut counts = [0usize; 4];
-    let mut unreadable = 0usize;
+    let mut skipped = 0usize;
     let mut trusted = 0usize;
     loop {
         let t = Instant::now();
@@ -165,10 +165,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
         let entry = match next {
             Err(e) if !e.is_bad_input() => return Err(CliError::runtime(e)),
             Err(e) => {
-                // No pose for it, so "lost" in the document; the summary counts it apart, since the
-                // tracker did not lose the incus.
+                // A frame unreadable or unlike the first (size): no pose for it, so "lost" in the
+                // document, but the summary counts it apart, since the tracker did not lose the incus.
                 tracker.skip();
-                unreadable += 1;
+                skipped += 1;
                 json!({"frame": index, "found": false, "trusted": false, "tracking": "lost", "reason": e.to_string(), "timings_ms": {"decode": decode_ms}})
             }
             Ok(frame) => {
@@ -228,13 +228,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
     if let Some(bar) = progress {
         bar.finish_and_clear();
     }
-    let unreadable_note = match unreadable {
+    let skipped_note = match skipped {
         0 => String::new(),
-        n => format!(", {n} unreadable"),
+        n => format!(", {n} skipped (bad frame)"),
     };
     eprintln!(
         "incusreg track: {index} frames: {} acquired, {} tracked, {} re-acquired, {} lost\
-         {unreadable_note}; {trusted} with a trusted pose",
+         {skipped_note}; {trusted} with a trusted pose",
         counts[0], counts[1], counts[2], counts[3]
     );
     let meta = estimator.coordmap_meta();
