@@ -302,7 +302,9 @@ impl Estimator {
         let n = a.shape()[0];
         // Else the network's non-finite output would be blamed on the model.
         if let Some(bad) = a.iter().find(|v| !v.is_finite()) {
-            return Err(PyValueError::new_err(format!("x holds {bad}; expected finite values")));
+            return Err(PyValueError::new_err(format!(
+                "x holds {bad}; expected finite values"
+            )));
         }
         let data: Vec<f32> = a.iter().copied().collect();
         let core = &mut self.core;

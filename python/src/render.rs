@@ -195,7 +195,8 @@ fn render_scene<'py>(
             )));
         }
         // The argument's place in front, its error type (ValueError, TypeError) kept.
-        let ctx = |e: PyErr| PyErr::from_type(e.get_type(py), format!("meshes[{i}]: {}", e.value(py)));
+        let ctx =
+            |e: PyErr| PyErr::from_type(e.get_type(py), format!("meshes[{i}]: {}", e.value(py)));
         let v = args::points3("V", &tuple.get_item(0)?).map_err(ctx)?;
         let f = args::triangles("F", &tuple.get_item(1)?).map_err(ctx)?;
         let p = pose(&tuple.get_item(2)?, &tuple.get_item(3)?).map_err(ctx)?;
