@@ -215,3 +215,15 @@ def test_runtime_docstrings_list_the_returned_keys(estimator, phantom):
     for fn, out in returns.items():
         missing = set(out) - documented_keys(fn.__doc__)
         assert not missing, f"{fn.__qualname__}'s docstring does not list {sorted(missing)}"
+
+
+def test_a_camera_out_of_range_is_refused_naming_k(estimator, phantom):
+    """fx of half a pixel: the Tracker refuses it when made (it does not need the frame's size to
+    know), and estimate names K, as for its other checks."""
+    bad = np.array(K, float)
+    bad[0, 0] = bad[1, 1] = 0.5
+    with pytest.raises(ValueError, match=r"^K: invalid camera: fx = 5\.000e-1 px is outside \[1, 1e8\] px$"):
+        estimator.estimate(phantom.image, phantom.V, phantom.F, bad)
+    with pytest.raises(ValueError, match=r"^K: invalid camera: fx = 5\.000e-1 px is outside"):
+        incusreg.Tracker(phantom.V, phantom.F, bad, bbox=(170, 27.5, 375, 375), model=str(phantom.model),
+                         map=str(phantom.map))

@@ -224,7 +224,9 @@ impl Estimator {
         let (w, h, pixels) = args::rgb_frame("frame", frame)?;
         let img = RgbImage::from_raw(w as u32, h as u32, pixels)
             .ok_or_else(|| PyValueError::new_err("frame size overflow"))?;
+        // The frame camera's checks here, so that their messages name K.
         let k = Intrinsics::from_matrix(&args::matrix3("K", K)?, w as u32, h as u32)
+            .and_then(|c| c.validate_frame().map(|()| c))
             .map_err(|e| PyValueError::new_err(format!("K: {e}")))?;
         let vertices = args::points3("V", V)?;
         let triangles = args::triangles("F", F)?;

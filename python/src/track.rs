@@ -82,7 +82,9 @@ impl Tracker {
         let triangles = args::triangles("F", F)?;
         let k = args::matrix3("K", K)?;
         // The form of K now; its size is the first frame's.
-        Intrinsics::from_matrix(&k, 1, 1).map_err(|e| PyValueError::new_err(format!("K: {e}")))?;
+        Intrinsics::from_matrix(&k, 1, 1)
+            .and_then(|c| c.validate_focal_lengths())
+            .map_err(|e| PyValueError::new_err(format!("K: {e}")))?;
         let bbox = bbox
             .map(|b| args::numbers::<4>("bbox", &b))
             .transpose()?
@@ -182,6 +184,7 @@ impl Tracker {
             }
             Some(k) => k,
             None => Intrinsics::from_matrix(&self.k, w as u32, h as u32)
+                .and_then(|c| c.validate_frame().map(|()| c))
                 .map_err(|e| PyValueError::new_err(format!("K: {e}")))?,
         };
         let (core, estimator, patient) = (&mut self.core, &mut self.estimator, &self.patient);

@@ -8,6 +8,13 @@ pub enum GeodesicError {
     EmptyMesh,
     #[error("vertex {index} has a non-finite coordinate")]
     NonFiniteVertex { index: usize },
+    /// Printed in 4 significant digits so that a 300-digit coordinate gives a short message; the
+    /// wording is the mesh readers' (`incusreg_mesh::MeshError::VertexOutOfRange`).
+    #[error(
+        "vertex {index} has a coordinate of {coordinate:.3e} mm, beyond the ±{max} mm (10 m) a mesh in millimetres can hold",
+        max = incusreg_mesh::MAX_COORDINATE_MM
+    )]
+    VertexOutOfRange { index: usize, coordinate: f64 },
     #[error(
         "triangle {triangle} refers to vertex {vertex}, but the mesh has {num_vertices} vertices"
     )]
@@ -23,7 +30,9 @@ pub enum GeodesicError {
         count: usize,
         unit: &'static str,
     },
-    #[error("source point in triangle {triangle} has invalid barycentric coordinates {bary:?}")]
+    #[error(
+        "source point in triangle {triangle} has invalid barycentric coordinates {bary:?} (expected finite, non-negative weights with a positive sum)"
+    )]
     BadBarycentric { triangle: u32, bary: [f64; 3] },
     #[error("no sources given")]
     NoSources,

@@ -28,7 +28,7 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use incusreg_mesh::Mesh;
+use incusreg_mesh::{MAX_COORDINATE_MM, Mesh};
 
 use crate::GeodesicError;
 use crate::topology::{VertexCorners, dist, dot};
@@ -358,16 +358,14 @@ impl FastMarching {
                             unit: "triangles",
                         });
                     }
-                    let sum: f64 = bary.iter().sum();
-                    if !bary.iter().all(|b| b.is_finite() && *b >= -1e-9) || !(sum > 0.0) {
-                        return Err(GeodesicError::BadBarycentric { triangle, bary });
-                    }
+                    let w = normalised_barycentric(bary)
+                        .ok_or(GeodesicError::BadBarycentric { triangle, bary })?;
                     let tri = self.triangles[triangle as usize];
                     let p = tri.map(|v| self.vertices[v as usize]);
                     let mut x = [0.0; 3];
                     for (k, pk) in p.iter().enumerate() {
                         for i in 0..3 {
-                            x[i] += bary[k] / sum * pk[i];
+                            x[i] += w[k] * pk[i];
                         }
                     }
                     // Inside its triangle the geodesic from the point to a corner is the straight
@@ -477,7 +475,33 @@ impl FastMarching {
     }
 }
 
-/// Finite coordinates, indices in range, at least one vertex and one triangle.
+/// Barycentric weights scaled to sum to 1, or `None` unless they are finite, non-negative up to
+/// rounding and have a positive sum.
+fn normalised_barycentric(bary: [f64; 3]) -> Option<[f64; 3]> {
+    if !bary.iter().all(|b| b.is_finite()) {
+        return None;
+    }
+    // Scaling by the largest magnitude first keeps the sum finite for any finite weights
+    // (1e308 three times would overflow it to ∞ and collapse the point onto a corner), and
+    // keeps weights as small as subnormals from underflowing.
+    let scale = bary.iter().fold(0.0f64, |m, b| m.max(b.abs()));
+    if !(scale > 0.0) {
+        return None;
+    }
+    let scaled = bary.map(|b| b / scale);
+    let sum: f64 = scaled.iter().sum();
+    if !(sum > 0.0) {
+        return None;
+    }
+    let w = scaled.map(|b| b / sum);
+    // The rounding tolerance is on the normalised weights, so that it means the same for
+    // weights given at any scale (an absolute −1e-9 would admit points far outside a triangle
+    // whose weights are 1e-12).
+    w.iter().all(|&b| b >= -1e-9).then_some(w)
+}
+
+/// Finite coordinates within ±[`MAX_COORDINATE_MM`], indices in range, at least one vertex and
+/// one triangle.
 pub(crate) fn validate(vertices: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<(), GeodesicError> {
     if vertices.is_empty() || triangles.is_empty() {
         return Err(GeodesicError::EmptyMesh);
@@ -487,6 +511,14 @@ pub(crate) fn validate(vertices: &[[f64; 3]], triangles: &[[u32; 3]]) -> Result<
         .position(|v| !v.iter().all(|c| c.is_finite()))
     {
         return Err(GeodesicError::NonFiniteVertex { index });
+    }
+    // The bound the mesh readers hold every mesh to: beyond it squared edge lengths and the
+    // unfolding's products of coordinates overflow to ∞, and the march would then report
+    // vertices of a connected mesh as unreachable instead of failing.
+    for (index, v) in vertices.iter().enumerate() {
+        if let Some(&coordinate) = v.iter().find(|c| c.abs() > MAX_COORDINATE_MM) {
+            return Err(GeodesicError::VertexOutOfRange { index, coordinate });
+        }
     }
     for (t, tri) in triangles.iter().enumerate() {
         if let Some(&v) = tri.iter().find(|&&v| v as usize >= vertices.len()) {
@@ -589,4 +621,108 @@ pub fn great_circle(a: [f64; 3], b: [f64; 3]) -> f64 {
     let c = crate::topology::cross(a, b);
     let s = dot(c, c).sqrt();
     s.atan2(dot(a, b))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tetrahedron(scale: f64) -> Mesh {
+        Mesh {
+            vertices: vec![
+                [0.0, 0.0, 0.0],
+                [scale, 0.0, 0.0],
+                [0.0, scale, 0.0],
+                [0.0, 0.0, scale],
+            ],
+            triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+            normals: None,
+            colors: None,
+        }
+    }
+
+    fn assert_close(got: &[f64], want: &[f64]) {
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-9, "{got:?} != {want:?}");
+        }
+    }
+
+    #[test]
+    fn huge_barycentric_weights_give_the_point_they_describe() {
+        let fm = FastMarching::new(&tetrahedron(1.0)).unwrap();
+        let from = |bary| {
+            fm.distances(&[Source::Point { triangle: 0, bary }])
+                .unwrap()
+                .as_slice_inf()
+                .to_vec()
+        };
+        // Face 0 is (0, 2, 1): equal weights are its centroid (1/3, 1/3, 0).
+        let centroid = from([1.0, 1.0, 1.0]);
+        let (r, s) = (2f64.sqrt() / 3.0, 5f64.sqrt() / 3.0);
+        assert_close(&centroid[..3], &[r, s, s]);
+        assert!(centroid[3].is_finite() && centroid[3] > 1.0);
+        assert_close(&from([1e308; 3]), &centroid);
+        assert_close(&from([1e-310; 3]), &centroid);
+        // The midpoint of the edge from vertex 0 to vertex 2, (0, 0.5, 0).
+        let mid = from([1e308, 1e308, 0.0]);
+        assert_close(&mid, &from([0.5, 0.5, 0.0]));
+        assert_close(&mid[..3], &[0.5, 1.25f64.sqrt(), 0.5]);
+    }
+
+    #[test]
+    fn barycentric_weights_without_a_positive_finite_sum_are_refused() {
+        let fm = FastMarching::new(&tetrahedron(1.0)).unwrap();
+        for bary in [
+            [0.0; 3],
+            [f64::INFINITY, 1.0, 1.0],
+            [f64::MAX, f64::MAX, -f64::MAX],
+            [1.0, 1.0, -3.0],
+            // Negative beyond rounding once normalised, however small the weights are.
+            [1e-12, 0.0, -5e-13],
+        ] {
+            let e = fm
+                .distances(&[Source::Point { triangle: 0, bary }])
+                .unwrap_err();
+            assert_eq!(e, GeodesicError::BadBarycentric { triangle: 0, bary });
+            assert!(e.to_string().contains("barycentric"), "{e}");
+        }
+        // Rounding noise below zero is still a point on the edge.
+        assert!(
+            fm.distances(&[Source::Point {
+                triangle: 0,
+                bary: [0.5, 0.5 + 1e-12, -1e-12]
+            }])
+            .is_ok()
+        );
+    }
+
+    #[test]
+    fn coordinates_too_large_for_the_distances_are_refused() {
+        // 1e300 mm edges: squared lengths overflow, and the march used to answer [0, ∞, ∞, ∞].
+        let e = FastMarching::new(&tetrahedron(1e300)).unwrap_err();
+        assert_eq!(
+            e,
+            GeodesicError::VertexOutOfRange {
+                index: 1,
+                coordinate: 1e300
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "vertex 1 has a coordinate of 1.000e300 mm, beyond the ±10000 mm (10 m) a mesh in \
+             millimetres can hold"
+        );
+        let mut m = tetrahedron(1.0);
+        m.vertices[2][2] = -(MAX_COORDINATE_MM * 1.5);
+        assert!(matches!(
+            FastMarching::from_parts(m.vertices, m.triangles, FrontModel::PlaneWave),
+            Err(GeodesicError::VertexOutOfRange { index: 2, .. })
+        ));
+        // The bound itself is accepted, with finite distances everywhere.
+        let fm = FastMarching::new(&tetrahedron(MAX_COORDINATE_MM)).unwrap();
+        let d = fm.distances(&[Source::Vertex(0)]).unwrap();
+        assert_close(d.as_slice_inf(), &[0.0, 1e4, 1e4, d.as_slice_inf()[3]]);
+        assert!(d.is_reachable(3));
+    }
 }

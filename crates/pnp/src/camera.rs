@@ -91,19 +91,27 @@ impl Intrinsics {
                 self.width, self.height
             )));
         }
-        let (lo, hi) = Self::FOCAL_RANGE_PX;
-        for (name, f) in [("fx", self.fx), ("fy", self.fy)] {
-            if !(lo..=hi).contains(&f) {
-                return Err(PnpError::InvalidCamera(format!(
-                    "{name} = {f:.3e} px is outside [{lo}, {hi:e}] px"
-                )));
-            }
-        }
+        self.validate_focal_lengths()?;
         let (w, h) = (self.width as f64, self.height as f64);
         for (name, c, side) in [("cx", self.cx, w), ("cy", self.cy, h)] {
             if !(-side..=2.0 * side).contains(&c) {
                 return Err(PnpError::InvalidCamera(format!(
                     "the principal point {name} = {c:.3e} px is more than one image size ({side} px) outside the image"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The focal lengths within [`Intrinsics::FOCAL_RANGE_PX`]: the part of
+    /// [`Intrinsics::validate_frame`] that does not depend on the image size (a caller that learns
+    /// the size from its first frame checks this much up front).
+    pub fn validate_focal_lengths(&self) -> Result<(), PnpError> {
+        let (lo, hi) = Self::FOCAL_RANGE_PX;
+        for (name, f) in [("fx", self.fx), ("fy", self.fy)] {
+            if !(lo..=hi).contains(&f) {
+                return Err(PnpError::InvalidCamera(format!(
+                    "{name} = {f:.3e} px is outside [{lo}, {hi:e}] px"
                 )));
             }
         }

@@ -25,7 +25,7 @@ use crate::lost::lost_reason;
 use crate::options::{Reacquire, TrackerOptions};
 use crate::region::TrackRegion;
 use crate::seeded::{KEEP_FRACTION, seeded_pnp};
-use crate::window::{predicted_box, projected_box};
+use crate::window::{clip_to_frame, mesh_box, predicted_box};
 
 /// How the track starts on the first frame.
 #[derive(Debug, Clone)]
@@ -196,13 +196,18 @@ impl Tracker {
                 k.width, k.height
             )));
         }
+        let mut why_lost = None;
         if self.track.is_none()
             && !self.acquired_once
             && let Start::Pose(pose) = self.start
         {
-            self.track = Some(self.track_from_pose(patient, k, &pose)?);
+            // A start pose that puts the incus outside this frame is a loss on the frame (the
+            // acquisition below looks for it), like a prediction that leaves the frame.
+            match self.track_from_pose(patient, k, &pose)? {
+                Some(track) => self.track = Some(track),
+                None => why_lost = Some(outside_reason(k)),
+            }
         }
-        let mut why_lost = None;
         if let Some(track) = self.track.take() {
             let t = Instant::now();
             let (mut est, reason, innovation, track) =
@@ -315,32 +320,29 @@ impl Tracker {
         self.track = None;
     }
 
+    /// The track of a start pose, `None` when the pose puts the mesh outside the frame.
     fn track_from_pose(
         &self,
         patient: &Patient,
         k: &Intrinsics,
         pose: &Pose,
-    ) -> Result<Track, InferError> {
-        Start::Pose(*pose).check(&patient.vertices)?;
+    ) -> Result<Option<Track>, InferError> {
+        let Some(last_box) = start_window(k, &patient.vertices, pose)? else {
+            return Ok(None);
+        };
         let n = patient.vertices.len().max(1) as f64;
         let c = patient
             .vertices
             .iter()
             .fold(Vector3::zeros(), |s, v| s + Vector3::new(v[0], v[1], v[2]))
             / n;
-        // In front of the camera (checked above), the box fails only for an empty projection.
-        let last_box = projected_box(k, &patient.vertices, pose).ok_or_else(|| {
-            InferError::InvalidInput(
-                "the initial pose projects the mesh to a box of no area".into(),
-            )
-        })?;
         // The pose given is as uncertain as the floors allow (no fit states its covariance).
         let m = Measurement {
             pose: *pose,
             covariance: Matrix6::zeros(),
         };
         let filter = PoseFilter::new(Point3::from(c), &m, self.options.filter);
-        Ok(Track {
+        Ok(Some(Track {
             last_pose: *pose,
             filter,
             last_box,
@@ -352,7 +354,7 @@ impl Tracker {
                 .as_ref()
                 .map(TrackRegion::new)
                 .transpose()?,
-        })
+        }))
     }
 
     /// A new track's region term with its histograms learnt from `frame` at `pose` (`None`
@@ -407,8 +409,10 @@ impl Tracker {
         let predicted = track.filter.predict();
         let anchor = track.filter.reference();
         let (fw, fh) = frame.dimensions();
+        // Clipped: the last box grown by an approach, or moved towards an edge, spills past the
+        // frame, and the estimator takes only a box inside it.
         let window = predicted_box(k, &track.last_box, &track.last_pose, &predicted, &anchor)
-            .filter(|b| b.overlaps(fw, fh));
+            .and_then(|b| clip_to_frame(&b, fw, fh));
         let Some(window) = window else {
             let reason = "the predicted incus leaves the frame";
             return Ok((no_estimate(reason), Some(reason.into()), None, None));
@@ -572,6 +576,30 @@ fn inlier_centroid(est: &FrameEstimate) -> Point3<f64> {
     Point3::from(sum / n.max(1) as f64)
 }
 
+/// The first window of a track started from `pose`: the mesh's projected box clipped to the
+/// frame, `None` when it misses the frame (a loss, [`outside_reason`]). Errors when the pose is
+/// not a start ([`Start::check`]) or projects the mesh to a box of no area.
+fn start_window(
+    k: &Intrinsics,
+    vertices: &[[f64; 3]],
+    pose: &Pose,
+) -> Result<Option<BBox>, InferError> {
+    Start::Pose(*pose).check(vertices)?;
+    // In front of the camera (checked above), the box fails only for an empty projection.
+    let whole = mesh_box(k, vertices, pose).ok_or_else(|| {
+        InferError::InvalidInput("the initial pose projects the mesh to a box of no area".into())
+    })?;
+    Ok(clip_to_frame(&whole, k.width, k.height))
+}
+
+/// Why a frame is lost when the start pose puts the incus outside it.
+fn outside_reason(k: &Intrinsics) -> String {
+    format!(
+        "the initial pose puts the incus outside the {}×{} frame",
+        k.width, k.height
+    )
+}
+
 /// A frame the pipeline did not run on.
 fn no_estimate(reason: &str) -> FrameEstimate {
     FrameEstimate {
@@ -595,6 +623,57 @@ fn no_estimate(reason: &str) -> FrameEstimate {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn phantom_camera() -> (Intrinsics, Vec<[f64; 3]>) {
+        let k = Intrinsics::new(5e4, 5e4, -20.0, 200.0, 400, 300).unwrap();
+        (k, incusreg_mesh::shapes::ossicles_phantom().vertices)
+    }
+
+    #[test]
+    fn a_start_pose_past_the_frame_edge_starts_from_the_part_inside() {
+        let (k, vertices) = phantom_camera();
+        // The mesh's box is 2.10,-127.28,376.73,404.13: above the frame and taller than it,
+        // which every update used to refuse as a bad user bbox.
+        let pose = Pose::new(
+            nalgebra::Rotation3::identity(),
+            Vector3::new(3.7, -0.7, 910.0),
+        );
+        let whole = mesh_box(&k, &vertices, &pose).unwrap();
+        for (got, want) in [whole.x, whole.y, whole.w, whole.h]
+            .into_iter()
+            .zip([2.10, -127.28, 376.73, 404.13])
+        {
+            assert!((got - want).abs() < 0.01, "{whole:?}");
+        }
+        let b = start_window(&k, &vertices, &pose).unwrap().unwrap();
+        b.check_inside(k.width, k.height).unwrap();
+        assert_eq!((b.x, b.y, b.w), (whole.x, 0.0, whole.w));
+        assert!((b.h - (whole.y + whole.h)).abs() < 1e-9, "{b:?}");
+    }
+
+    #[test]
+    fn a_start_pose_outside_the_frame_is_a_loss_not_an_error() {
+        let (k, vertices) = phantom_camera();
+        let pose = Pose::new(
+            nalgebra::Rotation3::identity(),
+            Vector3::new(3.7, 30.0, 910.0),
+        );
+        assert_eq!(start_window(&k, &vertices, &pose).unwrap(), None);
+        assert_eq!(
+            outside_reason(&k),
+            "the initial pose puts the incus outside the 400×300 frame"
+        );
+        // Behind the camera is still bad input.
+        let behind = Pose::new(
+            nalgebra::Rotation3::identity(),
+            Vector3::new(3.7, -0.7, -910.0),
+        );
+        let e = start_window(&k, &vertices, &behind).unwrap_err();
+        assert!(
+            e.is_input() && e.to_string().contains("behind the camera"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn a_start_is_one_of_box_mask_pose_or_the_locator() {

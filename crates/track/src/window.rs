@@ -27,9 +27,16 @@ pub fn predicted_box(
     BBox::new(ncx - w / 2.0, ncy - h / 2.0, w, h).ok()
 }
 
-/// The box of the mesh's vertices projected at `pose` (the first window of a track started from
-/// a given pose, before a frame has shown which part is visible).
+/// The box of the mesh's vertices projected at `pose`, clipped to the frame (`k`'s size): the
+/// first window of a track started from a given pose, before a frame has shown which part is
+/// visible. `None` when a vertex projects behind the camera, the projection has no area, or it
+/// misses the frame.
 pub fn projected_box(k: &Intrinsics, vertices: &[[f64; 3]], pose: &Pose) -> Option<BBox> {
+    clip_to_frame(&mesh_box(k, vertices, pose)?, k.width, k.height)
+}
+
+/// The unclipped box of the mesh's projection at `pose` (see [`projected_box`]).
+pub(crate) fn mesh_box(k: &Intrinsics, vertices: &[[f64; 3]], pose: &Pose) -> Option<BBox> {
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for v in vertices {
         let p = k.project(&pose.transform(&Point3::new(v[0], v[1], v[2])).coords)?;
@@ -38,10 +45,83 @@ pub fn projected_box(k: &Intrinsics, vertices: &[[f64; 3]], pose: &Pose) -> Opti
     BBox::new(x0, y0, x1 - x0, y1 - y0).ok()
 }
 
+/// `b` as the estimator takes a crop box in the frame `[0, width) × [0, height)`: unchanged where
+/// it already does (it overlaps the frame and is no larger: `BBox::check_inside`; a crop may run
+/// past the frame's edge, padded), else the part of it inside the frame; `None` where they do not
+/// overlap.
+///
+/// A box derived from a pose (the mesh's projection, or the last box carried by the predicted
+/// motion) can be larger than the frame when the incus is close to the camera or its box runs far
+/// past an edge: the part in the frame is what the network can see. A box the estimator takes is
+/// left alone, so that tracking where it worked is unchanged.
+pub fn clip_to_frame(b: &BBox, width: u32, height: u32) -> Option<BBox> {
+    if b.check_inside(width, height).is_ok() {
+        return Some(*b);
+    }
+    let (w, h) = (f64::from(width), f64::from(height));
+    let (x0, y0) = (b.x.max(0.0), b.y.max(0.0));
+    let (x1, y1) = ((b.x + b.w).min(w), (b.y + b.h).min(h));
+    // Written so that a NaN edge (a box built field by field) compares false and gives `None`.
+    if x1 > x0 && y1 > y0 {
+        BBox::new(x0, y0, x1 - x0, y1 - y0).ok()
+    } else {
+        None
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use nalgebra::{Rotation3, Vector3};
+
+    /// The phantom at 910 mm under a long-focus camera with the principal point near the top of
+    /// a 400×300 frame: the mesh's box runs 127 px above the frame and is taller than it.
+    fn phantom_near_the_top() -> (Intrinsics, Vec<[f64; 3]>, Pose) {
+        let k = Intrinsics::new(5e4, 5e4, -20.0, 200.0, 400, 300).unwrap();
+        let mesh = incusreg_mesh::shapes::ossicles_phantom();
+        let pose = Pose::new(Rotation3::identity(), Vector3::new(3.7, -0.7, 910.0));
+        (k, mesh.vertices, pose)
+    }
+
+    #[test]
+    fn a_pose_whose_box_spills_past_the_frame_gives_the_part_inside_it() {
+        let (k, vertices, pose) = phantom_near_the_top();
+        let whole = mesh_box(&k, &vertices, &pose).unwrap();
+        assert!(whole.y < -100.0 && whole.h > 300.0, "{whole:?}");
+        assert!(whole.check_inside(400, 300).is_err());
+        let b = projected_box(&k, &vertices, &pose).unwrap();
+        // The estimator's own check of a crop box, which failed every frame before.
+        b.check_inside(400, 300).unwrap();
+        assert_eq!((b.x, b.w), (whole.x, whole.w));
+        assert_eq!(b.y, 0.0);
+        assert!((b.h - (whole.y + whole.h)).abs() < 1e-9, "{b:?}");
+        // A box larger than the frame on every side is the frame.
+        let huge = BBox::new(-1e6, -1e6, 3e6, 3e6).unwrap();
+        assert_eq!(
+            clip_to_frame(&huge, 400, 300),
+            Some(BBox::new(0.0, 0.0, 400.0, 300.0).unwrap())
+        );
+    }
+
+    #[test]
+    fn a_pose_whose_box_misses_the_frame_gives_no_box() {
+        let (k, vertices, pose) = phantom_near_the_top();
+        // 20 mm further left at 910 mm is about 1,100 px left of the frame.
+        let beside = Pose::new(
+            Rotation3::identity(),
+            pose.translation - Vector3::x() * 20.0,
+        );
+        assert!(mesh_box(&k, &vertices, &beside).is_some());
+        assert_eq!(projected_box(&k, &vertices, &beside), None);
+        for b in [
+            BBox::new(400.0, 10.0, 50.0, 50.0).unwrap(),
+            BBox::new(-50.0, 10.0, 50.0, 50.0).unwrap(),
+            BBox::new(10.0, 300.0, 50.0, 50.0).unwrap(),
+            BBox::new(10.0, -1e9, 50.0, 1e3).unwrap(),
+        ] {
+            assert_eq!(clip_to_frame(&b, 400, 300), None, "{b:?}");
+        }
+    }
 
     #[test]
     fn the_box_follows_the_anchor_and_keeps_its_offset() {
