@@ -153,6 +153,18 @@ def test_map_to_points_inverts_a_planar_map_and_flags_points_outside():
     np.testing.assert_allclose(P[:2], [[0.25, 0.5, 0], [0.8, 0.15, 0]], atol=1e-12)
     with pytest.raises(ValueError, match="one value per vertex"):
         incusreg.map_to_points(V, F, lat[:3], lon, 25, 26, mu, nu)
+    # Every argument checked and named: nothing located silently wrong or silently nothing.
+    for kwargs, error, match in [
+        (dict(mu=mu.astype(complex)), TypeError, "^mu must hold numbers"),
+        (dict(mu=mu[:, None]), ValueError, r"^mu must have shape \(n,\), got \(3, 1\)$"),
+        (dict(tolerance=-1.0), ValueError, "^tolerance -1: expected a finite"),
+        (dict(tolerance=float("nan")), ValueError, "^tolerance NaN: expected a finite"),
+        (dict(north=10**6), ValueError, "invalid poles north 1000000 / south 26"),
+        (dict(north=26), ValueError, "invalid poles north 26 / south 26"),
+    ]:
+        args = dict(V=V, F=F, lat=lat, lon=lon, north=25, south=26, mu=mu, nu=nu) | kwargs
+        with pytest.raises(error, match=match):
+            incusreg.map_to_points(**args)
 
 
 def test_refinement_and_tta_from_python(phantom, tmp_path):

@@ -365,16 +365,28 @@ fn map_to_points<'py>(
     py: Python<'py>,
     V: &Bound<'py, PyAny>,
     F: &Bound<'py, PyAny>,
-    lat: Vec<f64>,
-    lon: Vec<f64>,
+    lat: &Bound<'py, PyAny>,
+    lon: &Bound<'py, PyAny>,
     north: u32,
     south: u32,
-    mu: Vec<f64>,
-    nu: Vec<f64>,
+    mu: &Bound<'py, PyAny>,
+    nu: &Bound<'py, PyAny>,
     tolerance: f64,
 ) -> PyResult<PointsAndFlags<'py>> {
     let v = args::points3("V", V)?;
     let f = args::triangles("F", F)?;
+    let values = |name: &str, a: &Bound<'py, PyAny>| -> PyResult<Vec<f64>> {
+        Ok(args::f64_array(name, a, &[Axis::Any("n")])?
+            .iter()
+            .copied()
+            .collect())
+    };
+    let (lat, lon, mu, nu) = (
+        values("lat", lat)?,
+        values("lon", lon)?,
+        values("mu", mu)?,
+        values("nu", nu)?,
+    );
     if lat.len() != v.len() || lon.len() != v.len() {
         return Err(PyValueError::new_err(format!(
             "lat and lon need one value per vertex ({}), got {} and {}",
@@ -387,12 +399,14 @@ fn map_to_points<'py>(
         return Err(PyValueError::new_err("mu and nu must have the same length"));
     }
     let defined = |x: f64| x.is_finite().then_some(x);
-    let map = AtlasMap {
+    let map = AtlasMap::from_parts(
+        "the map (lat, lon, north, south)",
         north,
         south,
-        latitude: lat.iter().map(|&x| defined(x)).collect(),
-        longitude: lon.iter().map(|&x| defined(x)).collect(),
-    };
+        lat.iter().map(|&x| defined(x)).collect(),
+        lon.iter().map(|&x| defined(x)).collect(),
+    )
+    .map_err(to_py)?;
     let (points, ok) = py
         .detach(|| -> Result<_, InferError> {
             let inverter = incusreg_infer::UvInverter::new(&map, &f, tolerance)?;

@@ -40,6 +40,24 @@ impl AtlasMap {
         Ok(map)
     }
 
+    /// A map from its parts, validated as a map file is (`origin` names them in errors).
+    pub fn from_parts(
+        origin: &str,
+        north: u32,
+        south: u32,
+        latitude: Vec<Option<f64>>,
+        longitude: Vec<Option<f64>>,
+    ) -> Result<AtlasMap, InferError> {
+        let map = AtlasMap {
+            north,
+            south,
+            latitude,
+            longitude,
+        };
+        map.validate(origin)?;
+        Ok(map)
+    }
+
     pub fn read(path: &Path) -> Result<AtlasMap, InferError> {
         let bytes = std::fs::read(path).map_err(|source| InferError::Io {
             path: path.to_path_buf(),

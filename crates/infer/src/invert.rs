@@ -150,6 +150,12 @@ impl UvInverter {
         triangles: &[[u32; 3]],
         tolerance: f64,
     ) -> Result<UvInverter, InferError> {
+        // A negative or NaN tolerance would silently locate nothing.
+        if !(tolerance.is_finite() && tolerance >= 0.0) {
+            return Err(InferError::InvalidInput(format!(
+                "tolerance {tolerance}: expected a finite (μ, ν) distance ≥ 0"
+            )));
+        }
         let n = map.num_vertices();
         let mut tris = Vec::new();
         for (t, f) in triangles.iter().enumerate() {
