@@ -227,3 +227,8 @@ def test_a_camera_out_of_range_is_refused_naming_k(estimator, phantom):
     with pytest.raises(ValueError, match=r"^K: invalid camera: fx = 5\.000e-1 px is outside"):
         incusreg.Tracker(phantom.V, phantom.F, bad, bbox=(170, 27.5, 375, 375), model=str(phantom.model),
                          map=str(phantom.map))
+
+
+def test_bool_indices_are_refused_not_read_as_zero_and_one(phantom):
+    with pytest.raises(TypeError, match=r"^F is a bool array; expected integers \(vertex indices\)$"):
+        incusreg.render(phantom.V, np.asarray(phantom.F).astype(bool), K, np.eye(3), [0, 0, 400], (640, 480))

@@ -164,6 +164,7 @@ fn whole_u32(name: &str, a: ArrayViewD<'_, f64>, what: &str) -> PyResult<Vec<u32
 
 /// (m, 3) triangle vertex indices (any integer dtype, or floats holding whole numbers).
 pub fn triangles(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<[u32; 3]>> {
+    refuse_bool(name, obj, "vertex indices")?;
     let a = f64_array(name, obj, &[Any("m"), Len(3)])?;
     let flat = whole_u32(name, a.view(), "vertex index")?;
     Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
@@ -171,6 +172,7 @@ pub fn triangles(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<[u32; 3]>> 
 
 /// (n,) indices (any integer dtype, or floats holding whole numbers); `what` names one value.
 pub fn indices(name: &str, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<u32>> {
+    refuse_bool(name, obj, what)?;
     let a = f64_array(name, obj, &[Any("n")])?;
     whole_u32(name, a.view(), what)
 }
@@ -318,4 +320,15 @@ pub fn pixel_window(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(u32, u32, u
 /// an input whose copy would not fit in memory).
 pub fn shape(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
     Ok(numeric(name, obj)?.shape().to_vec())
+}
+
+/// Indices are numbers of things: a bool array read as 0 / 1 would silently make every triangle
+/// degenerate (`F.astype(bool)`), so it is a TypeError.
+fn refuse_bool(name: &str, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<()> {
+    if numeric(name, obj)?.dtype().kind() == b'b' {
+        return Err(PyTypeError::new_err(format!(
+            "{name} is a bool array; expected integers ({what})"
+        )));
+    }
+    Ok(())
 }
