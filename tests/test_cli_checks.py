@@ -372,4 +372,5 @@ def test_a_mesh_that_no_fit_can_help_is_not_told_to_fit_the_atlas(run_cli, phant
     args[args.index("--mesh") + 1] = mesh
     proc = run_cli("pose", *args, *BBOX)
     assert_one_line_error(proc, 2, f"{mesh}: the mesh has 6 vertices, but the atlas map ({phantom.map}) has")
-    assert "nor is the atlas fit's template" in proc.stderr and "fit-atlas" not in proc.stderr
+    assert "it is not in atlas correspondence, and neither is the atlas fit's template" in proc.stderr
+    assert "fit-atlas" not in proc.stderr

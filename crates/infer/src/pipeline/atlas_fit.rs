@@ -94,10 +94,10 @@ impl Estimator {
                 Ok(_) => unreachable!("the mesh is not in atlas correspondence"),
             };
             return Err(InferError::InvalidInput(format!(
-                "{why}; nor is the atlas fit's template ({}) in the atlas of this map and model \
-                 ({}, {}), so the mesh cannot be fitted to it: are the map and the model the ones \
-                 made for each other (--map, --model), or is the template of their atlas \
-                 (--fit-template)?",
+                "{why}: it is not in atlas correspondence, and neither is the atlas fit's template \
+                 ({}) in that of this map and model ({}, {}), so the mesh cannot be fitted to it: \
+                 are the map and the model the ones made for each other (--map, --model), or is \
+                 the template of their atlas (--fit-template)?",
                 template.name,
                 self.map_origin,
                 self.coordmap.origin()
