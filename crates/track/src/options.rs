@@ -42,7 +42,8 @@ pub struct TrackerOptions {
 impl TrackerOptions {
     /// The tracker's options from a user's pipeline settings (thresholds, weights, prior,
     /// threads; `tta` and `refine` off, else an error: the tracker chooses them): acquisition
-    /// with `tta` and `refine = thorough`, tracked frames with neither, then refined in the fast mode when `refine_tracked` (`None`: only without
+    /// with `tta` and `refine = thorough`, tracked frames with neither, then refined in the fast
+    /// mode when `refine_tracked` (`None`: only without
     /// the region term, see [`refines_tracked_frames`]), and with the region term (SRT3D's colour
     /// statistics, `crate::region`) when `region_term`.
     pub fn from_settings(

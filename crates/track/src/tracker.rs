@@ -25,7 +25,7 @@ use crate::lost::lost_reason;
 use crate::options::{Reacquire, TrackerOptions};
 use crate::region::TrackRegion;
 use crate::seeded::{KEEP_FRACTION, seeded_pnp};
-use crate::window::{clip_to_frame, mesh_box, predicted_box};
+use crate::window::{clip_to_frame, predicted_box, projected_box};
 
 /// How the track starts on the first frame.
 #[derive(Debug, Clone)]
@@ -586,7 +586,7 @@ fn start_window(
 ) -> Result<Option<BBox>, InferError> {
     Start::Pose(*pose).check(vertices)?;
     // In front of the camera (checked above), the box fails only for an empty projection.
-    let whole = mesh_box(k, vertices, pose).ok_or_else(|| {
+    let whole = projected_box(k, vertices, pose).ok_or_else(|| {
         InferError::InvalidInput("the initial pose projects the mesh to a box of no area".into())
     })?;
     Ok(clip_to_frame(&whole, k.width, k.height))
@@ -638,7 +638,7 @@ mod tests {
             nalgebra::Rotation3::identity(),
             Vector3::new(3.7, -0.7, 910.0),
         );
-        let whole = mesh_box(&k, &vertices, &pose).unwrap();
+        let whole = crate::window::projected_box(&k, &vertices, &pose).unwrap();
         for (got, want) in [whole.x, whole.y, whole.w, whole.h]
             .into_iter()
             .zip([2.10, -127.28, 376.73, 404.13])

@@ -27,16 +27,11 @@ pub fn predicted_box(
     BBox::new(ncx - w / 2.0, ncy - h / 2.0, w, h).ok()
 }
 
-/// The box of the mesh's vertices projected at `pose`, clipped to the frame (`k`'s size): the
-/// first window of a track started from a given pose, before a frame has shown which part is
-/// visible. `None` when a vertex projects behind the camera, the projection has no area, or it
-/// misses the frame.
+/// The box of the mesh's vertices projected at `pose` (the first window of a track started from
+/// a given pose, before a frame has shown which part is visible; [`clip_to_frame`] makes it one
+/// the estimator takes). `None` when a vertex projects behind the camera or the projection has
+/// no area.
 pub fn projected_box(k: &Intrinsics, vertices: &[[f64; 3]], pose: &Pose) -> Option<BBox> {
-    clip_to_frame(&mesh_box(k, vertices, pose)?, k.width, k.height)
-}
-
-/// The unclipped box of the mesh's projection at `pose` (see [`projected_box`]).
-pub(crate) fn mesh_box(k: &Intrinsics, vertices: &[[f64; 3]], pose: &Pose) -> Option<BBox> {
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for v in vertices {
         let p = k.project(&pose.transform(&Point3::new(v[0], v[1], v[2])).coords)?;
@@ -86,10 +81,10 @@ mod tests {
     #[test]
     fn a_pose_whose_box_spills_past_the_frame_gives_the_part_inside_it() {
         let (k, vertices, pose) = phantom_near_the_top();
-        let whole = mesh_box(&k, &vertices, &pose).unwrap();
+        let whole = projected_box(&k, &vertices, &pose).unwrap();
         assert!(whole.y < -100.0 && whole.h > 300.0, "{whole:?}");
         assert!(whole.check_inside(400, 300).is_err());
-        let b = projected_box(&k, &vertices, &pose).unwrap();
+        let b = clip_to_frame(&whole, 400, 300).unwrap();
         // The estimator's own check of a crop box, which failed every frame before.
         b.check_inside(400, 300).unwrap();
         assert_eq!((b.x, b.w), (whole.x, whole.w));
@@ -111,8 +106,8 @@ mod tests {
             Rotation3::identity(),
             pose.translation - Vector3::x() * 20.0,
         );
-        assert!(mesh_box(&k, &vertices, &beside).is_some());
-        assert_eq!(projected_box(&k, &vertices, &beside), None);
+        let whole = projected_box(&k, &vertices, &beside).unwrap();
+        assert_eq!(clip_to_frame(&whole, 400, 300), None);
         for b in [
             BBox::new(400.0, 10.0, 50.0, 50.0).unwrap(),
             BBox::new(-50.0, 10.0, 50.0, 50.0).unwrap(),

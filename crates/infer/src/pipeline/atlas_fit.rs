@@ -47,11 +47,7 @@ impl Estimator {
     /// Whether a mesh of this topology can be prepared: the atlas map's vertex count and the
     /// model's coordinate-map identity.
     pub fn in_atlas_correspondence(&self, mesh: &Mesh) -> bool {
-        if mesh.vertices.len() != self.map.num_vertices() {
-            return false;
-        }
-        let id = self.coordmap_id_of(&mesh.triangles);
-        self.coordmap.meta.coordmap_id.as_deref() == Some(id.as_str())
+        self.correspondence_mismatch(mesh, "").is_none()
     }
 
     /// [`Estimator::prepare`] for a mesh in any topology (`origin`: where it came from, for
@@ -85,14 +81,10 @@ impl Estimator {
             // A template of another atlas cannot help, and `prepare`'s advice (fit the atlas to
             // the mesh) would not either: the map or the model is not the template's atlas (the
             // demo phantom's map beside the built-in model, say).
-            let why = match self.prepare(mesh, origin) {
-                Err(InferError::InvalidInput(m)) => m
-                    .split_once(": it is not")
-                    .or_else(|| m.split_once("; a mesh not"))
-                    .map_or(m.clone(), |(head, _)| head.to_string()),
-                Err(e) => return Err(e),
-                Ok(_) => unreachable!("the mesh is not in atlas correspondence"),
-            };
+            let why = self
+                .correspondence_mismatch(mesh, origin)
+                .map(|m| m.into_text())
+                .unwrap_or_default();
             return Err(InferError::InvalidInput(format!(
                 "{why}: it is not in atlas correspondence, and neither is the atlas fit's template \
                  ({}) in that of this map and model ({}, {}), so the mesh cannot be fitted to it: \

@@ -37,6 +37,21 @@ impl Patient {
     }
 }
 
+/// How a mesh falls outside an estimator's atlas correspondence, as a sentence naming the mesh.
+#[derive(Debug)]
+pub(crate) enum CorrespondenceMismatch {
+    VertexCount(String),
+    Identity(String),
+}
+
+impl CorrespondenceMismatch {
+    pub(crate) fn into_text(self) -> String {
+        match self {
+            CorrespondenceMismatch::VertexCount(t) | CorrespondenceMismatch::Identity(t) => t,
+        }
+    }
+}
+
 impl Estimator {
     /// The coordinate-map identity of a mesh with these triangles under this estimator's atlas
     /// map (what the model's `coordmap_id` must equal).
@@ -49,25 +64,48 @@ impl Estimator {
         )
     }
 
-    /// Check a patient's mesh against the map and the model (same vertex count as the atlas, same
-    /// coordinate-map identity) and index it for the inversion.
-    pub fn prepare(&self, mesh: &Mesh, origin: &str) -> Result<Patient, InferError> {
+    /// Why a mesh of this topology is not in this map's and model's atlas correspondence (its
+    /// vertex count is not the atlas map's, or its coordinate-map identity not the model's), or
+    /// `None` when it is. The text names the mesh by `origin`; callers add their advice.
+    pub(crate) fn correspondence_mismatch(
+        &self,
+        mesh: &Mesh,
+        origin: &str,
+    ) -> Option<CorrespondenceMismatch> {
         let n = self.map.num_vertices();
         if mesh.vertices.len() != n {
-            return Err(InferError::InvalidInput(format!(
-                "{origin}: the mesh has {} vertices, but the atlas map ({}) has {n}: it is not in atlas correspondence (fit the atlas to it first: incusreg fit-atlas {origin} -o fitted.obj)",
+            return Some(CorrespondenceMismatch::VertexCount(format!(
+                "{origin}: the mesh has {} vertices, but the atlas map ({}) has {n}",
                 mesh.vertices.len(),
                 self.map_origin
             )));
         }
         let id = self.coordmap_id_of(&mesh.triangles);
         let model_id = self.coordmap.meta.coordmap_id.as_deref().unwrap_or("");
-        if id != model_id {
-            return Err(InferError::InvalidInput(format!(
-                "{origin}: coordinate-map id {id} (mesh triangles + {}) does not match the model's {model_id} ({}); a mesh not in the atlas's vertex order needs incusreg fit-atlas {origin} -o fitted.obj first",
+        (id != model_id).then(|| {
+            CorrespondenceMismatch::Identity(format!(
+                "{origin}: coordinate-map id {id} (mesh triangles + {}) does not match the model's {model_id} ({})",
                 self.map_origin,
                 self.coordmap.origin()
-            )));
+            ))
+        })
+    }
+
+    /// Check a patient's mesh against the map and the model (same vertex count as the atlas, same
+    /// coordinate-map identity) and index it for the inversion.
+    pub fn prepare(&self, mesh: &Mesh, origin: &str) -> Result<Patient, InferError> {
+        match self.correspondence_mismatch(mesh, origin) {
+            Some(CorrespondenceMismatch::VertexCount(why)) => {
+                return Err(InferError::InvalidInput(format!(
+                    "{why}: it is not in atlas correspondence (fit the atlas to it first: incusreg fit-atlas {origin} -o fitted.obj)"
+                )));
+            }
+            Some(CorrespondenceMismatch::Identity(why)) => {
+                return Err(InferError::InvalidInput(format!(
+                    "{why}; a mesh not in the atlas's vertex order needs incusreg fit-atlas {origin} -o fitted.obj first"
+                )));
+            }
+            None => {}
         }
         let inverter = UvInverter::new(&self.map, &mesh.triangles, self.options.uv_tolerance)
             .map_err(|e| InferError::InvalidInput(format!("{origin}: {e}")))?;
